@@ -1,0 +1,44 @@
+"""Command-line dispatcher for ``python -m leopol_addon <command> ...``.
+
+Each sub-system contributes its commands through a module with ``register(subparsers)``;
+that function adds sub-parsers whose ``func`` default takes the parsed ``argparse.Namespace``
+and returns an exit status. :class:`~leopol_addon.errors.LeopolError` becomes a one-line
+message on stderr and exit status 2 (the same status argparse uses for bad flags).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from . import __version__
+from .errors import LeopolError
+
+# Modules (relative to this package) that provide ``register(subparsers)``.
+COMMAND_MODULES: tuple[str, ...] = (
+    ".optics.cli",
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="python -m leopol_addon",
+        description="leopol: optical polarization of LEO satellites (Priest-Meier pBRDF).",
+    )
+    parser.add_argument("--version", action="version", version=f"leopol {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for name in COMMAND_MODULES:
+        importlib.import_module(name, __package__).register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except LeopolError as err:
+        print(f"leopol: error: {err}", file=sys.stderr)
+        return 2

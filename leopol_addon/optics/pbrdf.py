@@ -1,0 +1,366 @@
+"""The Priest–Meier polarimetric microfacet BRDF (seed Eqs. 1–2; physics.md §1, §3, §4).
+
+``f = D(α) · M_F / (4 cos θi cos θr)`` in sr⁻¹, where ``D`` is the Gaussian slope distribution
+per projected area (Beckmann with α_B = √2 σ, normalised so that ∫ D cos α dω = 1) and ``M_F``
+is the Fresnel Mueller matrix of the facet that mirrors ``k_s`` into ``k_v``, taken from the
+facet's plane of incidence into the bases of the incident and reflected beams.
+
+Directions: ``k_s`` points from the surface toward the Sun, ``k_v`` toward the observer, ``normal``
+is the macro-surface (geometric face) normal; all unit (..., 3) arrays in one frame, any frame.
+Beam bases: a basis (x, y) of a beam is right-handed with its propagation direction — the
+incident beam propagates along ``-k_s`` (x × y = -k_s), the reflected one along ``k_v``
+(x × y = k_v). The default bases are the paper's macro-surface s/p bases,
+``s_in ∝ k_s × n``, ``p_in = -k_s × s_in``, ``s_out ∝ n × k_v``, ``p_out = k_v × s_out``
+(for specular reflection they coincide with the facet's s/p bases).
+
+Paper mode (the default) has no shadowing and no diffuse term. Options: Smith shadowing–masking
+for the Beckmann distribution (uncorrelated, scalar) and a Lambertian depolarizing diffuse term
+``ρd/π · diag(1, 0, 0, 0)``.
+
+Guards (physics.md §7): facets with ``n·k_s <= 0`` or ``n·k_v <= 0`` give exactly 0 (masked);
+the ``1/(cos θi cos θr)`` denominators use ``max(cos, COS_FLOOR)``; σ is clamped to
+:data:`~leopol_addon.optics.spec.SIGMA_FLOOR`; at exact backscatter the facet s-vector is any
+vector ⟂ k_s (harmless: Rs = Rp there); where a macro basis is undefined (beam along the
+normal) the facet basis is used instead (pass explicit bases, e.g. from :func:`pbrdf_angles`,
+to pin it down).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..errors import LeopolError
+from .fresnel import fresnel_amplitudes
+from .spec import SIGMA_FLOOR
+
+#: Floor of cos θi and cos θr in the 1/(4 cos θi cos θr) factor (grazing angles stay finite).
+COS_FLOOR = 1e-6
+#: Below this |k_s × k_v| the plane of scattering is treated as undefined (backscatter).
+_DEGENERATE = 1e-12
+
+Shadowing = Literal["none", "smith"]
+Basis = tuple[ArrayLike, ArrayLike]
+
+
+@dataclass(frozen=True)
+class PBRDFOptions:
+    """Model options. ``shadowing``: "none" (paper) or "smith"; ``diffuse``: add the
+    Lambertian depolarizing term with each surface's ``diffuse_albedo`` (off in paper mode)."""
+
+    shadowing: Shadowing = "none"
+    diffuse: bool = False
+
+    def __post_init__(self) -> None:
+        if self.shadowing not in ("none", "smith"):
+            raise LeopolError(f"shadowing must be 'none' or 'smith' (got {self.shadowing!r})")
+
+
+PAPER_MODE = PBRDFOptions()
+
+
+# --------------------------------------------------------------------------- small vector maths
+def _dot(a: NDArray, b: NDArray) -> NDArray:
+    return np.einsum("...i,...i->...", a, b)
+
+
+def _unit(v: NDArray) -> tuple[NDArray, NDArray]:
+    """v/|v| and |v|; zero vectors stay zero."""
+    norm = np.sqrt(_dot(v, v))
+    safe = np.where(norm > 0, norm, 1.0)
+    return v / safe[..., None], norm
+
+
+def _any_perpendicular(k: NDArray) -> NDArray:
+    """A unit vector ⟂ k (k unit), continuous except where it switches helper axis."""
+    helper = np.where((np.abs(k[..., 0]) < 0.9)[..., None], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0])
+    return _unit(np.cross(k, helper))[0]
+
+
+def _normalised(name: str, v: ArrayLike) -> NDArray:
+    arr = np.asarray(v, dtype=float)
+    if arr.shape[-1:] != (3,):
+        raise LeopolError(f"{name} must have a last axis of length 3 (got shape {arr.shape})")
+    unit, norm = _unit(arr)
+    if not np.all(np.isfinite(arr)) or np.any(norm == 0):
+        raise LeopolError(f"{name} must be finite, non-zero direction vectors")
+    return unit
+
+
+def _check_constants(n: ArrayLike, k: ArrayLike, sigma: ArrayLike,
+                     diffuse_albedo: ArrayLike) -> tuple[NDArray, NDArray, NDArray, NDArray]:
+    n, k, sigma, rho = (np.asarray(x, dtype=float) for x in (n, k, sigma, diffuse_albedo))
+    for label, arr in (("n", n), ("k", k), ("sigma", sigma), ("diffuse_albedo", rho)):
+        if not np.all(np.isfinite(arr)):
+            raise LeopolError(f"{label} must be finite")
+    if np.any(n <= 0):
+        raise LeopolError(f"n must be > 0 (got min {n.min()})")
+    if np.any(k < 0):
+        raise LeopolError(f"k must be >= 0 (got min {k.min()})")
+    if np.any(sigma <= 0):
+        raise LeopolError(f"sigma must be > 0 (got min {sigma.min()})")
+    if np.any((rho < 0) | (rho > 1)):
+        raise LeopolError("diffuse_albedo must be in [0, 1]")
+    return n, k, np.maximum(sigma, SIGMA_FLOOR), rho
+
+
+# --------------------------------------------------------------------------- distribution terms
+def slope_distribution(cos_alpha: ArrayLike, sigma: ArrayLike) -> NDArray[np.float64]:
+    """Gaussian slope distribution per projected area, sr⁻¹ (physics.md §3):
+    ``D = exp(-tan²α / 2σ²) / (2π σ² cos⁴α)``; 0 for cos α <= 0."""
+    c = np.asarray(cos_alpha, dtype=float)
+    s2 = np.asarray(sigma, dtype=float) ** 2
+    ok = c > 0
+    cs = np.where(ok, c, 1.0)
+    c2 = cs * cs
+    tan2 = np.maximum(1.0 - c2, 0.0) / c2
+    with np.errstate(over="ignore", under="ignore"):
+        d = np.exp(-tan2 / (2.0 * s2)) / (2.0 * np.pi * s2 * c2 * c2)
+    return np.where(ok, d, 0.0)
+
+
+def _erf(x: NDArray) -> NDArray:
+    """Vectorised erf (Numerical Recipes erfc Chebyshev fit, |relative error| < 1.2e-7)."""
+    z = np.abs(x)
+    t = 1.0 / (1.0 + 0.5 * z)
+    poly = -z * z - 1.26551223 + t * (1.00002368 + t * (0.37409196 + t * (0.09678418 + t * (
+        -0.18628806 + t * (0.27886807 + t * (-1.13520398 + t * (1.48851587 + t * (
+            -0.82215223 + t * 0.17087277))))))))
+    erfc = t * np.exp(poly)
+    return np.where(x >= 0, 1.0 - erfc, erfc - 1.0)
+
+
+def smith_g1(cos_theta: ArrayLike, sigma: ArrayLike) -> NDArray[np.float64]:
+    """Smith masking for the Beckmann distribution with α_B = √2 σ (Walter et al. 2007):
+    ``G1 = 1/(1 + Λ(a))``, ``a = cot θ / α_B``, ``Λ = (erf a - 1)/2 + exp(-a²)/(2a√π)``;
+    1 at θ = 0, → 0 at grazing, 0 for cos θ <= 0."""
+    c = np.clip(np.asarray(cos_theta, dtype=float), -1.0, 1.0)
+    ok = c > 0
+    cs = np.where(ok, c, 1.0)
+    sin = np.sqrt(np.maximum(1.0 - cs * cs, 0.0))
+    alpha_b = np.sqrt(2.0) * np.asarray(sigma, dtype=float)
+    with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
+        a = np.where(sin > 0, cs / (alpha_b * np.where(sin > 0, sin, 1.0)), np.inf)
+        a_safe = np.where(np.isfinite(a) & (a > 0), a, 1.0)
+        lam = 0.5 * (_erf(a_safe) - 1.0) + np.exp(-a_safe * a_safe) / (
+            2.0 * a_safe * np.sqrt(np.pi))
+    lam = np.where(np.isfinite(a), np.maximum(lam, 0.0), 0.0)
+    return np.where(ok, 1.0 / (1.0 + lam), 0.0)
+
+
+# --------------------------------------------------------------------------- geometry
+@dataclass(frozen=True)
+class FacetGeometry:
+    """Per-sample geometry of the specular facet (arrays of the broadcast leading shape)."""
+
+    cos_i: NDArray  # n·k_s
+    cos_r: NDArray  # n·k_v
+    cos_beta: NDArray  # local incidence angle: cos 2β = k_s·k_v
+    cos_alpha: NDArray  # facet tilt: h·n
+    valid: NDArray  # n·k_s > 0 and n·k_v > 0
+
+
+def facet_geometry(k_s: NDArray, k_v: NDArray, normal: NDArray) -> FacetGeometry:
+    """β and α of the facet mirroring k_s into k_v (all unit (..., 3) arrays)."""
+    cos_i = _dot(k_s, normal)
+    cos_r = _dot(k_v, normal)
+    cos2b = np.clip(_dot(k_s, k_v), -1.0, 1.0)
+    hnorm = np.sqrt(2.0 + 2.0 * cos2b)  # |k_s + k_v|
+    cos_beta = np.clip(0.5 * hnorm, 0.0, 1.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cos_alpha = np.where(hnorm > 0, (cos_i + cos_r) / np.where(hnorm > 0, hnorm, 1.0), 0.0)
+    valid = (cos_i > 0) & (cos_r > 0)
+    return FacetGeometry(cos_i, cos_r, cos_beta, np.clip(cos_alpha, -1.0, 1.0), valid)
+
+
+def _beam_cos_sin(x: NDArray, s: NDArray, p: NDArray) -> tuple[NDArray, NDArray]:
+    """(cos 2ψ, sin 2ψ) of the beam basis x relative to the facet basis (s, p)."""
+    c = _dot(x, s)
+    sn = _dot(x, p)
+    return c * c - sn * sn, 2.0 * c * sn
+
+
+def _resolve_basis(name: str, basis: Basis | None, default_x: NDArray, fallback_x: NDArray,
+                   k_prop: NDArray) -> NDArray:
+    """The x vector of a beam basis; validates handedness of a caller's basis."""
+    if basis is None:
+        ux, norm = _unit(default_x)
+        return np.where((norm > _DEGENERATE)[..., None], ux, fallback_x)
+    x = np.asarray(basis[0], dtype=float)
+    y = np.asarray(basis[1], dtype=float)
+    if np.any(_dot(np.cross(x, y), k_prop) <= 0):
+        raise LeopolError(f"{name} must be right-handed with the beam's propagation direction")
+    return x
+
+
+# --------------------------------------------------------------------------- the model
+def _mueller_parts(k_s, k_v, normal, n, k, sigma, diffuse_albedo, in_basis, out_basis, options):
+    k_s = _normalised("k_s", k_s)
+    k_v = _normalised("k_v", k_v)
+    normal = _normalised("normal", normal)
+    n, k, sigma, rho = _check_constants(n, k, sigma, diffuse_albedo)
+    if not isinstance(options, PBRDFOptions):
+        raise LeopolError("options must be a PBRDFOptions")
+    shape = np.broadcast_shapes(k_s.shape, k_v.shape, normal.shape)
+    k_s, k_v, normal = (np.broadcast_to(v, shape) for v in (k_s, k_v, normal))
+
+    g = facet_geometry(k_s, k_v, normal)
+    # Facet s/p bases: s = k_s × k_v / |…| (same for both beams).
+    s, s_norm = _unit(np.cross(k_s, k_v))
+    s = np.where((s_norm > _DEGENERATE)[..., None], s, _any_perpendicular(k_s))
+    p_in = np.cross(-k_s, s)
+    p_out = np.cross(k_v, s)
+    x_in = _resolve_basis("in_basis", in_basis, np.cross(k_s, normal), s, -k_s)
+    x_out = _resolve_basis("out_basis", out_basis, np.cross(normal, k_v), s, k_v)
+    c_in, s_in = _beam_cos_sin(x_in, s, p_in)
+    c_out, s_out = _beam_cos_sin(x_out, s, p_out)
+
+    a_s, a_p = fresnel_amplitudes(g.cos_beta, n, k)
+    rs, rp = np.abs(a_s) ** 2, np.abs(a_p) ** 2
+    cross = a_s * np.conj(a_p)
+    big_a, big_b = 0.5 * (rs + rp), 0.5 * (rs - rp)
+    big_c, big_s = cross.real, cross.imag
+
+    scale = slope_distribution(g.cos_alpha, sigma) / (
+        4.0 * np.maximum(g.cos_i, COS_FLOOR) * np.maximum(g.cos_r, COS_FLOOR))
+    if options.shadowing == "smith":
+        scale = scale * smith_g1(g.cos_i, sigma) * smith_g1(g.cos_r, sigma)
+    scale = np.where(g.valid, scale, 0.0)
+    diffuse = np.where(g.valid, rho / np.pi, 0.0) if options.diffuse else None
+    return g, scale, (big_a, big_b, big_c, big_s), (c_in, s_in, c_out, s_out), diffuse
+
+
+def pbrdf_mueller(
+    k_s: ArrayLike,
+    k_v: ArrayLike,
+    normal: ArrayLike,
+    n: ArrayLike,
+    k: ArrayLike,
+    sigma: ArrayLike,
+    *,
+    diffuse_albedo: ArrayLike = 0.0,
+    options: PBRDFOptions = PAPER_MODE,
+    in_basis: Basis | None = None,
+    out_basis: Basis | None = None,
+) -> NDArray[np.float64]:
+    """The pBRDF Mueller matrix (..., 4, 4) in sr⁻¹ (module docstring for frames and bases).
+
+    ``M = f_scalar · R_out · M_F · R_in`` with ``M_F`` the facet's Fresnel Mueller matrix in its
+    own s/p bases and ``R`` the real rotations into the beam bases; this equals
+    ``A (J⊗J*) A⁻¹`` of ``J = P_out · diag(a_s, a_p) · P_in`` (tested).
+    """
+    _, scale, (fa, fb, fc, fs), (ci, si, co, so), diffuse = _mueller_parts(
+        k_s, k_v, normal, n, k, sigma, diffuse_albedo, in_basis, out_basis, options)
+    m = np.empty(scale.shape + (4, 4))
+    m[..., 0, 0] = fa
+    m[..., 0, 1] = fb * ci
+    m[..., 0, 2] = -fb * si
+    m[..., 0, 3] = 0.0
+    m[..., 1, 0] = co * fb
+    m[..., 1, 1] = co * fa * ci + so * fc * si
+    m[..., 1, 2] = -co * fa * si + so * fc * ci
+    m[..., 1, 3] = so * fs
+    m[..., 2, 0] = -so * fb
+    m[..., 2, 1] = -so * fa * ci + co * fc * si
+    m[..., 2, 2] = so * fa * si + co * fc * ci
+    m[..., 2, 3] = co * fs
+    m[..., 3, 0] = 0.0
+    m[..., 3, 1] = -fs * si
+    m[..., 3, 2] = -fs * ci
+    m[..., 3, 3] = fc
+    m *= scale[..., None, None]
+    if diffuse is not None:
+        m[..., 0, 0] += diffuse
+    return m
+
+
+def pbrdf_stokes_unpolarized(
+    k_s: ArrayLike,
+    k_v: ArrayLike,
+    normal: ArrayLike,
+    n: ArrayLike,
+    k: ArrayLike,
+    sigma: ArrayLike,
+    *,
+    diffuse_albedo: ArrayLike = 0.0,
+    options: PBRDFOptions = PAPER_MODE,
+    out_basis: Basis | None = None,
+) -> NDArray[np.float64]:
+    """Stokes vector (..., 4) in sr⁻¹ of ``f @ (1, 0, 0, 0)``: the reflected light per unit
+    unpolarized irradiance (multiply by cos θi · E for radiance). Column 0 of
+    :func:`pbrdf_mueller`, at a fraction of its cost."""
+    _, scale, (fa, fb, _, _), (_, _, co, so), diffuse = _mueller_parts(
+        k_s, k_v, normal, n, k, sigma, diffuse_albedo, None, out_basis, options)
+    out = np.empty(scale.shape + (4,))
+    out[..., 0] = fa * scale
+    out[..., 1] = co * fb * scale
+    out[..., 2] = -so * fb * scale
+    out[..., 3] = 0.0
+    if diffuse is not None:
+        out[..., 0] += diffuse
+    return out
+
+
+# --------------------------------------------------------------------------- angle interface
+def direction(theta: ArrayLike, phi: ArrayLike) -> NDArray[np.float64]:
+    """Unit vector (..., 3) at zenith θ and azimuth φ (radians) in the macro frame (z = n)."""
+    theta = np.asarray(theta, dtype=float)
+    phi = np.asarray(phi, dtype=float)
+    st = np.sin(theta)
+    return np.stack(np.broadcast_arrays(st * np.cos(phi), st * np.sin(phi), np.cos(theta)),
+                    axis=-1)
+
+
+def macro_bases(theta_i: ArrayLike, phi_i: ArrayLike, theta_r: ArrayLike, phi_r: ArrayLike
+                ) -> tuple[NDArray, NDArray, tuple[NDArray, NDArray], tuple[NDArray, NDArray]]:
+    """k_s, k_v and the paper's macro-surface s/p bases of both beams, from angles (radians).
+
+    ``s_in = (sin φi, -cos φi, 0)`` (= k_s × z / |…| for θi > 0) and ``s_out = (-sin φr,
+    cos φr, 0)`` (= z × k_v / |…|); defined through φ, so also at θ = 0.
+    """
+    k_s = direction(theta_i, phi_i)
+    k_v = direction(theta_r, phi_r)
+    phi_i = np.asarray(phi_i, dtype=float)
+    phi_r = np.asarray(phi_r, dtype=float)
+    zero_i = np.zeros_like(phi_i)
+    zero_r = np.zeros_like(phi_r)
+    s_in = np.stack([np.sin(phi_i), -np.cos(phi_i), zero_i], axis=-1)
+    s_out = np.stack([-np.sin(phi_r), np.cos(phi_r), zero_r], axis=-1)
+    s_in, k_s_b = np.broadcast_arrays(s_in, k_s)
+    s_out, k_v_b = np.broadcast_arrays(s_out, k_v)
+    return k_s, k_v, (s_in, np.cross(-k_s_b, s_in)), (s_out, np.cross(k_v_b, s_out))
+
+
+def check_angles(theta_i, phi_i, theta_r, phi_r) -> None:
+    """Raise LeopolError unless θ ∈ [0, π/2] and φ finite (radians)."""
+    for label, th in (("theta_i", theta_i), ("theta_r", theta_r)):
+        th = np.asarray(th, dtype=float)
+        if not np.all(np.isfinite(th)) or np.any((th < 0) | (th > np.pi / 2 + 1e-12)):
+            raise LeopolError(f"{label} must be in [0, 90] degrees")
+    for label, ph in (("phi_i", phi_i), ("phi_r", phi_r)):
+        if not np.all(np.isfinite(np.asarray(ph, dtype=float))):
+            raise LeopolError(f"{label} must be finite")
+
+
+def pbrdf_angles(
+    theta_i: ArrayLike,
+    phi_i: ArrayLike,
+    theta_r: ArrayLike,
+    phi_r: ArrayLike,
+    n: ArrayLike,
+    k: ArrayLike,
+    sigma: ArrayLike,
+    *,
+    diffuse_albedo: ArrayLike = 0.0,
+    options: PBRDFOptions = PAPER_MODE,
+) -> NDArray[np.float64]:
+    """``f(θi, φi, θr, φr)`` (..., 4, 4) in sr⁻¹, in the macro-surface s/p bases of the two
+    beams (:func:`macro_bases`); angles in radians, macro frame z = normal."""
+    check_angles(theta_i, phi_i, theta_r, phi_r)
+    k_s, k_v, b_in, b_out = macro_bases(theta_i, phi_i, theta_r, phi_r)
+    return pbrdf_mueller(k_s, k_v, np.array([0.0, 0.0, 1.0]), n, k, sigma,
+                         diffuse_albedo=diffuse_albedo, options=options,
+                         in_basis=b_in, out_basis=b_out)

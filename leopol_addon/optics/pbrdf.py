@@ -63,35 +63,61 @@ PAPER_MODE = PBRDFOptions()
 
 
 # --------------------------------------------------------------------------- small vector maths
-def _dot(a: NDArray, b: NDArray) -> NDArray:
-    return np.einsum("...i,...i->...", a, b)
+# Vectors are handled as tuples of three component arrays: contiguous element-wise products are
+# several times faster than reductions over a trailing axis of length 3.
+Vec = tuple[NDArray, NDArray, NDArray]
 
 
-def _unit(v: NDArray) -> tuple[NDArray, NDArray]:
+def _split3(v: NDArray) -> Vec:
+    return v[..., 0], v[..., 1], v[..., 2]
+
+
+def _dot(a: Vec, b: Vec) -> NDArray:
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _cross(a: Vec, b: Vec) -> Vec:
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def _neg(a: Vec) -> Vec:
+    return (-a[0], -a[1], -a[2])
+
+
+def _unit(v: Vec) -> tuple[Vec, NDArray]:
     """v/|v| and |v|; zero vectors stay zero."""
     norm = np.sqrt(_dot(v, v))
-    safe = np.where(norm > 0, norm, 1.0)
-    return v / safe[..., None], norm
+    inv = 1.0 / np.where(norm > 0, norm, 1.0)
+    return (v[0] * inv, v[1] * inv, v[2] * inv), norm
 
 
-def _any_perpendicular(k: NDArray) -> NDArray:
-    """A unit vector ⟂ k (k unit), continuous except where it switches helper axis."""
-    helper = np.where((np.abs(k[..., 0]) < 0.9)[..., None], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0])
-    return _unit(np.cross(k, helper))[0]
+def _select(mask: NDArray, a: Vec, b: Vec) -> Vec:
+    return tuple(np.where(mask, x, y) for x, y in zip(a, b, strict=True))  # type: ignore[return-value]
 
 
-def _normalised(name: str, v: ArrayLike) -> NDArray:
+def _any_perpendicular(k: Vec) -> Vec:
+    """A unit vector ⟂ k (k unit)."""
+    use_x = np.abs(k[0]) < 0.9
+    one, zero = np.ones_like(k[0]), np.zeros_like(k[0])
+    helper = (np.where(use_x, one, zero), np.where(use_x, zero, one), zero)
+    return _unit(_cross(k, helper))[0]
+
+
+def _normalised(name: str, v: ArrayLike) -> Vec:
     arr = np.asarray(v, dtype=float)
     if arr.shape[-1:] != (3,):
         raise LeopolError(f"{name} must have a last axis of length 3 (got shape {arr.shape})")
-    unit, norm = _unit(arr)
-    if not np.all(np.isfinite(arr)) or np.any(norm == 0):
+    unit, norm = _unit(_split3(arr))
+    if not np.all(np.isfinite(norm)) or np.any(norm == 0):
         raise LeopolError(f"{name} must be finite, non-zero direction vectors")
+    if np.all(np.abs(norm - 1.0) < 1e-12):
+        return _split3(arr)
     return unit
 
 
 def _check_constants(n: ArrayLike, k: ArrayLike, sigma: ArrayLike,
                      diffuse_albedo: ArrayLike) -> tuple[NDArray, NDArray, NDArray, NDArray]:
+    """Validate optical constants (LeopolError naming the parameter); clamp σ to its floor."""
     n, k, sigma, rho = (np.asarray(x, dtype=float) for x in (n, k, sigma, diffuse_albedo))
     for label, arr in (("n", n), ("k", k), ("sigma", sigma), ("diffuse_albedo", rho)):
         if not np.all(np.isfinite(arr)):
@@ -163,74 +189,92 @@ class FacetGeometry:
     valid: NDArray  # n·k_s > 0 and n·k_v > 0
 
 
-def facet_geometry(k_s: NDArray, k_v: NDArray, normal: NDArray) -> FacetGeometry:
-    """β and α of the facet mirroring k_s into k_v (all unit (..., 3) arrays)."""
+def facet_geometry(k_s: ArrayLike, k_v: ArrayLike, normal: ArrayLike) -> FacetGeometry:
+    """β and α of the facet mirroring k_s into k_v (unit (..., 3) arrays)."""
+    return _facet_geometry(*(_split3(np.asarray(v, dtype=float)) for v in (k_s, k_v, normal)))
+
+
+def _facet_geometry(k_s: Vec, k_v: Vec, normal: Vec) -> FacetGeometry:
     cos_i = _dot(k_s, normal)
     cos_r = _dot(k_v, normal)
     cos2b = np.clip(_dot(k_s, k_v), -1.0, 1.0)
     hnorm = np.sqrt(2.0 + 2.0 * cos2b)  # |k_s + k_v|
-    cos_beta = np.clip(0.5 * hnorm, 0.0, 1.0)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        cos_alpha = np.where(hnorm > 0, (cos_i + cos_r) / np.where(hnorm > 0, hnorm, 1.0), 0.0)
+    cos_beta = np.minimum(0.5 * hnorm, 1.0)
+    pos = hnorm > 0
+    cos_alpha = np.where(pos, (cos_i + cos_r) / np.where(pos, hnorm, 1.0), 0.0)
     valid = (cos_i > 0) & (cos_r > 0)
     return FacetGeometry(cos_i, cos_r, cos_beta, np.clip(cos_alpha, -1.0, 1.0), valid)
 
 
-def _beam_cos_sin(x: NDArray, s: NDArray, p: NDArray) -> tuple[NDArray, NDArray]:
+def _beam_cos_sin(x: Vec, s: Vec, p: Vec) -> tuple[NDArray, NDArray]:
     """(cos 2ψ, sin 2ψ) of the beam basis x relative to the facet basis (s, p)."""
     c = _dot(x, s)
     sn = _dot(x, p)
     return c * c - sn * sn, 2.0 * c * sn
 
 
-def _resolve_basis(name: str, basis: Basis | None, default_x: NDArray, fallback_x: NDArray,
-                   k_prop: NDArray) -> NDArray:
-    """The x vector of a beam basis; validates handedness of a caller's basis."""
+def _resolve_basis(name: str, basis: Basis | None, default_x: Vec, fallback_x: Vec,
+                   k_prop: Vec) -> Vec:
+    """The x vector of a beam basis; validates the handedness of a caller's basis."""
     if basis is None:
         ux, norm = _unit(default_x)
-        return np.where((norm > _DEGENERATE)[..., None], ux, fallback_x)
-    x = np.asarray(basis[0], dtype=float)
-    y = np.asarray(basis[1], dtype=float)
-    if np.any(_dot(np.cross(x, y), k_prop) <= 0):
+        degenerate = norm <= _DEGENERATE
+        return _select(degenerate, fallback_x, ux) if np.any(degenerate) else ux
+    x = _split3(np.asarray(basis[0], dtype=float))
+    y = _split3(np.asarray(basis[1], dtype=float))
+    if np.any(_dot(_cross(x, y), k_prop) <= 0):
         raise LeopolError(f"{name} must be right-handed with the beam's propagation direction")
     return x
 
 
 # --------------------------------------------------------------------------- the model
-def _mueller_parts(k_s, k_v, normal, n, k, sigma, diffuse_albedo, in_basis, out_basis, options):
+def _mueller_parts(k_s, k_v, normal, n, k, sigma, diffuse_albedo, in_basis, out_basis, options,
+                   need_input: bool = True):
+    """Scaled facet Fresnel terms and beam rotations shared by the two public evaluators."""
     k_s = _normalised("k_s", k_s)
     k_v = _normalised("k_v", k_v)
     normal = _normalised("normal", normal)
     n, k, sigma, rho = _check_constants(n, k, sigma, diffuse_albedo)
     if not isinstance(options, PBRDFOptions):
         raise LeopolError("options must be a PBRDFOptions")
-    shape = np.broadcast_shapes(k_s.shape, k_v.shape, normal.shape)
-    k_s, k_v, normal = (np.broadcast_to(v, shape) for v in (k_s, k_v, normal))
+    shape = np.broadcast_shapes(k_s[0].shape, k_v[0].shape, normal[0].shape)
+    k_s, k_v, normal = (tuple(np.broadcast_to(c, shape) for c in v) for v in (k_s, k_v, normal))
 
-    g = facet_geometry(k_s, k_v, normal)
-    # Facet s/p bases: s = k_s × k_v / |…| (same for both beams).
-    s, s_norm = _unit(np.cross(k_s, k_v))
-    s = np.where((s_norm > _DEGENERATE)[..., None], s, _any_perpendicular(k_s))
-    p_in = np.cross(-k_s, s)
-    p_out = np.cross(k_v, s)
-    x_in = _resolve_basis("in_basis", in_basis, np.cross(k_s, normal), s, -k_s)
-    x_out = _resolve_basis("out_basis", out_basis, np.cross(normal, k_v), s, k_v)
-    c_in, s_in = _beam_cos_sin(x_in, s, p_in)
+    g = _facet_geometry(k_s, k_v, normal)
+    # Facet s/p bases: s = k_s × k_v / |…| (the same for both beams).
+    s, s_norm = _unit(_cross(k_s, k_v))
+    degenerate = s_norm <= _DEGENERATE
+    if np.any(degenerate):
+        s = _select(degenerate, _any_perpendicular(k_s), s)
+    p_out = _cross(k_v, s)
+    x_out = _resolve_basis("out_basis", out_basis, _cross(normal, k_v), s, k_v)
     c_out, s_out = _beam_cos_sin(x_out, s, p_out)
+    if need_input:
+        p_in = _cross(_neg(k_s), s)
+        x_in = _resolve_basis("in_basis", in_basis, _cross(k_s, normal), s, _neg(k_s))
+        c_in, s_in = _beam_cos_sin(x_in, s, p_in)
+    else:
+        c_in = s_in = None
 
     a_s, a_p = fresnel_amplitudes(g.cos_beta, n, k)
-    rs, rp = np.abs(a_s) ** 2, np.abs(a_p) ** 2
-    cross = a_s * np.conj(a_p)
-    big_a, big_b = 0.5 * (rs + rp), 0.5 * (rs - rp)
-    big_c, big_s = cross.real, cross.imag
+    rs = a_s.real ** 2 + a_s.imag ** 2
+    rp = a_p.real ** 2 + a_p.imag ** 2
 
     scale = slope_distribution(g.cos_alpha, sigma) / (
         4.0 * np.maximum(g.cos_i, COS_FLOOR) * np.maximum(g.cos_r, COS_FLOOR))
     if options.shadowing == "smith":
         scale = scale * smith_g1(g.cos_i, sigma) * smith_g1(g.cos_r, sigma)
     scale = np.where(g.valid, scale, 0.0)
+    # Scaled facet Mueller terms: M_F = [[A, B, 0, 0], [B, A, 0, 0], [0, 0, C, S], [0, 0, -S, C]].
+    big_a = 0.5 * (rs + rp) * scale
+    big_b = 0.5 * (rs - rp) * scale
+    if need_input:
+        cross = a_s * np.conj(a_p)
+        big_c, big_s = cross.real * scale, cross.imag * scale
+    else:
+        big_c = big_s = None
     diffuse = np.where(g.valid, rho / np.pi, 0.0) if options.diffuse else None
-    return g, scale, (big_a, big_b, big_c, big_s), (c_in, s_in, c_out, s_out), diffuse
+    return g, (big_a, big_b, big_c, big_s), (c_in, s_in, c_out, s_out), diffuse
 
 
 def pbrdf_mueller(
@@ -252,29 +296,33 @@ def pbrdf_mueller(
     own s/p bases and ``R`` the real rotations into the beam bases; this equals
     ``A (J⊗J*) A⁻¹`` of ``J = P_out · diag(a_s, a_p) · P_in`` (tested).
     """
-    _, scale, (fa, fb, fc, fs), (ci, si, co, so), diffuse = _mueller_parts(
+    g, (fa, fb, fc, fs), (ci, si, co, so), diffuse = _mueller_parts(
         k_s, k_v, normal, n, k, sigma, diffuse_albedo, in_basis, out_basis, options)
-    m = np.empty(scale.shape + (4, 4))
-    m[..., 0, 0] = fa
-    m[..., 0, 1] = fb * ci
-    m[..., 0, 2] = -fb * si
-    m[..., 0, 3] = 0.0
-    m[..., 1, 0] = co * fb
-    m[..., 1, 1] = co * fa * ci + so * fc * si
-    m[..., 1, 2] = -co * fa * si + so * fc * ci
-    m[..., 1, 3] = so * fs
-    m[..., 2, 0] = -so * fb
-    m[..., 2, 1] = -so * fa * ci + co * fc * si
-    m[..., 2, 2] = so * fa * si + co * fc * ci
-    m[..., 2, 3] = co * fs
-    m[..., 3, 0] = 0.0
-    m[..., 3, 1] = -fs * si
-    m[..., 3, 2] = -fs * ci
-    m[..., 3, 3] = fc
-    m *= scale[..., None, None]
+    shape = g.cos_i.shape
+    # Filled element-major (contiguous rows), returned as a (..., 4, 4) view.
+    m = np.empty((4, 4) + shape)
+    fb_ci, fb_si = fb * ci, fb * si
+    fa_ci, fa_si = fa * ci, fa * si
+    fc_ci, fc_si = fc * ci, fc * si
+    m[0, 0] = fa
+    m[0, 1] = fb_ci
+    m[0, 2] = -fb_si
+    m[0, 3] = 0.0
+    m[1, 0] = co * fb
+    m[1, 1] = co * fa_ci + so * fc_si
+    m[1, 2] = so * fc_ci - co * fa_si
+    m[1, 3] = so * fs
+    m[2, 0] = -so * fb
+    m[2, 1] = co * fc_si - so * fa_ci
+    m[2, 2] = so * fa_si + co * fc_ci
+    m[2, 3] = co * fs
+    m[3, 0] = 0.0
+    m[3, 1] = -fs * si
+    m[3, 2] = -fs * ci
+    m[3, 3] = fc
     if diffuse is not None:
-        m[..., 0, 0] += diffuse
-    return m
+        m[0, 0] += diffuse
+    return np.moveaxis(m, (0, 1), (-2, -1))
 
 
 def pbrdf_stokes_unpolarized(
@@ -292,16 +340,17 @@ def pbrdf_stokes_unpolarized(
     """Stokes vector (..., 4) in sr⁻¹ of ``f @ (1, 0, 0, 0)``: the reflected light per unit
     unpolarized irradiance (multiply by cos θi · E for radiance). Column 0 of
     :func:`pbrdf_mueller`, at a fraction of its cost."""
-    _, scale, (fa, fb, _, _), (_, _, co, so), diffuse = _mueller_parts(
-        k_s, k_v, normal, n, k, sigma, diffuse_albedo, None, out_basis, options)
-    out = np.empty(scale.shape + (4,))
-    out[..., 0] = fa * scale
-    out[..., 1] = co * fb * scale
-    out[..., 2] = -so * fb * scale
-    out[..., 3] = 0.0
+    g, (fa, fb, _, _), (_, _, co, so), diffuse = _mueller_parts(
+        k_s, k_v, normal, n, k, sigma, diffuse_albedo, None, out_basis, options,
+        need_input=False)
+    out = np.empty((4,) + g.cos_i.shape)
+    out[0] = fa
+    out[1] = co * fb
+    out[2] = -so * fb
+    out[3] = 0.0
     if diffuse is not None:
-        out[..., 0] += diffuse
-    return out
+        out[0] += diffuse
+    return np.moveaxis(out, 0, -1)
 
 
 # --------------------------------------------------------------------------- angle interface

@@ -1,0 +1,116 @@
+"""Helpers shared by leopol's operators: error reporting, progress, scene look-ups, output folder.
+
+Every operator follows one pattern: validate everything first (raising
+:class:`~..leopol_addon.errors.LeopolError` with a message that names the culprit), change the
+scene only after validation passed, and let :func:`run_guarded` turn a ``LeopolError`` into
+``self.report({'ERROR'}, ...)`` + ``{'CANCELLED'}``.
+"""
+
+from __future__ import annotations
+
+import sys
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+
+import bpy
+
+from ..leopol_addon.errors import LeopolError
+
+#: Third-party modules the root ``__init__`` could not find (shown in the Scene panel).
+MISSING_DEPENDENCIES: list[str] = []
+
+#: Light types accepted as the illuminant: SUN (distant, the LEO case) and POINT (near field).
+LIGHT_TYPES = ("SUN", "POINT")
+
+
+def run_guarded(op: bpy.types.Operator, body: Callable[[], set[str]]) -> set[str]:
+    """Run ``body``; a :class:`LeopolError` becomes an ERROR report and ``{'CANCELLED'}``."""
+    try:
+        return body()
+    except LeopolError as err:
+        op.report({'ERROR'}, f"leopol: {err}")
+        return {'CANCELLED'}
+
+
+class Progress:
+    """``window_manager.progress_*`` plus, in background mode, a progress line on stdout.
+
+    Use as ``with Progress(context, "analyse", 4) as p: ... p.step("Al done")``.
+    """
+
+    def __init__(self, context: bpy.types.Context, task: str, total: int) -> None:
+        self.wm = context.window_manager
+        self.task, self.total, self.done = task, max(int(total), 1), 0
+
+    def __enter__(self) -> Progress:
+        self.wm.progress_begin(0, self.total)
+        return self
+
+    def step(self, message: str = "") -> None:
+        self.done = min(self.done + 1, self.total)
+        self.wm.progress_update(self.done)
+        if bpy.app.background:
+            print(f"leopol: {self.task} [{self.done}/{self.total}] {message}".rstrip(), flush=True)
+
+    def __exit__(self, *exc: object) -> None:
+        self.wm.progress_end()
+
+
+def sun_light(scene: bpy.types.Scene) -> bpy.types.Object:
+    """The scene's leopol illuminant (``scene.leopol.sun``): a SUN or POINT light object."""
+    sun = scene.leopol.sun
+    if sun is None:
+        raise LeopolError("no Sun: set the Sun light in leopol > Scene (scene.leopol.sun)")
+    if sun.type != 'LIGHT' or sun.data.type not in LIGHT_TYPES:
+        raise LeopolError(f"Sun object {sun.name!r} must be a SUN or POINT light")
+    if sun.name not in scene.objects:
+        raise LeopolError(f"Sun object {sun.name!r} is not in scene {scene.name!r}")
+    return sun
+
+
+def observer_camera(scene: bpy.types.Scene) -> bpy.types.Object:
+    """The observer: ``scene.leopol.observer``, or the scene camera when that is empty."""
+    cam = scene.leopol.observer or scene.camera
+    if cam is None:
+        raise LeopolError("no observer camera: set leopol > Scene > Observer or a scene camera")
+    if cam.type != 'CAMERA':
+        raise LeopolError(f"observer {cam.name!r} must be a camera (got {cam.type})")
+    return cam
+
+
+def output_dir(scene: bpy.types.Scene, override: str = "") -> Path:
+    """``override`` or ``scene.leopol.output_dir`` as an absolute, existing, writable folder
+    (created if needed). A ``//``-relative path is relative to the saved .blend file's folder.
+    """
+    raw = (override or scene.leopol.output_dir).strip()
+    if not raw:
+        raise LeopolError("output folder is empty: set leopol > Scene > Output folder")
+    if raw.startswith("//") and not bpy.data.filepath:
+        raise LeopolError(f"output folder {raw!r} is relative to the .blend file, which is not "
+                          "saved: save the file or give an absolute folder")
+    path = Path(bpy.path.abspath(raw)).expanduser()
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=path):
+            pass
+    except OSError as err:
+        raise LeopolError(f"output folder {str(path)!r} is not writable ({err.strerror})") from None
+    return path
+
+
+def load_images(paths: list[Path]) -> list[bpy.types.Image]:
+    """Load (or reload, if already loaded) image files so they show in the Image Editor."""
+    images = []
+    for path in paths:
+        image = bpy.data.images.load(str(path), check_existing=True)
+        image.reload()
+        images.append(image)
+    return images
+
+
+def console(message: str) -> None:
+    """A line on stdout in background mode (batch logs), nothing in the UI."""
+    if bpy.app.background:
+        print(f"leopol: {message}", file=sys.stdout, flush=True)
+

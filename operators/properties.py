@@ -1,0 +1,228 @@
+"""leopol's settings stored in the .blend file: ``material.leopol`` and ``scene.leopol``.
+
+Per material (:class:`LeopolMaterialSettings`): whether leopol models it, a preset from the
+material library, and the constants n, k (n + ik as tabulated, k >= 0), sigma (rms facet slope)
+and diffuse_albedo. A preset fills all four for the scene wavelength; afterwards the preset's
+n and k follow the scene wavelength, while sigma and diffuse_albedo stay as the user set them.
+Typing n or k by hand switches the preset to CUSTOM (then n and k are used as typed).
+
+A material whose ``enabled`` is off (or an empty slot) is modelled with :data:`DEFAULT_PRESET`
+at :data:`DEFAULT_SIGMA` (generic aluminium, sigma 0.2), and the operators warn about it.
+
+Per scene (:class:`LeopolSceneSettings`): wavelength, model options, the Sun and the observer,
+the detector (driving the observer camera, see :mod:`.detector`), analyses and output folder.
+"""
+
+import zlib
+
+import bpy
+from bpy.props import (
+    BoolProperty,
+    EnumProperty,
+    FloatProperty,
+    IntProperty,
+    PointerProperty,
+    StringProperty,
+)
+
+from ..leopol_addon.errors import LeopolError
+from ..leopol_addon.optics.materials import get_material, list_materials
+from . import common
+
+#: The optics given to materials without leopol settings: generic aluminium, sigma 0.2.
+DEFAULT_PRESET = "Al"
+DEFAULT_SIGMA = 0.2
+CUSTOM = "CUSTOM"
+
+
+def _enum_number(key: str) -> int:
+    """A stable enum value per key, so stored files survive additions to the library."""
+    return 0 if key == CUSTOM else 1 + zlib.crc32(key.encode()) % 2_000_000_000
+
+
+def _preset_items() -> list[tuple[str, str, str, int]]:
+    items = []
+    for key in list_materials():
+        mat = get_material(key)
+        items.append((key, key, f"{mat.label} (sigma {mat.sigma:g}, diffuse albedo "
+                                f"{mat.diffuse_albedo:g}; data: {mat.source})", _enum_number(key)))
+    items.append((CUSTOM, "Custom", "n, k, sigma and diffuse albedo as typed", 0))
+    return items
+
+
+PRESET_ITEMS = _preset_items()
+_filling = False  # True while code (not the user) writes n/k: keeps the preset as it is
+
+
+def fill_from_preset(settings: "LeopolMaterialSettings", wavelength_nm: float,
+                     nk_only: bool = False) -> None:
+    """Write the preset's n, k (and unless ``nk_only`` its sigma and albedo) at the wavelength."""
+    global _filling
+    if settings.preset == CUSTOM:
+        return
+    mat = get_material(settings.preset)
+    n, k = mat.nk(wavelength_nm)
+    _filling = True
+    try:
+        settings.n, settings.k = n, k
+        if not nk_only:
+            settings.sigma, settings.diffuse_albedo = mat.sigma, mat.diffuse_albedo
+    finally:
+        _filling = False
+
+
+def _on_preset(self: "LeopolMaterialSettings", context: bpy.types.Context) -> None:
+    scene = context.scene if context and context.scene else bpy.context.scene
+    try:
+        fill_from_preset(self, scene.leopol.wavelength_nm)
+    except LeopolError as err:  # wavelength outside the preset's data: keep values, say why
+        print(f"leopol: preset {self.preset}: {err}")
+
+
+def _on_nk_typed(self: "LeopolMaterialSettings", _context: bpy.types.Context) -> None:
+    global _filling
+    if not _filling and self.preset != CUSTOM:
+        _filling = True
+        try:
+            self.preset = CUSTOM
+        finally:
+            _filling = False
+
+
+def _on_wavelength(self: "LeopolSceneSettings", _context: bpy.types.Context) -> None:
+    for mat in bpy.data.materials:
+        settings = mat.leopol
+        if settings.enabled and settings.preset != CUSTOM:
+            try:
+                fill_from_preset(settings, self.wavelength_nm, nk_only=True)
+            except LeopolError as err:
+                print(f"leopol: material {mat.name!r}: {err}")
+
+
+class LeopolMaterialSettings(bpy.types.PropertyGroup):
+    """Optical constants of one Blender material (``material.leopol``)."""
+
+    enabled: BoolProperty(
+        name="Model with leopol", default=False,
+        description="Model this material with the leopol pBRDF. Off: the material gets the "
+                    "default optics (generic aluminium, sigma 0.2) and a warning")
+    preset: EnumProperty(
+        name="Preset", items=PRESET_ITEMS, default=DEFAULT_PRESET,
+        update=_on_preset,
+        description="Material library entry; fills n and k (at the scene wavelength), sigma "
+                    "and diffuse albedo")
+    n: FloatProperty(
+        name="n", default=1.015, min=1e-4, soft_max=10.0, precision=4, update=_on_nk_typed,
+        description="Real part of the complex refractive index n + ik (dimensionless) at the "
+                    "scene wavelength")
+    k: FloatProperty(
+        name="k", default=6.627, min=0.0, soft_max=20.0, precision=4, update=_on_nk_typed,
+        description="Extinction coefficient k >= 0 of n + ik (dimensionless) at the scene "
+                    "wavelength")
+    sigma: FloatProperty(
+        name="Sigma", default=DEFAULT_SIGMA, min=0.005, soft_max=1.0, precision=3,
+        description="RMS facet slope per axis (dimensionless; Beckmann roughness = sqrt(2) "
+                    "sigma); 0.005 is the floor set by the Sun's 0.27 deg radius")
+    diffuse_albedo: FloatProperty(
+        name="Diffuse albedo", default=0.0, min=0.0, max=1.0, precision=3,
+        description="Lambertian depolarizing albedo rho_d in [0, 1] (dimensionless); used "
+                    "when the scene's diffuse term is on")
+
+
+def _poll_light(_self: object, obj: bpy.types.Object) -> bool:
+    return obj.type == 'LIGHT' and obj.data.type in common.LIGHT_TYPES
+
+
+def _poll_camera(_self: object, obj: bpy.types.Object) -> bool:
+    return obj.type == 'CAMERA'
+
+
+def _on_detector(self: "LeopolSceneSettings", context: bpy.types.Context) -> None:
+    from . import detector
+
+    if self.drive_camera:
+        detector.apply_to_scene(context.scene if context and context.scene else
+                                bpy.context.scene, quiet=True)
+
+
+class LeopolSceneSettings(bpy.types.PropertyGroup):
+    """Scene-wide leopol settings (``scene.leopol``)."""
+
+    wavelength_nm: FloatProperty(
+        name="Wavelength", default=550.0, min=100.0, max=20000.0, precision=1,
+        update=_on_wavelength,
+        description="Vacuum wavelength of the simulation, nm; presets take n and k at it")
+    shadowing: EnumProperty(
+        name="Shadowing", default='NONE', items=[
+            ('NONE', "None (paper)", "Pure Priest-Meier: no shadowing-masking"),
+            ('SMITH', "Smith", "Smith shadowing-masking for the Beckmann facet distribution"),
+        ],
+        description="Facet shadowing-masking model (dimensionless factor on the pBRDF)")
+    use_diffuse: BoolProperty(
+        name="Diffuse term", default=False,
+        description="Add each material's Lambertian depolarizing term diffuse_albedo/pi "
+                    "(sr^-1) to the pBRDF; off is the paper's model")
+    sun: PointerProperty(
+        name="Sun", type=bpy.types.Object, poll=_poll_light,
+        description="Light object for the Sun: a SUN light (distant, direction along its -Z "
+                    "axis) or a POINT light (near field, lab lamp)")
+    observer: PointerProperty(
+        name="Observer", type=bpy.types.Object, poll=_poll_camera,
+        description="Camera object of the observer; empty: the scene camera")
+    drive_camera: BoolProperty(
+        name="Detector drives camera", default=True, update=_on_detector,
+        description="Set the observer camera's sensor, lens and the render resolution from "
+                    "the detector (paper Eqs. 13-14)")
+    pixels_x: IntProperty(
+        name="M (pixels)", default=512, min=1, soft_max=8192, update=_on_detector,
+        description="Detector pixels horizontally, M (count)")
+    pixels_y: IntProperty(
+        name="N (pixels)", default=512, min=1, soft_max=8192, update=_on_detector,
+        description="Detector pixels vertically, N (count)")
+    pixel_pitch_um: FloatProperty(
+        name="Pixel pitch", default=6.5, min=0.01, soft_max=100.0, precision=2,
+        update=_on_detector, description="Detector pixel size d, micrometres (µm)")
+    focal_length_mm: FloatProperty(
+        name="Focal length", default=50.0, min=0.01, soft_max=20000.0, precision=2,
+        update=_on_detector, description="Focal length f of the optics, millimetres (mm)")
+    output_dir: StringProperty(
+        name="Output folder", default="//leopol_out/", subtype='DIR_PATH',
+        description="Folder for maps, reports and images ('//' = the .blend file's folder)")
+    hemisphere_theta_i: StringProperty(
+        name="Incidence angles", default="15, 30, 45, 60",
+        description="Sun incidence angles theta_i for the hemisphere maps, degrees, "
+                    "comma-separated")
+    contrast_theta_r_deg: FloatProperty(
+        name="Observer zenith", default=45.0, min=0.0, max=89.9, precision=1,
+        description="Observer zenith angle theta_r of the contrast report, degrees (paper: 45)")
+    contrast_phi_r_deg: FloatProperty(
+        name="Observer azimuth", default=180.0, min=0.0, max=360.0, precision=1,
+        description="Observer azimuth phi_r of the contrast report, degrees from the Sun's "
+                    "azimuth plane (paper: 180, the forward specular plane)")
+    contrast_reference: PointerProperty(
+        name="Reference", type=bpy.types.Material,
+        description="Material the contrast report compares the others with; empty: the first "
+                    "leopol material of the scene")
+
+    def options(self):  # -> PBRDFOptions
+        """The core's model options for these settings."""
+        from ..leopol_addon.optics.pbrdf import PBRDFOptions
+
+        return PBRDFOptions(shadowing=self.shadowing.lower(), diffuse=self.use_diffuse)
+
+
+CLASSES = (LeopolMaterialSettings, LeopolSceneSettings)
+
+
+def register() -> None:
+    for cls in CLASSES:
+        bpy.utils.register_class(cls)
+    bpy.types.Material.leopol = PointerProperty(type=LeopolMaterialSettings)
+    bpy.types.Scene.leopol = PointerProperty(type=LeopolSceneSettings)
+
+
+def unregister() -> None:
+    del bpy.types.Scene.leopol
+    del bpy.types.Material.leopol
+    for cls in reversed(CLASSES):
+        bpy.utils.unregister_class(cls)

@@ -148,8 +148,9 @@ def evaluate_geometry(
     tr = float(check_zenith("theta_r", theta_r_deg))
     pi_ = float(check_azimuth("phi_i", phi_i_deg))
     pr = float(check_azimuth("phi_r", phi_r_deg))
+    # Evaluated as a batch of one (the core's array path), then unpacked.
     m = pbrdf_angles(
-        math.radians(ti), math.radians(pi_), math.radians(tr), math.radians(pr),
+        np.radians([ti]), np.radians([pi_]), np.radians([tr]), np.radians([pr]),
         optics.n, optics.k, optics.sigma, diffuse_albedo=optics.diffuse_albedo, options=options)
     m = np.asarray(m, dtype=float).reshape(4, 4)
     dop, aop = dop_aop_from_stokes(m[:, 0])

@@ -1,0 +1,335 @@
+"""Commands of the optics sub-system: ``brdf``, ``hemisphere``, ``contrast``, ``paper``.
+
+Angles in degrees, wavelengths in nm, BRDF values in sr⁻¹. Every bad input raises
+:class:`~leopol_addon.errors.LeopolError`, which the dispatcher turns into one line on stderr
+and exit status 2.
+
+Surfaces are given either as library materials (``--material NAME`` at ``--wavelength NM``),
+as material files (``--material-file PATH``, the CSV format of :mod:`.materials`), or as
+constants (``--n N --k K --sigma S``). ``--sigma`` overrides a material's default rms slope.
+The model is the paper's (no shadowing, no diffuse term) unless ``--shadowing smith`` or
+``--diffuse RHO|material`` is given.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import LeopolError
+from .materials import get_material, load_material_file
+from .pbrdf import PBRDFOptions
+from .spec import SurfaceOptics
+
+DEFAULT_WAVELENGTH_NM = 550.0
+CONTRAST_DEFAULT_MATERIALS = ("Al", "Mg", "Ti")
+
+
+# --------------------------------------------------------------------------- argument helpers
+def _diffuse_arg(text: str) -> float | str:
+    """argparse type of --diffuse: a number (validated later, as LeopolError) or 'material'."""
+    if text.strip().lower() == "material":
+        return "material"
+    return float(text)
+
+
+def _add_surface_args(p: argparse.ArgumentParser, *, many: bool) -> None:
+    g = p.add_argument_group("surface")
+    if many:
+        g.add_argument("--material", "--materials", dest="material", nargs="+", metavar="NAME",
+                       help="library material(s), e.g. Si Al (contrast default: Al Mg Ti)")
+    else:
+        g.add_argument("--material", metavar="NAME", help="library material, e.g. Al")
+    g.add_argument("--material-file", action="append", default=[], metavar="PATH",
+                   help="material CSV file (wavelength_nm,n,k with '# sigma:' header); "
+                        "repeatable")
+    g.add_argument("--wavelength", type=float, default=None, metavar="NM",
+                   help=f"wavelength in nm for library materials (default "
+                        f"{DEFAULT_WAVELENGTH_NM:g})")
+    g.add_argument("--n", type=float, default=None, help="refractive index n (n + ik)")
+    g.add_argument("--k", type=float, default=None, help="extinction coefficient k >= 0")
+    g.add_argument("--name", default="custom", help="label of the --n/--k surface")
+    g.add_argument("--sigma", type=float, default=None,
+                   help="rms facet slope (> 0); default: the material's")
+
+
+def _add_model_args(p: argparse.ArgumentParser, *, diffuse: bool = True) -> None:
+    g = p.add_argument_group("model (default: the paper's Priest-Meier model)")
+    g.add_argument("--shadowing", choices=("none", "smith"), default="none",
+                   help="Smith shadowing-masking (Beckmann) or none (paper)")
+    if not diffuse:
+        p.set_defaults(diffuse=None)
+        return
+    g.add_argument("--diffuse", type=_diffuse_arg, default=None, metavar="RHO|material",
+                   help="add a Lambertian depolarizing term of albedo RHO in [0, 1], or "
+                        "'material' for each material's own albedo")
+
+
+def _options(args: argparse.Namespace) -> PBRDFOptions:
+    return PBRDFOptions(shadowing=args.shadowing, diffuse=args.diffuse is not None)
+
+
+def _check_wavelength(value: float | None) -> float:
+    wl = DEFAULT_WAVELENGTH_NM if value is None else float(value)
+    if not (math.isfinite(wl) and wl > 0):
+        raise LeopolError(f"wavelength must be a finite number of nm > 0 (got {value})")
+    return wl
+
+
+def _apply_diffuse(o: SurfaceOptics, diffuse: float | str | None) -> SurfaceOptics:
+    if diffuse is None or diffuse == "material":
+        return o
+    return dataclasses.replace(o, diffuse_albedo=float(diffuse))  # validated by SurfaceOptics
+
+
+def _resolve_surfaces(args: argparse.Namespace, *, many: bool) -> list[SurfaceOptics]:
+    """SurfaceOptics for the surface flags; LeopolError for contradictory or bad input."""
+    names = args.material if many else ([args.material] if args.material else [])
+    names = list(names or [])
+    files = list(args.material_file or [])
+    has_nk = args.n is not None or args.k is not None
+    if has_nk and (names or files):
+        raise LeopolError("give either --material/--material-file or --n/--k, not both")
+    if args.sigma is not None and not args.sigma > 0:
+        raise LeopolError(f"sigma must be > 0 (got {args.sigma:g})")
+    surfaces: list[SurfaceOptics] = []
+    if has_nk:
+        if args.n is None or args.k is None:
+            raise LeopolError("--n and --k must be given together")
+        if args.sigma is None:
+            raise LeopolError("--sigma is required with --n/--k")
+        rho = 0.0 if args.diffuse in (None, "material") else float(args.diffuse)
+        surfaces.append(SurfaceOptics(name=args.name, n=args.n, k=args.k, sigma=args.sigma,
+                                      diffuse_albedo=rho))
+    else:
+        wl = _check_wavelength(args.wavelength)
+        materials = [get_material(n) for n in names] + [load_material_file(f) for f in files]
+        if not materials:
+            raise LeopolError("no surface given: use --material NAME, --material-file PATH "
+                              "or --n N --k K --sigma S")
+        surfaces = [m.optics(wl, sigma=args.sigma) for m in materials]
+    surfaces = [_apply_diffuse(o, args.diffuse) for o in surfaces]
+    if not many and len(surfaces) != 1:
+        raise LeopolError("brdf evaluates one surface: give one --material or --material-file")
+    seen = [o.name for o in surfaces]
+    if len(set(seen)) != len(seen):
+        raise LeopolError(f"materials must be different (got {', '.join(seen)})")
+    return surfaces
+
+
+def _wavelength_label(args: argparse.Namespace) -> float | None:
+    """The wavelength to print on plots (None for --n/--k surfaces without --wavelength)."""
+    if args.n is not None or args.k is not None:
+        return args.wavelength
+    return _check_wavelength(args.wavelength)
+
+
+def _json_value(value: Any) -> Any:
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, np.ndarray):
+        return [_json_value(v) for v in value.tolist()]
+    if isinstance(value, list):
+        return [_json_value(v) for v in value]
+    return value
+
+
+# --------------------------------------------------------------------------- brdf
+def cmd_brdf(args: argparse.Namespace) -> int:
+    from .analysis import evaluate_geometry
+
+    (optics,) = _resolve_surfaces(args, many=False)
+    options = _options(args)
+    r = evaluate_geometry(optics, args.theta_i, args.phi_i, args.theta_r, args.phi_r,
+                          options=options)
+    wl = _wavelength_label(args)
+    if args.json:
+        out = {
+            "material": optics.name, "n": optics.n, "k": optics.k, "sigma": optics.sigma,
+            "diffuse_albedo": optics.diffuse_albedo if options.diffuse else 0.0,
+            "wavelength_nm": wl,
+            "options": {"shadowing": options.shadowing, "diffuse": options.diffuse},
+            "theta_i_deg": r.theta_i_deg, "phi_i_deg": r.phi_i_deg,
+            "theta_r_deg": r.theta_r_deg, "phi_r_deg": r.phi_r_deg,
+            "beta_deg": r.beta_deg, "alpha_deg": r.alpha_deg,
+            "f00": r.f00,
+            "mueller": [[float(x) for x in row] for row in r.mueller],
+            "stokes_unpolarized": [float(x) for x in r.mueller[:, 0]],
+            "dop": r.dop, "aop_deg": r.aop_deg,
+            "units": {"f00": "sr^-1", "mueller": "sr^-1", "angles": "deg"},
+            "bases": "macro-surface s/p bases of the two beams: s_in ~ k_s x n, "
+                     "s_out ~ n x k_v (azimuthal limit at theta = 0); aop_deg from s_out "
+                     "toward p_out = k_v x s_out",
+        }
+        print(json.dumps({k: _json_value(v) for k, v in out.items()}, indent=2,
+                         allow_nan=False))
+        return 0
+    wl_text = f" at {wl:g} nm" if wl is not None else ""
+    aop = "undefined (unpolarized)" if math.isnan(r.aop_deg) else f"{r.aop_deg:.4f} deg"
+    mode = "paper mode" if options == PBRDFOptions() else (
+        f"shadowing {options.shadowing}, diffuse {'on' if options.diffuse else 'off'}")
+    lines = [
+        f"surface  {optics.name}: n = {optics.n:.6g}, k = {optics.k:.6g}{wl_text}, "
+        f"sigma = {optics.sigma:g}"
+        + (f", diffuse albedo {optics.diffuse_albedo:g}" if options.diffuse else "")
+        + f" ({mode})",
+        f"geometry theta_i = {r.theta_i_deg:g}, phi_i = {r.phi_i_deg:g}, "
+        f"theta_r = {r.theta_r_deg:g}, phi_r = {r.phi_r_deg:g} deg",
+        f"facet    beta = {r.beta_deg:.4f} deg, alpha = {r.alpha_deg:.4f} deg",
+        f"f00      {r.f00:.6g} sr^-1",
+        f"DOP      {r.dop:.6f}   AoP {aop} (unpolarized sunlight; from s_out toward p_out)",
+        "Mueller matrix (sr^-1, macro-surface s/p bases of the two beams):",
+    ]
+    lines += ["  " + " ".join(f"{x:13.6e}" for x in row) for row in r.mueller]
+    print("\n".join(lines))
+    return 0
+
+
+# --------------------------------------------------------------------------- hemisphere
+def cmd_hemisphere(args: argparse.Namespace) -> int:
+    from ..io.reports import write_hemisphere_report
+
+    surfaces = _resolve_surfaces(args, many=True)
+    paths = write_hemisphere_report(
+        surfaces, args.theta_i, args.out, options=_options(args), prefix=args.prefix,
+        phi_i_deg=args.phi_i, wavelength_nm=_wavelength_label(args),
+        n_theta=args.n_theta, n_phi=args.n_phi)
+    _print_paths(paths)
+    return 0
+
+
+# --------------------------------------------------------------------------- contrast
+def cmd_contrast(args: argparse.Namespace) -> int:
+    from ..io.reports import write_contrast_report
+    from .analysis import check_zenith
+
+    if not args.material and not args.material_file and args.n is None and args.k is None:
+        args.material = list(CONTRAST_DEFAULT_MATERIALS)
+    surfaces = _resolve_surfaces(args, many=True)
+    if len(surfaces) < 2:
+        raise LeopolError("contrast needs at least two materials")
+    names = [o.name for o in surfaces]
+    reference = names[0] if args.reference is None else _match_name(args.reference, names)
+    tmax = float(check_zenith("theta_i_max", args.theta_i_max))
+    if not (math.isfinite(args.theta_i_step) and args.theta_i_step > 0):
+        raise LeopolError(f"theta_i_step must be > 0 (got {args.theta_i_step:g})")
+    theta_i = np.arange(0.0, tmax + 0.5 * args.theta_i_step, args.theta_i_step)
+    theta_i = theta_i[theta_i <= tmax + 1e-9]
+    paths = write_contrast_report(
+        surfaces, reference, args.out, theta_i_deg=theta_i, theta_r_deg=args.theta_r,
+        phi_r_deg=args.phi_r, options=_options(args), phi_i_deg=args.phi_i,
+        wavelength_nm=_wavelength_label(args), prefix=args.prefix)
+    _print_paths(paths)
+    with open(paths[-1], encoding="utf-8") as fh:
+        record = json.load(fh)
+    for name, v in record["max_delta"].items():
+        if v["delta_pct"] is None:
+            print(f"{name}: delta undefined at every theta_i (masked)")
+        else:
+            print(f"{name}: max delta = {v['delta_pct']:.2f} % at theta_i = "
+                  f"{v['theta_i_deg']:g} deg (reference {reference})")
+    return 0
+
+
+def _match_name(name: str, names: list[str]) -> str:
+    for n in names:
+        if n.lower() == name.strip().lower():
+            return n
+    raise LeopolError(f"reference {name!r} is not among the materials ({', '.join(names)})")
+
+
+# --------------------------------------------------------------------------- paper
+def cmd_paper(args: argparse.Namespace) -> int:
+    from .paper import write_paper_report
+
+    paths, result = write_paper_report(args.out, _check_wavelength(args.wavelength),
+                                       options=_options(args))
+    _print_paths(paths)
+    for c in result.claims:
+        print(f"{c.key}: {c.verdict} ({c.computed})")
+    return 0
+
+
+def _print_paths(paths: list[Path]) -> None:
+    for p in paths:
+        print(f"wrote {p}")
+    sys.stdout.flush()
+
+
+# --------------------------------------------------------------------------- registration
+def _add_geometry_args(p: argparse.ArgumentParser, *, receiver: bool) -> None:
+    g = p.add_argument_group("geometry (degrees, macro-surface frame, z = normal)")
+    if receiver:
+        g.add_argument("--theta-i", type=float, required=True,
+                       help="Sun zenith angle θi in [0, 90]")
+    g.add_argument("--phi-i", type=float, default=0.0, help="Sun azimuth φi")
+    if receiver:
+        g.add_argument("--theta-r", type=float, required=True,
+                       help="observer zenith angle θr in [0, 90]")
+        g.add_argument("--phi-r", type=float, required=True, help="observer azimuth φr")
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the optics commands to the ``python -m leopol_addon`` dispatcher."""
+    p = subparsers.add_parser(
+        "brdf", help="the pBRDF at one geometry",
+        description="Priest-Meier pBRDF at one geometry: f00, the Mueller matrix, DOP and AoP "
+                    "of unpolarized sunlight, β and α.")
+    _add_surface_args(p, many=False)
+    _add_geometry_args(p, receiver=True)
+    _add_model_args(p)
+    p.add_argument("--json", action="store_true", help="print JSON instead of text")
+    p.set_defaults(func=cmd_brdf)
+
+    p = subparsers.add_parser(
+        "hemisphere", help="DOP and BRDF over the viewing hemisphere (Figs. 2-3)",
+        description="Polar maps of DOP and BRDF over the viewing hemisphere for each material "
+                    "and Sun zenith angle, as PNG plus CSV/NPZ/JSON.")
+    _add_surface_args(p, many=True)
+    g = p.add_argument_group("geometry (degrees)")
+    g.add_argument("--theta-i", type=float, nargs="+", default=[15.0, 30.0, 45.0, 60.0],
+                   help="Sun zenith angle(s) θi (default 15 30 45 60)")
+    g.add_argument("--phi-i", type=float, default=0.0, help="Sun azimuth φi")
+    g.add_argument("--n-theta", type=int, default=90, help="θr samples in [0, 90) (default 90)")
+    g.add_argument("--n-phi", type=int, default=181,
+                   help="φr samples in [0, 360], both ends (default 181)")
+    _add_model_args(p)
+    p.add_argument("--out", type=Path, default=Path("out/hemisphere"), help="output folder")
+    p.add_argument("--prefix", default="hemisphere", help="file-name prefix")
+    p.set_defaults(func=cmd_hemisphere)
+
+    p = subparsers.add_parser(
+        "contrast", help="BRDF/DOP contrasts between materials (Figs. 4-5, Eqs. 7-9)",
+        description="BRDF and DOP versus θi at a fixed receiver for each material, and "
+                    "C_B, C_P, Δ against a reference material, as PNG plus CSV and JSON.")
+    _add_surface_args(p, many=True)
+    g = p.add_argument_group("geometry (degrees)")
+    g.add_argument("--reference", default=None, help="reference material (default: the first)")
+    g.add_argument("--theta-r", type=float, default=45.0, help="receiver zenith θr")
+    g.add_argument("--phi-r", type=float, default=180.0, help="receiver azimuth φr")
+    g.add_argument("--phi-i", type=float, default=0.0, help="Sun azimuth φi")
+    g.add_argument("--theta-i-max", type=float, default=85.0,
+                   help="largest Sun zenith angle θi (from 0, default 85)")
+    g.add_argument("--theta-i-step", type=float, default=1.0, help="θi step (default 1)")
+    _add_model_args(p)
+    p.add_argument("--out", type=Path, default=Path("out/contrast"), help="output folder")
+    p.add_argument("--prefix", default="contrast", help="file-name prefix")
+    p.set_defaults(func=cmd_contrast)
+
+    p = subparsers.add_parser(
+        "paper", help="run the paper's cases and write summary.md",
+        description="Si panel and Al body hemisphere maps at θi = 15/30/45/60°, Al/Mg/Ti "
+                    "contrasts at θr = 45°, φr = 180°, θi = 0-85°, and summary.md comparing "
+                    "the paper's claims with the computed values.")
+    p.add_argument("--out", type=Path, default=Path("out/paper"), help="output folder")
+    p.add_argument("--wavelength", type=float, default=DEFAULT_WAVELENGTH_NM,
+                   metavar="NM", help="wavelength in nm (default 550)")
+    _add_model_args(p, diffuse=False)
+    p.set_defaults(func=cmd_paper)

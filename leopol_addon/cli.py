@@ -19,6 +19,7 @@ from .errors import LeopolError
 # Modules (relative to this package) that provide ``register(subparsers)``.
 COMMAND_MODULES: tuple[str, ...] = (
     ".optics.cli",
+    ".orbit.cli",
 )
 
 

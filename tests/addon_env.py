@@ -1,0 +1,71 @@
+"""Enable the leopol add-on inside the ``bpy`` module the way Blender 4.2+ loads an extension.
+
+A temporary user repository (``preferences.extensions.repos.new``) whose directory holds a
+symlink ``leopol -> <checkout>``; the add-on is then ``bl_ext.<repo>.leopol`` and is enabled
+with ``addon_utils.enable`` (what ``bpy.ops.preferences.addon_enable`` calls). Shared by the
+add-on tests; the imaging and orbit operator tests can use it too.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import sys
+import tempfile
+from contextlib import contextmanager
+from pathlib import Path
+from types import ModuleType
+
+ROOT = Path(__file__).resolve().parents[1]
+REPO = "leopol_test"
+MODULE = f"bl_ext.{REPO}.leopol"
+
+
+def _repo(bpy: ModuleType):
+    return next((r for r in bpy.context.preferences.extensions.repos if r.module == REPO), None)
+
+
+def enable(bpy: ModuleType) -> ModuleType:
+    """Enable the add-on from a temporary extensions repository; returns its root module."""
+    import addon_utils
+
+    if _repo(bpy) is None:
+        folder = tempfile.mkdtemp(prefix="leopol_ext_")
+        os.symlink(ROOT, os.path.join(folder, "leopol"))
+        bpy.context.preferences.extensions.repos.new(
+            name=REPO, module=REPO, custom_directory=folder, source='USER')
+    errors: list[BaseException] = []
+    mod = addon_utils.enable(MODULE, default_set=True, handle_error=errors.append)
+    if mod is None or errors:
+        raise RuntimeError(f"could not enable {MODULE}: {errors}")
+    return mod
+
+
+def disable(bpy: ModuleType) -> None:
+    import addon_utils
+
+    addon_utils.disable(MODULE, default_set=True)
+
+
+def remove_repo(bpy: ModuleType) -> None:
+    repo = _repo(bpy)
+    if repo is not None:
+        folder = repo.custom_directory
+        bpy.context.preferences.extensions.repos.remove(repo)
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def submodule(name: str) -> ModuleType:
+    """A module of the enabled add-on, e.g. ``submodule("operators.face_ops")``."""
+    return sys.modules[f"{MODULE}.{name}"]
+
+
+@contextmanager
+def enabled(bpy: ModuleType):
+    """Enable for the duration of a block (module fixture), then disable and clean up."""
+    mod = enable(bpy)
+    try:
+        yield mod
+    finally:
+        disable(bpy)
+        remove_repo(bpy)

@@ -1,14 +1,19 @@
 """Enable the leopol add-on inside the ``bpy`` module the way Blender 4.2+ loads an extension.
 
-A temporary user repository (``preferences.extensions.repos.new``) whose directory holds a
-symlink ``leopol -> <checkout>``; the add-on is then ``bl_ext.<repo>.leopol`` and is enabled
-with ``addon_utils.enable`` (what ``bpy.ops.preferences.addon_enable`` calls). Shared by the
+A temporary user repository (``preferences.extensions.repos.new``) whose directory holds the
+package ``leopol/``: symlinks to the checkout's ``__init__.py``, ``operators/`` and
+``leopol_addon/`` plus a copy of ``blender_manifest.toml`` without its ``wheels`` list (the
+test environment has those modules already; with the list Blender would install the wheels of
+a previous ``tools/build_dist.py`` run into the user's extension site-packages). The add-on is
+then ``bl_ext.<repo>.leopol`` and is enabled with ``addon_utils.enable`` (what
+``bpy.ops.preferences.addon_enable`` calls). Shared by the
 add-on tests; the imaging and orbit operator tests can use it too.
 """
 
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import sys
 import tempfile
@@ -31,7 +36,13 @@ def enable(bpy: ModuleType) -> ModuleType:
 
     if _repo(bpy) is None:
         folder = tempfile.mkdtemp(prefix="leopol_ext_")
-        os.symlink(ROOT, os.path.join(folder, "leopol"))
+        package = Path(folder, "leopol")
+        package.mkdir()
+        for name in ("__init__.py", "operators", "leopol_addon"):
+            os.symlink(ROOT / name, package / name)
+        manifest = (ROOT / "blender_manifest.toml").read_text(encoding="utf-8")
+        (package / "blender_manifest.toml").write_text(
+            re.sub(r"(?ms)^wheels = \[.*?^\]\n", "", manifest), encoding="utf-8")
         bpy.context.preferences.extensions.repos.new(
             name=REPO, module=REPO, custom_directory=folder, source='USER')
     errors: list[BaseException] = []

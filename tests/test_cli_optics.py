@@ -326,3 +326,24 @@ def test_paper_summary_markdown_states_claims_and_verdicts(paper_run):
         assert row.endswith(f"| **{claim['verdict']}** |")
         assert len(re.findall(r"(?<!\\)\|", row)) == 6  # 5 cells: no unescaped pipe inside
     assert "0–0.9" in text and "nearly 25 %" in text
+
+
+def test_reports_without_matplotlib_write_numbers_and_say_so(tmp_path, monkeypatch):
+    """The Debian Blender binary's Python has no matplotlib: numbers are still written."""
+    from leopol_addon.errors import LeopolError
+    from leopol_addon.io.reports import write_contrast_report, write_hemisphere_report
+
+    monkeypatch.setitem(sys.modules, "leopol_addon.io.plots", None)  # import now fails
+    metals = [get_material(n).optics(550.0) for n in ("Al", "Ti")]
+    with pytest.warns(RuntimeWarning, match="matplotlib"):
+        files = write_contrast_report(metals, "Al", tmp_path, theta_i_deg=[0.0, 30.0])
+    assert [p.name for p in files] == ["contrast.csv", "contrast.json"]
+    assert json.loads(files[-1].read_text())["plots"].startswith("skipped")
+    with pytest.raises(LeopolError, match="matplotlib"):
+        write_hemisphere_report(metals, [30.0], tmp_path / "h", plots=True)
+    monkeypatch.undo()
+    files = write_hemisphere_report(metals, [30.0], tmp_path / "h", plots=False, n_theta=6,
+                                    n_phi=7)
+    assert not any(p.suffix == ".png" for p in files)
+    assert json.loads((tmp_path / "h" / "hemisphere.json").read_text())["plots"] == \
+        "plots disabled"

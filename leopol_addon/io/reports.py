@@ -15,10 +15,12 @@ functions; their signatures are part of the project's contract.
 
 from __future__ import annotations
 
+import importlib
 import io
 import json
 import math
 import re
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -39,7 +41,6 @@ from ..optics.analysis import (
 from ..optics.pbrdf import PAPER_MODE, PBRDFOptions
 from ..optics.spec import SurfaceOptics
 from .atomic import atomic_write, atomic_write_text
-from .plots import plot_contrast_curves, plot_contrasts, plot_hemisphere
 
 HEMISPHERE_CSV_COLUMNS = ("material", "theta_i_deg", "theta_r_deg", "phi_r_deg", "dop",
                           "brdf_sr", "aop_deg", "lit")
@@ -54,6 +55,24 @@ CONTRAST_MASK_RULE = (
 
 
 # --------------------------------------------------------------------------- helpers
+def _plotting(plots: bool | None) -> tuple[Any, str | None]:
+    """(the plots module or None, why plots are skipped). plots: True = required (LeopolError
+    if matplotlib cannot be imported), False = skip, None = if matplotlib is available (the
+    Debian Blender binary's Python has numpy but no matplotlib: the numbers are still written,
+    and the JSON says why the PNGs are missing)."""
+    if plots is False:
+        return None, "plots disabled"
+    try:
+        module = importlib.import_module(".plots", __package__)
+    except ImportError as err:
+        if plots:
+            raise LeopolError(f"plots need matplotlib, which cannot be imported ({err})") from None
+        warnings.warn(f"leopol: PNG plots skipped, matplotlib cannot be imported ({err})",
+                      RuntimeWarning, stacklevel=3)
+        return None, f"skipped: matplotlib cannot be imported ({err})"
+    return module, None
+
+
 def safe_name(name: str) -> str:
     """A material name as a file-name fragment (letters, digits, ``_.-``)."""
     cleaned = re.sub(r"[^A-Za-z0-9_.-]+", "_", name.strip()).strip("._")
@@ -176,14 +195,16 @@ def write_hemisphere_files(
     *,
     prefix: str = "hemisphere",
     wavelength_nm: float | None = None,
+    plots: bool | None = None,
 ) -> list[Path]:
     """Write the plots, CSV, NPZ and JSON of precomputed maps (see the module docstring)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    plotting, plot_note = _plotting(plots)
     paths: list[Path] = []
     for name, mlist in maps.items():
-        for quantity in ("dop", "brdf"):
-            paths.append(plot_hemisphere(
+        for quantity in ("dop", "brdf") if plotting else ():
+            paths.append(plotting.plot_hemisphere(
                 mlist, out / f"{prefix}_{safe_name(name)}_{quantity}.png", quantity,
                 wavelength_nm=wavelength_nm))
 
@@ -235,6 +256,7 @@ def write_hemisphere_files(
                      "p_out = k_v x s_out",
         "unlit_rule": f"lit = f00 > {S0_FLOOR:g} sr^-1; DOP = 0 and AoP = NaN where unlit",
         "csv_columns": HEMISPHERE_CSV_COLUMNS,
+        "plots": plot_note or "written",
         "statistics": {name: [{"theta_i_deg": m.theta_i_deg, **hemisphere_statistics(m)}
                               for m in mlist] for name, mlist in maps.items()},
         "files": [p.name for p in paths],
@@ -256,6 +278,7 @@ def write_hemisphere_report(
     wavelength_nm: float | None = None,
     n_theta: int = 90,
     n_phi: int = 181,
+    plots: bool | None = None,
 ) -> list[Path]:
     """Hemisphere maps of every material at every Sun zenith angle θi (degrees) → files.
 
@@ -263,10 +286,13 @@ def write_hemisphere_report(
     ``{prefix}.csv`` (long format), ``{prefix}.npz`` and ``{prefix}.json`` into ``out_dir``;
     returns their paths. Grid: θr = 90·j/n_theta, φr = linspace(0, 360, n_phi) (degrees).
     ``wavelength_nm`` only labels the plots and JSON (the optics already hold n, k).
+    ``plots``: True requires matplotlib, False skips the PNGs, None (default) writes them if
+    matplotlib can be imported (the JSON records which).
     """
     maps = compute_hemisphere_maps(optics_list, theta_i_list_deg, phi_i_deg=phi_i_deg,
                                    options=options, n_theta=n_theta, n_phi=n_phi)
-    return write_hemisphere_files(maps, out_dir, prefix=prefix, wavelength_nm=wavelength_nm)
+    return write_hemisphere_files(maps, out_dir, prefix=prefix, wavelength_nm=wavelength_nm,
+                                  plots=plots)
 
 
 # --------------------------------------------------------------------------- Figs. 4–5
@@ -303,15 +329,20 @@ def write_contrast_files(
     *,
     prefix: str = "contrast",
     wavelength_nm: float | None = None,
+    plots: bool | None = None,
 ) -> list[Path]:
     """Write the Fig. 4 and Fig. 5 plots, CSV and JSON of a computed contrast result."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    paths = [
-        plot_contrast_curves(result, out / f"{prefix}_fig4_brdf_dop.png",
-                             wavelength_nm=wavelength_nm),
-        plot_contrasts(result, out / f"{prefix}_fig5_contrasts.png", wavelength_nm=wavelength_nm),
-    ]
+    plotting, plot_note = _plotting(plots)
+    paths: list[Path] = []
+    if plotting:
+        paths += [
+            plotting.plot_contrast_curves(result, out / f"{prefix}_fig4_brdf_dop.png",
+                                          wavelength_nm=wavelength_nm),
+            plotting.plot_contrasts(result, out / f"{prefix}_fig5_contrasts.png",
+                                    wavelength_nm=wavelength_nm),
+        ]
     csv_path = out / f"{prefix}.csv"
     ti = result.theta_i_deg
     nan = np.full(ti.shape, np.nan)
@@ -328,6 +359,7 @@ def write_contrast_files(
     paths.append(csv_path)
     json_path = out / f"{prefix}.json"
     record = contrast_record(result, wavelength_nm)
+    record["plots"] = plot_note or "written"
     record["files"] = [p.name for p in paths] + [json_path.name]
     write_json(json_path, record)
     paths.append(json_path)
@@ -346,14 +378,17 @@ def write_contrast_report(
     phi_i_deg: float = 0.0,
     wavelength_nm: float | None = None,
     prefix: str = "contrast",
+    plots: bool | None = None,
 ) -> list[Path]:
     """Material contrasts (Eqs. 7–9) versus θi at (θr, φr) → files; returns their paths.
 
     theta_i_deg defaults to 0..85° in 1° steps. Writes ``{prefix}_fig4_brdf_dop.png``,
-    ``{prefix}_fig5_contrasts.png``, ``{prefix}.csv`` and ``{prefix}.json`` into ``out_dir``.
+    ``{prefix}_fig5_contrasts.png``, ``{prefix}.csv`` and ``{prefix}.json`` into ``out_dir``
+    (``plots`` as in :func:`write_hemisphere_report`).
     """
     optics = _check_optics_list(optics_list)
     result = material_contrast(optics, reference_name, theta_i_deg=theta_i_deg,
                                theta_r_deg=theta_r_deg, phi_r_deg=phi_r_deg,
                                phi_i_deg=phi_i_deg, options=options)
-    return write_contrast_files(result, out_dir, prefix=prefix, wavelength_nm=wavelength_nm)
+    return write_contrast_files(result, out_dir, prefix=prefix, wavelength_nm=wavelength_nm,
+                                plots=plots)

@@ -27,9 +27,10 @@ def test_grazing_angles_finite(opts):
     ti, tr = np.meshgrid(th, th)
     m = pbrdf_angles(ti, 0.0, tr, R(180), *AL, 0.2, diffuse_albedo=0.1, options=opts)
     assert np.all(np.isfinite(m))
-    # Exactly at 90° the facet is seen edge-on: n·k = cos(π/2) ≈ 6e-17 > 0 is still "valid",
-    # and the 1/cos factor is capped by COS_FLOOR, so f stays below D_max/(4 COS_FLOOR²).
+    # The 1/cos factor is capped by COS_FLOOR, so f stays below D_max/(4 COS_FLOOR²) + ρ/π.
     assert np.all(np.abs(m) <= 1 / (2 * np.pi * 0.2**2) / (4 * COS_FLOOR**2) + 1)
+    # Exactly 90° (cos evaluates to 6e-17) is on the horizon: masked to exactly 0.
+    assert np.all(m[-1] == 0) and np.all(m[:, -1] == 0)
     assert np.all(np.isfinite(dolp(m[..., :, 0])))
 
 

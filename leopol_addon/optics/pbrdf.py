@@ -17,7 +17,8 @@ Paper mode (the default) has no shadowing and no diffuse term. Options: Smith sh
 for the Beckmann distribution (uncorrelated, scalar) and a Lambertian depolarizing diffuse term
 ``ρd/π · diag(1, 0, 0, 0)``.
 
-Guards (physics.md §7): facets with ``n·k_s <= 0`` or ``n·k_v <= 0`` give exactly 0 (masked);
+Guards (physics.md §7): facets with ``n·k_s <= 0`` or ``n·k_v <= 0`` give exactly 0 (masked;
+"<= 0" means below :data:`HORIZON_COS`, so that θ = 90° given in degrees is on the horizon);
 the ``1/(cos θi cos θr)`` denominators use ``max(cos, COS_FLOOR)``; σ is clamped to
 :data:`~leopol_addon.optics.spec.SIGMA_FLOOR`; at exact backscatter the facet s-vector is any
 vector ⟂ k_s (harmless: Rs = Rp there); where a macro basis is undefined (beam along the
@@ -39,6 +40,8 @@ from .spec import SIGMA_FLOOR
 
 #: Floor of cos θi and cos θr in the 1/(4 cos θi cos θr) factor (grazing angles stay finite).
 COS_FLOOR = 1e-6
+#: A beam with n·k below this is on the horizon (cos 90° evaluates to 6e-17, not 0): masked.
+HORIZON_COS = 1e-12
 #: Below this |k_s × k_v| the plane of scattering is treated as undefined (backscatter).
 _DEGENERATE = 1e-12
 
@@ -202,7 +205,7 @@ def _facet_geometry(k_s: Vec, k_v: Vec, normal: Vec) -> FacetGeometry:
     cos_beta = np.minimum(0.5 * hnorm, 1.0)
     pos = hnorm > 0
     cos_alpha = np.where(pos, (cos_i + cos_r) / np.where(pos, hnorm, 1.0), 0.0)
-    valid = (cos_i > 0) & (cos_r > 0)
+    valid = (cos_i > HORIZON_COS) & (cos_r > HORIZON_COS)
     return FacetGeometry(cos_i, cos_r, cos_beta, np.clip(cos_alpha, -1.0, 1.0), valid)
 
 

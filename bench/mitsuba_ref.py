@@ -120,6 +120,19 @@ class OrthoView:
     def forward(self) -> NDArray[np.float64]:
         return -np.asarray(self.rotation, float)[:, 2]
 
+    @classmethod
+    def from_camera(cls, camera) -> OrthoView:
+        """From an orthographic ``leopol_addon.imaging.camera.Camera`` (its pixel size, and
+        its lens shift folded into the position)."""
+        if not camera.is_orthographic:
+            raise ValueError("the Mitsuba reference supports orthographic cameras only")
+        cx, cy = camera.plane_coordinates(0.5 * camera.width, 0.5 * camera.height)
+        r = np.asarray(camera.rotation, float)
+        pos = np.asarray(camera.position, float) + float(cx) * r[:, 0] + float(cy) * r[:, 1]
+        pix = float(camera.pixel_size)
+        return cls(pos, r, pix * camera.width, pix * camera.height, int(camera.width),
+                   int(camera.height))
+
     def pixel_centres(self) -> NDArray[np.float64]:
         """(H, W, 3) world positions of the pixel centres on the camera plane (row 0 = top)."""
         u = (np.arange(self.width_px) + 0.5) / self.width_px - 0.5

@@ -20,8 +20,10 @@ Shadow: the conical (penumbra + umbra) model of Montenbruck & Gill, *Satellite O
 (angular radius ``a``) and the Earth's (``b``) seen from the satellite, with the planar
 disc-overlap area. Here the Earth's limb is given its true curvature on the sky (a small
 circle of angular radius ``b`` has geodesic radius of curvature tan b, which the planar formula
-would take as ``b``), and the WGS84 oblateness is handled exactly for straight rays by
-scaling z by a/b (the ellipsoid becomes a sphere). The atmosphere (refraction and absorption,
+would take as ``b``), and the WGS84 oblateness is handled by scaling z by a/b (the ellipsoid
+becomes a sphere; straight rays stay straight) with the Sun's angular radius measured along
+the limb normal in the scaled sky. Against ray sampling of the solar disc the fraction agrees
+to ~3e-5 (sphere and ellipsoid, tests/test_orbit_sun.py). The atmosphere (refraction and absorption,
 which make the real shadow ~1-2 % larger) is neglected unless ``atmosphere_km`` is given.
 """
 
@@ -108,6 +110,10 @@ def sun_position_teme(epochs: Epochs) -> np.ndarray:
     return np.stack([c * r[:, 0] + s * r[:, 1], -s * r[:, 0] + c * r[:, 1], r[:, 2]], axis=-1)
 
 
+def _unit3(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
 def _disc_overlap(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
     """Overlap area of planar discs of radii a, b with centre distance c (all >= 0)."""
     a, b, c = np.broadcast_arrays(a, b, c)
@@ -134,14 +140,28 @@ def sunlit_fraction(r_sat_km: np.ndarray, r_sun_km: np.ndarray, *, oblate: bool 
     r = np.array(r_sat_km, dtype=float, copy=True)
     s = np.array(r_sun_km, dtype=float, copy=True)
     re = WGS84_A_KM + atmosphere_km
+    a = np.arcsin(np.clip(SUN_RADIUS_KM / np.linalg.norm(s - r, axis=-1), 0.0, 1.0))
     if oblate:
+        # Scale z by a/b: the ellipsoid becomes a sphere and straight rays stay straight. The
+        # sky is stretched anisotropically by up to 0.34 %; the Sun's angular radius is taken
+        # along the limb normal (the direction that decides the occulted fraction).
         k = re / (WGS84_B_KM + atmosphere_km)
-        r[..., 2] *= k
-        s[..., 2] *= k
+        scale = np.array([1.0, 1.0, k])
+        w = _unit3(s - r)
+        m = -r - np.einsum("...i,...i->...", -r, w)[..., None] * w  # toward Earth's centre
+        mn = np.linalg.norm(m, axis=-1, keepdims=True)
+        m = np.where(mn > 0, m / np.where(mn > 0, mn, 1.0), 0.0)
+        sw, sm = w * scale, m * scale
+        swn = np.linalg.norm(sw, axis=-1)
+        wp = sw / swn[..., None]
+        perp = sm - np.einsum("...i,...i->...", sm, wp)[..., None] * wp
+        stretch = np.linalg.norm(perp, axis=-1) / swn
+        a = a * np.where(mn[..., 0] > 0, stretch, 1.0 / swn)
+        r = r * scale
+        s = s * scale
     d = s - r
     dn = np.linalg.norm(d, axis=-1)
     rn = np.linalg.norm(r, axis=-1)
-    a = np.arcsin(np.clip(SUN_RADIUS_KM / dn, 0.0, 1.0))          # Sun's angular radius
     b = np.arcsin(np.clip(re / rn, 0.0, 1.0 - 1e-15))             # Earth's angular radius
     cosc = -np.einsum("...i,...i->...", r, d) / (rn * dn)
     c = np.arccos(np.clip(cosc, -1.0, 1.0))                       # Sun centre - Earth centre

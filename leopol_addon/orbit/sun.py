@@ -6,9 +6,11 @@ of Earth's orbit; Meeus gives its accuracy as 0.01° in longitude), completed wi
 abridged nutation of ch. 22 (Δψ to 0.5", Δε to 0.1"), the true obliquity, and the annual
 aberration -20.4898"/R (ch. 25). The Sun's ecliptic latitude (< 1.2") is neglected. The result
 is the *apparent* direction (light time and annual aberration included, as an observer on or
-near Earth sees it), referred to the true equator and true equinox of date (TOD); the tests
-measure it against ERFA's ``epv00`` + aberration + IAU 1980 nutation. The distance is good to
-~1e-4 AU (only used for the Sun's apparent radius and the satellite-to-Sun parallax).
+near Earth sees it), referred to the true equator and true equinox of date (TOD). Against
+ERFA (``epv00`` + light time + ``ab`` aberration + IAU 2006/2000A ``pnm06a``) at 1500 random
+dates of 1990-2050 the direction error is at most 0.0096° (rms 0.0037°), see
+tests/test_orbit_sun.py. The distance is good to ~1e-4 AU (only used for the Sun's
+apparent radius and the satellite-to-Sun parallax).
 
 Frames: :func:`sun_position_teme` rotates TOD to TEME by the equation of the equinoxes
 (``r_TEME = R3(EqEq) r_TOD``, EqEq = Δψ cos ε + 0.00264" sin Ω + 0.000063" sin 2Ω, the IAU 1994
@@ -22,9 +24,10 @@ disc-overlap area. Here the Earth's limb is given its true curvature on the sky 
 circle of angular radius ``b`` has geodesic radius of curvature tan b, which the planar formula
 would take as ``b``), and the WGS84 oblateness is handled by scaling z by a/b (the ellipsoid
 becomes a sphere; straight rays stay straight) with the Sun's angular radius measured along
-the limb normal in the scaled sky. Against ray sampling of the solar disc the fraction agrees
-to ~3e-5 (sphere and ellipsoid, tests/test_orbit_sun.py). The atmosphere (refraction and absorption,
-which make the real shadow ~1-2 % larger) is neglected unless ``atmosphere_km`` is given.
+the limb normal in the scaled sky. Against ray sampling of the solar disc (801² rays) the
+fraction agrees to ~3e-5 for the sphere and the ellipsoid (tests/test_orbit_sun.py asserts
+5e-4 with 501² rays). The atmosphere (refraction and absorption, which make the real shadow
+~1-2 % larger) is neglected unless ``atmosphere_km`` is given.
 """
 
 from __future__ import annotations

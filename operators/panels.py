@@ -45,8 +45,6 @@ class LEOPOL_PT_scene(_SidebarPanel, bpy.types.Panel):
 
     def draw(self, context: bpy.types.Context) -> None:
         layout = self.layout
-        layout.use_property_split = True
-        layout.use_property_decorate = False
         s = context.scene.leopol
         if common.MISSING_DEPENDENCIES:
             box = layout.box()
@@ -74,8 +72,6 @@ class LEOPOL_PT_detector(_SidebarPanel, bpy.types.Panel):
 
     def draw(self, context: bpy.types.Context) -> None:
         layout = self.layout
-        layout.use_property_split = True
-        layout.use_property_decorate = False
         s = context.scene.leopol
         col = layout.column(align=True)
         col.prop(s, "pixels_x")
@@ -132,8 +128,6 @@ class LEOPOL_PT_analyses(_SidebarPanel, bpy.types.Panel):
 
     def draw(self, context: bpy.types.Context) -> None:
         layout = self.layout
-        layout.use_property_split = True
-        layout.use_property_decorate = False
         s = context.scene.leopol
         layout.label(text="Hemisphere maps (Figs. 2-3)")
         layout.prop(s, "hemisphere_theta_i")

@@ -80,3 +80,17 @@ def enabled(bpy: ModuleType):
     finally:
         disable(bpy)
         remove_repo(bpy)
+
+
+def build_dist(out_dir: Path) -> dict[str, Path]:
+    """Run ``tools/build_dist.py`` into ``out_dir``; {"extension": zip, "legacy": zip}."""
+    import subprocess
+
+    run = subprocess.run([sys.executable, str(ROOT / "tools" / "build_dist.py"), "--dist",
+                          str(out_dir)], capture_output=True, text=True, timeout=600)
+    if run.returncode != 0:
+        raise RuntimeError(f"build_dist failed:\n{run.stdout[-2000:]}\n{run.stderr[-3000:]}")
+    zips = {kind: sorted(out_dir.glob(f"leopol-*-{kind}.zip")) for kind in ("extension", "legacy")}
+    if any(len(z) != 1 for z in zips.values()):
+        raise RuntimeError(f"build_dist produced {zips}")
+    return {kind: z[0] for kind, z in zips.items()}

@@ -13,9 +13,9 @@ import json
 import os
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 
+import addon_env
 import numpy as np
 import pytest
 from conftest import IN_CI, require_binary
@@ -38,13 +38,7 @@ def blender() -> str:
 
 @pytest.fixture(scope="module")
 def legacy_zip(tmp_path_factory) -> Path:
-    dist = tmp_path_factory.mktemp("dist")
-    run = subprocess.run([sys.executable, str(ROOT / "tools" / "build_dist.py"), "--dist",
-                          str(dist)], capture_output=True, text=True, timeout=600)
-    assert run.returncode == 0, run.stderr[-3000:]
-    zips = sorted(dist.glob("leopol-*-legacy.zip"))
-    assert len(zips) == 1 and sorted(dist.glob("leopol-*-extension.zip"))
-    return zips[0]
+    return addon_env.build_dist(tmp_path_factory.mktemp("dist"))["legacy"]
 
 
 @pytest.fixture(scope="module")

@@ -20,8 +20,10 @@ import math
 from dataclasses import dataclass
 
 import bpy
+import numpy as np
 
 from ..leopol_addon.errors import LeopolError
+from ..leopol_addon.imaging.camera import Camera
 from . import common
 
 BLENDER_MIN_MM = 1.0  # Blender's lower limit of Camera.sensor_width and Camera.lens
@@ -41,25 +43,19 @@ class CameraSetup:
 
 def camera_setup(pixels_x: int, pixels_y: int, pixel_pitch_um: float,
                  focal_length_mm: float) -> CameraSetup:
-    """Eqs. 13–14 and the Blender sensor/lens that reproduce HFoV exactly (module docstring)."""
-    if pixels_x < 1 or pixels_y < 1:
-        raise LeopolError(f"detector pixels must be >= 1 (got {pixels_x} x {pixels_y})")
-    if not (pixel_pitch_um > 0 and focal_length_mm > 0):
-        raise LeopolError(f"pixel pitch and focal length must be > 0 (got {pixel_pitch_um} µm, "
-                          f"{focal_length_mm} mm)")
-    ratio = pixel_pitch_um * 1e-3 / focal_length_mm
-    if ratio >= 1.0:
-        raise LeopolError(f"pixel pitch ({pixel_pitch_um} µm) must be smaller than the focal "
-                          f"length ({focal_length_mm} mm)")
-    pixel_angle = math.asin(ratio)
-    hfov, vfov = pixel_angle * pixels_x, pixel_angle * pixels_y
-    if hfov >= math.pi or vfov >= math.pi:
-        raise LeopolError(f"field of view {math.degrees(max(hfov, vfov)):.1f} deg must be below "
-                          f"180 deg: use fewer pixels, smaller pixels or a longer focal length")
-    lens = focal_length_mm
-    sensor = 2.0 * lens * math.tan(hfov / 2.0)
+    """Eqs. 13–14 and the Blender sensor/lens that reproduce HFoV exactly (module docstring).
+
+    The mapping and its validation are the imaging core's
+    :meth:`~..leopol_addon.imaging.camera.Camera.from_detector` (``fov="paper"``), so the
+    Blender camera and leopol's renderer agree; this adds Blender's 1 mm limits.
+    """
+    core = Camera.from_detector(pixels_x, pixels_y, pixel_pitch_um, focal_length_mm,
+                                position=(0.0, 0.0, 0.0), rotation=np.eye(3), fov="paper")
+    pixel_angle = math.asin(pixel_pitch_um * 1e-3 / focal_length_mm)
+    sensor, lens = core.sensor_width_mm, core.focal_length_mm
     scale = max(1.0, BLENDER_MIN_MM / sensor, BLENDER_MIN_MM / lens)
-    return CameraSetup(sensor * scale, lens * scale, int(pixels_x), int(pixels_y), hfov, vfov)
+    return CameraSetup(sensor * scale, lens * scale, core.width, core.height,
+                       pixel_angle * core.width, pixel_angle * core.height)
 
 
 def apply_to_scene(scene: bpy.types.Scene, quiet: bool = False) -> CameraSetup | None:

@@ -157,3 +157,25 @@ def test_observatory_presets_and_validation() -> None:
     with pytest.raises(LeopolError, match="lat_deg must be in"):
         Observatory("x", 91.0, 0.0, 0.0)
     assert Observatory("x", 0.0, 350.0, 0.0).lon_deg == pytest.approx(-10.0)
+
+
+def test_observatory_presets_ship_with_the_core() -> None:
+    """The presets file is inside leopol_addon/ and no manifest exclude pattern drops it, so
+    an installed add-on (extension or legacy zip) has the presets."""
+    import fnmatch
+    import tomllib
+    from pathlib import Path
+
+    from leopol_addon.orbit.passes import OBSERVATORIES_FILE
+
+    root = Path(__file__).resolve().parents[1]
+    core = root / "leopol_addon"
+    assert OBSERVATORIES_FILE.is_file() and OBSERVATORIES_FILE.is_relative_to(core)
+    rel = "/" + OBSERVATORIES_FILE.relative_to(root).as_posix()
+    manifest = tomllib.loads((root / "blender_manifest.toml").read_text(encoding="utf-8"))
+    parts = rel.strip("/").split("/")
+    for pattern in manifest["build"]["paths_exclude_pattern"]:  # gitignore-style patterns
+        if pattern.startswith("/"):
+            assert not fnmatch.fnmatch(parts[0] + "/", pattern.lstrip("/")), pattern
+        else:
+            assert not any(fnmatch.fnmatch(p, pattern.rstrip("/")) for p in parts), pattern

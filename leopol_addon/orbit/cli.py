@@ -46,7 +46,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--name", metavar="SAT",
                    help="satellite name or catalog number (needed if the file has several)")
     p.add_argument("--site", metavar="NAME",
-                   help="observatory preset (sample_scenes/observatories.json)")
+                   help="observatory preset (leopol_addon/orbit/data/observatories.json)")
     p.add_argument("--lat", type=float, metavar="DEG", help="site geodetic latitude (WGS84, deg N)")
     p.add_argument("--lon", type=float, metavar="DEG", help="site longitude (deg E)")
     p.add_argument("--height-m", type=float, metavar="M",

@@ -6,7 +6,8 @@ epochs, including ``k_s`` and ``k_v`` in the satellite's body frame. The ``pass`
 prints its :meth:`PassGeometry.records`. :func:`find_passes` finds rise / culmination / set.
 
 Observatories are :class:`Observatory` records (WGS84 geodetic, degrees and metres); named
-presets live in ``sample_scenes/observatories.json`` (:func:`get_observatory`).
+presets live in ``leopol_addon/orbit/data/observatories.json`` (:func:`get_observatory`), inside
+the core so that an installed add-on has them (``sample_scenes/`` is not packaged).
 """
 
 from __future__ import annotations
@@ -46,8 +47,8 @@ __all__ = [
     "time_grid",
 ]
 
-#: The presets file (at the add-on root, next to ``leopol_addon/``).
-OBSERVATORIES_FILE = Path(__file__).resolve().parents[2] / "sample_scenes" / "observatories.json"
+#: The presets file, shipped with the core (``leopol_addon/orbit/data/``).
+OBSERVATORIES_FILE = Path(__file__).resolve().parent / "data" / "observatories.json"
 _DEG = math.pi / 180.0
 
 

@@ -293,13 +293,14 @@ def render_mitsuba(
     to_light = np.asarray(direction_to_light, dtype=float)
     to_light = to_light / np.linalg.norm(to_light)
 
-    # Orthographic: the image does not depend on the camera's distance along its axis, so pull a
-    # far camera (1000 km) in to just outside the mesh's bounding sphere (float32 positions).
+    # Orthographic: the image does not depend on the camera's distance along its axis, so move
+    # the camera along it to just outside the mesh's bounding sphere: a far one (1000 km) comes
+    # in (float32 positions), a near one moves back, so nothing is clipped (as in leopol).
     centre = 0.5 * (vertices.min(axis=0) + vertices.max(axis=0))
     radius = float(np.max(np.linalg.norm(vertices - centre, axis=1))) if len(vertices) else 1.0
     pos = np.asarray(view.position, dtype=float)
     along = float((centre - pos) @ view.forward)
-    shift = max(0.0, along - 1.5 * radius - 1.0)
+    shift = along - 1.5 * radius - 1.0
     origin = pos + shift * view.forward
     near = 1e-4 * max(radius, 1e-3)
     far = along - shift + 4.0 * radius + 10.0

@@ -118,7 +118,7 @@ def satellite_scene(*, wing_tilt_deg: float = 25.0, dish: bool = True, subdivide
         v = v @ _rot("y", side * wing_tilt_deg).T + np.array([0.0, side * 2.8, 0.0])
         add(v, t, mats)
     if dish:
-        v, t = _dish(1.2, 0.6, 0.25, 4, 16)
+        v, t = _dish(1.2, 0.6, 0.25, 3, 10)
         add(v, t, AU)
     verts = np.concatenate(parts_v)
     if rotation is not None:

@@ -419,3 +419,25 @@ def test_progress_lines_in_background(scene, tmp_path, capfd):
 
 if __name__ == "__main__":  # pragma: no cover
     sys.exit(pytest.main([__file__, "-q"]))
+
+
+def test_other_operators_refuse_bad_input(scene):
+    s = scene.leopol
+    s.drive_camera = False
+    s.pixels_x, s.pixel_pitch_um, s.focal_length_mm = 8192, 20.0, 10.0  # FoV > 180 deg
+    before = snapshot(scene), scene.camera.data.lens, scene.render.resolution_x
+    with pytest.raises(RuntimeError, match="below 180"):
+        bpy.ops.leopol.apply_detector()
+    scene.objects["Box"]["leopol_attitudes"] = {"a1": [0.0, 0.0, 0.0]}
+    before = snapshot(scene), scene.camera.data.lens, scene.render.resolution_x
+    with pytest.raises(TypeError, match="not found"):  # Blender checks the enum itself
+        bpy.ops.leopol.set_attitude(attitude="nope")
+    attitude_ops = addon_env.submodule("operators.attitude_ops")
+    with pytest.raises(ValueError, match="attitude 'nope' is not defined"):
+        attitude_ops.set_attitude(scene, "nope")
+    bpy.ops.object.select_all(action='DESELECT')
+    scene.objects["Sun"].select_set(True)
+    bpy.context.view_layer.objects.active = scene.objects["Sun"]
+    with pytest.raises(RuntimeError, match="no material to set"):
+        bpy.ops.leopol.apply_material_preset(preset="Au")
+    assert (snapshot(scene), scene.camera.data.lens, scene.render.resolution_x) == before

@@ -1,0 +1,152 @@
+"""Multilayer EXR of a Stokes image (architecture.md "Outputs"), with the OpenEXR 3.x API.
+
+Channels (all FLOAT, single part, scanline, ZIP; array row 0 = the top scanline): exactly
+:data:`CHANNELS` — ``Stokes.S0..S3`` (camera basis, physics.md §6), ``DOP.V``, ``AoP.V``
+(degrees, NaN where undefined), ``DoCP.V``, ``Mask.V``, ``MaterialIndex.V``, ``FaceIndex.V``
+(−1 for background; exact up to 2²⁴), ``Polarizer.I0/I45/I90/I135``. Blender loads the file as a
+multilayer image (layers Stokes, DOP, ...); Nuke reads the layer.channel names.
+
+Header: string attributes ``leopol.version``, ``leopol.fidelity``, ``leopol.wavelength_nm``
+("unknown" when the caller gave none), ``leopol.camera``, ``leopol.light``, ``leopol.model``,
+``leopol.render``, ``leopol.stokes_basis`` (JSON or plain text), and ``leopol.metadata``: the
+image's whole metadata as one JSON string.
+
+Writes are atomic (:func:`leopol_addon.io.atomic.atomic_write`): a failed write leaves no file.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import LeopolError
+from ..imaging.image import StokesImage
+from .atomic import atomic_write
+
+#: The channel names, in this order.
+CHANNELS = (
+    "Stokes.S0", "Stokes.S1", "Stokes.S2", "Stokes.S3",
+    "DOP.V", "AoP.V", "DoCP.V", "Mask.V", "MaterialIndex.V", "FaceIndex.V",
+    "Polarizer.I0", "Polarizer.I45", "Polarizer.I90", "Polarizer.I135",
+)
+
+
+def _openexr():
+    try:
+        import OpenEXR
+    except ImportError as err:
+        raise LeopolError(f"writing EXR needs the OpenEXR package: {err}") from None
+    return OpenEXR
+
+
+def _json(value: Any) -> str:
+    return json.dumps(value, default=_json_default, sort_keys=True)
+
+
+def _json_default(obj: Any) -> Any:
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, np.generic):
+        return obj.item()
+    return str(obj)
+
+
+def stokes_channels(image: StokesImage, s0_threshold: float | None = None
+                    ) -> dict[str, NDArray[np.float32]]:
+    """The EXR channel arrays (H, W) float32 of an image, keyed by :data:`CHANNELS`."""
+    S = image.S
+    f32 = np.float32
+    pol = image.polarizer_images()
+    ch = {
+        "Stokes.S0": S[..., 0], "Stokes.S1": S[..., 1], "Stokes.S2": S[..., 2],
+        "Stokes.S3": S[..., 3],
+        "DOP.V": image.dop(s0_threshold), "AoP.V": image.aop_deg(s0_threshold),
+        "DoCP.V": image.docp(s0_threshold), "Mask.V": image.mask,
+        "MaterialIndex.V": image.material_index, "FaceIndex.V": image.face_index,
+        "Polarizer.I0": pol[0.0], "Polarizer.I45": pol[45.0], "Polarizer.I90": pol[90.0],
+        "Polarizer.I135": pol[135.0],
+    }
+    return {name: np.ascontiguousarray(ch[name], dtype=f32) for name in CHANNELS}
+
+
+def header_attributes(image: StokesImage, s0_threshold: float | None = None
+                      ) -> dict[str, str]:
+    """The leopol string attributes of the EXR header (module docstring)."""
+    md = dict(image.metadata)
+    md.setdefault("s0_threshold", image.threshold(s0_threshold))
+    render = md.get("render", {})
+    wl = md.get("wavelength_nm")
+    return {
+        "leopol.version": str(md.get("leopol_version", _version())),
+        "leopol.fidelity": str(render.get("fidelity", "unknown")),
+        "leopol.wavelength_nm": "unknown" if wl is None else str(wl),
+        "leopol.camera": _json(md.get("camera", {})),
+        "leopol.light": _json(md.get("light", {})),
+        "leopol.model": _json({"model": md.get("model", {}), "materials":
+                               md.get("materials", [])}),
+        "leopol.render": _json(render),
+        "leopol.stokes_basis": str(md.get("stokes_basis", "camera: x = image right, "
+                                          "y = image up")),
+        "leopol.metadata": _json(md),
+    }
+
+
+def _version() -> str:
+    from .. import __version__
+    return __version__
+
+
+def write_stokes_exr(image: StokesImage, path: str | os.PathLike[str],
+                     s0_threshold: float | None = None) -> Path:
+    """Write ``image`` as a multilayer EXR at ``path`` (atomically); return the path.
+
+    Raises :class:`LeopolError` if the file cannot be written (no file is left behind)."""
+    OpenEXR = _openexr()
+    target = Path(path)
+    channels = stokes_channels(image, s0_threshold)
+    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
+    header.update(header_attributes(image, s0_threshold))
+    try:
+        with atomic_write(target) as tmp, OpenEXR.File(header, channels) as f:
+            f.write(str(tmp))
+    except OSError as err:
+        raise LeopolError(f"cannot write the EXR file {str(target)!r}: {err}") from None
+    except RuntimeError as err:  # OpenEXR reports I/O failures as RuntimeError
+        raise LeopolError(f"cannot write the EXR file {str(target)!r}: {err}") from None
+    return target
+
+
+def read_stokes_exr(path: str | os.PathLike[str]) -> tuple[dict[str, NDArray], dict[str, Any]]:
+    """(channels, header) of an EXR: channels {name: (H, W) array} (every channel in the
+    file), header {name: value} with ``leopol.metadata`` decoded from JSON into
+    ``header["metadata"]`` when present."""
+    OpenEXR = _openexr()
+    p = Path(path)
+    if not p.is_file():
+        raise LeopolError(f"no such EXR file: {str(p)!r}")
+    try:
+        with OpenEXR.File(str(p), separate_channels=True) as f:
+            header = dict(f.header())
+            channels = {name: np.array(ch.pixels) for name, ch in f.channels().items()}
+    except RuntimeError as err:
+        raise LeopolError(f"cannot read the EXR file {str(p)!r}: {err}") from None
+    if "leopol.metadata" in header:
+        header["metadata"] = json.loads(header["leopol.metadata"])
+    return channels, header
+
+
+def image_from_exr(path: str | os.PathLike[str]) -> StokesImage:
+    """A :class:`StokesImage` back from a leopol EXR (S, mask, indices, metadata)."""
+    ch, header = read_stokes_exr(path)
+    missing = [c for c in CHANNELS[:4] + ("Mask.V", "MaterialIndex.V", "FaceIndex.V")
+               if c not in ch]
+    if missing:
+        raise LeopolError(f"{str(path)!r} is not a leopol Stokes EXR (missing {missing})")
+    S = np.stack([ch[f"Stokes.S{i}"] for i in range(4)], axis=-1)
+    return StokesImage(S, ch["Mask.V"], ch["MaterialIndex.V"].astype(np.int32),
+                       ch["FaceIndex.V"].astype(np.int32), header.get("metadata", {}))

@@ -1,0 +1,371 @@
+"""render_stokes against closed forms (physics.md §5–6), analytic shadows, sampling and errors."""
+
+import numpy as np
+import pytest
+from conftest import require
+from imaging_oracles import (
+    angle_diff_deg,
+    aop_perpendicular_deg,
+    closed_form_dop,
+    fresnel_rs_rp,
+    priest_meier_f00,
+)
+
+from leopol_addon.errors import LeopolError
+from leopol_addon.imaging import meshes
+from leopol_addon.imaging.camera import Camera, look_at_rotation, rotation_from_view
+from leopol_addon.imaging.lights import DirectionalLight, PointLight
+from leopol_addon.imaging.raycast import NumpyCaster
+from leopol_addon.imaging.render import RenderOptions, estimate_memory_bytes, render_stokes
+from leopol_addon.imaging.scene import SceneGeometry
+from leopol_addon.optics.pbrdf import PBRDFOptions
+from leopol_addon.optics.spec import SurfaceOptics
+
+AL = SurfaceOptics("Al", 1.015, 6.627, 0.3)
+
+
+def _unit(v):
+    v = np.asarray(v, dtype=float)
+    return v / np.linalg.norm(v)
+
+
+def test_oracles_reproduce_physics_md_reference_values():
+    """The independent oracles themselves: physics.md §2 and §5 reference numbers."""
+    rs, rp = fresnel_rs_rp(np.cos(np.radians(45.0)), 1.015, 6.627)
+    assert (rs, rp) == pytest.approx((0.93971, 0.88305), abs=1e-5)
+    rs, rp = fresnel_rs_rp(np.cos(np.radians(45.0)), 1.5, 0.0)
+    assert (rs, rp) == pytest.approx((0.09201, 0.00847), abs=1e-5)
+    th_i, th_r, ph_r = np.radians([30.0, 40.0, 150.0])
+    ks = np.array([np.sin(th_i), 0, np.cos(th_i)])
+    kv = np.array([np.sin(th_r) * np.cos(ph_r), np.sin(th_r) * np.sin(ph_r), np.cos(th_r)])
+    f = priest_meier_f00(ks, kv, np.array([0, 0, 1.0]), 1.015, 6.627, 0.2)
+    assert f == pytest.approx(0.899412, rel=1e-5)
+    assert closed_form_dop(ks, kv, 1.015, 6.627) == pytest.approx(0.016472, abs=1e-6)
+
+
+# --------------------------------------------------------------------------- closed forms
+KV = _unit([1, 0.4, 0.7])
+KS = _unit([0.5, -0.6, 0.8])
+R_BOX = rotation_from_view([0.2, -0.3, 1.0], up=[1, 0.2, 0])
+N_PLATE = _unit(0.3 * KS + KV + np.array([0, 0.5, -0.2]))
+
+
+def _box_and_plate(subdivisions: int = 2) -> SceneGeometry:
+    eu = _unit(np.cross(N_PLATE, [0, 0, 1.0]))
+    ev = np.cross(N_PLATE, eu)
+    parts = [meshes.box((0, 0, 0), (2, 1.5, 1), R_BOX, subdivisions=subdivisions),
+             meshes.plate((0.4, 2.4, 0.5), 1.6 * eu, 1.5 * ev, subdivisions=subdivisions)]
+    return meshes.merge(parts, [AL])
+
+
+def _polygon_normals():
+    """Normals of the polygons of :func:`_box_and_plate` from its construction (box sides
+    +x, -x, +y, -y, +z, -z of the box frame, then the plate)."""
+    sides = [R_BOX[:, 0], -R_BOX[:, 0], R_BOX[:, 1], -R_BOX[:, 1], R_BOX[:, 2], -R_BOX[:, 2]]
+    return np.array(sides + [N_PLATE])
+
+
+def _ortho_camera(kv, size_px=(200, 160), scale=6.5, center=(0, 0, 0)):
+    return Camera(np.asarray(center) + 15 * kv, rotation_from_view(kv), *size_px,
+                  projection="orthographic", ortho_scale=scale)
+
+
+@pytest.mark.parametrize("backend", ["embree", "numpy"])
+def test_pure_priest_meier_image_matches_closed_forms(backend):
+    if backend == "embree":
+        require("embreex")
+    scene = _box_and_plate()
+    cam = _ortho_camera(KV)
+    img = render_stokes(scene, cam, DirectionalLight(KS, 1.0), RenderOptions(backend=backend))
+    assert img.stats.fidelity == "per_face"
+    normals = _polygon_normals()
+    lit = img.S[..., 0] > 0
+    faces = img.face_index
+    tested = set()
+    for f, n in enumerate(normals):
+        sel = lit & (faces == f)
+        front = n @ KS > 0 and n @ KV > 0
+        if not front:  # turned away from the Sun or the camera: never lit
+            assert not np.any(sel)
+            continue
+        if not np.any(sel):
+            continue
+        tested.add(f)
+        # S0 = f cos(theta_i) E (seed Eq. 2 written out independently)
+        s0 = priest_meier_f00(KS, KV, n, AL.n, AL.k, AL.sigma) * (n @ KS)
+        assert np.allclose(img.S[sel, 0], s0, rtol=2e-6, atol=0)
+    assert tested >= {2, 4, 6}  # two box sides and the plate
+    assert np.sum(lit) > 4000
+    # DOP: the closed form |Rs - Rp|/(Rs + Rp) at beta, the same for every lit pixel.
+    dop = img.dop()
+    assert np.allclose(dop[lit], closed_form_dop(KS, KV, AL.n, AL.k), atol=1e-6, rtol=0)
+    # AoP: along k_s x k_v (perpendicular to the scattering plane), in the camera basis.
+    x_cam, y_cam = cam.rotation[:, 0], cam.rotation[:, 1]
+    expected = aop_perpendicular_deg(KS, KV, x_cam, y_cam)
+    assert np.all(angle_diff_deg(img.aop_deg()[lit], expected) < 1e-3)
+    assert np.all(img.S[..., 3] == 0)
+    # Background and unlit pixels: DOP 0, AoP NaN; mask 1 wherever the centre ray hit.
+    assert np.all(img.dop()[~lit] == 0) and np.all(np.isnan(img.aop_deg()[~lit]))
+    assert np.array_equal(img.mask > 0, faces >= 0)
+    assert np.all(img.material_index[faces >= 0] == 0)
+
+
+def test_dielectric_plate_dop_and_smith_and_diffuse_options():
+    """A glass-like material near Brewster: DOP from the closed form; the Smith option scales
+    S0 only (DOP unchanged); the diffuse term dilutes DOP by S0_spec / (S0_spec + rho/pi)."""
+    glass = SurfaceOptics("glass", 1.5, 0.0, 0.25, diffuse_albedo=0.2)
+    scene = meshes.merge([meshes.plate((0, 0, 0), (2, 0, 0), (0, 2, 0))], [glass])
+    ks = _unit([np.sin(np.radians(50)), 0, np.cos(np.radians(50))])
+    kv = _unit([-np.sin(np.radians(62)), 0.1, np.cos(np.radians(62))])
+    cam = _ortho_camera(kv, (64, 64), 3.0)
+    base = render_stokes(scene, cam, DirectionalLight(ks), RenderOptions(backend="numpy"))
+    lit = base.S[..., 0] > 0
+    assert lit.sum() > 500
+    dop0 = closed_form_dop(ks, kv, 1.5, 0.0)
+    assert dop0 > 0.7
+    assert np.allclose(base.dop()[lit], dop0, atol=1e-6)
+    smith = render_stokes(scene, cam, DirectionalLight(ks),
+                          RenderOptions(backend="numpy", pbrdf=PBRDFOptions(shadowing="smith")))
+    assert np.allclose(smith.dop()[lit], dop0, atol=1e-6)
+    ratio = smith.S[lit, 0] / base.S[lit, 0]
+    assert np.all((ratio > 0.5) & (ratio < 1.0)) and np.ptp(ratio) < 1e-5
+    diff = render_stokes(scene, cam, DirectionalLight(ks),
+                         RenderOptions(backend="numpy", pbrdf=PBRDFOptions(diffuse=True)))
+    cos_i = ks[2]
+    s0_spec = base.S[lit, 0]
+    expected = dop0 * s0_spec / (s0_spec + 0.2 / np.pi * cos_i)
+    assert np.allclose(diff.dop()[lit], expected, rtol=1e-5)
+
+
+# --------------------------------------------------------------------------- shadows
+# Bus: the box [-1, 1]^3; its +x side (polygon 0) faces the Sun and the camera. Wing: a plate
+# in the plane x = 2.5 covering y in [-0.3, 3.0], z in [0.2, 4.0], between the Sun and the bus.
+ELEV = np.radians(10.0)
+KS_SHADOW = np.array([np.cos(ELEV), 0.0, np.sin(ELEV)])
+KV_SHADOW = np.array([np.cos(np.radians(30)), 0.0, -np.sin(np.radians(30))])
+
+
+def _bus_and_wing() -> SceneGeometry:
+    parts = [meshes.box((0, 0, 0), (2, 2, 2), subdivisions=3, name="bus"),
+             meshes.plate((2.5, 1.35, 2.1), (0, 3.3, 0), (0, 0, 3.8), name="wing")]
+    return meshes.merge(parts, [AL])
+
+
+def test_wing_shadow_edge_on_the_bus():
+    scene = _bus_and_wing()
+    cam = _ortho_camera(KV_SHADOW, (200, 200), 4.0, center=(1.0, 0.0, 0.0))
+    img = render_stokes(scene, cam, DirectionalLight(KS_SHADOW), RenderOptions())
+    u, v = cam.pixel_centers()
+    o, d = cam.generate_rays(u, v)
+    t = (1.0 - o[..., 0]) / d[..., 0]  # analytic hit on the plane x = 1
+    p = o + t[..., None] * d
+    on_face = img.face_index == 0
+    # March from p toward the Sun to the wing's plane x = 2.5.
+    z_wing = p[..., 2] + (2.5 - 1.0) * np.tan(ELEV)
+    shadowed = (p[..., 1] >= -0.3) & (z_wing >= 0.2) & (z_wing <= 4.0)
+    z_edge = 0.2 - 1.5 * np.tan(ELEV)
+    margin = 0.05  # 2.5 pixel footprints
+    clear = on_face & (np.abs(p[..., 1] + 0.3) > margin) & (np.abs(p[..., 2] - z_edge) > margin)
+    lit = img.S[..., 0] > 0
+    assert np.array_equal(lit[clear], ~shadowed[clear])
+    # Both sides of both edges are exercised.
+    assert np.sum(clear & shadowed) > 1000
+    assert np.sum(clear & ~shadowed & (p[..., 1] < -0.3)) > 500          # beside the wing
+    assert np.sum(clear & ~shadowed & (p[..., 2] < z_edge) & (p[..., 1] > -0.3)) > 500  # below
+    # Without shadow rays the whole side is lit: the shadow comes from the shadow rays.
+    unshadowed = render_stokes(scene, cam, DirectionalLight(KS_SHADOW),
+                               RenderOptions(shadows=False))
+    assert np.all(unshadowed.S[on_face, 0] > 0)
+    assert img.stats.rays_shadow > 0 and unshadowed.stats.rays_shadow == 0
+
+
+def test_wing_shadow_with_bvh_backend_matches_embree():
+    require("embreex")
+    require("bpy")
+    scene = _bus_and_wing()
+    cam = _ortho_camera(KV_SHADOW, (96, 96), 4.0, center=(1.0, 0.0, 0.0))
+    a = render_stokes(scene, cam, DirectionalLight(KS_SHADOW), RenderOptions(backend="embree"))
+    b = render_stokes(scene, cam, DirectionalLight(KS_SHADOW), RenderOptions(backend="bvh"))
+    assert np.array_equal(a.face_index, b.face_index)
+    assert np.array_equal(a.S[..., 0] > 0, b.S[..., 0] > 0)
+    assert np.allclose(a.S, b.S, rtol=1e-6, atol=0)
+    assert b.stats.backend == "bvh"
+
+
+# --------------------------------------------------------------------------- near field
+def test_near_field_point_light_per_sample_matches_closed_forms():
+    """A lab scale model: a plate under a lamp 1.5 m away, a perspective camera 3 m away.
+    auto picks per_sample; every lit pixel matches f cos(theta_i) I / r^2 at its own hit
+    point, the closed-form DOP at its own beta and the AoP in its ray's Stokes basis."""
+    sigma = 0.15
+    mat = SurfaceOptics("Ti", 2.542, 3.435, sigma)
+    scene = meshes.merge([meshes.plate((0, 0, 0), (0.6, 0, 0), (0, 0.6, 0))], [mat])
+    lamp = PointLight(np.array([-0.9, 0.3, 1.2]), intensity=4.0)
+    cam_pos = np.array([2.0, -0.5, 2.2])
+    cam = Camera(cam_pos, look_at_rotation(cam_pos, [0, 0, 0]), 96, 80,
+                 focal_length_mm=60.0)
+    img = render_stokes(scene, cam, lamp, RenderOptions())
+    assert img.stats.fidelity == "per_sample" and img.stats.fidelity_reason.startswith("auto")
+    u, v = cam.pixel_centers()
+    o, d = cam.generate_rays(u, v)
+    t = -o[..., 2] / d[..., 2]
+    p = o + t[..., None] * d
+    lit = img.S[..., 0] > 0
+    assert lit.sum() > 500
+    n = np.array([0, 0, 1.0])
+    to_lamp = lamp.position - p[lit]
+    r = np.linalg.norm(to_lamp, axis=1)
+    ks = to_lamp / r[:, None]
+    kv = -d[lit]
+    s0 = priest_meier_f00(ks, kv, n, mat.n, mat.k, sigma) * ks[:, 2] * 4.0 / r**2
+    assert np.allclose(img.S[lit, 0], s0, rtol=2e-5)
+    assert np.allclose(img.dop()[lit], closed_form_dop(ks, kv, mat.n, mat.k), atol=2e-6)
+    x = np.cross(cam.rotation[:, 1], kv)
+    x /= np.linalg.norm(x, axis=1, keepdims=True)
+    y = np.cross(kv, x)
+    assert np.all(angle_diff_deg(img.aop_deg()[lit], aop_perpendicular_deg(ks, kv, x, y))
+                  < 1e-3)
+    # The per-face approximation is measurably wrong here (that is why auto refused it).
+    coarse = render_stokes(scene, cam, lamp, RenderOptions(fidelity="per_face"))
+    assert np.max(np.abs(coarse.S[lit, 0] / img.S[lit, 0] - 1)) > 0.05
+
+
+def test_per_face_and_per_sample_agree_for_a_distant_scene():
+    scene = meshes.satellite(subdivisions=2)
+    kv = _unit([0.9, -0.6, 0.5])
+    ks = _unit([-0.7, 0.5, 0.5])
+    cam = _ortho_camera(kv, (160, 120), 11.0)
+    face = render_stokes(scene, cam, DirectionalLight(ks), RenderOptions(fidelity="per_face"))
+    samp = render_stokes(scene, cam, DirectionalLight(ks), RenderOptions(fidelity="per_sample"))
+    assert face.stats.fidelity == "per_face" and samp.stats.fidelity == "per_sample"
+    peak = face.S[..., 0].max()
+    assert peak > 0
+    assert np.allclose(face.S, samp.S, rtol=0, atol=1e-5 * peak)
+    sig = face.signal()
+    assert np.allclose(face.dop()[sig], samp.dop()[sig], atol=1e-5)
+    assert np.array_equal(face.mask, samp.mask)
+
+
+def test_auto_fidelity_for_a_distant_perspective_camera():
+    """A 10 m target at 500 km (LEO): spread ~5.7e-4 deg < 0.005 deg -> per_face."""
+    scene = meshes.satellite(subdivisions=1)
+    kv = _unit([0.3, -0.2, 1.0])
+    pos = 500e3 * kv
+    cam = Camera.from_detector(64, 64, 6.5, 1000.0, pos, look_at_rotation(pos, [0, 0, 0]))
+    img = render_stokes(scene, cam, DirectionalLight([0.2, 0.3, 1.0]), RenderOptions())
+    assert img.stats.fidelity == "per_face"
+    assert img.stats.k_v_spread_deg == pytest.approx(np.degrees(np.arcsin(
+        np.linalg.norm(np.ptp(scene.vertices, axis=0)) / 2 / 500e3)), rel=1e-3)
+    assert img.mask.sum() > 0  # the target is seen through the far-field ray start
+
+
+# --------------------------------------------------------------------------- sampling
+def _edge_pixels(face_index, lit):
+    key = np.where(face_index >= 0, (face_index + 1) * 2 + lit, 0)
+    k = np.pad(key, 1, constant_values=0)
+    h, w = key.shape
+    edge = np.zeros((h, w), bool)
+    for dr in (-1, 0, 1):
+        for dc in (-1, 0, 1):
+            edge |= k[1 + dr:1 + dr + h, 1 + dc:1 + dc + w] != key
+    return edge
+
+
+def test_adaptive_supersampling_refines_only_edge_pixels():
+    scene = meshes.satellite(subdivisions=2)
+    kv = _unit([0.9, -0.6, 0.5])
+    ks = _unit([-0.7, 0.5, 0.5])
+    cam = _ortho_camera(kv, (256, 192), 11.0)
+    light = DirectionalLight(ks)
+    one = render_stokes(scene, cam, light, RenderOptions(samples=1))
+    three = render_stokes(scene, cam, light, RenderOptions(samples=3))
+    adapt = render_stokes(scene, cam, light, RenderOptions(samples=3, adaptive=True))
+    edge = _edge_pixels(one.face_index, one.S[..., 0] > 0)
+    r0, r1, c0, c1 = adapt.stats.window
+    window = (r1 - r0) * (c1 - c0)
+    assert adapt.stats.edge_pixels == edge.sum()
+    assert 0 < edge.sum() < 0.5 * (one.mask > 0).sum()
+    assert adapt.stats.rays_primary == window + 9 * edge.sum()
+    assert one.stats.rays_primary == window and three.stats.rays_primary == 9 * window
+    # Interior pixels are exactly the 1-sample image, edge pixels the 3x3 image.
+    assert np.array_equal(adapt.S[~edge], one.S[~edge])
+    assert np.array_equal(adapt.mask[~edge], one.mask[~edge])
+    assert np.allclose(adapt.S[edge], three.S[edge], rtol=1e-6, atol=0)
+    assert np.array_equal(adapt.mask[edge], three.mask[edge])
+    # Antialiased edges: fractional coverage appears only where refined.
+    frac = (adapt.mask > 0) & (adapt.mask < 1)
+    assert frac.any() and np.all(edge[frac])
+    assert np.array_equal(adapt.face_index, one.face_index)
+    assert adapt.stats.rays_shadow < three.stats.rays_shadow
+
+
+def test_stratified_mask_is_the_covered_fraction():
+    """A plate covering exactly half of each pixel in a column: mask 0.5 at 2x2 samples."""
+    cam = Camera(np.array([0.0, 0, 5]), np.eye(3), 20, 10, projection="orthographic",
+                 ortho_scale=2.0)  # pixels of 0.1 m; column 10 spans x in [0, 0.1)
+    scene = meshes.merge([meshes.plate((-0.475, 0, 0), (1.05, 0, 0), (0, 2.0, 0))], [AL])
+    img = render_stokes(scene, cam, DirectionalLight([0, 0, 1]), RenderOptions(samples=2,
+                                                                               backend="numpy"))
+    assert np.all(img.mask[:, 10] == 0.5) and np.all(img.mask[:, :10] == 1)
+    assert np.all(img.mask[:, 11:] == 0)
+    assert np.allclose(img.S[:, 10, 0], 0.5 * img.S[:, 5, 0])
+
+
+# --------------------------------------------------------------------------- bad input
+def test_memory_refusal_before_allocation():
+    scene = meshes.satellite(1)
+    cam = Camera(np.array([0, 0, 50.0]), np.eye(3), 20000, 20000)
+    need = estimate_memory_bytes(cam, scene, RenderOptions())
+    assert need > 30e9
+    with pytest.raises(LeopolError, match=r"20000x20000 render needs about \d+\.\d GB"):
+        render_stokes(scene, cam, DirectionalLight([0, 0, 1]), RenderOptions())
+    small = Camera(np.array([0, 0, 50.0]), np.eye(3), 512, 512)
+    with pytest.raises(LeopolError, match="memory_limit_mb"):
+        render_stokes(scene, small, DirectionalLight([0, 0, 1]),
+                      RenderOptions(memory_limit_mb=1.0))
+
+
+def test_empty_scene_camera_inside_and_out_of_view():
+    light = DirectionalLight([0, 0, 1])
+    cam = Camera(np.array([0, 0, 10.0]), np.eye(3), 32, 32)
+    empty = SceneGeometry(np.zeros((0, 3)), np.zeros((0, 3), int), np.zeros(0, int), (AL,))
+    with pytest.raises(LeopolError, match="empty"):
+        render_stokes(empty, cam, light)
+    degenerate = SceneGeometry(np.zeros((3, 3)), np.array([[0, 1, 2]]), np.zeros(1, int),
+                               (AL,))
+    with pytest.raises(LeopolError, match="empty"):
+        render_stokes(degenerate, cam, light)
+    scene = _bus_and_wing()
+    inside = Camera(np.array([0.2, 0.1, 0.0]), np.eye(3), 32, 32)
+    with pytest.raises(LeopolError, match="inside the target's bounding box"):
+        render_stokes(scene, inside, light)
+    away = Camera(np.array([0, 0, 20.0]), look_at_rotation([0, 0, 20.0], [0, 0, 40.0]), 32, 32)
+    with pytest.raises(LeopolError, match="behind the camera"):
+        render_stokes(scene, away, light)
+    aside = Camera(np.array([0, 0, 20.0]), look_at_rotation([0, 0, 20], [20, 0, 0]), 32, 32)
+    with pytest.raises(LeopolError, match="field of view"):
+        render_stokes(scene, aside, light)
+    with pytest.raises(LeopolError, match="no light"):
+        render_stokes(scene, cam, None)
+    with pytest.raises(LeopolError, match="no camera"):
+        render_stokes(scene, None, light)
+    with pytest.raises(LeopolError, match="samples"):
+        RenderOptions(samples=0)
+    with pytest.raises(LeopolError, match="fidelity"):
+        RenderOptions(fidelity="exact")
+
+
+def test_prebuilt_caster_is_reused_and_checked():
+    scene = _box_and_plate(1)
+    caster = NumpyCaster(scene)
+    img = render_stokes(scene, _ortho_camera(KV, (40, 32)), DirectionalLight(KS),
+                        caster=caster)
+    assert img.stats.backend == "numpy" and img.stats.timings["build"] == 0.0
+    with pytest.raises(LeopolError, match="another scene"):
+        render_stokes(_bus_and_wing(), _ortho_camera(KV, (40, 32)), DirectionalLight(KS),
+                      caster=caster)
+    t = img.stats.timings
+    assert set(t) == {"build", "raygen", "cast_primary", "cast_shadow", "shade", "output"}
+    assert img.metadata["render"]["fidelity"] == "per_face"
+    assert img.stats.rays_primary == (img.stats.window[1] - img.stats.window[0]) * (
+        img.stats.window[3] - img.stats.window[2])

@@ -30,7 +30,7 @@ class LEOPOL_OT_apply_material_preset(bpy.types.Operator):
     bl_label = "Apply Material Preset"
     bl_options = {'REGISTER', 'UNDO'}
 
-    preset: EnumProperty(name="Preset", items=properties.PRESET_ITEMS[:-1],
+    preset: EnumProperty(name="Preset", items=properties.LIBRARY_PRESET_ITEMS,
                          default=properties.DEFAULT_PRESET,
                          description="Material library entry to apply")
     active_only: BoolProperty(
@@ -52,7 +52,8 @@ class LEOPOL_OT_apply_material_preset(bpy.types.Operator):
             get_material(self.preset).nk(wavelength)  # validate before changing anything
             for mat in mats:
                 mat.leopol.enabled = True
-                mat.leopol.preset = self.preset  # the update fills n, k, sigma, albedo
+                mat.leopol.preset = self.preset
+                # fill explicitly too: re-applying the same preset resets sigma and albedo
                 properties.fill_from_preset(mat.leopol, wavelength)
             self.report({'INFO'}, f"leopol: preset {self.preset} on {len(mats)} material(s): "
                         + ", ".join(m.name for m in mats))
@@ -69,7 +70,7 @@ class LEOPOL_MT_material_presets(bpy.types.Menu):
 
     def draw(self, _context: bpy.types.Context) -> None:
         layout = self.layout
-        for key, name, *_ in properties.PRESET_ITEMS[:-1]:
+        for key, name, *_ in properties.LIBRARY_PRESET_ITEMS:
             op = layout.operator(LEOPOL_OT_apply_material_preset.bl_idname, text=name)
             op.preset = key
             op.active_only = True

@@ -41,7 +41,7 @@ def _enum_number(key: str) -> int:
 
 
 def _preset_items() -> list[tuple[str, str, str, int]]:
-    items = []
+    items = []  # the library's entries, then CUSTOM
     for key in list_materials():
         mat = get_material(key)
         items.append((key, key, f"{mat.label} (sigma {mat.sigma:g}, diffuse albedo "
@@ -51,6 +51,7 @@ def _preset_items() -> list[tuple[str, str, str, int]]:
 
 
 PRESET_ITEMS = _preset_items()
+LIBRARY_PRESET_ITEMS = PRESET_ITEMS[:-1]  # without CUSTOM
 _filling = False  # True while code (not the user) writes n/k: keeps the preset as it is
 
 

@@ -68,7 +68,9 @@ def test_vendor_path_only_when_modules_are_missing(tmp_path, monkeypatch):
         assert root._ensure_dependencies() == []
         assert sys.path[-1] == str(fake / "_vendor")
     finally:
-        monkeypatch.setattr(sys, "path", list(before))
+        while str(fake / "_vendor") in sys.path:
+            sys.path.remove(str(fake / "_vendor"))
+    assert sys.path == before
 
 
 def test_missing_dependency_is_named(tmp_path, monkeypatch, capsys):

@@ -34,7 +34,10 @@ from bench.mitsuba_ref import (
     Material,
     OrthoView,
     render_mitsuba,
+    render_scene_geometry,
+    smith_factor_image,
 )
+from bench.satellite import satellite_scene
 
 pytestmark = pytest.mark.mitsuba
 
@@ -99,3 +102,110 @@ def test_mitsuba_reference_samples_pixel_centres_and_hits_like_analytic_box(mits
     off = p - centres[hit]
     off -= (off @ view.forward)[:, None] * view.forward
     assert np.abs(off).max() < 2e-6  # metres; a pixel is 0.05 m
+
+
+# --------------------------------------------------------------------------- leopol vs Mitsuba
+#: (camera direction k_v, Sun direction k_s, body rotation (axis, deg), W, H, ortho_scale m)
+VIEWS = {
+    # Sun on the dish side: the dish shadows the bus's +x face, the +y wing glints weakly.
+    "dish_side": ((0.6, -0.6, 0.53), (0.8, 0.3, 0.5), None, 320, 320, 8.0),
+    # Another attitude, non-square image, wings shadowing parts of the bus.
+    "tilted": ((-0.35, -0.8, 0.45), (0.3, -0.4, 0.87), ((0.2, 1.0, 0.3), 40.0), 320, 224,
+               9.0),
+}
+
+#: Materials that must appear among the interior pixels compared.
+MIN_MATERIALS = {"dish_side": 3, "tilted": 2}
+#: Shadowed pixels (facing light and camera, blocked by another part) that must appear.
+MIN_SHADOWED = {"dish_side": 1000, "tilted": 5}
+
+
+def _setup(name):
+    from leopol_addon.imaging.camera import Camera
+    from leopol_addon.imaging.lights import DirectionalLight
+
+    kv, ks, rot, w, h, scale = VIEWS[name]
+    kv = np.asarray(kv, float) / np.linalg.norm(kv)
+    ks = np.asarray(ks, float) / np.linalg.norm(ks)
+    scene = satellite_scene(rotation=None if rot is None else _rotation(*rot))
+    pos = 40.0 * kv
+    cam = Camera(pos, _look_at(pos, [0.0, 0.0, 0.0]), w, h, projection="orthographic",
+                 ortho_scale=scale)
+    return scene, cam, DirectionalLight(ks), ks
+
+
+def _neighbourhood_constant(a: np.ndarray) -> np.ndarray:
+    """(H, W) True where the 3×3 neighbourhood of a pixel has one value (border: False)."""
+    out = np.zeros(a.shape, bool)
+    c = a[1:-1, 1:-1]
+    ok = np.ones(c.shape, bool)
+    for dr in (-1, 0, 1):
+        for dc in (-1, 0, 1):
+            ok &= a[1 + dr:a.shape[0] - 1 + dr, 1 + dc:a.shape[1] - 1 + dc] == c
+    out[1:-1, 1:-1] = ok
+    return out
+
+
+CASES = [("dish_side", "embree", "per_face"), ("tilted", "embree", "per_face"),
+         ("dish_side", "bvh", "per_face"), ("tilted", "embree", "per_sample")]
+
+
+@pytest.mark.parametrize(("view", "backend", "fidelity"), CASES)
+def test_stokes_image_matches_mitsuba(mitsuba, view, backend, fidelity):
+    require("embreex" if backend == "embree" else "bpy")  # bpy registers mathutils
+    from leopol_addon.imaging.render import RenderOptions, render_stokes
+
+    scene, cam, light, ks = _setup(view)
+    leo = render_stokes(scene, cam, light, RenderOptions(samples=1, fidelity=fidelity,
+                                                         backend=backend))
+    assert leo.stats.fidelity == fidelity and leo.stats.backend == backend
+    mats = [Material(m.n, m.k, m.sigma) for m in scene.materials]
+    view_m = OrthoView.from_camera(cam)
+    ref = render_scene_geometry(scene, view_m, ks, spp=1, jitter=False)
+
+    # Hit masks pixel for pixel; hit triangles wherever the choice is not an edge tie.
+    leo_hit = leo.mask > 0
+    np.testing.assert_array_equal(leo_hit, ref.hit)
+    assert 0.05 < leo_hit.mean() < 0.6
+    face_l = np.where(leo_hit, leo.face_index, -1)
+    face_m = ref.triangle
+    differ = face_l != face_m
+    assert differ.sum() <= 0.002 * leo_hit.sum()
+    assert not np.any(differ & _neighbourhood_constant(face_l))
+
+    # Mitsuba without its Smith factor = leopol's paper mode.
+    g = smith_factor_image(ref, scene.vertices, scene.triangles, scene.material_index, mats,
+                           view_m, ks)
+    s_m = ref.stokes / np.where(g > 0, g, 1.0)[..., None]
+    s_l = leo.S.astype(float)
+    floor = S0_FLOOR_REL * s_l[..., 0].max()
+    sig_l, sig_m = s_l[..., 0] > floor, s_m[..., 0] > floor
+    assert (sig_l != sig_m).sum() <= 0.002 * leo_hit.sum()  # shadow-edge ties only
+
+    # Self-shadowing (shadow rays): pixels facing both light and camera but dark in leopol are
+    # dark in Mitsuba too, away from the shadow's edge.
+    nrm = scene.face_normals[np.where(leo_hit, face_l, 0)]
+    facing = leo_hit & (nrm @ ks > 0) & (nrm @ cam.rotation[:, 2] > 0)
+    shadowed = facing & (s_l[..., 0] == 0) & _neighbourhood_constant(sig_l)
+    assert shadowed.sum() >= MIN_SHADOWED[view]
+    assert np.all(ref.s0[shadowed] == 0)
+
+    interior = (_neighbourhood_constant(face_l) & _neighbourhood_constant(face_m)
+                & _neighbourhood_constant(sig_l) & _neighbourhood_constant(sig_m)
+                & (face_l == face_m) & sig_l & sig_m)
+    n_int = int(interior.sum())
+    assert n_int > 0.5 * sig_l.sum()
+    assert len(np.unique(scene.material_index[face_l[interior]])) >= MIN_MATERIALS[view]
+
+    s0_l, s0_m = s_l[..., 0][interior], s_m[..., 0][interior]
+    np.testing.assert_allclose(s0_m, s0_l, rtol=S0_RTOL, atol=0)
+    dop_l = np.hypot(s_l[..., 1], s_l[..., 2])[interior] / s0_l
+    dop_m = np.hypot(s_m[..., 1], s_m[..., 2])[interior] / s0_m
+    np.testing.assert_allclose(dop_m, dop_l, rtol=0, atol=DOP_ATOL)
+    assert dop_l.max() > 0.05  # polarization is actually being compared
+    aop_l = np.degrees(0.5 * np.arctan2(s_l[..., 2], s_l[..., 1]))[interior]
+    aop_m = np.degrees(0.5 * np.arctan2(s_m[..., 2], s_m[..., 1]))[interior]
+    d_aop = (aop_l - aop_m + 90.0) % 180.0 - 90.0
+    assert np.abs(d_aop).max() <= AOP_ATOL_DEG
+    # S3 stays 0 for single reflections of unpolarized light in both.
+    assert np.abs(s_m[..., 3][interior]).max() <= 1e-6 * s0_m.max()

@@ -159,7 +159,9 @@ class MitsubaImage:
     hit: (H, W) bool, the pixel's samples hit the mesh (all of them, for spp = 1 its centre);
     triangle: (H, W) int64 index of the hit triangle in the caller's ``triangles`` (−1 = miss;
     meaningful for 1 spp only); depth: (H, W) distance from the camera plane (m, 0 = miss);
-    render_seconds: wall time of ``mi.render`` alone; build_seconds: scene construction.
+    render_seconds: wall time of ``mi.render`` until its image is evaluated (median of
+    the repeats after the first, which compiles kernels, when repeats > 1);
+    build_seconds: scene construction.
     """
 
     s0: NDArray[np.float64]
@@ -348,12 +350,16 @@ def render_mitsuba(
         keys[shape.id()] = _shape_key(mi, shape, variant, pos_idx)
     build_seconds = time.perf_counter() - t_build
 
+    import drjit as dr
+
     times = []
     for _ in range(max(1, repeats)):
         t0 = time.perf_counter()
-        mi.render(scene, spp=int(spp), seed=int(seed))
-        bitmap = scene.sensors()[0].film().bitmap(raw=False)
+        out = mi.render(scene, spp=int(spp), seed=int(seed))
+        dr.eval(out)
+        dr.sync_thread()
         times.append(time.perf_counter() - t0)
+    bitmap = scene.sensors()[0].film().bitmap(raw=False)
     render_seconds = float(np.median(times[1:] if len(times) > 1 else times))
     chans = {name: np.array(b, dtype=np.float64) for name, b in bitmap.split()}
 

@@ -146,12 +146,14 @@ def _neighbourhood_constant(a: np.ndarray) -> np.ndarray:
     return out
 
 
-CASES = [("dish_side", "embree", "per_face"), ("tilted", "embree", "per_face"),
-         ("dish_side", "bvh", "per_face"), ("tilted", "embree", "per_sample")]
+#: (view, leopol backend, fidelity, Mitsuba variant: None = the fast one when it loads)
+CASES = [("dish_side", "embree", "per_face", None), ("tilted", "embree", "per_face", None),
+         ("dish_side", "bvh", "per_face", None), ("tilted", "embree", "per_sample", None),
+         ("tilted", "embree", "per_face", "scalar_spectral_polarized")]
 
 
-@pytest.mark.parametrize(("view", "backend", "fidelity"), CASES)
-def test_stokes_image_matches_mitsuba(mitsuba, view, backend, fidelity):
+@pytest.mark.parametrize(("view", "backend", "fidelity", "variant"), CASES)
+def test_stokes_image_matches_mitsuba(mitsuba, view, backend, fidelity, variant):
     require("embreex" if backend == "embree" else "bpy")  # bpy registers mathutils
     from leopol_addon.imaging.render import RenderOptions, render_stokes
 
@@ -161,7 +163,7 @@ def test_stokes_image_matches_mitsuba(mitsuba, view, backend, fidelity):
     assert leo.stats.fidelity == fidelity and leo.stats.backend == backend
     mats = [Material(m.n, m.k, m.sigma) for m in scene.materials]
     view_m = OrthoView.from_camera(cam)
-    ref = render_scene_geometry(scene, view_m, ks, spp=1, jitter=False)
+    ref = render_scene_geometry(scene, view_m, ks, spp=1, jitter=False, variant=variant)
 
     # Hit masks pixel for pixel; hit triangles wherever the choice is not an edge tie.
     leo_hit = leo.mask > 0

@@ -1,0 +1,207 @@
+"""Polarimetric light curves (leopol_addon.imaging.lightcurve) against closed forms.
+
+A flat plate of one material under a distant Sun, seen by a distant observer, has the radiant
+intensity per unit irradiance ``I = f · cos θi · cos θr · A`` (f: the pBRDF's M00 at the plate's
+k_s, k_v), the DOP of physics.md §5 (|Rs − Rp|/(Rs + Rp) at cos 2β = k_s·k_v, from the Fresnel
+formulas written out here) and its E-vector along k_s × k_v. The integration grid is exact
+per pixel (every hit pixel carries f cos θi), so the integrated S0 equals f cos θi times the
+hit-pixel area exactly; that area approximates A cos θr within Nosarzewska's lattice-point
+bound for convex regions, |N − A| < P/2 + 1 (pixel units).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from leopol_addon.errors import LeopolError
+from leopol_addon.imaging.lightcurve import (
+    ArticulatedGeometry,
+    Hinge,
+    LightCurveOptions,
+    light_curve,
+    rotation_about_axis,
+)
+from leopol_addon.imaging.scene import SceneGeometry
+from leopol_addon.optics.materials import get_material
+from leopol_addon.optics.pbrdf import pbrdf_stokes_unpolarized
+from leopol_addon.optics.spec import SurfaceOptics
+
+AL = get_material("Al").nk(550.0)
+SI = get_material("Si").nk(550.0)
+
+
+def unit(theta_deg: float, phi_deg: float) -> np.ndarray:
+    t, p = np.radians(theta_deg), np.radians(phi_deg)
+    return np.array([np.sin(t) * np.cos(p), np.sin(t) * np.sin(p), np.cos(t)])
+
+
+def plate(length: float, width: float, nk: tuple[float, float], sigma: float = 0.2,
+          rotation: np.ndarray | None = None, offset=(0.0, 0.0, 0.0)) -> SceneGeometry:
+    """A length x width rectangle in the z = 0 plane (normal +z), then rotated and moved."""
+    v = np.array([[-length / 2, -width / 2, 0], [length / 2, -width / 2, 0],
+                  [length / 2, width / 2, 0], [-length / 2, width / 2, 0]], float)
+    if rotation is not None:
+        v = v @ rotation.T
+    v = v + np.asarray(offset)
+    return SceneGeometry(v, np.array([[0, 1, 2], [0, 2, 3]]), np.zeros(2, np.int64),
+                         (SurfaceOptics("plate", nk[0], nk[1], sigma, 0.0),))
+
+
+def closed_form_dolp(cos_2beta: np.ndarray, n: float, k: float) -> np.ndarray:
+    cb = np.cos(0.5 * np.arccos(np.clip(cos_2beta, -1, 1)))
+    big_n = n - 1j * k
+    w = np.sqrt(big_n**2 - (1 - cb**2) + 0j)
+    w = np.where(w.real < 0, -w, w)
+    rs = np.abs((cb - w) / (cb + w)) ** 2
+    rp = np.abs((big_n**2 * cb - w) / (big_n**2 * cb + w)) ** 2
+    return np.abs(rs - rp) / (rs + rp)
+
+
+GEOMETRIES = [  # (theta_i, phi_i, theta_r, phi_r) of k_s and k_v over the plate normal +z
+    (30, 0, 40, 150), (45, 0, 45, 180), (60, 20, 10, 250), (15, 100, 70, 300), (50, 0, 50, 0)]
+
+
+@pytest.mark.parametrize(("material", "nk"), [("Al", AL), ("Si", SI)])
+def test_flat_plate_against_the_closed_form(material: str, nk: tuple[float, float]) -> None:
+    ks = np.array([unit(a, b) for a, b, _, _ in GEOMETRIES])
+    kv = np.array([unit(c, d) for _, _, c, d in GEOMETRIES])
+    up = np.array([[0.3, 1.0, 0.2]] * len(ks))
+    lit = np.array([1.0, 0.75, 1.0, 0.3, 1.0])
+    length, width = 2.0, 1.3
+    g = plate(length, width, nk)
+    lc = light_curve(g, ks, kv, up, lit, options=LightCurveOptions(pixels_across=96,
+                                                                   backend="numpy"))
+    normal = np.broadcast_to([0.0, 0.0, 1.0], ks.shape)
+    f = pbrdf_stokes_unpolarized(ks, kv, normal, nk[0], nk[1], 0.2)
+    cos_i, cos_r = ks[:, 2], kv[:, 2]
+    # exact bookkeeping: every hit pixel has S0 = f cos(theta_i); S_int = that x hit area
+    np.testing.assert_allclose(lc.S[:, 0], f[:, 0] * cos_i * lc.projected_area_m2 * lit,
+                               rtol=1e-6)
+    # hit area vs the projected plate area A cos(theta_r): Nosarzewska's bound
+    p = lc.pixel_size_m
+    area = length * width * cos_r
+    perimeter = 2 * (length + width)  # >= the projected (foreshortened) plate's perimeter
+    bound = (perimeter / p / 2 + 1) * p**2
+    assert np.all(np.abs(lc.projected_area_m2 - area) < bound)
+    np.testing.assert_allclose(lc.lit_area_m2, lc.projected_area_m2)
+    # I = f cos(theta_i) cos(theta_r) A to the grid's accuracy
+    exact = f[:, 0] * cos_i * cos_r * length * width * lit
+    assert np.all(np.abs(lc.S[:, 0] / exact - 1) < bound / area)
+    # physics.md section 5: DOP independent of sigma and orientation
+    np.testing.assert_allclose(lc.dop, closed_form_dolp(np.sum(ks * kv, axis=1), *nk),
+                               rtol=2e-5)
+    np.testing.assert_allclose(lc.S[:, 3], 0.0, atol=1e-9)
+    # AoP: E-vector along k_s x k_v (Rs > Rp) in the camera basis (y = up projected, x = y x z)
+    e = np.cross(ks, kv)
+    y = up - np.sum(up * kv, axis=1, keepdims=True) * kv
+    y /= np.linalg.norm(y, axis=1, keepdims=True)
+    x = np.cross(y, kv)
+    psi = np.degrees(np.arctan2(np.sum(e * y, axis=1), np.sum(e * x, axis=1)))
+    diff = (lc.aop_deg - psi + 90.0) % 180.0 - 90.0
+    scattering = np.linalg.norm(e, axis=1) > 1e-6  # the last geometry is exact backscatter
+    np.testing.assert_allclose(diff[scattering], 0.0, atol=2e-3)
+    assert lc.dop[~scattering] < 1e-6
+    assert lc.rays_total == int(lc.rays.sum()) > 0
+
+
+def test_more_pixels_converge_to_the_radiant_intensity() -> None:
+    ks, kv = unit(35, 0)[None], unit(25, 160)[None]
+    g = plate(1.0, 1.0, AL)
+    f = pbrdf_stokes_unpolarized(ks, kv, np.array([[0.0, 0.0, 1.0]]), *AL, 0.2)[0, 0]
+    exact = f * ks[0, 2] * kv[0, 2]
+    errors = []
+    for n in (16, 64, 256):
+        lc = light_curve(g, ks, kv, options=LightCurveOptions(pixels_across=n, samples=2))
+        errors.append(abs(lc.S[0, 0] / exact - 1))
+    assert errors[2] < 2e-3 and errors[2] < errors[0]
+    assert lc.rays[0] < 2 * (256 * 2) ** 2  # rays only inside the projected bounding box
+
+
+def test_umbra_and_penumbra_scale_the_stokes_vector() -> None:
+    ks = np.array([unit(30, 0)] * 3)
+    kv = np.array([unit(40, 150)] * 3)
+    lc = light_curve(plate(1.0, 1.0, SI), ks, kv, sunlit_fraction=[1.0, 0.4, 0.0],
+                     options=LightCurveOptions(pixels_across=32))
+    np.testing.assert_allclose(lc.S[1], 0.4 * lc.S[0], rtol=1e-12)
+    assert np.all(lc.S[2] == 0) and lc.rays[2] == 0 and np.isnan(lc.aop_deg[2])
+    assert lc.dop[1] == pytest.approx(lc.dop[0], rel=1e-12) and lc.dop[2] == 0
+
+
+def test_hinged_wing_equals_the_rotated_plate_and_is_shadowed_by_a_blocker() -> None:
+    """A plate on a hinge (axis +y through x = 0.5) turned by 0.4 rad gives the same light curve
+    as the same plate built turned; a blocker between plate and Sun darkens it (shadow rays)."""
+    ks, kv = unit(20, 10)[None], unit(30, 120)[None]
+    base = plate(1.0, 1.0, AL, offset=(1.0, 0.0, 0.0))
+    hinge = Hinge("wing", np.arange(4), pivot=[0.5, 0.0, 0.0], axis=[0.0, 1.0, 0.0])
+    rot = rotation_about_axis([0, 1, 0], 0.4)
+    direct = SceneGeometry((base.vertices - [0.5, 0, 0]) @ rot.T + [0.5, 0, 0], base.triangles,
+                           base.material_index, base.materials)
+    opt = LightCurveOptions(pixels_across=48, backend="numpy")
+    a = light_curve(ArticulatedGeometry(base, (hinge,)), ks, kv, hinge_angles=[[0.4]],
+                    options=opt)
+    b = light_curve(direct, ks, kv, options=opt)
+    np.testing.assert_allclose(a.S, b.S, rtol=1e-9, atol=1e-12)
+    # rotation_about_axis is right-handed: +x turns toward -z about +y
+    np.testing.assert_allclose(rot @ [1, 0, 0], [np.cos(0.4), 0, -np.sin(0.4)], atol=1e-15)
+    # a blocker above half the plate, one translation t k_s toward the Sun, facing away (-z):
+    # it shadows exactly that half and, seen from behind and unlit, adds nothing
+    half = plate(0.5, 1.0, AL, rotation=np.diag([1.0, -1.0, -1.0]),
+                 offset=np.array([1.25, 0.0, 0.0]) + 3.0 * ks[0])
+    both = SceneGeometry(np.vstack([base.vertices, half.vertices]),
+                         np.vstack([base.triangles, half.triangles + 4]),
+                         np.zeros(4, np.int64), base.materials)
+    opt = LightCurveOptions(pixels_across=256)
+    shadowed = light_curve(both, ks, kv, options=opt)
+    unblocked = light_curve(both, ks, kv, options=LightCurveOptions(pixels_across=256,
+                                                                    shadows=False))
+    f = pbrdf_stokes_unpolarized(ks, kv, np.array([[0.0, 0.0, 1.0]]), *AL, 0.2)[0, 0]
+    cos_i, cos_r = ks[0, 2], kv[0, 2]
+    p = shadowed.pixel_size_m[0]
+    # Nosarzewska with perimeters <= 3 m (lit half) and 4 m (whole plate), as projection shrinks
+    assert abs(shadowed.lit_area_m2[0] - 0.5 * cos_r) < (1.5 / p + 1) * p**2
+    assert abs(unblocked.lit_area_m2[0] - 1.0 * cos_r) < (2.0 / p + 1) * p**2
+    np.testing.assert_allclose(shadowed.S[0, 0], f * cos_i * shadowed.lit_area_m2[0], rtol=1e-6)
+    np.testing.assert_allclose(unblocked.S[0, 0], f * cos_i * unblocked.lit_area_m2[0],
+                               rtol=1e-6)
+
+def test_bad_input() -> None:
+    g = plate(1.0, 1.0, AL)
+    ks = np.array([unit(30, 0)])
+    with pytest.raises(LeopolError, match="k_v must be"):
+        light_curve(g, ks, np.zeros((2, 3)))
+    with pytest.raises(LeopolError, match="sunlit_fraction"):
+        light_curve(g, ks, ks, sunlit_fraction=[1.5])
+    with pytest.raises(LeopolError, match="pixels_across"):
+        LightCurveOptions(pixels_across=2)
+    with pytest.raises(LeopolError, match="geometry must be"):
+        light_curve("plate", ks, ks)
+    with pytest.raises(LeopolError, match="hinge angles expected"):
+        ArticulatedGeometry(g, (Hinge("h", [0], [0, 0, 0], [0, 1, 0]),)).posed([0.1, 0.2])
+
+
+def test_report_files(tmp_path) -> None:
+    import csv
+
+    from leopol_addon.io.lightcurve import M_SUN_V, write_light_curve
+
+    ks = np.array([unit(30, 0), unit(35, 5), unit(40, 10)])
+    kv = np.array([unit(40, 150), unit(30, 160), unit(20, 170)])
+    lc = light_curve(plate(1.0, 1.0, SI), ks, kv, sunlit_fraction=[1.0, 1.0, 0.0],
+                     options=LightCurveOptions(pixels_across=32))
+    rng = [500.0, 600.0, 700.0]
+    paths = write_light_curve(lc, tmp_path, leading={"time_utc": ["a", "b", "c"],
+                                                     "range_km": rng},
+                              seconds=[0.0, 1.0, 2.0], visible=[True, True, False],
+                              metadata={"satellite": "plate"}, plots=True)
+    rows = list(csv.DictReader(open(paths["csv"], newline="")))
+    assert [r["time_utc"] for r in rows] == ["a", "b", "c"]
+    np.testing.assert_allclose([float(r["S0_m2_sr"]) for r in rows], lc.S[:, 0], rtol=1e-9)
+    ratio = lc.S[0, 0] / (500e3) ** 2  # E_observer / E_sun = I / (E_sun r^2)
+    assert float(rows[0]["v_mag_approx"]) == pytest.approx(M_SUN_V - 2.5 * np.log10(ratio))
+    assert rows[2]["aop_deg"] == "" and rows[2]["v_mag_approx"] == ""  # umbra: undefined
+    assert paths["png"].stat().st_size > 10_000
+    import json
+
+    meta = json.loads(paths["json"].read_text())
+    assert meta["rays_total"] == lc.rays_total and meta["satellite"] == "plate"

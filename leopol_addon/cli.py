@@ -20,6 +20,7 @@ from .errors import LeopolError
 COMMAND_MODULES: tuple[str, ...] = (
     ".optics.cli",
     ".orbit.cli",
+    ".imaging.cli",
 )
 
 

@@ -1,0 +1,157 @@
+"""``python -m leopol_addon polarimetry``: DOP, AoP and fusion images from four polarizer images
+(the paper's Sec. VI, Figs. 8 and 10), with an optional sensor noise model.
+
+Input: either four image files (``--frames I0 I45 I90 I135``; ``.npy``, ``.exr`` — its ``Y``,
+``V`` or ``R`` channel, or its only one — or any format matplotlib reads, colour averaged to
+grey), or the ``Polarizer.I*`` layers of a leopol EXR (``--from-exr``). ``--photons N`` simulates
+a detector on the way (the brightest S0 becomes N electrons; shot and read noise, full well), to
+show the low-signal DOP bias and its correction (:mod:`leopol_addon.imaging.measured`).
+
+Output (``--out DIR``): ``<stem>.exr`` with leopol's layers computed from the frames (raw
+estimates), ``<stem>_{intensity,dop,aop,fusion}.png`` from the bias-corrected Stokes vector
+(linear part scaled by P_c/P̂; masked pixels unpolarized), and ``<stem>.json`` with the counts
+and mean DOP (raw and corrected) over valid pixels.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import LeopolError
+from ..io.atomic import atomic_write_text
+from .image import StokesImage
+from .measured import SensorModel, analyse_frames, simulate_frames
+
+_EXR_GREY_CHANNELS = ("Y", "V", "R")
+
+
+def load_frame(path: Path) -> np.ndarray:
+    """A 2-D float image from ``.npy``, ``.exr`` or a matplotlib-readable file."""
+    if not path.is_file():
+        raise LeopolError(f"no such image file: {str(path)!r}")
+    suffix = path.suffix.lower()
+    try:
+        if suffix == ".npy":
+            img = np.load(path, allow_pickle=False)
+        elif suffix == ".exr":
+            from ..io.exr import read_stokes_exr
+
+            channels, _ = read_stokes_exr(path)
+            names = [c for c in _EXR_GREY_CHANNELS if c in channels] or list(channels)
+            if len(channels) != 1 and not any(c in channels for c in _EXR_GREY_CHANNELS):
+                raise LeopolError(f"{str(path)!r} has channels {sorted(channels)}: expected one "
+                                  f"of {_EXR_GREY_CHANNELS} or a single channel")
+            img = channels[names[0]]
+        else:
+            import matplotlib.image as mpimg
+
+            img = mpimg.imread(path)
+    except (OSError, ValueError) as err:
+        raise LeopolError(f"cannot read the image {str(path)!r}: {err}") from None
+    img = np.asarray(img, dtype=float)
+    if img.ndim == 3:  # RGB(A): grey = mean of the colour channels
+        img = img[..., :3].mean(axis=-1)
+    if img.ndim != 2:
+        raise LeopolError(f"{str(path)!r} is not a 2-D image (shape {img.shape})")
+    return img
+
+
+def _frames_from_exr(path: Path) -> list[np.ndarray]:
+    from ..io.exr import read_stokes_exr
+
+    channels, _ = read_stokes_exr(path)
+    names = ["Polarizer.I0", "Polarizer.I45", "Polarizer.I90", "Polarizer.I135"]
+    missing = [n for n in names if n not in channels]
+    if missing:
+        raise LeopolError(f"{str(path)!r} has no polarizer layers {missing}")
+    return [np.asarray(channels[n], dtype=float) for n in names]
+
+
+def cmd_polarimetry(args: argparse.Namespace) -> int:
+    if (args.frames is None) == (args.from_exr is None):
+        raise LeopolError("give either --frames I0 I45 I90 I135 or --from-exr FILE")
+    frames = (_frames_from_exr(args.from_exr) if args.from_exr is not None
+              else [load_frame(Path(p)) for p in args.frames])
+    sensor = None
+    if args.photons is not None or args.gain is not None:
+        sensor = SensorModel(gain=1.0 if args.gain is None else args.gain,
+                             read_noise_e=args.read_noise, full_well_adu=args.full_well)
+    if args.photons is not None:
+        if not args.photons > 0:
+            raise LeopolError(f"--photons must be > 0 (got {args.photons})")
+        s_true = np.stack([0.5 * sum(frames), frames[0] - frames[2], frames[1] - frames[3],
+                           np.zeros_like(frames[0])], axis=-1)
+        peak = float(s_true[..., 0].max())
+        if peak <= 0:
+            raise LeopolError("the frames are all dark: nothing to simulate")
+        adu_per_unit = args.photons / peak / sensor.gain
+        sim = simulate_frames(s_true, sensor, scale_adu=adu_per_unit,
+                              rng=np.random.default_rng(args.seed))
+        frames = [sim[a] for a in (0.0, 45.0, 90.0, 135.0)]
+    res = analyse_frames(*frames, sensor=sensor, snr_min=args.snr_min)
+
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(res.dop_raw > 0, res.dop / res.dop_raw, 0.0)
+    corrected = res.stokes.copy()
+    corrected[..., 1] *= ratio
+    corrected[..., 2] *= ratio
+    meta = {"source": str(args.from_exr or args.frames), "sensor": None if sensor is None else
+            {"gain_e_per_adu": sensor.gain, "read_noise_e": sensor.read_noise_e,
+             "full_well_adu": sensor.full_well_adu}, "snr_min": args.snr_min,
+            "simulated_photons": args.photons}
+    out = Path(args.out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise LeopolError(f"cannot create the output folder {str(out)!r}: {err}") from None
+    from ..io.exr import write_stokes_exr
+    from ..io.previews import write_previews
+
+    raw_image = StokesImage.from_stokes(res.stokes, meta)
+    written = [write_stokes_exr(raw_image, out / f"{args.stem}.exr")]
+    written += write_previews(StokesImage.from_stokes(corrected, meta), out, args.stem).values()
+    valid = res.valid
+    summary = {
+        **meta,
+        "pixels": int(valid.size), "valid": int(valid.sum()),
+        "saturated": int(res.saturated.sum()),
+        "mean_dop_raw": float(res.dop_raw[valid].mean()) if valid.any() else None,
+        "mean_dop_corrected": float(res.dop[valid].mean()) if valid.any() else None,
+        "median_snr": float(np.median(res.snr[valid])) if valid.any() else None,
+    }
+    summary_path = out / f"{args.stem}.json"
+    atomic_write_text(summary_path, json.dumps(summary, indent=2))
+    written.append(summary_path)
+    for path in written:
+        print(f"wrote {path}")
+    return 0
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``polarimetry`` to the ``python -m leopol_addon`` dispatcher."""
+    p = subparsers.add_parser(
+        "polarimetry", help="DOP/AoP/fusion images from four polarizer images",
+        description="Stokes, DOP (raw and bias-corrected), AoP and the HSV fusion image from "
+                    "four polarizer images I0, I45, I90, I135 (paper Sec. VI).")
+    src = p.add_argument_group("input (one of)")
+    src.add_argument("--frames", nargs=4, metavar=("I0", "I45", "I90", "I135"),
+                     help="four image files (.npy, .exr, .png, ...)")
+    src.add_argument("--from-exr", type=Path, metavar="FILE",
+                     help="the Polarizer.I* layers of a leopol EXR")
+    s = p.add_argument_group("sensor (optional; without it the frames are taken as noise-free)")
+    s.add_argument("--photons", type=float, metavar="N",
+                   help="simulate a detector: the brightest S0 becomes N electrons")
+    s.add_argument("--gain", type=float, metavar="E_PER_ADU", help="electrons per ADU")
+    s.add_argument("--read-noise", type=float, default=0.0, metavar="E",
+                   help="rms read noise in electrons (default 0)")
+    s.add_argument("--full-well", type=float, metavar="ADU", help="saturation level in ADU")
+    s.add_argument("--snr-min", type=float, default=3.0,
+                   help="mask pixels whose S0 SNR is below this (default 3)")
+    s.add_argument("--seed", type=int, default=0, help="noise seed for --photons (default 0)")
+    p.add_argument("--out", type=Path, required=True, help="output folder")
+    p.add_argument("--stem", default="polarimetry", help="output file stem")
+    p.set_defaults(func=cmd_polarimetry)

@@ -1,0 +1,75 @@
+"""``polarimetry``: four polarizer images → Stokes/DOP/AoP/fusion, through the CLI."""
+
+import json
+
+import numpy as np
+import pytest
+
+from leopol_addon.cli import main
+from leopol_addon.imaging.image import StokesImage
+from leopol_addon.io.exr import read_stokes_exr, write_stokes_exr
+from leopol_addon.optics.stokes import polarizer_images
+
+
+def _field(h=24, w=32):
+    """A Stokes field with a bright polarized half (P = 0.6, AoP 30°) and an unpolarized half."""
+    s = np.zeros((h, w, 4))
+    s[..., 0] = 1.0
+    s[:, : w // 2, 1] = 0.6 * np.cos(np.radians(60))
+    s[:, : w // 2, 2] = 0.6 * np.sin(np.radians(60))
+    return s
+
+
+def test_frames_from_npy_give_exact_dop_and_aop(tmp_path):
+    s = _field()
+    imgs = polarizer_images(s)
+    paths = []
+    for angle in (0.0, 45.0, 90.0, 135.0):
+        p = tmp_path / f"I{int(angle)}.npy"
+        np.save(p, imgs[angle])
+        paths.append(str(p))
+    assert main(["polarimetry", "--frames", *paths, "--out", str(tmp_path / "o")]) == 0
+    channels, _ = read_stokes_exr(tmp_path / "o" / "polarimetry.exr")
+    np.testing.assert_allclose(channels["DOP.V"][:, :16], 0.6, atol=1e-6)
+    np.testing.assert_allclose(channels["AoP.V"][:, :16], 30.0, atol=1e-4)
+    np.testing.assert_allclose(channels["DOP.V"][:, 16:], 0.0, atol=1e-7)
+    for name in ("intensity", "dop", "aop", "fusion"):
+        assert (tmp_path / "o" / f"polarimetry_{name}.png").stat().st_size > 1000
+    summary = json.loads((tmp_path / "o" / "polarimetry.json").read_text())
+    assert summary["valid"] == s.shape[0] * s.shape[1]
+
+
+def test_from_leopol_exr_with_simulated_photons_shows_and_corrects_bias(tmp_path):
+    src = tmp_path / "render.exr"
+    write_stokes_exr(StokesImage.from_stokes(_field(64, 64)), src)
+    out = tmp_path / "noisy"
+    assert main(["polarimetry", "--from-exr", str(src), "--photons", "200", "--read-noise", "2",
+                 "--snr-min", "0", "--out", str(out)]) == 0
+    channels, _ = read_stokes_exr(out / "polarimetry.exr")
+    unpol = channels["DOP.V"][:, 32:]
+    sigma_p = np.sqrt(2 * (100 + 4)) / 200  # S0 = 200 e⁻: var S1 = I0 + I90 + 2 read²
+    assert unpol.mean() == pytest.approx(sigma_p * np.sqrt(np.pi / 2), rel=0.08)  # Rayleigh bias
+    summary = json.loads((out / "polarimetry.json").read_text())
+    assert summary["mean_dop_corrected"] < summary["mean_dop_raw"]
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [(["--frames", "a.npy", "b.npy", "c.npy", "d.npy"], "no such image file"),
+     ([], "either --frames"),
+     (["--from-exr", "nope.exr"], "no such EXR file")],
+)
+def test_bad_input_exit_2(tmp_path, capsys, extra, message):
+    assert main(["polarimetry", *extra, "--out", str(tmp_path / "o")]) == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+
+
+def test_shape_mismatch(tmp_path, capsys):
+    paths = []
+    for i, shape in enumerate([(4, 4), (4, 4), (4, 4), (4, 5)]):
+        p = tmp_path / f"f{i}.npy"
+        np.save(p, np.ones(shape))
+        paths.append(str(p))
+    assert main(["polarimetry", "--frames", *paths, "--out", str(tmp_path / "o")]) == 2
+    assert "differ in shape" in capsys.readouterr().err

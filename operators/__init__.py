@@ -19,9 +19,11 @@ from . import (
     material_ops,
     panels,
     properties,
+    render_ops,
 )
 
-_MODULES = (properties, detector, material_ops, analysis_ops, face_ops, attitude_ops, panels, cli)
+_MODULES = (properties, detector, material_ops, analysis_ops, face_ops, attitude_ops, panels,
+            render_ops, cli)
 
 
 def register(missing_dependencies: list[str] | None = None) -> None:

@@ -1,0 +1,673 @@
+"""``leopol.render_polarization``: the Stokes image of the scene as the observer camera sees it.
+
+What it does (issue 4, architecture.md "Data flow"):
+
+1. validates the scene before anything is written: the observer camera (perspective or
+   orthographic, square pixels), the Sun light (``scene.leopol.sun``: SUN = directional, POINT =
+   near-field lamp), at least one visible mesh, the output folder (writable, not created yet);
+2. reads every visible mesh object from the evaluated depsgraph (modifiers applied, world
+   space) through :func:`.scene_adapter.adapt_objects`;
+3. maps the Blender camera onto the core's :class:`~..leopol_addon.imaging.camera.Camera`
+   (:func:`core_camera`) and the light onto a
+   :class:`~..leopol_addon.imaging.lights.DirectionalLight` / ``PointLight`` (:func:`core_light`);
+4. calls :func:`~..leopol_addon.imaging.render.render_stokes` (which refuses, before allocating,
+   a request larger than the memory limit, and a camera inside the target);
+5. writes ``<stem>.exr`` (multilayer, the channels of :data:`~..leopol_addon.io.exr.CHANNELS`)
+   and ``<stem>_{intensity,dop,aop,fusion}.png`` into a hidden staging folder inside the output
+   folder and moves them into place only when all are written: a failed render leaves no file;
+6. loads the EXR as a multilayer image (Image Editor) and reports fidelity, rays and timings.
+
+Radiometry: the Sun is taken with irradiance 1, so images are radiance per unit solar
+irradiance (sr⁻¹, physics.md §6), whatever the light's Blender strength; a POINT lamp gets the
+intensity that gives irradiance 1 at the centre of the target's bounding box (the same units
+at the target, the falloff across it kept). Both choices are recorded in the EXR header.
+
+Blender before 5.0 (at least 3.4) does not read two-part EXR channel names whose channel token
+is not a colour/vector letter (``Stokes.S0``, ``Polarizer.I45``: "unknown channel token"), so
+those layers would be missing in its Image Editor. :func:`blender_reads_leopol_channels`
+probes this once per session; where the names are not read, a companion file
+``<stem>_blender.exr`` with three-part names (``Stokes.S0.V``, ``Polarizer.I0.V``,
+``leopol.DOP.V`` ...) and the same pixels is written too, and that one is loaded.
+
+Undo: the operator changes no scene data (objects, meshes, materials, settings); it only adds
+or reloads an image datablock, as ``leopol.analyse_materials`` does, so it has no ``UNDO``
+flag. The last render's summary (fidelity, rays, seconds, files) is stored on that image as
+the custom property ``leopol_render``; the Render panel shows the newest one.
+
+Options: every operator option not passed explicitly is taken from the scene's render
+settings ``scene.leopol_render`` (:class:`LeopolRenderSettings`, shown in the Render panel);
+``output_dir`` defaults to ``scene.leopol.output_dir``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import re
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+import bpy
+import numpy as np
+from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
+
+from ..leopol_addon import __version__
+from ..leopol_addon.errors import LeopolError
+from ..leopol_addon.imaging.camera import Camera
+from ..leopol_addon.imaging.lights import DirectionalLight, PointLight
+from . import common, panels, scene_adapter
+
+#: Image custom property with the render summary (JSON string).
+SUMMARY_KEY = "leopol_render"
+#: The previews written beside the EXR (``<stem>_<name>.png``).
+PREVIEW_NAMES = ("intensity", "dop", "aop", "fusion")
+
+FIDELITY_ITEMS = [
+    ('AUTO', "Auto", "Per face when k_s and k_v vary less than the tolerance across the "
+     "target (distant Sun and observer), else per sample"),
+    ('PER_FACE', "Per face", "Evaluate the pBRDF once per triangle (exact for a directional "
+     "Sun and an orthographic camera)"),
+    ('PER_SAMPLE', "Per sample", "Evaluate the pBRDF at every lit sample (near field: a lamp "
+     "or a close perspective camera)"),
+]
+BACKEND_ITEMS = [
+    ('AUTO', "Auto", "Embree (embreex) when installed, else Blender's BVHTree"),
+    ('BVH', "BVHTree", "Blender's mathutils.bvhtree.BVHTree (always available; one Python call "
+     "per ray)"),
+    ('EMBREE', "Embree", "Embree 4 through the embreex package (batched; needs embreex)"),
+]
+
+
+# --------------------------------------------------------------------------- settings
+def _settings_props(owner_is_operator: bool) -> dict:
+    """The render options, shared by the scene settings and the operator (same names)."""
+    skip = {'SKIP_SAVE'} if owner_is_operator else set()
+    return {
+        "samples": IntProperty(
+            name="Samples", default=2, min=1, max=16, options=skip,
+            description="n for an n x n stratified pattern of samples per pixel (count; 1 = "
+                        "the pixel centre)"),
+        "adaptive": BoolProperty(
+            name="Adaptive", default=True, options=skip,
+            description="Cast the n x n pattern only in edge pixels (whose centre sample "
+                        "differs from a neighbour's in face, lit state or hit), one ray "
+                        "elsewhere"),
+        "fidelity": EnumProperty(
+            name="Fidelity", items=FIDELITY_ITEMS, default='AUTO', options=skip,
+            description="Where the pBRDF is evaluated: per face, per sample, or chosen from "
+                        "the angular spread of k_s and k_v across the target"),
+        "fidelity_tolerance_deg": FloatProperty(
+            name="Tolerance", default=0.005, min=0.0, soft_max=1.0, precision=4, options=skip,
+            description="Largest angular spread of k_s and k_v across the target (degrees) "
+                        "for which Auto evaluates per face"),
+        "shadows": BoolProperty(
+            name="Shadows", default=True, options=skip,
+            description="Cast a shadow ray toward the light from every hit (self-shadowing: "
+                        "wings shadow the bus)"),
+        "backend": EnumProperty(
+            name="Ray caster", items=BACKEND_ITEMS, default='AUTO', options=skip,
+            description="Ray-casting backend"),
+        "resolution_scale": FloatProperty(
+            name="Scale", default=0.0, min=0.0, max=400.0, precision=2, subtype='PERCENTAGE',
+            options=skip,
+            description="Percentage of the render resolution to render (percent; 0 = the "
+                        "scene's Resolution %). The field of view does not change"),
+        "file_stem": StringProperty(
+            name="File name", default="render", options=skip,
+            description="Stem of the output files: <stem>.exr and <stem>_<preview>.png"),
+    }
+
+
+class LeopolRenderSettings(bpy.types.PropertyGroup):
+    """Scene settings of ``leopol.render_polarization`` (``scene.leopol_render``)."""
+
+    __annotations__ = _settings_props(False)
+
+
+OPTION_NAMES = tuple(_settings_props(False))
+
+
+# --------------------------------------------------------------------------- Blender -> core
+def render_size(scene: bpy.types.Scene, scale_percent: float = 0.0) -> tuple[int, int]:
+    """Pixels (width, height) as Blender renders them: resolution × percentage / 100,
+    truncated (``BKE_render_resolution``); ``scale_percent`` > 0 replaces the percentage."""
+    r = scene.render
+    pct = float(scale_percent) if scale_percent > 0 else float(r.resolution_percentage)
+    w = int(math.floor(r.resolution_x * pct / 100.0 + 1e-9))
+    h = int(math.floor(r.resolution_y * pct / 100.0 + 1e-9))
+    if w < 1 or h < 1:
+        raise LeopolError(f"render size {r.resolution_x}x{r.resolution_y} at {pct:g} % is "
+                          "below one pixel: raise the resolution or the scale")
+    return w, h
+
+
+def core_camera(scene: bpy.types.Scene, cam_obj: bpy.types.Object,
+                scale_percent: float = 0.0) -> Camera:
+    """The core :class:`Camera` equal to Blender's view of ``cam_obj`` (perspective or
+    orthographic): pose from ``matrix_world`` (scale removed), lens, sensor width/height,
+    sensor_fit, ortho_scale, shift_x/y, and the render size (:func:`render_size`).
+    Raises :class:`LeopolError` for panoramic cameras and non-square pixels."""
+    data = cam_obj.data
+    if data.type not in ('PERSP', 'ORTHO'):
+        raise LeopolError(f"camera {cam_obj.name!r} is {data.type}: leopol renders "
+                          "perspective and orthographic cameras only")
+    r = scene.render
+    if abs(r.pixel_aspect_x - r.pixel_aspect_y) > 1e-9 * max(r.pixel_aspect_x, 1.0):
+        raise LeopolError(f"pixel aspect {r.pixel_aspect_x:g}:{r.pixel_aspect_y:g} is not "
+                          "square: set Output > Format > Aspect X = Aspect Y")
+    width, height = render_size(scene, scale_percent)
+    common_kw = dict(sensor_fit=data.sensor_fit, shift_x=float(data.shift_x),
+                     shift_y=float(data.shift_y))
+    matrix = np.array(cam_obj.matrix_world, dtype=float)
+    if data.type == 'ORTHO':
+        return Camera.from_matrix_world(matrix, width, height, projection="orthographic",
+                                        ortho_scale=float(data.ortho_scale), **common_kw)
+    return Camera.from_matrix_world(matrix, width, height, projection="perspective",
+                                    focal_length_mm=float(data.lens),
+                                    sensor_width_mm=float(data.sensor_width),
+                                    sensor_height_mm=float(data.sensor_height), **common_kw)
+
+
+def core_light(light_obj: bpy.types.Object, target_center: np.ndarray
+               ) -> DirectionalLight | PointLight:
+    """SUN → directional light along the object's +Z (it shines along −Z), irradiance 1;
+    POINT → lamp at the object's location with irradiance 1 at ``target_center`` (module
+    docstring, "Radiometry")."""
+    m = np.array(light_obj.matrix_world, dtype=float)
+    if light_obj.data.type == 'SUN':
+        return DirectionalLight.from_matrix_world(m, irradiance=1.0)
+    pos = m[:3, 3]
+    dist2 = float(np.sum((np.asarray(target_center, dtype=float) - pos) ** 2))
+    if not dist2 > 0:
+        raise LeopolError(f"point light {light_obj.name!r} sits at the target's centre")
+    return PointLight(pos, intensity=dist2)
+
+
+# --------------------------------------------------------------------------- output folder
+def _planned_output_dir(scene: bpy.types.Scene, override: str) -> Path:
+    """The output folder as :func:`common.output_dir` resolves it, checked for writability
+    without creating anything (it is created only once the render succeeded)."""
+    raw = (override or scene.leopol.output_dir).strip()
+    if not raw:
+        raise LeopolError("output folder is empty: set leopol > Scene > Output folder")
+    if raw.startswith("//") and not bpy.data.filepath:
+        raise LeopolError(f"output folder {raw!r} is relative to the .blend file, which is not "
+                          "saved: save the file or give an absolute folder")
+    path = Path(bpy.path.abspath(raw)).expanduser().absolute()
+    probe = path
+    while not probe.exists():
+        if probe.parent == probe:
+            break
+        probe = probe.parent
+    if not probe.is_dir():
+        raise LeopolError(f"output folder {str(path)!r} is not writable ({str(probe)!r} is a "
+                          "file, not a folder)")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise LeopolError(f"output folder {str(path)!r} is not writable (no write permission "
+                          f"in {str(probe)!r})")
+    return path
+
+
+def _stem(text: str) -> str:
+    stem = text.strip()
+    if not stem or stem in (".", "..") or re.search(r"[/\\\x00]", stem):
+        raise LeopolError(f"file name (stem) must be a plain file name without folders "
+                          f"(got {text!r})")
+    return stem
+
+
+# --------------------------------------------------------------------------- Blender's EXR reader
+_reads_leopol_channels: bool | None = None
+
+
+def image_passes(image: bpy.types.Image) -> dict[str, list[str]]:
+    """{layer: [pass, ...]} of a multilayer image as Blender reads it (what the Image Editor
+    and the compositor offer), from a temporary compositor node group (removed again)."""
+    tree = bpy.data.node_groups.new(".leopol_probe", "CompositorNodeTree")
+    try:
+        node = tree.nodes.new("CompositorNodeImage")
+        node.image = image
+        try:
+            node.layer = "\x01leopol-no-such-layer"
+            message = ""
+        except TypeError as err:  # lists the valid layers
+            message = str(err)
+        found = re.search(r"not found in \((.*)\)", message)
+        layers = re.findall(r"'([^']*)'", found.group(1)) if found else []
+        out: dict[str, list[str]] = {}
+        for layer in layers or [""]:
+            if layer:
+                node.layer = layer
+            out[layer] = sorted(s.name for s in node.outputs if s.enabled)
+        return out
+    finally:
+        bpy.data.node_groups.remove(tree)
+
+
+def blender_channel_name(name: str) -> str:
+    """The three-part name of a leopol channel in the companion file (module docstring):
+    ``Stokes.S0`` → ``Stokes.S0.V``, ``DOP.V`` → ``leopol.DOP.V``."""
+    layer, chan = name.split(".")
+    return f"leopol.{layer}.V" if chan == "V" else f"{layer}.{chan}.V"
+
+
+def blender_reads_leopol_channels() -> bool:
+    """Whether this Blender's EXR reader shows leopol's ``Stokes.S0`` channels (probed once
+    per session on a 2×2 file in a temporary folder; nothing stays in ``bpy.data``)."""
+    global _reads_leopol_channels
+    if _reads_leopol_channels is None:
+        from ..leopol_addon.io.exr import _openexr
+
+        openexr = _openexr()
+        folder = tempfile.mkdtemp(prefix="leopol_exr_probe_")
+        try:
+            path = os.path.join(folder, "probe.exr")
+            px = np.ones((2, 2), np.float32)
+            with openexr.File({"compression": openexr.ZIP_COMPRESSION,
+                               "type": openexr.scanlineimage},
+                              {"Stokes.S0": px, "Stokes.S1": px, "DOP.V": px}) as f:
+                f.write(path)
+            image = bpy.data.images.load(path)
+            try:
+                found = image_passes(image)
+            finally:
+                bpy.data.images.remove(image)
+            _reads_leopol_channels = ("Stokes" in found.get("", [])
+                                      or "S0" in found.get("Stokes", []))
+        finally:
+            shutil.rmtree(folder, ignore_errors=True)
+    return _reads_leopol_channels
+
+
+def write_blender_exr(exr_path: Path, target: Path) -> Path:
+    """The companion file: the channels of ``exr_path`` under :func:`blender_channel_name`,
+    the same header (written atomically)."""
+    from ..leopol_addon.io.atomic import atomic_write
+    from ..leopol_addon.io.exr import _openexr, read_stokes_exr
+
+    openexr = _openexr()
+    channels, header = read_stokes_exr(exr_path)
+    keep = {k: v for k, v in header.items() if k.startswith("leopol.")}
+    keep.update(compression=openexr.ZIP_COMPRESSION, type=openexr.scanlineimage)
+    renamed = {blender_channel_name(k): np.ascontiguousarray(v, np.float32)
+               for k, v in channels.items()}
+    with atomic_write(target) as tmp, openexr.File(keep, renamed) as f:
+        f.write(str(tmp))
+    return target
+
+
+def load_multilayer(path: Path) -> tuple[bpy.types.Image, dict[str, list[str]]]:
+    """Load (or reload) an EXR as a Blender image; ({layer: passes}) as Blender reads it."""
+    image = bpy.data.images.load(str(path), check_existing=True)
+    image.reload()
+    passes = image_passes(image)  # also makes Blender read the file (type becomes known)
+    return image, passes
+
+
+# --------------------------------------------------------------------------- the job
+def _check_writers() -> None:
+    """OpenEXR and matplotlib must import before a render is started."""
+    from ..leopol_addon.io.exr import _openexr
+
+    _openexr()
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError as err:
+        raise LeopolError(f"the PNG previews need matplotlib: {err}") from None
+
+
+def _options(op: bpy.types.Operator | None, scene: bpy.types.Scene, overrides: dict) -> dict:
+    """Effective options: the operator's explicitly set ones, else the scene's."""
+    s = scene.leopol_render
+    out = {}
+    for name in OPTION_NAMES:
+        if name in overrides:
+            out[name] = overrides[name]
+        elif op is not None and op.properties.is_property_set(name):
+            out[name] = getattr(op, name)
+        else:
+            out[name] = getattr(s, name)
+    return out
+
+
+def render(context: bpy.types.Context, options: dict, output_dir: str = "",
+           progress: common.Progress | None = None) -> dict:
+    """Validate, render, write and load (module docstring); returns the summary dict.
+    Raises :class:`LeopolError` for bad input with nothing written and the scene untouched."""
+    from ..leopol_addon.imaging.render import RenderOptions, render_stokes, scene_bounds
+    from ..leopol_addon.io.exr import write_stokes_exr
+    from ..leopol_addon.io.previews import write_previews
+
+    def step(message: str) -> None:
+        if progress is not None:
+            progress.step(message)
+
+    t_start = time.perf_counter()
+    scene = context.scene
+    settings = scene.leopol
+    cam_obj = common.observer_camera(scene)
+    if cam_obj.name not in scene.objects:
+        raise LeopolError(f"observer camera {cam_obj.name!r} is not in scene {scene.name!r}")
+    light_obj = common.sun_light(scene)
+    camera = core_camera(scene, cam_obj, options["resolution_scale"])
+    stem = _stem(options["file_stem"])
+    out_dir = _planned_output_dir(scene, output_dir)
+    _check_writers()
+    objects = scene_adapter.scene_mesh_objects(scene, context.view_layer)
+    if not objects:
+        raise LeopolError(f"scene {scene.name!r} has no visible mesh object to render")
+    opts = RenderOptions(
+        samples=int(options["samples"]), adaptive=bool(options["adaptive"]),
+        fidelity=options["fidelity"].lower(),
+        fidelity_tolerance_deg=float(options["fidelity_tolerance_deg"]),
+        shadows=bool(options["shadows"]), pbrdf=settings.options(),
+        backend=options["backend"].lower())
+    depsgraph = context.evaluated_depsgraph_get()
+    t_a = time.perf_counter()
+    adapted = scene_adapter.adapt_objects(depsgraph, objects, settings.wavelength_nm)
+    geometry = adapted.geometry
+    if geometry.n_triangles == 0:
+        raise LeopolError(f"the visible meshes of scene {scene.name!r} have no faces")
+    lo, hi = scene_bounds(geometry)
+    light = core_light(light_obj, 0.5 * (lo + hi))
+    t_adapt = time.perf_counter() - t_a
+    step(f"read {len(objects)} mesh object(s), {geometry.n_triangles} triangles")
+    attitude = next((o.get("leopol_attitude") for o in scene.objects
+                     if "leopol_attitude" in o.keys()), None)
+    metadata = {
+        "wavelength_nm": float(settings.wavelength_nm),
+        "blend_file": bpy.data.filepath or None, "scene": scene.name,
+        "camera_object": cam_obj.name, "light_object": light_obj.name,
+        "objects": [o.name for o in objects], "attitude": attitude,
+        "blender_version": bpy.app.version_string, "frame": scene.frame_current,
+        "radiometry": ("Sun irradiance 1: S in sr^-1 per unit solar irradiance"
+                       if light.is_distant else
+                       "lamp intensity set for irradiance 1 at the target's bounding-box "
+                       "centre: S in sr^-1 per unit irradiance there"),
+        "defaulted_material_slots": list(adapted.defaulted),
+    }
+    image = render_stokes(geometry, camera, light, opts, metadata=metadata)
+    stats = image.stats
+    step(f"rendered {camera.width}x{camera.height}: {stats.rays_total} rays, "
+         f"fidelity {stats.fidelity}")
+    # Write everything into a staging folder, then move it into place.
+    t_w = time.perf_counter()
+    missing = [p for p in (out_dir, *out_dir.parents) if not p.exists()]
+    out_dir = common.output_dir(scene, str(out_dir))
+    staging = Path(tempfile.mkdtemp(prefix=".leopol_render_", dir=out_dir))
+    companion = not blender_reads_leopol_channels()
+    try:
+        names = [f"{stem}.exr"] + [f"{stem}_{p}.png" for p in PREVIEW_NAMES]
+        write_stokes_exr(image, staging / names[0])
+        step(f"wrote {names[0]}")
+        write_previews(image, staging, stem, which=PREVIEW_NAMES)
+        step(f"wrote {len(PREVIEW_NAMES)} previews")
+        if companion:
+            names.append(f"{stem}_blender.exr")
+            write_blender_exr(staging / names[0], staging / names[-1])
+        for name in names:
+            os.replace(staging / name, out_dir / name)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        for folder in missing:  # the folders this render created, innermost first
+            try:
+                folder.rmdir()
+            except OSError:
+                break
+        raise
+    shutil.rmtree(staging, ignore_errors=True)
+    t_write = time.perf_counter() - t_w
+    files = [out_dir / n for n in names]
+    t_l = time.perf_counter()
+    shown = files[-1] if companion else files[0]
+    blender_image, passes = load_multilayer(shown)
+    t_load = time.perf_counter() - t_l
+    step(f"loaded {shown.name} as image {blender_image.name!r}")
+    timings = dict(stats.timings)
+    summary = {
+        "leopol_version": __version__, "time_unix": time.time(),
+        "resolution": [camera.width, camera.height], "projection": camera.projection,
+        "fidelity": stats.fidelity, "fidelity_reason": stats.fidelity_reason,
+        "backend": stats.backend, "samples": stats.samples, "adaptive": stats.adaptive,
+        "rays_primary": stats.rays_primary, "rays_shadow": stats.rays_shadow,
+        "rays_total": stats.rays_total, "edge_pixels": stats.edge_pixels,
+        "timings_s": {"adapt": t_adapt, **timings, "write": t_write, "load": t_load},
+        "render_seconds": stats.total_seconds,
+        "total_seconds": time.perf_counter() - t_start,
+        "files": [str(f) for f in files], "image": blender_image.name,
+        "image_type": blender_image.type, "image_passes": passes,
+        "companion_exr": str(files[-1]) if companion else None,
+        "defaulted_material_slots": list(adapted.defaulted),
+    }
+    blender_image[SUMMARY_KEY] = json.dumps(summary)
+    return summary
+
+
+def check_loaded(summary: dict) -> list[str]:
+    """Warnings if the loaded image is not a multilayer image with the Stokes layer."""
+    passes = summary["image_passes"]
+    warnings = []
+    if summary["image_type"] != 'MULTILAYER':
+        warnings.append(f"Blender loaded {summary['image']!r} as {summary['image_type']}, not "
+                        "as a multilayer image")
+    if not ("Stokes" in passes.get("", []) or "S0" in passes.get("Stokes", [])):
+        warnings.append(f"the Stokes layer of {summary['image']!r} is not visible in Blender "
+                        f"(layers: {passes})")
+    return warnings
+
+
+def summary_lines(summary: dict) -> list[str]:
+    """The INFO report lines of a render summary."""
+    t = summary["timings_s"]
+    w, h = summary["resolution"]
+    lines = [
+        f"rendered {w}x{h} ({summary['projection']}, {summary['backend']}, "
+        f"{summary['samples']}x{summary['samples']} samples"
+        f"{' adaptive' if summary['adaptive'] else ''}); fidelity {summary['fidelity']}: "
+        f"{summary['fidelity_reason']}",
+        f"rays: {summary['rays_primary']} primary + {summary['rays_shadow']} shadow = "
+        f"{summary['rays_total']} ({summary['edge_pixels']} edge pixels refined)",
+        f"time {summary['total_seconds']:.2f} s: read scene {t['adapt']:.2f}, BVH build "
+        f"{t.get('build', 0):.2f}, ray casting "
+        f"{t.get('cast_primary', 0) + t.get('cast_shadow', 0):.2f}, shading "
+        f"{t.get('shade', 0) + t.get('raygen', 0) + t.get('output', 0):.2f}, files "
+        f"{t['write']:.2f}, image load {t['load']:.2f}",
+        f"wrote {', '.join(Path(f).name for f in summary['files'])} in "
+        f"{Path(summary['files'][0]).parent}; image {summary['image']!r} in the Image Editor",
+    ]
+    if summary.get("companion_exr"):
+        lines.append(f"this Blender does not read the 'Stokes.S0' channel names: loaded the "
+                     f"companion {Path(summary['companion_exr']).name} (three-part names)")
+    return lines
+
+
+def latest_summary() -> tuple[bpy.types.Image, dict] | None:
+    """The newest render summary among the loaded images (None if there is none)."""
+    best = None
+    for image in bpy.data.images:
+        raw = image.get(SUMMARY_KEY)
+        if not raw:
+            continue
+        try:
+            summary = json.loads(raw)
+        except (TypeError, ValueError):
+            continue
+        if best is None or summary.get("time_unix", 0) > best[1].get("time_unix", 0):
+            best = (image, summary)
+    return best
+
+
+class LEOPOL_OT_render_polarization(bpy.types.Operator):
+    """Render the Stokes image of the scene as the observer camera sees it (multilayer EXR +
+    intensity, DOP, AoP and fusion PNGs; the EXR opens in the Image Editor)"""
+
+    bl_idname = "leopol.render_polarization"
+    bl_label = "Render Polarization"
+    bl_options = {'REGISTER'}  # no scene data change (an image datablock only): no UNDO
+
+    __annotations__ = {
+        **_settings_props(True),
+        "output_dir": StringProperty(
+            name="Output folder", default="", subtype='DIR_PATH', options={'SKIP_SAVE'},
+            description="Folder for the EXR and PNGs; empty: the scene's leopol output folder"),
+    }
+
+    @classmethod
+    def poll(cls, context: bpy.types.Context) -> bool:
+        return context.scene is not None
+
+    def execute(self, context: bpy.types.Context) -> set[str]:
+        def body() -> set[str]:
+            opts = _options(self, context.scene, {})
+            with common.Progress(context, "render", 5) as progress:
+                summary = render(context, opts, self.output_dir, progress)
+            for line in summary_lines(summary):
+                self.report({'INFO'}, f"leopol: {line}")
+            for warning in check_loaded(summary):
+                self.report({'WARNING'}, f"leopol: {warning}")
+            if summary["defaulted_material_slots"]:
+                d = summary["defaulted_material_slots"]
+                self.report({'WARNING'}, f"leopol: {len(d)} material slot(s) without leopol "
+                            "settings use the default (Al, sigma 0.2): " + "; ".join(d[:5])
+                            + (" ..." if len(d) > 5 else ""))
+            return {'FINISHED'}
+
+        return common.run_guarded(self, body)
+
+
+# --------------------------------------------------------------------------- panel
+class LEOPOL_PT_render(panels._SidebarPanel, bpy.types.Panel):
+    bl_idname = "LEOPOL_PT_render"
+    bl_label = "Render"
+    bl_order = panels.PANEL_ORDER["render"]
+
+    def draw(self, context: bpy.types.Context) -> None:
+        layout = self.layout
+        s = context.scene.leopol_render
+        col = layout.column(align=True)
+        col.prop(s, "samples")
+        col.prop(s, "adaptive")
+        layout.prop(s, "fidelity")
+        row = layout.row()
+        row.active = s.fidelity == 'AUTO'
+        row.prop(s, "fidelity_tolerance_deg")
+        layout.prop(s, "shadows")
+        layout.prop(s, "backend")
+        layout.prop(s, "resolution_scale")
+        layout.prop(s, "file_stem")
+        layout.prop(context.scene.leopol, "output_dir")
+        layout.operator("leopol.render_polarization", icon='RENDER_STILL')
+        last = latest_summary()
+        if last is not None:
+            image, summary = last
+            box = layout.box()
+            w, h = summary["resolution"]
+            box.label(text=f"Last: {image.name} ({w}x{h})", icon='IMAGE_DATA')
+            box.label(text=f"Fidelity: {summary['fidelity'].replace('_', ' ')}")
+            box.label(text=f"Rays: {summary['rays_total']:,}")
+            box.label(text=f"Time: {summary['total_seconds']:.2f} s")
+
+
+CLASSES = (LeopolRenderSettings, LEOPOL_OT_render_polarization, LEOPOL_PT_render)
+
+
+def register() -> None:
+    for cls in CLASSES:
+        bpy.utils.register_class(cls)
+    bpy.types.Scene.leopol_render = bpy.props.PointerProperty(type=LeopolRenderSettings)
+
+
+def unregister() -> None:
+    del bpy.types.Scene.leopol_render
+    for cls in reversed(CLASSES):
+        bpy.utils.unregister_class(cls)
+
+
+# --------------------------------------------------------------------------- batch
+def add_cli_command(subparsers) -> None:  # argparse._SubParsersAction
+    """``blender -c leopol render FILE.blend --out DIR [--attitude NAME|all ...] [--spp N] ...``"""
+    p = subparsers.add_parser("render", help="Stokes image: multilayer EXR and PNG previews")
+    add_render_arguments(p)
+    p.set_defaults(run=run_cli)
+
+
+def add_render_arguments(p) -> None:  # argparse.ArgumentParser
+    p.add_argument("blend", help=".blend file to render")
+    p.add_argument("--out", default="", help="output folder (default: the scene's leopol "
+                   "output folder); with --attitude one sub-folder per attitude")
+    p.add_argument("--attitude", action="append", default=None, metavar="NAME",
+                   help="render in this named attitude (repeat, comma-separate, or 'all')")
+    p.add_argument("--spp", type=int, default=None, metavar="N",
+                   help="n for n x n samples per pixel")
+    p.add_argument("--adaptive", action=argparse.BooleanOptionalAction, default=None,
+                   help="adaptive supersampling (--no-adaptive: every pixel n x n)")
+    p.add_argument("--fidelity", choices=["auto", "per_face", "per_sample"], default=None)
+    p.add_argument("--tolerance", type=float, default=None, metavar="DEG",
+                   help="auto fidelity tolerance, degrees")
+    p.add_argument("--shadows", action=argparse.BooleanOptionalAction, default=None,
+                   help="shadow rays (--no-shadows: off)")
+    p.add_argument("--backend", choices=["auto", "bvh", "embree"], default=None)
+    p.add_argument("--scale", type=float, default=None, metavar="PERCENT",
+                   help="percentage of the render resolution (default: the scene's)")
+    p.add_argument("--stem", default=None, help="output file stem (default: the scene's)")
+
+
+def attitude_names(scene: bpy.types.Scene, requested: list[str] | None) -> list[str | None]:
+    """Attitude names from ``--attitude`` values ('all' = every one, sorted); [None] if none."""
+    from . import attitude_ops
+
+    if not requested:
+        return [None]
+    names: list[str] = []
+    for item in requested:
+        names += [n.strip() for n in item.split(",") if n.strip()]
+    known = sorted({n for o in attitude_ops.attitude_objects(scene)
+                    for n in attitude_ops.attitudes(o)})
+    if "all" in names:
+        if not known:
+            raise LeopolError("--attitude all: the scene has no named attitudes")
+        return list(known)
+    for n in names:
+        if n not in known:
+            raise LeopolError(f"--attitude: attitude {n!r} is not defined (known: "
+                              f"{', '.join(known) or 'none'})")
+    return list(dict.fromkeys(names))
+
+
+def run_cli(args) -> int:
+    """Open the file, then per attitude: set it and run the operator into its folder."""
+    from . import cli
+
+    scene = cli.open_blend(args.blend)
+    names = attitude_names(scene, args.attitude)
+    kwargs: dict[str, object] = {}
+    for arg, prop in (("spp", "samples"), ("adaptive", "adaptive"), ("tolerance",
+                      "fidelity_tolerance_deg"), ("shadows", "shadows"),
+                      ("scale", "resolution_scale"), ("stem", "file_stem")):
+        value = getattr(args, arg)
+        if value is not None:
+            kwargs[prop] = value
+    for arg in ("fidelity", "backend"):
+        if getattr(args, arg) is not None:
+            kwargs[arg] = getattr(args, arg).upper()
+    base = args.out
+    if base:
+        base = str(Path(base).expanduser().absolute())
+    for name in names:
+        if name is not None:
+            status = cli.run_operator(bpy.ops.leopol.set_attitude, attitude=name)
+            if status:
+                return status
+            common.console(f"render: attitude {name}")
+        out = base
+        if name is not None:
+            root = base or bpy.path.abspath(scene.leopol.output_dir)
+            out = str(Path(root) / name)
+        status = cli.run_operator(bpy.ops.leopol.render_polarization, output_dir=out, **kwargs)
+        if status:
+            return status
+    return 0

@@ -281,12 +281,14 @@ def test_adaptive_supersampling_refines_only_edge_pixels():
     three = render_stokes(scene, cam, light, RenderOptions(samples=3))
     adapt = render_stokes(scene, cam, light, RenderOptions(samples=3, adaptive=True))
     edge = _edge_pixels(one.face_index, one.S[..., 0] > 0)
+    cast = one.stats.pixels_cast  # pixels of the covered tiles of the window
     r0, r1, c0, c1 = adapt.stats.window
-    window = (r1 - r0) * (c1 - c0)
+    assert (one.mask > 0).sum() < cast <= (r1 - r0) * (c1 - c0)
     assert adapt.stats.edge_pixels == edge.sum()
     assert 0 < edge.sum() < 0.5 * (one.mask > 0).sum()
-    assert adapt.stats.rays_primary == window + 9 * edge.sum()
-    assert one.stats.rays_primary == window and three.stats.rays_primary == 9 * window
+    assert adapt.stats.pixels_cast == cast and three.stats.pixels_cast == cast
+    assert adapt.stats.rays_primary == cast + 9 * edge.sum()
+    assert one.stats.rays_primary == cast and three.stats.rays_primary == 9 * cast
     # Interior pixels are exactly the 1-sample image, edge pixels the 3x3 image.
     assert np.array_equal(adapt.S[~edge], one.S[~edge])
     assert np.array_equal(adapt.mask[~edge], one.mask[~edge])
@@ -358,14 +360,41 @@ def test_empty_scene_camera_inside_and_out_of_view():
 def test_prebuilt_caster_is_reused_and_checked():
     scene = _box_and_plate(1)
     caster = NumpyCaster(scene)
-    img = render_stokes(scene, _ortho_camera(KV, (40, 32)), DirectionalLight(KS),
-                        caster=caster)
-    assert img.stats.backend == "numpy" and img.stats.timings["build"] == 0.0
+    cam = _ortho_camera(KV, (40, 32))
+    first = render_stokes(scene, cam, DirectionalLight(KS), caster=caster)
+    again = render_stokes(scene, cam, DirectionalLight(KS), caster=caster)
+    assert first.stats.backend == "numpy" and first.stats.timings["build"] > 0  # tables
+    assert again.stats.timings["build"] == 0.0  # caster and tables reused
+    assert np.array_equal(first.S, again.S)
     with pytest.raises(LeopolError, match="another scene"):
-        render_stokes(_bus_and_wing(), _ortho_camera(KV, (40, 32)), DirectionalLight(KS),
-                      caster=caster)
-    t = img.stats.timings
+        render_stokes(_bus_and_wing(), cam, DirectionalLight(KS), caster=caster)
+    t = again.stats.timings
     assert set(t) == {"build", "raygen", "cast_primary", "cast_shadow", "shade", "output"}
-    assert img.metadata["render"]["fidelity"] == "per_face"
-    assert img.stats.rays_primary == (img.stats.window[1] - img.stats.window[0]) * (
-        img.stats.window[3] - img.stats.window[2])
+    assert again.metadata["render"]["fidelity"] == "per_face"
+    assert again.stats.rays_primary == again.stats.pixels_cast
+
+
+@pytest.mark.parametrize("subdivisions,projection", [(1, "orthographic"), (9, "orthographic"),
+                                                     (9, "perspective")])
+def test_coverage_culling_is_conservative(subdivisions, projection):
+    """Rays are cast only in tiles touched by the projected bounds of triangles (or, above
+    MAX_CLUSTERS triangles, of clusters): the hit mask equals casting every pixel centre."""
+    require("embreex")
+    from leopol_addon.imaging.raycast import EmbreeCaster
+    from leopol_addon.imaging.render import MAX_CLUSTERS
+    scene = meshes.satellite(subdivisions)
+    assert (scene.n_triangles > MAX_CLUSTERS) == (subdivisions == 9)
+    kv = _unit([0.9, -0.6, 0.5])
+    if projection == "orthographic":
+        cam = _ortho_camera(kv, (200, 150), 11.0)
+    else:
+        pos = 14 * kv
+        cam = Camera(pos, look_at_rotation(pos, [0, 0, 0]), 200, 150, focal_length_mm=40.0)
+    img = render_stokes(scene, cam, DirectionalLight([-0.7, 0.5, 0.5]),
+                        RenderOptions(shadows=False))
+    u, v = cam.pixel_centers()
+    o, d = cam.generate_rays(u.ravel(), v.ravel())
+    full = EmbreeCaster(scene).cast(o, d).mask.reshape(cam.height, cam.width)
+    assert full.sum() > 2000
+    assert np.array_equal(img.mask > 0, full)
+    assert img.stats.pixels_cast < 0.8 * cam.width * cam.height

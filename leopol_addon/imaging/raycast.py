@@ -65,9 +65,15 @@ class RayCaster(ABC):
     def __init__(self, scene: SceneGeometry) -> None:
         if scene.n_triangles == 0:
             raise LeopolError("the scene has no triangles: nothing to ray cast")
-        lo, hi = scene.bounds()
-        self.origin = 0.5 * (lo + hi)
+        used = np.zeros(len(scene.vertices), bool)
+        used[scene.triangles.ravel()] = True
+        v = scene.vertices[used]
+        self.origin = 0.5 * (v.min(axis=0) + v.max(axis=0))
         self.n_triangles = scene.n_triangles
+        self.scene = scene
+        #: Per-scene data other code derives once and keeps with the caster (the renderer's
+        #: tables).
+        self.cache: dict = {}
         self._local_vertices = scene.vertices - self.origin
         start = time.perf_counter()
         self._build(scene)
@@ -75,6 +81,15 @@ class RayCaster(ABC):
 
     @abstractmethod
     def _build(self, scene: SceneGeometry) -> None: ...
+
+    def built_for(self, scene: SceneGeometry) -> bool:
+        """True if this caster holds ``scene``'s triangles (the same object, or equal
+        vertex and triangle arrays)."""
+        if scene is self.scene:
+            return True
+        return (scene.n_triangles == self.n_triangles
+                and np.array_equal(scene.triangles, self.scene.triangles)
+                and np.array_equal(scene.vertices, self.scene.vertices))
 
     @abstractmethod
     def _cast(self, o: NDArray, d: NDArray, t_max: NDArray | float) -> tuple[NDArray, NDArray]:
@@ -109,6 +124,7 @@ class RayCaster(ABC):
         if len(o) == 0:
             return Hits(np.zeros(0, bool), np.zeros(0), np.zeros(0, np.int64))
         tri, t = self._cast(o, d, tm)
+        tri = np.asarray(tri, dtype=np.int64)
         mask = tri >= 0
         return Hits(mask, np.where(mask, t, np.inf), np.where(mask, tri, -1))
 
@@ -119,6 +135,18 @@ class RayCaster(ABC):
         if len(o) == 0:
             return np.zeros(0, bool)
         return self._occluded(o, d, tm)
+
+    # Lean paths for the renderer: relative float32 origins, no validation or conversion.
+    def cast_raw(self, o: NDArray, d: NDArray, need_t: bool = True
+                 ) -> tuple[NDArray, NDArray | None]:
+        """(triangle (R,) int32/int64 with −1 for misses, t (R,) or None) for relative
+        origins; backends may skip t when ``need_t`` is False."""
+        return self._cast(o, d, np.inf)
+
+    def occluded_raw(self, o: NDArray, d: NDArray, t_max: NDArray | float = np.inf
+                     ) -> NDArray[np.bool_]:
+        """:meth:`any_hit` for relative origins, without validation."""
+        return self._occluded(o, d, t_max if isinstance(t_max, np.ndarray) else float(t_max))
 
 
 # --------------------------------------------------------------------------- Embree
@@ -154,7 +182,13 @@ class EmbreeCaster(RayCaster):
     def _cast(self, o, d, t_max):
         dists = self._dists(t_max, len(o))
         res = self._scene.run(self._f32(o), self._f32(d), dists=dists, output=1)
-        return res["primID"].astype(np.int64), res["tfar"].astype(np.float64)
+        return res["primID"], res["tfar"].astype(np.float64)
+
+    def cast_raw(self, o, d, need_t=True):
+        if need_t:
+            res = self._scene.run(self._f32(o), self._f32(d), output=1)
+            return res["primID"], res["tfar"]
+        return self._scene.run(self._f32(o), self._f32(d)), None
 
     def _occluded(self, o, d, t_max):
         dists = self._dists(t_max, len(o))

@@ -61,6 +61,11 @@ Fidelity = Literal["auto", "per_face", "per_sample"]
 #: Bytes per image pixel: the StokesImage (S float32 ×4, mask, two int32 index planes = 28)
 #: plus the EXR/preview products and their float64 temporaries (~56).
 BYTES_PER_PIXEL = 28 + 56
+#: Side (pixels) of the tiles of the coverage test: rays are cast only in tiles touched by
+#: some triangle's projected bounding box.
+TILE = 8
+#: Above this many triangles the coverage test bounds clusters of triangles, not each one.
+MAX_CLUSTERS = 4096
 #: Bytes per ray in flight (origins, directions, hits, shading temporaries).
 BYTES_PER_RAY = 200
 #: Bytes per triangle (per-face tables, caster copy, acceleration structure).
@@ -128,10 +133,12 @@ class RenderOptions:
 class RenderStats:
     """What the renderer did: fidelity and why, rays, the pixel window, timings (seconds).
 
-    timings keys: ``build`` (caster; 0 when a built caster was passed in), ``raygen`` (primary
+    timings keys: ``build`` (caster and per-scene tables; 0 when a caster that already
+    rendered this scene was passed in), ``raygen`` (window, coverage, primary
     and shadow ray generation), ``cast_primary``, ``cast_shadow`` (inside the caster),
     ``shade`` (pBRDF evaluation, gathering, accumulation, adaptive edge detection),
-    ``output`` (assembling the StokesImage). ``window`` = (row0, row1, col0, col1), half-open.
+    ``output`` (assembling the StokesImage). ``window`` = (row0, row1, col0, col1), half-open;
+    ``pixels_cast``: pixels of the first pass (those in covered tiles of the window).
     """
 
     backend: str
@@ -142,6 +149,7 @@ class RenderStats:
     samples: int
     adaptive: bool
     window: tuple[int, int, int, int]
+    pixels_cast: int = 0
     rays_primary: int = 0
     rays_shadow: int = 0
     edge_pixels: int = 0
@@ -193,33 +201,161 @@ def _aabb_distance(p: NDArray, lo: NDArray, hi: NDArray) -> float:
 
 
 # --------------------------------------------------------------------------- the renderer
+def scene_bounds(scene: SceneGeometry) -> tuple[NDArray, NDArray]:
+    """(min, max) corners of the used vertices, in O(T) (no sort)."""
+    if scene.n_triangles == 0:
+        raise LeopolError("the scene is empty: no triangles to render")
+    used = np.zeros(len(scene.vertices), bool)
+    used[scene.triangles.ravel()] = True
+    v = scene.vertices if used.all() else scene.vertices[used]
+    return v.min(axis=0), v.max(axis=0)
+
+
+def _morton3(x: NDArray, y: NDArray, z: NDArray) -> NDArray:
+    """Interleaved bits of three 10-bit unsigned integer arrays (Morton / Z order)."""
+    def spread(v: NDArray) -> NDArray:
+        v = v & np.uint64(0x3FF)
+        v = (v | (v << np.uint64(16))) & np.uint64(0x030000FF)
+        v = (v | (v << np.uint64(8))) & np.uint64(0x0300F00F)
+        v = (v | (v << np.uint64(4))) & np.uint64(0x030C30C3)
+        return (v | (v << np.uint64(2))) & np.uint64(0x09249249)
+    return spread(x) | (spread(y) << np.uint64(1)) | (spread(z) << np.uint64(2))
+
+
+class SceneTables:
+    """Per-scene arrays the renderer needs whatever the camera and light: bounds, normals,
+    lookup tables with a trailing "miss" entry (index −1), plane offsets in the caster's
+    frame. Built once per caster (cached in ``caster.cache``), so repeated renders of one
+    scene — benchmarks, passes, the Mitsuba comparison — do not redo O(T) work."""
+
+    def __init__(self, scene: SceneGeometry, origin: NDArray) -> None:
+        self.lo, self.hi = scene_bounds(scene)
+        self.center = 0.5 * (self.lo + self.hi)
+        self.radius = max(0.5 * float(np.linalg.norm(self.hi - self.lo)), 1e-12)
+        self.normals = scene.face_normals
+        self.nondegenerate = bool(np.any(self.normals))
+        self.eps = 1e-5 * 2.0 * self.radius  # shadow-ray offset, metres
+        tri = scene.triangles
+        self.corner_index = tuple(np.ascontiguousarray(tri[:, i]) for i in range(3))
+        self.fidx_ext = np.append(scene.face_index, -1).astype(np.int32)
+        self.midx_ext = np.append(scene.material_index, -1).astype(np.int32)
+        mats = scene.materials
+        self.mat_n = np.array([m.n for m in mats], dtype=float)
+        self.mat_k = np.array([m.k for m in mats], dtype=float)
+        self.mat_sigma = np.array([m.sigma for m in mats], dtype=float)
+        self.mat_rho = np.array([m.diffuse_albedo for m in mats], dtype=float)
+        self.n32 = self.normals.astype(np.float32)
+        self.offset32 = (self.eps * self.normals).astype(np.float32)
+        v0 = scene.vertices[self.corner_index[0]] - origin
+        self.plane32 = np.einsum("ij,ij->i", self.normals, v0).astype(np.float32)
+        self._scene = scene
+        self._centroids: NDArray | None = None
+        self.bound_points = self._bound_points(scene)
+
+    @staticmethod
+    def _bound_points(scene: SceneGeometry) -> NDArray:
+        """Points (K, P, 3) whose projections bound the projected triangles, for the
+        coverage test: the corners of each triangle (P = 3) up to :data:`MAX_CLUSTERS`
+        triangles; beyond, the 8 corners of the bounding boxes of clusters of triangles that
+        share an octree cell (Morton code prefix of their centroids), at most MAX_CLUSTERS."""
+        c = scene.corners()
+        n = len(c)
+        if n <= MAX_CLUSTERS:
+            return c
+        cen = c.mean(axis=1)
+        lo, hi = cen.min(axis=0), cen.max(axis=0)
+        q = ((cen - lo) / np.where(hi > lo, hi - lo, 1.0) * 1023).astype(np.uint64)
+        code = _morton3(q[:, 0], q[:, 1], q[:, 2])
+        order = np.argsort(code, kind="stable")
+        code = code[order]
+        # Clusters = the cells of the finest octree level with at most MAX_CLUSTERS
+        # non-empty cells (compact, unlike fixed-size runs of the Morton order).
+        starts = np.zeros(1, np.int64)
+        for level in range(1, 11):
+            cell = code >> np.uint64(3 * (10 - level))
+            s_l = np.flatnonzero(np.concatenate([[True], cell[1:] != cell[:-1]]))
+            if len(s_l) > MAX_CLUSTERS:
+                break
+            starts = s_l
+        tri_lo, tri_hi = c.min(axis=1)[order], c.max(axis=1)[order]
+        box_lo = np.minimum.reduceat(tri_lo, starts, axis=0)
+        box_hi = np.maximum.reduceat(tri_hi, starts, axis=0)
+        sel = np.array([[i, j, k] for i in (0, 1) for j in (0, 1) for k in (0, 1)], bool)
+        return np.where(sel[None], box_hi[:, None, :], box_lo[:, None, :])
+
+    @property
+    def centroids(self) -> NDArray:
+        """(T, 3) triangle centroids, world metres."""
+        if self._centroids is None:
+            v = self._scene.vertices
+            a, b, c = self.corner_index
+            self._centroids = (v[a] + v[b] + v[c]) / 3.0
+        return self._centroids
+
+    @staticmethod
+    def cached(scene: SceneGeometry, caster: RayCaster) -> SceneTables | None:
+        tables = caster.cache.get("render_tables")
+        return tables if tables is not None and tables._scene is scene else None
+
+    @classmethod
+    def of(cls, scene: SceneGeometry, caster: RayCaster) -> SceneTables:
+        """The tables of ``scene``, cached on ``caster``."""
+        tables = cls.cached(scene, caster)
+        if tables is None:
+            tables = cls(scene, caster.origin)
+            caster.cache["render_tables"] = tables
+        return tables
+
+
+def _tile_aligned(lo: int, hi: int, limit: int) -> tuple[int, int]:
+    """Grow [lo, hi) to a whole number of tiles inside [0, limit) where the image allows."""
+    n = -(-(hi - lo) // TILE) * TILE
+    hi = min(lo + n, limit)
+    return max(hi - n, 0), hi
+
+
+def _rows_cols(mask: NDArray[np.bool_]) -> tuple[NDArray, NDArray]:
+    """(rows, cols) of the True entries of a 2-D mask, row-major (faster than np.nonzero)."""
+    h, w = mask.shape
+    rows = np.repeat(np.arange(h), np.count_nonzero(mask, axis=1))
+    return rows, np.flatnonzero(mask) - rows * w
+
+
 class _Renderer:
     def __init__(self, scene: SceneGeometry, camera: Camera, light: DirectionalLight | PointLight,
                  options: RenderOptions, caster: RayCaster | None) -> None:
         self.scene, self.camera, self.light, self.opt = scene, camera, light, options
         self.timings = {"build": 0.0, "raygen": 0.0, "cast_primary": 0.0, "cast_shadow": 0.0,
                         "shade": 0.0, "output": 0.0}
-        self._validate()
-        lo, hi = scene.bounds()
-        self.lo, self.hi = lo, hi
-        self.center = 0.5 * (lo + hi)
-        self.radius = max(0.5 * float(np.linalg.norm(hi - lo)), 1e-12)
-        self.window = self._window()
-        self.fidelity, self.reason, self.ks_spread, self.kv_spread = self._choose_fidelity()
+        self._validate_inputs()
+        start = time.perf_counter()
+        built = caster is None
         if caster is None:
-            start = time.perf_counter()
             caster = make_caster(scene, options.backend)
-            self.timings["build"] = time.perf_counter() - start
-        elif caster.n_triangles != scene.n_triangles:
-            raise LeopolError("the caster was built for another scene (triangle counts differ)")
+        elif not caster.built_for(scene):
+            raise LeopolError("the caster was built for another scene (pass the caster made "
+                              "from this SceneGeometry)")
         self.caster = caster
+        built |= SceneTables.cached(scene, caster) is None
+        self.tab = SceneTables.of(scene, caster)
+        # Building the caster and the per-scene tables; 0 when both came ready-made.
+        self.timings["build"] = time.perf_counter() - start if built else 0.0
+        t_a = time.perf_counter()
+        self._validate_geometry()
+        self.lo, self.hi = self.tab.lo, self.tab.hi
+        self.center, self.radius, self.eps = self.tab.center, self.tab.radius, self.tab.eps
+        self.window, self.cover = self._window_and_coverage()
+        self.fidelity, self.reason, self.ks_spread, self.kv_spread = self._choose_fidelity()
+        self.timings["raygen"] += time.perf_counter() - t_a
         self.stats = RenderStats(caster.name, self.fidelity, self.reason,
                                  math.degrees(self.ks_spread), math.degrees(self.kv_spread),
                                  options.samples, options.adaptive, self.window)
+        t_a = time.perf_counter()
         self._prepare_tables()
+        self.timings["shade"] += time.perf_counter() - t_a
 
     # ------------------------------------------------------------------ checks and setup
-    def _validate(self) -> None:
+    def _validate_inputs(self) -> None:
         scene, cam = self.scene, self.camera
         if not isinstance(scene, SceneGeometry):
             raise LeopolError("scene must be a SceneGeometry")
@@ -228,37 +364,72 @@ class _Renderer:
         if not isinstance(self.light, DirectionalLight | PointLight):
             raise LeopolError("no light: light must be a DirectionalLight (the Sun) or a "
                               "PointLight")
-        if scene.n_triangles == 0 or not np.any(scene.face_areas > 0):
-            raise LeopolError("the scene is empty: no (non-degenerate) triangles to render")
+        if scene.n_triangles == 0:
+            raise LeopolError("the scene is empty: no triangles to render")
         _check_memory(cam, scene, self.opt)
-        lo, hi = scene.bounds()
+        if self.opt.smooth_shading and scene.smooth_normals is None:
+            raise LeopolError("smooth_shading needs the scene's smooth_normals (none given)")
+
+    def _validate_geometry(self) -> None:
+        cam, lo, hi = self.camera, self.tab.lo, self.tab.hi
+        if not self.tab.nondegenerate:
+            raise LeopolError("the scene is empty: all its triangles are degenerate (zero area)")
         if np.all(cam.position >= lo) and np.all(cam.position <= hi):
             raise LeopolError(
                 f"the camera at {np.round(cam.position, 4).tolist()} m is inside the target's "
                 f"bounding box {np.round(lo, 4).tolist()}..{np.round(hi, 4).tolist()} m: leopol "
                 "renders the target from outside; move the camera out")
-        if self.opt.smooth_shading and scene.smooth_normals is None:
-            raise LeopolError("smooth_shading needs the scene's smooth_normals (none given)")
         if isinstance(self.light, PointLight) and np.all(self.light.position >= lo) and \
                 np.all(self.light.position <= hi):
             raise LeopolError("the point light is inside the target's bounding box")
 
-    def _window(self) -> tuple[int, int, int, int]:
+    def _window_and_coverage(self) -> tuple[tuple[int, int, int, int], NDArray | None]:
+        """The pixel window (projected bounding box + 1 pixel) and, over it, the TILE×TILE
+        pixel tiles touched by some triangle's projected bounding box (th, tw) bool: rays are
+        cast only there. None when part of the target is behind a perspective camera (then
+        every pixel of the image)."""
         cam = self.camera
-        used = self.scene.vertices[np.unique(self.scene.triangles)]
-        u, v, depth = cam.project(used)
+        H, W = cam.height, cam.width
+        u, v, depth = cam.project(self.tab.bound_points)  # (K, P) each
         if not np.any(depth > 0):
             raise LeopolError("the target is behind the camera")
-        if not cam.is_orthographic and np.any(depth <= 1e-9 * self.radius):
-            return (0, cam.height, 0, cam.width)  # part of it behind: no projected box
-        c0 = max(int(math.floor(np.min(u))) - 1, 0)
-        c1 = min(int(math.ceil(np.max(u))) + 1, cam.width)
-        r0 = max(int(math.floor(np.min(v))) - 1, 0)
-        r1 = min(int(math.ceil(np.max(v))) + 1, cam.height)
+        if not cam.is_orthographic and depth.min() <= 1e-9 * self.radius:
+            return (0, H, 0, W), None  # part of it behind the camera: no projected box
+        umin, umax = u.min(axis=1), u.max(axis=1)
+        vmin, vmax = v.min(axis=1), v.max(axis=1)
+        c0 = max(int(math.floor(umin.min())) - 1, 0)
+        c1 = min(int(math.ceil(umax.max())) + 1, W)
+        r0 = max(int(math.floor(vmin.min())) - 1, 0)
+        r1 = min(int(math.ceil(vmax.max())) + 1, H)
         if c0 >= c1 or r0 >= r1:
             raise LeopolError("the target is outside the camera's field of view (its projected "
                               "bounding box does not overlap the image)")
-        return (r0, r1, c0, c1)
+        r0, r1 = _tile_aligned(r0, r1, H)
+        c0, c1 = _tile_aligned(c0, c1, W)
+        h, w = r1 - r0, c1 - c0
+        # Pixel ranges (inclusive) of each triangle's box — samples lie strictly inside
+        # pixels; 1e-6 px slack for rounding — painted onto TILE×TILE-pixel tiles with a
+        # 2-D difference array.
+        slack = 1e-6
+        a0 = np.floor(umin - slack).astype(np.int64) - c0
+        a1 = np.floor(umax + slack).astype(np.int64) - c0
+        b0 = np.floor(vmin - slack).astype(np.int64) - r0
+        b1 = np.floor(vmax + slack).astype(np.int64) - r0
+        keep = (a1 >= 0) & (a0 < w) & (b1 >= 0) & (b0 < h)
+        th, tw = -(-h // TILE), -(-w // TILE)
+        ta0 = np.clip(a0[keep], 0, w - 1) // TILE
+        ta1 = np.clip(a1[keep], 0, w - 1) // TILE + 1
+        tb0 = np.clip(b0[keep], 0, h - 1) // TILE
+        tb1 = np.clip(b1[keep], 0, h - 1) // TILE + 1
+        size = (th + 1) * (tw + 1)
+        plus = np.bincount(np.concatenate([tb0 * (tw + 1) + ta0, tb1 * (tw + 1) + ta1]),
+                           minlength=size)
+        minus = np.bincount(np.concatenate([tb0 * (tw + 1) + ta1, tb1 * (tw + 1) + ta0]),
+                            minlength=size)
+        count = (plus - minus).reshape(th + 1, tw + 1)
+        np.cumsum(count, axis=0, out=count)
+        np.cumsum(count, axis=1, out=count)
+        return (r0, r1, c0, c1), count[:th, :tw] > 0
 
     def _choose_fidelity(self) -> tuple[str, str, float, float]:
         opt, cam = self.opt, self.camera
@@ -286,146 +457,184 @@ class _Renderer:
             ks, kv
 
     def _prepare_tables(self) -> None:
-        scene, cam = self.scene, self.camera
+        """Camera- and light-dependent setup: ray start, per-face candidate test and table."""
+        cam, tab = self.camera, self.tab
         origin = self.caster.origin
-        self.normals = scene.face_normals
-        mats = scene.materials
-        self.mat_n = np.array([m.n for m in mats], dtype=float)
-        self.mat_k = np.array([m.k for m in mats], dtype=float)
-        self.mat_sigma = np.array([m.sigma for m in mats], dtype=float)
-        self.mat_rho = np.array([m.diffuse_albedo for m in mats], dtype=float)
-        self.eps = 1e-5 * 2.0 * self.radius
-        x_cam, y_cam, z_cam = cam.axes
-        self.x_cam, self.y_cam, self.z_cam = x_cam, y_cam, z_cam
+        self.normals = tab.normals
+        self.mat_n, self.mat_k = tab.mat_n, tab.mat_k
+        self.mat_sigma, self.mat_rho = tab.mat_sigma, tab.mat_rho
+        self.T = T = self.scene.n_triangles
+        self.fidx_ext, self.midx_ext = tab.fidx_ext, tab.midx_ext
+        self.x_cam, self.y_cam, self.z_cam = cam.axes
         if cam.is_orthographic:
             # Rays start a little before the target's nearest bounding-box corner.
             corners = np.array([[a, b, c] for a in (self.lo[0], self.hi[0])
                                 for b in (self.lo[1], self.hi[1])
                                 for c in (self.lo[2], self.hi[2])])
-            depth = (self.camera.position - corners) @ z_cam
+            depth = (cam.position - corners) @ self.z_cam
             self.t0 = max(0.0, float(depth.min()) - 0.01 * self.radius)
-            self.base = cam.position - self.t0 * z_cam - origin
-            self.dir_const = -z_cam
+            self.base = cam.position - self.t0 * self.z_cam - origin
+            self.dir32 = (-self.z_cam).astype(np.float32)
         else:
             dist = _aabb_distance(cam.position, self.lo, self.hi)
             # Far field: start rays near the target (float32 precision in the caster).
             self.t0 = max(0.0, dist - 0.01 * self.radius) if dist > 100 * self.radius else 0.0
             self.base = cam.position - origin
-            self.dir_const = None
-        self.T = scene.n_triangles
-        if self.fidelity == "per_face":
-            self.table = np.zeros((self.T + 1, 4))  # row T: zero (miss / unlit)
-            self.known = np.zeros(self.T, bool)
-            cen = scene.corners().mean(axis=1)
-            self.centroids = cen
-            self.kv_face = cam.direction_to_camera(cen)
-            self.cosv_face = np.einsum("ij,ij->i", self.normals, self.kv_face)
-            if self.light.is_distant:
-                ks = self.light.direction_to_light
-                self.ks_face = np.broadcast_to(ks, (self.T, 3))
-                self.e_face = np.full(self.T, self.light.irradiance)
-                self.cosi_face = self.normals @ ks
-            else:
-                self.ks_face, self.e_face, _ = self.light.illumination(cen)
-                self.cosi_face = np.einsum("ij,ij->i", self.normals, self.ks_face)
-            self.candidate_face = (self.cosv_face > 0) & (self.cosi_face > 0)
-
-    # ------------------------------------------------------------------ one batch of samples
-    def _rays(self, pr: NDArray, pc: NDArray, off: NDArray):
-        """Local float32 origins and directions (and float64 plane coordinates) for pixels
-        (pr, pc) (P,) × sub-pixel offsets (s, 2); sample order pixel-major."""
-        cam = self.camera
-        u = (pc[:, None] + off[None, :, 0]).ravel()
-        v = (pr[:, None] + off[None, :, 1]).ravel()
-        x, y = cam.plane_coordinates(u, v)
-        n = len(x)
-        xc, yc = self.x_cam, self.y_cam
+            self.dir32 = None
+        self.base32 = self.base.astype(np.float32)
+        if self.fidelity != "per_face":
+            return
+        self.n32, self.offset32, self.plane32 = tab.n32, tab.offset32, tab.plane32
+        self.table32 = np.zeros((T + 1, 4), np.float32)  # last row: miss / unlit
+        # The same memory as one complex128 per row: 1-D gathers are much faster.
+        self.table_c = self.table32.view(np.complex128).reshape(-1)
+        self.known = np.zeros(T, bool)
         if cam.is_orthographic:
-            o = np.empty((n, 3), np.float32)
-            for i in range(3):
-                o[:, i] = self.base[i] + x * xc[i] + y * yc[i]
-            d = np.broadcast_to(self.dir_const.astype(np.float32), (n, 3))
-            return o, d
-        inv = 1.0 / np.sqrt(x * x + y * y + 1.0)
-        xs, ys = x * inv, y * inv
-        d = np.empty((n, 3), np.float32)
-        zc = self.z_cam
-        for i in range(3):
-            d[:, i] = xs * xc[i] + ys * yc[i] - inv * zc[i]
-        if self.t0 > 0:
-            o = np.empty((n, 3), np.float32)
-            for i in range(3):
-                o[:, i] = self.base[i] + self.t0 * d[:, i]
+            self.kv_face = np.broadcast_to(self.z_cam, (T, 3))
+            cosv = self.normals @ self.z_cam
+            self.ndot32 = (-cosv).astype(np.float32)
         else:
-            o = np.broadcast_to(self.base.astype(np.float32), (n, 3))
-        return o, d
+            self.kv_face = cam.direction_to_camera(tab.centroids)
+            cosv = np.einsum("ij,ij->i", self.normals, self.kv_face)
+        if self.light.is_distant:
+            ks = self.light.direction_to_light
+            self.ks_face = np.broadcast_to(ks, (T, 3))
+            self.e_face = np.broadcast_to(self.light.irradiance, (T,))
+            self.cosi_face = self.normals @ ks
+            self.ks32 = ks.astype(np.float32)
+        else:
+            self.ks_face, self.e_face, _ = self.light.illumination(tab.centroids)
+            self.cosi_face = np.einsum("ij,ij->i", self.normals, self.ks_face)
+        self.cand_ext = np.append((cosv > 0) & (self.cosi_face > 0), False)
 
-    def _samples(self, pr: NDArray, pc: NDArray, off: NDArray):
-        """Cast and shade the samples of pixels (pr, pc) (P,) at offsets (s, 2).
+    # ------------------------------------------------------------------ rays
+    def _luts(self, off: NDArray, size: tuple[int, int] | None = None):
+        """Per-column and per-row parts of the rays for sub-pixel offsets (s, 2) over the
+        window (or ``size`` = (rows, cols) from its corner, for whole tiles): orthographic
+        origins X (w, s, 3) + Y (h, s, 3); perspective plane coordinates x (w, s), y (h, s)."""
+        r0, r1, c0, c1 = self.window
+        h, w = size or (r1 - r0, c1 - c0)
+        cam = self.camera
+        x, _ = cam.plane_coordinates(np.arange(c0, c0 + w)[:, None] + off[None, :, 0], 0.0)
+        _, y = cam.plane_coordinates(0.0, np.arange(r0, r0 + h)[:, None] + off[None, :, 1])
+        if cam.is_orthographic:
+            return ((x[..., None] * self.x_cam).astype(np.float32),
+                    (self.base + y[..., None] * self.y_cam).astype(np.float32), len(off))
+        return x.astype(np.float32), y.astype(np.float32), len(off)
 
-        Returns values (P·s, 4) float64 (S per sample), hit (P·s,) bool, tri (P·s,) int64,
-        lit (P·s,) bool.
-        """
+    def _directions(self, xs: NDArray, ys: NDArray) -> NDArray:
+        """Unit float32 directions (n, 3) of perspective view-plane coordinates (n,)."""
+        inv = 1.0 / np.sqrt(xs * xs + ys * ys + np.float32(1.0))
+        d = np.empty((len(xs), 3), np.float32)
+        xc, yc, zc = (a.astype(np.float32) for a in (self.x_cam, self.y_cam, self.z_cam))
+        for i in range(3):
+            d[:, i] = (xs * xc[i] + ys * yc[i] - zc[i]) * inv
+        return d
+
+    def _origins(self, d: NDArray) -> NDArray:
+        if self.t0 > 0:
+            return self.base32 + np.float32(self.t0) * d
+        return np.broadcast_to(self.base32, d.shape)
+
+    def _rays(self, pr: NDArray, pc: NDArray, luts) -> tuple[NDArray, NDArray]:
+        """Relative float32 origins and directions (P·s, 3), pixel-major, for window pixels
+        (pr, pc)."""
+        xl, yl, s = luts
+        n = len(pr) * s
+        if self.camera.is_orthographic:
+            o = np.take(xl, pc, axis=0)
+            o += np.take(yl, pr, axis=0)
+            return o.reshape(n, 3), np.broadcast_to(self.dir32, (n, 3))
+        d = self._directions(np.take(xl, pc, axis=0).reshape(n),
+                             np.take(yl, pr, axis=0).reshape(n))
+        return self._origins(d), d
+
+    def _tile_rays(self, tr: NDArray, tc: NDArray, luts) -> tuple[NDArray, NDArray]:
+        """Rays of whole tiles (tile rows tr, tile columns tc): (Nt·TILE²·s, 3), tile-major,
+        row-major inside a tile, pixel-major over samples."""
+        xl, yl, s = luts
+        nt = len(tr)
+        n = nt * TILE * TILE * s
+        if self.camera.is_orthographic:
+            xt = np.take(xl.reshape(-1, TILE, s, 3), tc, axis=0)  # (Nt, TILE, s, 3)
+            yt = np.take(yl.reshape(-1, TILE, s, 3), tr, axis=0)
+            o = yt[:, :, None] + xt[:, None, :]
+            return o.reshape(n, 3), np.broadcast_to(self.dir32, (n, 3))
+        xt = np.take(xl.reshape(-1, TILE, s), tc, axis=0)
+        yt = np.take(yl.reshape(-1, TILE, s), tr, axis=0)
+        xs, ys = np.broadcast_arrays(xt[:, None, :, :], yt[:, :, None, :])
+        d = self._directions(xs.reshape(n), ys.reshape(n))
+        return self._origins(d), d
+
+    def _process(self, o: NDArray, d: NDArray, t_gen: float):
+        """Cast and shade rays generated since ``t_gen``: returns (tri (R,), values (R,)
+        complex128 views of float32 Stokes quadruples, lit (R,))."""
         tm = self.timings
-        t_a = time.perf_counter()
-        o, d = self._rays(pr, pc, off)
         t_b = time.perf_counter()
-        hits = self.caster.cast(o, d, relative=True)
+        tri, t = self.caster.cast_raw(o, d, need_t=self.fidelity == "per_sample")
         t_c = time.perf_counter()
-        tm["raygen"] += t_b - t_a
+        tm["raygen"] += t_b - t_gen
         tm["cast_primary"] += t_c - t_b
         self.stats.rays_primary += len(o)
-        tri, hit = hits.triangle, hits.mask
         if self.fidelity == "per_face":
-            return self._shade_per_face(o, d, hits, tri, hit)
-        return self._shade_per_sample(o, d, hits, tri, hit)
+            values, lit = self._shade_per_face(o, d, tri)
+        else:
+            values, lit = self._shade_per_sample(o, d, tri, t)
+        return tri, values, lit
 
-    def _shadow(self, p: NDArray, ks: NDArray, nrm: NDArray, dist: NDArray | None
-                ) -> NDArray[np.bool_]:
-        """True where the light is blocked (p local float64 hit points (C, 3))."""
-        tm = self.timings
+    def _occluded(self, so: NDArray, ks: NDArray, tmax) -> NDArray[np.bool_]:
         t_a = time.perf_counter()
-        so = p + self.eps * nrm
-        tmax = np.inf if dist is None else np.maximum(dist - 2.0 * self.eps, 0.0)
-        t_b = time.perf_counter()
-        blocked = self.caster.any_hit(so.astype(np.float32), ks, tmax, relative=True)
-        t_c = time.perf_counter()
-        tm["raygen"] += t_b - t_a
-        tm["cast_shadow"] += t_c - t_b
+        blocked = self.caster.occluded_raw(so, ks, tmax)
+        self.timings["cast_shadow"] += time.perf_counter() - t_a
         self.stats.rays_shadow += len(so)
         return blocked
 
-    def _shade_per_face(self, o, d, hits, tri, hit):
+    # ------------------------------------------------------------------ shading
+    def _shade_per_face(self, o: NDArray, d: NDArray, tri: NDArray):
         t_a = time.perf_counter()
-        safe = np.where(hit, tri, 0)
-        cand = hit & self.candidate_face[safe]
+        cand = self.cand_ext[tri]
         idx = np.flatnonzero(cand)
+        code = tri
+        if len(idx):
+            ti = np.take(tri, idx)
+            self._ensure_faces(ti)
+            if self.opt.shadows:
+                t_s = time.perf_counter()
+                oi = np.take(o, idx, axis=0) if o.strides[0] else o[:1]
+                ni = np.take(self.n32, ti, axis=0)
+                if self.camera.is_orthographic:
+                    di = self.dir32
+                    ndot = np.take(self.ndot32, ti)
+                else:
+                    di = np.take(d, idx, axis=0)
+                    ndot = np.einsum("ij,ij->i", ni, di)
+                # The hit point from the triangle's plane (t was not asked of the caster).
+                t = (np.take(self.plane32, ti) - np.einsum("ij,ij->i", ni, oi)) / ndot
+                so = oi + t[:, None] * di
+                so += np.take(self.offset32, ti, axis=0)
+                if self.light.is_distant:
+                    ks = np.broadcast_to(self.ks32, so.shape)
+                    tmax = np.inf
+                else:
+                    ks64, _, dist = self.light.illumination(so + self.caster.origin)
+                    ks = ks64.astype(np.float32)
+                    tmax = np.maximum(dist - 2.0 * self.eps, 0.0)
+                self.timings["raygen"] += time.perf_counter() - t_s
+                self.timings["shade"] += t_s - t_a
+                blocked = self._occluded(so, ks, tmax)
+                t_a = time.perf_counter()
+                code = tri.copy()
+                code[idx[blocked]] = -1
+        values = np.take(self.table_c, code)
+        lit = cand if code is tri else cand & (code >= 0)
         self.timings["shade"] += time.perf_counter() - t_a
-        if self.opt.shadows and len(idx):
-            ct = tri[idx]
-            p = o[idx] + hits.t[idx, None] * (d[idx] if d.strides[0] else d[:1])
-            if self.light.is_distant:
-                ks = np.broadcast_to(self.light.direction_to_light.astype(np.float32),
-                                     (len(idx), 3))
-                dist = None
-            else:
-                ks_w, _, dist = self.light.illumination(p + self.caster.origin)
-                ks = ks_w.astype(np.float32)
-            blocked = self._shadow(p, ks, self.normals[ct], dist)
-            cand[idx[blocked]] = False
-        t_a = time.perf_counter()
-        lit = cand
-        code = np.where(lit, tri, self.T)
-        self._ensure_faces(code)
-        values = self.table[code]
-        self.timings["shade"] += time.perf_counter() - t_a
-        return values, hit, tri, lit
+        return values, lit
 
-    def _ensure_faces(self, code: NDArray) -> None:
-        """Evaluate the per-face table for lit triangles not seen before."""
-        seen = np.zeros(self.T + 1, bool)
-        seen[code] = True
-        new = np.flatnonzero(seen[:-1] & ~self.known)
+    def _ensure_faces(self, tris: NDArray) -> None:
+        """Evaluate the per-face table for (candidate) triangles not seen before."""
+        seen = np.zeros(self.T, bool)
+        seen[tris] = True
+        new = np.flatnonzero(seen & ~self.known)
         if not len(new):
             return
         self.known[new] = True
@@ -437,29 +646,30 @@ class _Renderer:
             self.ks_face[new], kv, self.normals[new], self.mat_n[mi], self.mat_k[mi],
             self.mat_sigma[mi], diffuse_albedo=self.mat_rho[mi], options=self.opt.pbrdf,
             out_basis=basis)
-        self.table[new] = s * (self.cosi_face[new] * self.e_face[new])[:, None]
+        self.table32[new] = s * (self.cosi_face[new] * self.e_face[new])[:, None]
 
-    def _shade_per_sample(self, o, d, hits, tri, hit):
+    def _shade_per_sample(self, o: NDArray, d: NDArray, tri: NDArray, t: NDArray):
         t_a = time.perf_counter()
-        hidx = np.flatnonzero(hit)
+        hidx = np.flatnonzero(tri >= 0)
         ht = tri[hidx]
         dd = (d[hidx] if d.strides[0] else np.broadcast_to(d[0], (len(hidx), 3))).astype(float)
-        p = o[hidx].astype(float) + hits.t[hidx, None] * dd
+        p = o[hidx].astype(float) + np.asarray(t, dtype=float)[hidx, None] * dd
         kv = -dd
         geo_n = self.normals[ht]
         cos_v = np.einsum("ij,ij->i", geo_n, kv)
         ks, e, dist = self.light.illumination(p + self.caster.origin)
         cos_i = np.einsum("ij,ij->i", geo_n, ks)
         ok = (cos_v > 0) & (cos_i > 0)
-        self.timings["shade"] += time.perf_counter() - t_a
         if self.opt.shadows and np.any(ok):
             sel = np.flatnonzero(ok)
-            blocked = self._shadow(p[sel], np.ascontiguousarray(ks[sel], dtype=np.float32),
-                                   geo_n[sel], None if self.light.is_distant else dist[sel])
+            so = (p[sel] + self.eps * geo_n[sel]).astype(np.float32)
+            tmax = np.inf if self.light.is_distant else np.maximum(dist[sel] - 2 * self.eps, 0)
+            self.timings["shade"] += time.perf_counter() - t_a
+            blocked = self._occluded(so, np.ascontiguousarray(ks[sel], dtype=np.float32), tmax)
+            t_a = time.perf_counter()
             ok[sel[blocked]] = False
-        t_a = time.perf_counter()
         sel = np.flatnonzero(ok)
-        values = np.zeros((len(tri), 4))
+        values = np.zeros((len(tri), 4), np.float32)
         if len(sel):
             st = ht[sel]
             mi = self.scene.material_index[st]
@@ -474,7 +684,7 @@ class _Renderer:
         lit = np.zeros(len(tri), bool)
         lit[hidx[sel]] = True
         self.timings["shade"] += time.perf_counter() - t_a
-        return values, hit, tri, lit
+        return values.view(np.complex128).reshape(-1), lit
 
     def _smooth_normals(self, tris: NDArray, p_local: NDArray) -> NDArray:
         """Barycentric interpolation of the per-corner normals at local hit points."""
@@ -496,59 +706,66 @@ class _Renderer:
         return np.where(norm > 0, n / np.where(norm > 0, norm, 1.0), self.normals[tris])
 
     # ------------------------------------------------------------------ passes
-    def _pixel_chunks(self, n_samples: int):
-        """Row blocks of the window, ~chunk_rays samples each: yields (rows, pr, pc)."""
-        r0, r1, c0, c1 = self.window
-        w = c1 - c0
-        rows_per = max(1, self.opt.chunk_rays // max(w * n_samples, 1))
-        cols = np.arange(c0, c1)
-        for a in range(r0, r1, rows_per):
-            rows = np.arange(a, min(a + rows_per, r1))
-            pr = np.repeat(rows, w)
-            pc = np.tile(cols, len(rows))
-            yield rows, pr, pc
-
     def run(self) -> StokesImage:
         cam, opt = self.camera, self.opt
         H, W = cam.height, cam.width
         r0, r1, c0, c1 = self.window
         h, w = r1 - r0, c1 - c0
+        t_a = time.perf_counter()
         S = np.zeros((H, W, 4), np.float32)
         mask = np.zeros((H, W), np.float32)
         mat = np.full((H, W), -1, np.int32)
         face = np.full((H, W), -1, np.int32)
+        s_flat = S.view(np.complex128).reshape(-1)  # one complex128 = one Stokes quadruple
+        m_flat, mat_flat, face_flat = mask.reshape(-1), mat.reshape(-1), face.reshape(-1)
         n = opt.samples
+        adaptive = opt.adaptive and n > 1
         uniform_off = stratified_offsets(n)
-        first_pass_off = stratified_offsets(1) if opt.adaptive else uniform_off
-        s = len(first_pass_off)
-        centre = (n // 2) * n + n // 2 if not opt.adaptive else 0
-        keys = np.zeros((h, w), np.int64) if opt.adaptive and n > 1 else None
-        fidx = self.scene.face_index
-        midx = self.scene.material_index
-        for rows, pr, pc in self._pixel_chunks(s):
-            values, hit, tri, lit = self._samples(pr, pc, first_pass_off)
+        first_off = stratified_offsets(1) if adaptive else uniform_off
+        s = len(first_off)
+        centre = 0 if adaptive else (n // 2) * n + n // 2
+        keys = np.zeros(h * w, np.int32) if adaptive else None
+        tiles = self.cover if self.cover is not None else \
+            np.ones((-(-h // TILE), -(-w // TILE)), bool)
+        th, tw = tiles.shape
+        tr_all, tc_all = np.nonzero(tiles)
+        luts = self._luts(first_off, (th * TILE, tw * TILE))
+        dy, dx = np.divmod(np.arange(TILE * TILE), TILE)
+        partial = th * TILE != h or tw * TILE != w
+        self.timings["output"] += time.perf_counter() - t_a
+        per = max(1, opt.chunk_rays // (TILE * TILE * s))
+        for a in range(0, len(tr_all), per):
+            t_gen = time.perf_counter()
+            tr, tc = tr_all[a:a + per], tc_all[a:a + per]
+            o, d = self._tile_rays(tr, tc, luts)
+            tri, values, lit = self._process(o, d, t_gen)
             t_a = time.perf_counter()
+            pr = (tr[:, None] * TILE + dy).ravel()  # window rows and columns of the pixels
+            pc = (tc[:, None] * TILE + dx).ravel()
             P = len(pr)
-            sl = (slice(rows[0], rows[-1] + 1), slice(c0, c1))
             if s == 1:
-                S[sl] = values.reshape(len(rows), w, 4)
-                mask[sl] = hit.reshape(len(rows), w)
-                ct, chit, clit = tri, hit, lit
+                hit, ct, clit = tri >= 0, tri, lit
             else:
-                S[sl] = values.reshape(P, s, 4).mean(axis=1).reshape(len(rows), w, 4)
-                mask[sl] = hit.reshape(P, s).mean(axis=1).reshape(len(rows), w)
+                values = values.view(np.float32).reshape(P, s, 4).mean(axis=1).view(
+                    np.complex128).reshape(-1)
+                hit = (tri >= 0).reshape(P, s).mean(axis=1)
                 ct = tri.reshape(P, s)[:, centre]
-                chit = hit.reshape(P, s)[:, centre]
                 clit = lit.reshape(P, s)[:, centre]
-            safe = np.where(chit, ct, 0)
-            mat[sl] = np.where(chit, midx[safe], -1).reshape(len(rows), w)
-            face[sl] = np.where(chit, fidx[safe], -1).reshape(len(rows), w)
+            if partial:  # tiles overhanging the image border
+                ok = (pr < h) & (pc < w)
+                pr, pc, values, hit, ct, clit = (x[ok] for x in (pr, pc, values, hit, ct, clit))
+            self.stats.pixels_cast += len(pr)
+            flat = (pr + r0) * W + (pc + c0)
+            s_flat[flat] = values
+            m_flat[flat] = hit
+            fi = np.take(self.fidx_ext, ct)
+            face_flat[flat] = fi
+            mat_flat[flat] = np.take(self.midx_ext, ct)
             if keys is not None:
-                k = np.where(chit, (fidx[safe] + 1) * 2 + clit, 0)
-                keys[rows[0] - r0:rows[-1] + 1 - r0] = k.reshape(len(rows), w)
+                keys[pr * w + pc] = (fi + 1) * 2 + clit
             self.timings["shade"] += time.perf_counter() - t_a
         if keys is not None:
-            self._refine_edges(keys, S, mask, uniform_off)
+            self._refine_edges(keys.reshape(h, w), s_flat, m_flat, uniform_off)
         t_a = time.perf_counter()
         image = StokesImage(S, mask, mat, face, self._metadata(), self.stats)
         self.timings["output"] += time.perf_counter() - t_a
@@ -559,11 +776,13 @@ class _Renderer:
         image.metadata["render"]["edge_pixels"] = self.stats.edge_pixels
         return image
 
-    def _refine_edges(self, keys: NDArray, S: NDArray, mask: NDArray, off: NDArray) -> None:
+    def _refine_edges(self, keys: NDArray, s_flat: NDArray, m_flat: NDArray,
+                      off: NDArray) -> None:
         """Adaptive pass: the n×n pattern in pixels whose centre key differs from a
         neighbour's (8-neighbourhood; outside the window counts as a miss)."""
         t_a = time.perf_counter()
         r0, r1, c0, c1 = self.window
+        h, w = keys.shape
         k = np.pad(keys, 1, constant_values=0)
         edge = np.zeros(k.shape, bool)
         for dr, dc in ((0, 1), (1, 0), (1, 1), (1, -1)):
@@ -573,19 +792,24 @@ class _Renderer:
             edge[1:-1, 1:-1] |= diff
             edge[1 + dr:k.shape[0] - 1 + dr, 1 + dc:k.shape[1] - 1 + dc] |= diff
         edge = edge[1:-1, 1:-1]
-        er, ec = np.nonzero(edge)
-        self.stats.edge_pixels = len(er)
-        self.timings["shade"] += time.perf_counter() - t_a
+        pr_all, pc_all = _rows_cols(edge)
+        self.stats.edge_pixels = len(pr_all)
         s = len(off)
+        luts = self._luts(off)
+        self.timings["shade"] += time.perf_counter() - t_a
+        W = self.camera.width
         per = max(1, self.opt.chunk_rays // s)
-        for a in range(0, len(er), per):
-            pr = er[a:a + per] + r0
-            pc = ec[a:a + per] + c0
-            values, hit, _, _ = self._samples(pr, pc, off)
+        for a in range(0, len(pr_all), per):
+            t_gen = time.perf_counter()
+            pr, pc = pr_all[a:a + per], pc_all[a:a + per]
+            o, d = self._rays(pr, pc, luts)
+            tri, values, _ = self._process(o, d, t_gen)
             t_b = time.perf_counter()
             P = len(pr)
-            S[pr, pc] = values.reshape(P, s, 4).mean(axis=1)
-            mask[pr, pc] = hit.reshape(P, s).mean(axis=1)
+            flat = (pr + r0) * W + (pc + c0)
+            quads = values.view(np.float32).reshape(P, s, 4)
+            s_flat[flat] = quads.mean(axis=1).view(np.complex128).reshape(-1)
+            m_flat[flat] = (tri >= 0).reshape(P, s).mean(axis=1)
             self.timings["shade"] += time.perf_counter() - t_b
 
     def _metadata(self) -> dict[str, Any]:

@@ -16,14 +16,17 @@ from . import (
     common,
     detector,
     face_ops,
+    lightcurve_ops,
     material_ops,
+    orbit_ops,
+    orbit_props,
     panels,
     properties,
     render_ops,
 )
 
 _MODULES = (properties, detector, material_ops, analysis_ops, face_ops, attitude_ops, panels,
-            render_ops, cli)
+            render_ops, orbit_props, orbit_ops, lightcurve_ops, cli)
 
 
 def register(missing_dependencies: list[str] | None = None) -> None:

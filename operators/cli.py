@@ -22,7 +22,8 @@ from ..leopol_addon.errors import LeopolError
 
 COMMAND_ID = "leopol"
 #: Modules (relative to this package) that provide ``add_cli_command(subparsers)``.
-CLI_MODULES: tuple[str, ...] = (".analysis_ops", ".face_ops", ".render_ops")
+CLI_MODULES: tuple[str, ...] = (".analysis_ops", ".face_ops", ".render_ops", ".orbit_ops",
+                                ".lightcurve_ops")
 
 _handles: list[object] = []
 

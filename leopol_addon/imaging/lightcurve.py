@@ -176,6 +176,21 @@ class LightCurve:
     def rays_total(self) -> int:
         return int(self.rays.sum())
 
+    @classmethod
+    def concatenate(cls, parts: list[LightCurve]) -> LightCurve:
+        """One light curve from consecutive pieces (e.g. one per epoch); ``info`` of the first
+        with summed rays, epochs and seconds."""
+        if not parts:
+            raise LeopolError("no light-curve pieces to concatenate")
+        info = dict(parts[0].info)
+        for key in ("rays_total", "epochs", "epochs_rendered", "seconds", "seconds_build",
+                    "seconds_render"):
+            if key in info:
+                info[key] = sum(p.info.get(key, 0) for p in parts)
+        return cls(*(np.concatenate([getattr(p, f) for p in parts]) for f in (
+            "S", "dop", "aop_deg", "sunlit_fraction", "projected_area_m2", "lit_area_m2",
+            "pixel_size_m", "rays")), info=info)
+
     def columns(self) -> dict[str, NDArray]:
         """Named per-epoch columns (for CSV): S0..S3 in m² sr⁻¹, dop, aop_deg, areas, rays."""
         return {

@@ -13,7 +13,8 @@ Files (``<stem>`` default ``lightcurve``):
   single-wavelength pBRDF as the V-band response (M_SUN_V = −26.76, Willmer 2018, ApJS 236, 47).
 * ``<stem>.json`` — the light curve's ``info`` (backend, options, rays, timings), the caller's
   metadata, the column list and the file names.
-* ``<stem>.png`` — S0 (effective area per steradian), DOP, the normalised Stokes q = S1/S0,
+* ``<stem>.png`` — S0 (effective area per steradian; logarithmic over at most
+  :data:`LOG_DECADES` when it varies more than 20-fold), DOP, the normalised Stokes q = S1/S0,
   u = S2/S0 and AoP versus time; epochs the caller marks not visible are shaded. Needs
   matplotlib (``plots=None``: skipped with a note when it cannot be imported, as in
   :mod:`.reports`).
@@ -34,6 +35,8 @@ from ..imaging.lightcurve import LightCurve
 from .atomic import atomic_write_text
 from .reports import _plotting, write_json
 
+#: Decades below the peak shown on the S0 axis when it is logarithmic.
+LOG_DECADES = 8.0
 #: Apparent V magnitude of the Sun (Willmer 2018, ApJS 236, 47, Table 3).
 M_SUN_V = -26.76
 
@@ -105,7 +108,9 @@ def plot_light_curve(lc: LightCurve, path: str | Path, seconds: Sequence[float],
     axes[0].plot(t, s0, color="k", lw=1.2)
     axes[0].set_ylabel("S0 (m² sr⁻¹)\nintensity / solar irradiance")
     if np.any(pos) and s0[pos].max() > 20 * s0[pos].min():
-        axes[0].set_yscale("log")
+        axes[0].set_yscale("log")  # show LOG_DECADES below the peak (pure Priest-Meier lobes
+        top = s0[pos].max()        # fall off by tens of decades away from the glints)
+        axes[0].set_ylim(max(s0[pos].min(), top * 10.0 ** -LOG_DECADES) / 2.0, top * 2.0)
     axes[1].plot(t, np.where(pos, lc.dop, np.nan), color="C3", lw=1.4, label="DOP")
     axes[1].plot(t, q, color="C0", lw=0.9, label="q = S1/S0")
     axes[1].plot(t, u, color="C2", lw=0.9, label="u = S2/S0")

@@ -1,0 +1,242 @@
+"""``leopol.render_light_curve``: the pass as a polarimetric light curve (CSV + plot PNG).
+
+For every epoch of the pass (leopol > Orbit > Pass; the visible part only on request) the
+satellite's meshes — taken in its **body frame** (the model's axes mapped by nadir/wing axis,
+scene units × the unit scale = metres) — are rendered by the core
+(:func:`~..leopol_addon.imaging.lightcurve.light_curve`): an orthographic integration grid of
+``lc_pixels_across`` pixels across the satellite looking along −k_v, a distant Sun along k_s,
+per-face pBRDF evaluation, shadow rays, the image's Stokes vectors summed times the pixel area
+(radiant intensity per unit solar irradiance, m² sr⁻¹), scaled by the Earth-shadow sunlit
+fraction. The camera basis (image up toward the site's zenith) is the one
+``leopol.place_from_orbit`` gives the scene camera, so AoP agrees with renders of the posed
+scene. Sun-pointing wings turn per epoch about their hinge (as ``keyframe_pass`` poses them);
+in the BLENDER attitude mode the scene is evaluated on each epoch's frame (``frame_start + i``,
+as ``keyframe_pass`` lays the pass out), so the satellite's own animation is followed.
+
+Files in the output folder: ``<stem>.csv`` (frame, time_utc, seconds, az/el/range, phase,
+Sun elevation, visible, then the integrated Stokes columns of :mod:`..leopol_addon.io.lightcurve`),
+``<stem>.json``, ``<stem>.png`` and, with "Frame EXRs", ``<stem>_frames/<stem>_NNNNN.exr``
+(each epoch's integration-grid Stokes image). The scene is not changed (except that the PNG
+is loaded as an image); the total number of rays is reported.
+"""
+
+from __future__ import annotations
+
+import bpy
+import numpy as np
+from bpy.props import FloatProperty, StringProperty
+
+from ..leopol_addon.errors import LeopolError
+from . import common, orbit_ops, scene_adapter
+from .orbit_ops import settings
+
+
+def body_frame_geometry(scene: bpy.types.Scene, inputs: orbit_ops.Inputs):
+    """(ArticulatedGeometry in the body frame, metres; the adapter's defaulted-slot list) of
+    the satellite's meshes at the current frame; wings of ``inputs`` become hinges."""
+    from ..leopol_addon.imaging.lightcurve import ArticulatedGeometry, Hinge
+    from ..leopol_addon.imaging.scene import SceneGeometry
+
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    adapted = scene_adapter.adapt_objects(depsgraph, inputs.meshes, scene.leopol.wavelength_nm)
+    g = adapted.geometry
+    mw = np.array(inputs.sat.matrix_world, dtype=float)
+    to_body = inputs.c @ orbit_ops.rotation_of(mw).T
+    unit = scene.unit_settings.scale_length or 1.0
+    v = ((g.vertices - mw[:3, 3]) @ to_body.T) * unit
+    base = SceneGeometry(v, g.triangles, g.material_index, g.materials, g.face_index,
+                         g.object_index, g.object_names)
+    hinges = []
+    for w in inputs.wings:
+        if w.obj.name not in g.object_names:
+            continue  # a wing without mesh: nothing to turn
+        oi = g.object_names.index(w.obj.name)
+        verts = np.unique(g.triangles[g.object_index == oi])
+        pivot = to_body @ (np.array(w.obj.matrix_world.translation) - mw[:3, 3]) * unit
+        hinges.append(Hinge(w.obj.name, verts, pivot, [0.0, 1.0, 0.0]))
+    return ArticulatedGeometry(base, tuple(hinges)), list(adapted.defaulted)
+
+
+def render(context: bpy.types.Context, output_dir: str = "", start: str = "", end: str = "",
+           step_s: float = 0.0, stem: str = "lightcurve"):
+    """Validate, compute and write the light curve; returns (LightCurve, PassGeometry, paths,
+    warnings)."""
+    from ..leopol_addon.imaging.lightcurve import LightCurve, LightCurveOptions, light_curve
+    from ..leopol_addon.io.lightcurve import write_light_curve
+    from ..leopol_addon.io.reports import safe_name
+    from ..leopol_addon.orbit.placement import scene_placement
+
+    scene = context.scene
+    s = settings(scene)
+    inputs = orbit_ops.gather(scene, need_sun=False, need_camera=False)
+    times = orbit_ops.pass_times(scene, start, end, step_s)
+    geo, frames = orbit_ops.pass_geometry_for_frames(inputs, times, s.visible_only,
+                                                     scene.frame_start)
+    pl = scene_placement(geo, inputs.c, s.world_frame.lower())
+    out = common.output_dir(scene, output_dir)
+    stem = safe_name(stem or "lightcurve")
+    options = LightCurveOptions(pixels_across=s.lc_pixels_across, samples=s.lc_samples,
+                                shadows=s.lc_shadows, pbrdf=scene.leopol.options())
+    frames_dir = out / f"{stem}_frames"
+    on_image = None
+    if s.lc_write_exr:
+        from ..leopol_addon.io.exr import write_stokes_exr
+
+        frames_dir.mkdir(parents=True, exist_ok=True)
+
+        def on_image(i: int, image) -> None:
+            image.metadata.update(time_utc=geo.time[i], frame=int(frames[i]),
+                                  satellite=geo.satellite, site=inputs.site.name,
+                                  wavelength_nm=scene.leopol.wavelength_nm,
+                                  k_s_body=pl.k_s[i].tolist(), k_v_body=pl.k_v[i].tolist())
+            write_stokes_exr(image, frames_dir / f"{stem}_{int(frames[i]):05d}.exr")
+
+    n = len(geo)
+    warnings: list[str] = []
+    with common.Progress(context, "lightcurve", n + 1) as progress:
+        def step(i: int, total: int, text: str) -> None:
+            progress.step(f"{geo.time[i - 1]} {text}")
+
+        if inputs.mode == "blender":
+            parts = []
+            current = (scene.frame_current, scene.frame_subframe)
+            try:
+                for i, f in enumerate(frames):
+                    scene.frame_set(int(f))
+                    art, defaulted = body_frame_geometry(scene, inputs)
+                    parts.append(light_curve(
+                        art, pl.k_s[i:i + 1], pl.k_v[i:i + 1],
+                        sunlit_fraction=geo.sunlit_fraction[i:i + 1], options=options,
+                        camera_rotations=pl.camera_rotation_body[i:i + 1],
+                        on_image=None if on_image is None else
+                        (lambda _j, im, i=i: on_image(i, im))))
+                    step(i + 1, n, f"S0 {parts[-1].S[0, 0]:.4g} m2/sr")
+            finally:
+                scene.frame_set(current[0], subframe=current[1])
+            lc = LightCurve.concatenate(parts)
+        else:
+            art, defaulted = body_frame_geometry(scene, inputs)
+            angles = None
+            if art.hinges and pl.wing_angle_rad is not None:
+                angles = np.stack([pl.wing_angle_rad - w.theta for w in inputs.wings
+                                   if w.obj.name in [h.name for h in art.hinges]], axis=1)
+            lc = light_curve(art, pl.k_s, pl.k_v, sunlit_fraction=geo.sunlit_fraction,
+                             hinge_angles=angles, options=options, progress=step,
+                             on_image=on_image, camera_rotations=pl.camera_rotation_body)
+        if defaulted:
+            warnings.append("default optics (Al, sigma 0.2) for " + ", ".join(defaulted))
+        t0 = geo.epochs.utc[0]
+        seconds = (np.asarray(geo.epochs.utc) - t0).astype(np.int64) / 1e9
+        leading = {"frame": [int(f) for f in frames], "time_utc": geo.time,
+                   "seconds": seconds, "az_deg": geo.az_deg, "el_deg": geo.el_deg,
+                   "range_km": geo.range_km, "phase_angle_deg": geo.phase_angle_deg,
+                   "sun_el_deg": geo.sun_el_deg, "visible": geo.visible}
+        meta = {"satellite": geo.satellite, "tle": [inputs.tle.line1, inputs.tle.line2],
+                "site": {"name": inputs.site.name, "lat_deg": inputs.site.lat_deg,
+                         "lon_deg": inputs.site.lon_deg, "height_m": inputs.site.height_m},
+                "attitude": geo.attitude, "world_frame": s.world_frame.lower(),
+                "model_axes": {"nadir": s.nadir_axis, "wing": s.wing_axis},
+                "wavelength_nm": scene.leopol.wavelength_nm, "start_utc": geo.time[0],
+                "end_utc": geo.time[-1], "frames": [int(frames[0]), int(frames[-1])],
+                "camera_basis": "x = image right, y = image up toward the site's zenith "
+                                "(alt-az), propagation toward the observer",
+                "blend_file": bpy.data.filepath or None}
+        title = (f"{geo.satellite} from {inputs.site.name}, {geo.attitude}, "
+                 f"{scene.leopol.wavelength_nm:g} nm — {s.lc_pixels_across} px grid, "
+                 f"{lc.rays_total:,} rays")
+        paths = write_light_curve(
+            lc, out, stem=stem, leading=leading, seconds=seconds, visible=geo.visible,
+            title=title, time_label=f"seconds after {geo.time[0]} (UTC)", metadata=meta)
+        progress.step(f"wrote {', '.join(p.name for p in paths.values())}")
+    if s.lc_write_exr:
+        paths["exr_dir"] = frames_dir
+    return lc, geo, paths, warnings
+
+
+class LEOPOL_OT_render_light_curve(bpy.types.Operator):
+    """Render the pass (leopol > Orbit > Pass) as a polarimetric light curve of the whole
+    satellite: integrated S0, S1, S2, DOP and AoP versus time, CSV + plot PNG"""
+
+    bl_idname = "leopol.render_light_curve"
+    bl_label = "Render Light Curve"
+    bl_options = {'REGISTER'}
+
+    output_dir: StringProperty(
+        name="Output folder", default="", subtype='DIR_PATH', options={'SKIP_SAVE'},
+        description="Folder for the CSV, JSON and PNG; empty: the scene's leopol output folder")
+    stem: StringProperty(name="File name", default="lightcurve", options={'SKIP_SAVE'},
+                         description="File name stem of the outputs")
+    start: StringProperty(name="Start (UTC)", default="", options={'SKIP_SAVE'},
+                          description="First epoch, ISO 8601 UTC; empty: the scene's pass start")
+    end: StringProperty(name="End (UTC)", default="", options={'SKIP_SAVE'},
+                        description="Last epoch, ISO 8601 UTC; empty: the scene's pass end")
+    step_s: FloatProperty(name="Step", default=0.0, min=0.0, options={'SKIP_SAVE'},
+                          description="Step in seconds; 0: the scene's pass step")
+
+    @classmethod
+    def poll(cls, context: bpy.types.Context) -> bool:
+        return context.scene is not None and hasattr(context.scene.leopol, "orbit")
+
+    def execute(self, context: bpy.types.Context) -> set[str]:
+        def body() -> set[str]:
+            lc, geo, paths, warnings = render(context, self.output_dir, self.start, self.end,
+                                              self.step_s, self.stem)
+            if "png" in paths:
+                common.load_images([paths["png"]])
+            for w in warnings:
+                self.report({'WARNING'}, f"leopol: {w}")
+            lit = lc.S[:, 0] > 0
+            s0 = (f"S0 {lc.S[lit, 0].min():.4g}-{lc.S[lit, 0].max():.4g} m2/sr, DOP "
+                  f"{lc.dop[lit].min():.3f}-{lc.dop[lit].max():.3f}" if lit.any()
+                  else "the satellite is dark at every epoch")
+            self.report({'INFO'}, (
+                f"leopol: light curve of {geo.satellite}: {len(lc)} epochs, "
+                f"{lc.rays_total} rays in {lc.info['seconds']:.1f} s ({lc.info['backend']}); "
+                f"{s0}; wrote {paths['csv']}"))
+            common.console(f"lightcurve: {len(lc)} epochs, {lc.rays_total} rays, "
+                           f"{lc.info['seconds']:.2f} s; files: "
+                           + ", ".join(str(p) for p in paths.values()))
+            return {'FINISHED'}
+
+        return common.run_guarded(self, body)
+
+
+CLASSES = (LEOPOL_OT_render_light_curve,)
+register, unregister = bpy.utils.register_classes_factory(CLASSES)
+
+
+def add_cli_command(subparsers) -> None:
+    """``blender -c leopol lightcurve FILE.blend --out DIR [orbit flags] [--pixels N]
+    [--samples N] [--exr] [--no-shadows]``."""
+    p = subparsers.add_parser("lightcurve", help="polarimetric light curve of a pass")
+    orbit_ops.add_orbit_arguments(p)
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.add_argument("--stem", default="lightcurve", help="file name stem (default lightcurve)")
+    p.add_argument("--pixels", type=int, metavar="N", help="grid pixels across the satellite")
+    p.add_argument("--samples", type=int, metavar="N", help="n x n samples per grid pixel")
+    p.add_argument("--exr", action="store_true", help="also write each epoch's EXR")
+    p.add_argument("--no-shadows", action="store_true", help="no shadow rays")
+    p.set_defaults(run=_run_cli)
+
+
+def _run_cli(args) -> int:
+    from . import cli
+
+    scene = cli.open_blend(args.blend)
+    orbit_ops.apply_orbit_arguments(scene, args)
+    s = settings(scene)
+    if args.pixels is not None:
+        if not 4 <= args.pixels <= 4096:
+            raise LeopolError(f"--pixels must be in [4, 4096] (got {args.pixels})")
+        s.lc_pixels_across = args.pixels
+    if args.samples is not None:
+        if not 1 <= args.samples <= 16:
+            raise LeopolError(f"--samples must be in [1, 16] (got {args.samples})")
+        s.lc_samples = args.samples
+    s.lc_write_exr = bool(args.exr)
+    s.lc_shadows = not args.no_shadows
+    status = cli.run_operator(bpy.ops.leopol.render_light_curve,
+                              output_dir=str(args.out), stem=args.stem)
+    if status == 0:
+        orbit_ops._save(args)
+    return status

@@ -145,3 +145,13 @@ def test_previews_written_atomically(tmp_path, rendered):
 def test_read_missing_file(tmp_path):
     with pytest.raises(LeopolError, match="no such EXR"):
         read_stokes_exr(tmp_path / "nope.exr")
+
+
+@pytest.mark.parametrize("compression", ["none", "piz", "rle", "zips"])
+def test_other_lossless_compressions_round_trip(tmp_path, rendered, compression):
+    require("OpenEXR")
+    path = write_stokes_exr(rendered, tmp_path / f"{compression}.exr", compression=compression)
+    back = image_from_exr(path)
+    assert np.array_equal(back.S, rendered.S) and np.array_equal(back.mask, rendered.mask)
+    with pytest.raises(LeopolError, match="compression"):
+        write_stokes_exr(rendered, tmp_path / "x.exr", compression="dwaa")

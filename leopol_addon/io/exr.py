@@ -26,6 +26,7 @@ from numpy.typing import NDArray
 
 from ..errors import LeopolError
 from ..imaging.image import StokesImage
+from ..optics import stokes as st
 from .atomic import atomic_write
 
 #: The channel names, in this order.
@@ -58,18 +59,32 @@ def _json_default(obj: Any) -> Any:
 
 def stokes_channels(image: StokesImage, s0_threshold: float | None = None
                     ) -> dict[str, NDArray[np.float32]]:
-    """The EXR channel arrays (H, W) float32 of an image, keyed by :data:`CHANNELS`."""
-    S = image.S
+    """The EXR channel arrays (H, W) float32 of an image, keyed by :data:`CHANNELS`.
+
+    DOP, AoP and DoCP are evaluated (float64) only where S0 is above the threshold — the
+    same values as :meth:`StokesImage.dop` etc., which are 0 / NaN / 0 elsewhere; the
+    polarizer images use the exact 0/45/90/135° forms ``½(S0 ± S1)``, ``½(S0 ± S2)``."""
+    S = np.asarray(image.S)
     f32 = np.float32
-    pol = image.polarizer_images()
+    h, w = S.shape[:2]
+    s0, s1, s2, s3 = (np.ascontiguousarray(S[..., i], dtype=f32) for i in range(4))
+    thr = image.threshold(s0_threshold)
+    idx = np.flatnonzero(s0.reshape(-1) > thr)
+    sub = S.reshape(-1, 4)[idx].astype(float)
+    dop = np.zeros(h * w, f32)
+    aop = np.full(h * w, np.nan, f32)
+    docp = np.zeros(h * w, f32)
+    dop[idx] = st.dolp(sub, thr)
+    aop[idx] = st.aop_deg(sub, thr)
+    docp[idx] = st.docp(sub, thr)
+    half = f32(0.5)
     ch = {
-        "Stokes.S0": S[..., 0], "Stokes.S1": S[..., 1], "Stokes.S2": S[..., 2],
-        "Stokes.S3": S[..., 3],
-        "DOP.V": image.dop(s0_threshold), "AoP.V": image.aop_deg(s0_threshold),
-        "DoCP.V": image.docp(s0_threshold), "Mask.V": image.mask,
-        "MaterialIndex.V": image.material_index, "FaceIndex.V": image.face_index,
-        "Polarizer.I0": pol[0.0], "Polarizer.I45": pol[45.0], "Polarizer.I90": pol[90.0],
-        "Polarizer.I135": pol[135.0],
+        "Stokes.S0": s0, "Stokes.S1": s1, "Stokes.S2": s2, "Stokes.S3": s3,
+        "DOP.V": dop.reshape(h, w), "AoP.V": aop.reshape(h, w), "DoCP.V": docp.reshape(h, w),
+        "Mask.V": image.mask, "MaterialIndex.V": image.material_index,
+        "FaceIndex.V": image.face_index,
+        "Polarizer.I0": half * (s0 + s1), "Polarizer.I45": half * (s0 + s2),
+        "Polarizer.I90": half * (s0 - s1), "Polarizer.I135": half * (s0 - s2),
     }
     return {name: np.ascontiguousarray(ch[name], dtype=f32) for name in CHANNELS}
 
@@ -101,15 +116,26 @@ def _version() -> str:
     return __version__
 
 
+#: Lossless compressions every Blender version reads, by name.
+COMPRESSIONS = {"zip": "ZIP_COMPRESSION", "zips": "ZIPS_COMPRESSION", "piz": "PIZ_COMPRESSION",
+                "rle": "RLE_COMPRESSION", "none": "NO_COMPRESSION"}
+
+
 def write_stokes_exr(image: StokesImage, path: str | os.PathLike[str],
-                     s0_threshold: float | None = None) -> Path:
+                     s0_threshold: float | None = None, compression: str = "zip") -> Path:
     """Write ``image`` as a multilayer EXR at ``path`` (atomically); return the path.
 
-    Raises :class:`LeopolError` if the file cannot be written (no file is left behind)."""
+    ``compression``: "zip" (default: smallest files), "zips", "piz", "rle" or "none" (fastest
+    to write, ~56 bytes per pixel). Raises :class:`LeopolError` if the file cannot be written
+    (no file is left behind)."""
+    if compression not in COMPRESSIONS:
+        raise LeopolError(f"compression must be one of {', '.join(COMPRESSIONS)} "
+                          f"(got {compression!r})")
     OpenEXR = _openexr()
     target = Path(path)
     channels = stokes_channels(image, s0_threshold)
-    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
+    header = {"compression": getattr(OpenEXR, COMPRESSIONS[compression]),
+              "type": OpenEXR.scanlineimage}
     header.update(header_attributes(image, s0_threshold))
     try:
         with atomic_write(target) as tmp, OpenEXR.File(header, channels) as f:

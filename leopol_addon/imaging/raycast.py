@@ -29,6 +29,7 @@ difference where both triangles are hit at the same t.
 from __future__ import annotations
 
 import itertools
+import operator
 import time
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
@@ -219,24 +220,35 @@ class BVHTreeCaster(RayCaster):
             dist = itertools.repeat(t_max if np.isfinite(t_max) else _FAR)
         else:
             dist = np.minimum(t_max, _FAR).tolist()
-        # A constant origin (perspective) or direction (orthographic) is converted once.
+        # A constant origin (perspective) or direction (orthographic) is converted once;
+        # varying ones go as lazily zipped column lists (faster than ndarray.tolist()).
         oc = _constant_row(o)
         dc = _constant_row(d)
-        ol = itertools.repeat(oc) if oc is not None else o.tolist()
-        dl = itertools.repeat(dc) if dc is not None else d.tolist()
+        ol = itertools.repeat(oc) if oc is not None else _rows(o)
+        dl = itertools.repeat(dc) if dc is not None else _rows(d)
         return list(map(rc, ol, dl, dist))
 
     def _cast(self, o, d, t_max):
         res = self._loop(o, d, t_max)
         # None (a miss) becomes NaN in a float array.
-        tri = np.array([r[2] for r in res], dtype=float)
-        t = np.array([r[3] for r in res], dtype=float)
+        tri = np.array(list(map(_INDEX, res)), dtype=float)
+        t = np.array(list(map(_DISTANCE, res)), dtype=float)
         miss = np.isnan(tri)
         return np.where(miss, -1, tri).astype(np.int64), np.where(miss, np.inf, t)
 
     def _occluded(self, o, d, t_max):
         res = self._loop(o, d, t_max)
-        return ~np.isnan(np.array([r[2] for r in res], dtype=float))
+        return ~np.isnan(np.array(list(map(_INDEX, res)), dtype=float))
+
+
+_INDEX = operator.itemgetter(2)
+_DISTANCE = operator.itemgetter(3)
+
+
+def _rows(a: NDArray):
+    """Rows of an (R, 3) array as tuples of Python floats, lazily."""
+    c = np.asarray(a, dtype=np.float64).T
+    return zip(c[0].tolist(), c[1].tolist(), c[2].tolist(), strict=True)
 
 
 def _constant_row(a: NDArray) -> tuple[float, float, float] | None:

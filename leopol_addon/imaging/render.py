@@ -731,6 +731,7 @@ class _Renderer:
         tr_all, tc_all = np.nonzero(tiles)
         luts = self._luts(first_off, (th * TILE, tw * TILE))
         dy, dx = np.divmod(np.arange(TILE * TILE), TILE)
+        img_off, win_off = dy * W + dx, dy * w + dx
         partial = th * TILE != h or tw * TILE != w
         self.timings["output"] += time.perf_counter() - t_a
         per = max(1, opt.chunk_rays // (TILE * TILE * s))
@@ -740,9 +741,7 @@ class _Renderer:
             o, d = self._tile_rays(tr, tc, luts)
             tri, values, lit = self._process(o, d, t_gen)
             t_a = time.perf_counter()
-            pr = (tr[:, None] * TILE + dy).ravel()  # window rows and columns of the pixels
-            pc = (tc[:, None] * TILE + dx).ravel()
-            P = len(pr)
+            P = len(tr) * TILE * TILE
             if s == 1:
                 hit, ct, clit = tri >= 0, tri, lit
             else:
@@ -751,18 +750,35 @@ class _Renderer:
                 hit = (tri >= 0).reshape(P, s).mean(axis=1)
                 ct = tri.reshape(P, s)[:, centre]
                 clit = lit.reshape(P, s)[:, centre]
+            # Image and window flat indices of the tiles' pixels.
+            flat = ((tr * TILE + r0) * W + tc * TILE + c0)[:, None] + img_off
+            win = None
+            if partial or keys is not None:
+                win = ((tr * TILE) * w + tc * TILE)[:, None] + win_off
             if partial:  # tiles overhanging the image border
+                pr = (tr[:, None] * TILE + dy).ravel()
+                pc = (tc[:, None] * TILE + dx).ravel()
                 ok = (pr < h) & (pc < w)
-                pr, pc, values, hit, ct, clit = (x[ok] for x in (pr, pc, values, hit, ct, clit))
-            self.stats.pixels_cast += len(pr)
-            flat = (pr + r0) * W + (pc + c0)
-            s_flat[flat] = values
-            m_flat[flat] = hit
-            fi = np.take(self.fidx_ext, ct)
-            face_flat[flat] = fi
-            mat_flat[flat] = np.take(self.midx_ext, ct)
+                flat, win, values, hit, ct, clit = (
+                    x[ok] for x in (flat.ravel(), win.ravel(), values, hit, ct, clit))
+            flat = flat.ravel()
+            self.stats.pixels_cast += len(flat)
+            # Misses leave the background as allocated (0, 0, -1, -1): write hits only.
+            any_hit = np.flatnonzero(ct >= 0) if s == 1 else np.flatnonzero(hit > 0)
+            if len(any_hit) < len(flat):
+                f_h = np.take(flat, any_hit)
+                s_flat[f_h] = np.take(values, any_hit)
+                m_flat[f_h] = np.take(hit, any_hit)
+                ct_h = np.take(ct, any_hit)
+                face_flat[f_h] = np.take(self.fidx_ext, ct_h)
+                mat_flat[f_h] = np.take(self.midx_ext, ct_h)
+            else:
+                s_flat[flat] = values
+                m_flat[flat] = hit
+                face_flat[flat] = np.take(self.fidx_ext, ct)
+                mat_flat[flat] = np.take(self.midx_ext, ct)
             if keys is not None:
-                keys[pr * w + pc] = (fi + 1) * 2 + clit
+                keys[win.ravel()] = (np.take(self.fidx_ext, ct) + 1) * 2 + clit
             self.timings["shade"] += time.perf_counter() - t_a
         if keys is not None:
             self._refine_edges(keys.reshape(h, w), s_flat, m_flat, uniform_off)

@@ -139,7 +139,10 @@ def adapt_objects(depsgraph: bpy.types.Depsgraph, objects: list[bpy.types.Object
         world = co @ matrix[:3, :3].T + matrix[:3, 3]
         if np.linalg.det(matrix[:3, :3]) < 0:  # mirrored: keep normals pointing outward
             tri = tri[:, ::-1]
-        slots = [slot.material for slot in obj_eval.material_slots]
+        # The original materials: their leopol settings, not the depsgraph's copies, which
+        # keep stale values until something tags the material for an update.
+        slots = [None if slot.material is None else slot.material.original
+                 for slot in obj_eval.material_slots]
         if slots:
             slot_map = np.array([optics_index(m, f"{obj.name}: slot {i}")
                                  for i, m in enumerate(slots)], dtype=np.int64)

@@ -20,7 +20,9 @@ Radiator                  Radiator_OSR         optical solar reflector tiles (fu
 Wing_L, Wing_R            SolarCell_Si (Si),   3.0 × 1.2 m panels, 4 × 10 cells; the cells sit
                           Panel_Back (Kapton)  under cover glass, modelled as the cell material
                                                itself (Si preset: the glass adds one weak
-                                               reflection at n ≈ 1.46 that this omits)
+                                               reflection at n ≈ 1.46 that this omits), with
+                                               σ = 0.25 (:data:`CELL_SIGMA`: textured cells,
+                                               rougher than the preset's polished wafer)
 Yoke_L, Yoke_R            Body_Al (Al)         booms from bus to wings
 Dish                      Dish_Ti (Ti)         parabolic reflector, 1.0 m diameter, f/D 0.4
 Mast                      Mast_White (white_paint)   1.0 m antenna mast
@@ -34,8 +36,11 @@ M×N = 512×512, 6.5 µm detector behind f = 800 mm optics (≈ 8 m field at 2 k
 Eqs. 13–14, applied by the add-on).
 
 Attitudes (paper Fig. 7; XYZ Euler degrees of ``Satellite``, in its custom property
-``leopol_attitudes``): ``attitude_1`` nominal, ``attitude_2`` yawed 40° and pitched 25°,
-``attitude_3`` rolled 35°, pitched -20°, yawed 120°. ``leopol.set_attitude`` switches them.
+``leopol_attitudes``), chosen so that the wings face the observer in all three:
+``attitude_1`` pitched -35°, yawed -5° (the cells' normal 7° from the Sun-observer bisector:
+bright wings), ``attitude_2`` pitched -20°, yawed 25° (wings dark in intensity, clear in DOP),
+``attitude_3`` rolled 30°, pitched -10°, yawed -30° (the bus shadows part of a wing).
+``leopol.set_attitude`` switches them.
 
 The add-on is registered from this checkout while building (as package ``leopol``), so every
 material's ``material.leopol`` settings are stored in the file.
@@ -55,10 +60,13 @@ from mathutils import Vector
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 ATTITUDES = {
-    "attitude_1": (0.0, 0.0, 0.0),
-    "attitude_2": (0.0, 25.0, 40.0),
-    "attitude_3": (35.0, -20.0, 120.0),
+    "attitude_1": (0.0, -35.0, -5.0),
+    "attitude_2": (0.0, -20.0, 25.0),
+    "attitude_3": (30.0, -10.0, -30.0),
 }
+#: rms slope of the solar cells (textured cells; the Si preset's 0.05 is a polished wafer,
+#: whose narrow lobe leaves the wings black in every view but a glint)
+CELL_SIGMA = 0.25
 MATERIALS = {  # name: (leopol preset, viewport RGBA)
     "MLI_Au": ("Au", (0.85, 0.65, 0.2, 1.0)),
     "Body_Al": ("Al", (0.75, 0.75, 0.78, 1.0)),
@@ -177,6 +185,7 @@ def build(out: Path) -> Path:
         mat.diffuse_color = color
         mat.leopol.enabled = True
         mat.leopol.preset = preset
+    bpy.data.materials["SolarCell_Si"].leopol.sigma = CELL_SIGMA
 
     root = bpy.data.objects.new("Satellite", None)
     scene.collection.objects.link(root)
@@ -215,10 +224,11 @@ def build(out: Path) -> Path:
         for s in range(segs):
             t = 2 * math.pi * s / segs
             verts.append((r * r / (4 * focal), r * math.cos(t), r * math.sin(t)))
-    faces = [(0, 1 + (s + 1) % segs, 1 + s) for s in range(segs)]
+    # wound so that the concave (+X) side's normals point out of it, toward +X
+    faces = [(0, 1 + s, 1 + (s + 1) % segs) for s in range(segs)]
     for i in range(rings - 1):
         a0, b0 = 1 + i * segs, 1 + (i + 1) * segs
-        faces += [(a0 + s, a0 + (s + 1) % segs, b0 + (s + 1) % segs, b0 + s)
+        faces += [(a0 + s, b0 + s, b0 + (s + 1) % segs, a0 + (s + 1) % segs)
                   for s in range(segs)]
     back = len(verts)  # a thin back shell so the dish is closed (seen from behind too)
     verts += [(x - 0.01, y, z) for x, y, z in verts]

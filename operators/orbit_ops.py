@@ -111,6 +111,10 @@ def read_site(scene: bpy.types.Scene):
     from ..leopol_addon.orbit.passes import Observatory
 
     s = settings(scene)
+    if s.site_preset != orbit_props.CUSTOM_SITE:  # the preset's exact (double) values: the
+        for p in orbit_props.load_presets():      # float32 fields round longitude to ~1 m
+            if p["name"] == s.site_preset:
+                return Observatory(p["name"], p["lat_deg"], p["lon_deg"], p.get("height_m", 0))
     try:
         return Observatory(s.site_name.strip() or "site", s.site_lat_deg, s.site_lon_deg,
                            s.site_height_m)

@@ -134,7 +134,9 @@ class LeopolOrbitSettings(bpy.types.PropertyGroup):
         description="Geodetic latitude of the site (WGS84), degrees north")
     site_lon_deg: FloatProperty(
         name="Longitude", default=DEFAULT_SITE["lon_deg"], min=-180.0, max=360.0, precision=6,
-        update=_on_site_typed, description="Longitude of the site, degrees east")
+        update=_on_site_typed,
+        description="Longitude of the site, degrees east (typed values are stored in single "
+                    "precision, ~1 m; a preset's values are used exactly)")
     site_height_m: FloatProperty(
         name="Height", default=float(DEFAULT_SITE.get("height_m", 0.0)), min=-500.0,
         max=10000.0, precision=1, update=_on_site_typed,

@@ -19,6 +19,11 @@ For each backend (embree, Blender's BVHTree):
   numpy → list conversion is excluded);
 * ``ratio`` = render / floor; ``EXR``: writing the 14-channel EXR (separate from the render).
 
+embree runs twice: as leopol uses it by default (``pipeline``: rays of the next batch are
+generated and cast in a worker thread while the current batch is shaded — 2 threads; embree
+releases the GIL) and in the calling thread only ("1 thread"). The floor is always the caster
+alone in one thread. BVHTree holds the GIL, so it always runs in one thread.
+
 Usage: ``.venv/bin/python bench/bench_render.py [--repeats 3] [--quick]`` (``--quick``: 256²
 and 1024² only, 1 repeat, for development). Writes ``bench/results/render.md`` and
 ``render.csv``.
@@ -105,21 +110,23 @@ def camera(size: int) -> Camera:
                   ortho_scale=11.0)
 
 
-def run_case(label: str, scene, size: int, backend: str, repeats: int, tmp: Path) -> dict:
+def run_case(label: str, scene, size: int, backend: str, repeats: int, tmp: Path,
+             pipeline: bool = True) -> dict:
     cam, light = camera(size), DirectionalLight(K_S)
+    options = RenderOptions(pipeline=pipeline)
     t0 = time.perf_counter()
     caster = make_caster(scene, backend)
     SceneTables.of(scene, caster)
     build = time.perf_counter() - t0
     rec = RecordingCaster(caster)
     t0 = time.perf_counter()
-    img = render_stokes(scene, cam, light, RenderOptions(), caster=rec)  # warm-up + record
+    img = render_stokes(scene, cam, light, options, caster=rec)  # warm-up + record
     # Enough repeats for ~1 s per case (the machine is shared: medians of interleaved runs).
     n = int(min(15, max(repeats, np.ceil(1.0 / max(time.perf_counter() - t0, 1e-3)))))
     walls, splits, floors, bare = [], [], [], []
     for _ in range(n):
         t0 = time.perf_counter()
-        img = render_stokes(scene, cam, light, RenderOptions(), caster=caster)
+        img = render_stokes(scene, cam, light, options, caster=caster)
         walls.append(time.perf_counter() - t0)
         splits.append(img.stats.timings)
         floors.append(floor_seconds(caster, rec))
@@ -132,7 +139,8 @@ def run_case(label: str, scene, size: int, backend: str, repeats: int, tmp: Path
     st = img.stats
     row = {
         "scene": label, "triangles": scene.n_triangles, "size": f"{size}x{size}",
-        "backend": backend, "rays_primary": st.rays_primary, "rays_shadow": st.rays_shadow,
+        "backend": backend + ("" if img.stats.pipelined else ", 1 thread"),
+        "rays_primary": st.rays_primary, "rays_shadow": st.rays_shadow,
         "build_ms": 1e3 * build, "raygen_ms": 1e3 * med["raygen"],
         "cast_ms": 1e3 * (med["cast_primary"] + med["cast_shadow"]),
         "shade_ms": 1e3 * med["shade"], "output_ms": 1e3 * med["output"],
@@ -180,7 +188,9 @@ def write_results(rows: list[dict], repeats: int) -> str:
         "*floor* = the identical rays (recorded during the render) cast again by the same "
         "caster alone; *bare loop* = BVHTree.ray_cast over ready-made Python lists (no numpy "
         "conversion). *render* excludes *build* (caster + per-scene tables, cached on the "
-        "caster) and the EXR write.",
+        "caster) and the EXR write. *embree*: leopol's default pipeline (next batch cast in "
+        "a worker thread while this one is shaded: 2 threads); *1 thread*: no pipeline. "
+        "Stage columns are per-stage sums (they overlap when pipelined).",
         "",
         "| " + " | ".join(head) + " |",
         "|" + "---|" * len(head),
@@ -220,10 +230,12 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         for label, scene, size in cases:
             for b in backends:
-                row = run_case(label, scene, size, b, repeats, Path(tmp))
-                print(f"{label:15s} {size:5d}² {b:6s} render {row['render_ms']:8.1f} ms  "
-                      f"floor {row['floor_ms']:8.1f} ms  ratio {row['ratio']:.2f}", flush=True)
-                rows.append(row)
+                for pipeline in ((True, False) if b == "embree" else (False,)):
+                    row = run_case(label, scene, size, b, repeats, Path(tmp), pipeline)
+                    print(f"{label:15s} {size:5d}² {row['backend']:17s} render "
+                          f"{row['render_ms']:8.1f} ms  floor {row['floor_ms']:8.1f} ms  "
+                          f"ratio {row['ratio']:.2f}", flush=True)
+                    rows.append(row)
     print(write_results(rows, repeats))
 
 

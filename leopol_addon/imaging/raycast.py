@@ -62,6 +62,8 @@ class RayCaster(ABC):
     """
 
     name: str = "abstract"
+    #: True if queries release the GIL (another thread can run meanwhile).
+    releases_gil: bool = False
 
     def __init__(self, scene: SceneGeometry) -> None:
         if scene.n_triangles == 0:
@@ -152,9 +154,11 @@ class RayCaster(ABC):
 
 # --------------------------------------------------------------------------- Embree
 class EmbreeCaster(RayCaster):
-    """Embree 4 through PyPI ``embreex`` (``EmbreeScene.run``: batched, float32)."""
+    """Embree 4 through PyPI ``embreex`` (``EmbreeScene.run``: batched, float32; queries
+    release the GIL and are thread-safe, so the renderer overlaps them with shading)."""
 
     name = "embree"
+    releases_gil = True
 
     def _build(self, scene: SceneGeometry) -> None:
         try:

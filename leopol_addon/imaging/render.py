@@ -41,6 +41,7 @@ from __future__ import annotations
 import math
 import os
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field
 from typing import Any, Literal
 
@@ -91,7 +92,10 @@ class RenderOptions:
     options (Smith shadowing, diffuse term); backend: caster for :func:`make_caster` when no
     caster is passed; smooth_shading: interpolate the scene's per-corner normals (forces
     per_sample; the geometric normal still decides visibility); memory_limit_mb: refuse larger
-    requests (None: :func:`default_memory_limit_mb`); chunk_rays: rays per batch.
+    requests (None: :func:`default_memory_limit_mb`); chunk_rays: rays per batch; pipeline:
+    with a caster that releases the GIL (embree), generate and cast the next batch in a
+    second thread while this one is shaded (2 threads; False: everything in the calling
+    thread, as with BVHTree, which holds the GIL).
     """
 
     samples: int = 1
@@ -103,7 +107,8 @@ class RenderOptions:
     backend: str = "auto"
     smooth_shading: bool = False
     memory_limit_mb: float | None = None
-    chunk_rays: int = 1 << 18
+    chunk_rays: int = 1 << 16
+    pipeline: bool = True
 
     def __post_init__(self) -> None:
         if int(self.samples) != self.samples or self.samples < 1:
@@ -139,6 +144,8 @@ class RenderStats:
     ``shade`` (pBRDF evaluation, gathering, accumulation, adaptive edge detection),
     ``output`` (assembling the StokesImage). ``window`` = (row0, row1, col0, col1), half-open;
     ``pixels_cast``: pixels of the first pass (those in covered tiles of the window).
+    ``pipelined``: ray generation + primary casting ran in a worker thread, overlapping the
+    shading (then the stage times add up to more than ``wall_seconds``).
     """
 
     backend: str
@@ -154,6 +161,8 @@ class RenderStats:
     rays_shadow: int = 0
     edge_pixels: int = 0
     faces_evaluated: int = 0
+    pipelined: bool = False
+    wall_seconds: float = 0.0
     timings: dict[str, float] = field(default_factory=dict)
 
     @property
@@ -166,7 +175,8 @@ class RenderStats:
 
     @property
     def total_seconds(self) -> float:
-        return float(sum(self.timings.values()))
+        """Wall time of the render (the stage times overlap when ``pipelined``)."""
+        return self.wall_seconds or float(sum(self.timings.values()))
 
     def as_dict(self) -> dict[str, Any]:
         d = asdict(self)
@@ -566,21 +576,45 @@ class _Renderer:
         d = self._directions(xs.reshape(n), ys.reshape(n))
         return self._origins(d), d
 
-    def _process(self, o: NDArray, d: NDArray, t_gen: float):
-        """Cast and shade rays generated since ``t_gen``: returns (tri (R,), values (R,)
-        complex128 views of float32 Stokes quadruples, lit (R,))."""
-        tm = self.timings
+    def _cast(self, make_rays, *args):
+        """Generate rays (``make_rays(*args)``) and cast them: (o, d, tri, t, seconds
+        generating, seconds casting). Touches no shared state, so it can run in a worker
+        thread while the previous batch is shaded."""
+        t_a = time.perf_counter()
+        o, d = make_rays(*args)
         t_b = time.perf_counter()
         tri, t = self.caster.cast_raw(o, d, need_t=self.fidelity == "per_sample")
-        t_c = time.perf_counter()
-        tm["raygen"] += t_b - t_gen
-        tm["cast_primary"] += t_c - t_b
+        return o, d, tri, t, t_b - t_a, time.perf_counter() - t_b
+
+    def _shade(self, cast) -> tuple[NDArray, NDArray, NDArray]:
+        """Shade one cast batch: returns (tri (R,), values (R,) complex128 views of float32
+        Stokes quadruples, lit (R,))."""
+        o, d, tri, t, t_gen, t_cast = cast
+        self.timings["raygen"] += t_gen
+        self.timings["cast_primary"] += t_cast
         self.stats.rays_primary += len(o)
         if self.fidelity == "per_face":
             values, lit = self._shade_per_face(o, d, tri)
         else:
             values, lit = self._shade_per_sample(o, d, tri, t)
         return tri, values, lit
+
+    def _batches(self, make_rays, arg_list: list[tuple]):
+        """Yield (args, shaded batch) for each argument tuple; with a GIL-releasing caster
+        (embree) the next batch is generated and cast in a worker thread meanwhile."""
+        if not (self.opt.pipeline and getattr(self.caster, "releases_gil", False)
+                and len(arg_list) > 1):
+            for args in arg_list:
+                yield args, self._shade(self._cast(make_rays, *args))
+            return
+        self.stats.pipelined = True
+        with ThreadPoolExecutor(max_workers=1) as pool:
+            future = pool.submit(self._cast, make_rays, *arg_list[0])
+            for i, args in enumerate(arg_list):
+                cast = future.result()
+                if i + 1 < len(arg_list):
+                    future = pool.submit(self._cast, make_rays, *arg_list[i + 1])
+                yield args, self._shade(cast)
 
     def _occluded(self, so: NDArray, ks: NDArray, tmax) -> NDArray[np.bool_]:
         t_a = time.perf_counter()
@@ -735,11 +769,8 @@ class _Renderer:
         partial = th * TILE != h or tw * TILE != w
         self.timings["output"] += time.perf_counter() - t_a
         per = max(1, opt.chunk_rays // (TILE * TILE * s))
-        for a in range(0, len(tr_all), per):
-            t_gen = time.perf_counter()
-            tr, tc = tr_all[a:a + per], tc_all[a:a + per]
-            o, d = self._tile_rays(tr, tc, luts)
-            tri, values, lit = self._process(o, d, t_gen)
+        jobs = [(tr_all[a:a + per], tc_all[a:a + per], luts) for a in range(0, len(tr_all), per)]
+        for (tr, tc, _), (tri, values, lit) in self._batches(self._tile_rays, jobs):
             t_a = time.perf_counter()
             P = len(tr) * TILE * TILE
             if s == 1:
@@ -815,11 +846,8 @@ class _Renderer:
         self.timings["shade"] += time.perf_counter() - t_a
         W = self.camera.width
         per = max(1, self.opt.chunk_rays // s)
-        for a in range(0, len(pr_all), per):
-            t_gen = time.perf_counter()
-            pr, pc = pr_all[a:a + per], pc_all[a:a + per]
-            o, d = self._rays(pr, pc, luts)
-            tri, values, _ = self._process(o, d, t_gen)
+        jobs = [(pr_all[a:a + per], pc_all[a:a + per], luts) for a in range(0, len(pr_all), per)]
+        for (pr, pc, _), (tri, values, _) in self._batches(self._rays, jobs):
             t_b = time.perf_counter()
             P = len(pr)
             flat = (pr + r0) * W + (pc + c0)
@@ -863,10 +891,14 @@ def render_stokes(scene: SceneGeometry, camera: Camera, light: DirectionalLight 
     The result's ``stats`` (:class:`RenderStats`) holds the fidelity chosen and why, the rays
     cast and the timings.
     """
+    start = time.perf_counter()
     opt = options or RenderOptions()
     if not isinstance(opt, RenderOptions):
         raise LeopolError("options must be a RenderOptions")
     image = _Renderer(scene, camera, light, opt, caster).run()
+    image.stats.wall_seconds = time.perf_counter() - start
+    image.metadata["render"]["wall_s"] = image.stats.wall_seconds
+    image.metadata["render"]["pipelined"] = image.stats.pipelined
     if metadata:
         image.metadata.update(metadata)
     return image

@@ -15,7 +15,7 @@ installing anything. Exit status: 0 success, 1 operator failure, 2 bad input.
 
 Extending: a batch command belongs in the add-on (an ``add_cli_command`` in its module, listed
 in ``operators/cli.CLI_MODULES``) so that ``blender -c leopol`` has it too; a command that only
-makes sense here goes into :data:`LOCAL_COMMANDS` (name -> function of the remaining argv
+makes sense here goes into :data:`TOOL_COMMANDS` (name -> function of the remaining argv
 returning an exit status).
 
 Example (the README's pass: the ISS pass over Siding Spring of 2024-10-07, rendered on the
@@ -36,7 +36,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 #: Commands of this tool only (name -> main(argv) -> exit status); others go to the add-on.
-LOCAL_COMMANDS: dict[str, Callable[[list[str]], int]] = {}
+TOOL_COMMANDS: dict[str, Callable[[list[str]], int]] = {}
+LOCAL_COMMANDS = TOOL_COMMANDS  # the same table under its first name
 
 
 def load_addon():
@@ -72,16 +73,16 @@ def _blend_positional(argv: list[str]) -> list[str]:
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    if argv and argv[0] in LOCAL_COMMANDS:
-        return int(LOCAL_COMMANDS[argv[0]](argv[1:]))
+    if argv and argv[0] in TOOL_COMMANDS:
+        return int(TOOL_COMMANDS[argv[0]](argv[1:]))
     addon = load_addon()
     cli = addon.operators.cli
     if not argv or argv[0] in ("-h", "--help"):
         parser = cli.build_parser()
         parser.prog = "tools/leopol_bpy.py"
         parser.print_help()
-        if LOCAL_COMMANDS:
-            print("\ntool-only commands: " + ", ".join(sorted(LOCAL_COMMANDS)))
+        if TOOL_COMMANDS:
+            print("\ntool-only commands: " + ", ".join(sorted(TOOL_COMMANDS)))
         return 0
     return int(cli.execute(_blend_positional(argv)))
 

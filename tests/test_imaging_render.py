@@ -398,3 +398,21 @@ def test_coverage_culling_is_conservative(subdivisions, projection):
     assert full.sum() > 2000
     assert np.array_equal(img.mask > 0, full)
     assert img.stats.pixels_cast < 0.8 * cam.width * cam.height
+
+
+def test_pipelined_and_single_thread_renders_are_identical():
+    """The worker-thread pipeline (embree releases the GIL) changes timing, not results."""
+    require("embreex")
+    scene = meshes.satellite(subdivisions=4)
+    kv = _unit([0.9, -0.6, 0.5])
+    cam = _ortho_camera(kv, (256, 192), 11.0)
+    light = DirectionalLight([-0.7, 0.5, 0.5])
+    for extra in ({}, {"samples": 3, "adaptive": True}):
+        a = render_stokes(scene, cam, light, RenderOptions(chunk_rays=4096, **extra))
+        b = render_stokes(scene, cam, light, RenderOptions(chunk_rays=4096, pipeline=False,
+                                                           **extra))
+        assert a.stats.pipelined and not b.stats.pipelined
+        assert np.array_equal(a.S, b.S) and np.array_equal(a.mask, b.mask)
+        assert np.array_equal(a.face_index, b.face_index)
+        assert a.stats.rays_total == b.stats.rays_total
+        assert a.stats.wall_seconds > 0 and a.stats.total_seconds == a.stats.wall_seconds

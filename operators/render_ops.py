@@ -14,7 +14,10 @@ What it does (issue 4, architecture.md "Data flow"):
    a request larger than the memory limit, and a camera inside the target);
 5. writes ``<stem>.exr`` (multilayer, the channels of :data:`~..leopol_addon.io.exr.CHANNELS`)
    and ``<stem>_{intensity,dop,aop,fusion}.png`` into a hidden staging folder inside the output
-   folder and moves them into place only when all are written: a failed render leaves no file;
+   folder and moves them into place only when all are written: a failed render leaves no file
+   (the EXR with the OpenEXR package where it can write, else with
+   :mod:`~..leopol_addon.io.exr_numpy`: in Debian's Blender 3.4 the bundled OpenEXR clashes
+   with Blender's own libOpenEXR and cannot write);
 6. loads the EXR as a multilayer image (Image Editor) and reports fidelity, rays and timings.
 
 Radiometry: the Sun is taken with irradiance 1, so images are radiance per unit solar
@@ -260,18 +263,14 @@ def blender_reads_leopol_channels() -> bool:
     per session on a 2×2 file in a temporary folder; nothing stays in ``bpy.data``)."""
     global _reads_leopol_channels
     if _reads_leopol_channels is None:
-        from ..leopol_addon.io.exr import _openexr
+        from ..leopol_addon.io.exr_numpy import write_exr
 
-        openexr = _openexr()
         folder = tempfile.mkdtemp(prefix="leopol_exr_probe_")
         try:
-            path = os.path.join(folder, "probe.exr")
             px = np.ones((2, 2), np.float32)
-            with openexr.File({"compression": openexr.ZIP_COMPRESSION,
-                               "type": openexr.scanlineimage},
-                              {"Stokes.S0": px, "Stokes.S1": px, "DOP.V": px}) as f:
-                f.write(path)
-            image = bpy.data.images.load(path)
+            path = write_exr(os.path.join(folder, "probe.exr"),
+                             {"Stokes.S0": px, "Stokes.S1": px, "DOP.V": px})
+            image = bpy.data.images.load(str(path))
             try:
                 found = image_passes(image)
             finally:
@@ -281,23 +280,6 @@ def blender_reads_leopol_channels() -> bool:
         finally:
             shutil.rmtree(folder, ignore_errors=True)
     return _reads_leopol_channels
-
-
-def write_blender_exr(exr_path: Path, target: Path) -> Path:
-    """The companion file: the channels of ``exr_path`` under :func:`blender_channel_name`,
-    the same header (written atomically)."""
-    from ..leopol_addon.io.atomic import atomic_write
-    from ..leopol_addon.io.exr import _openexr, read_stokes_exr
-
-    openexr = _openexr()
-    channels, header = read_stokes_exr(exr_path)
-    keep = {k: v for k, v in header.items() if k.startswith("leopol.")}
-    keep.update(compression=openexr.ZIP_COMPRESSION, type=openexr.scanlineimage)
-    renamed = {blender_channel_name(k): np.ascontiguousarray(v, np.float32)
-               for k, v in channels.items()}
-    with atomic_write(target) as tmp, openexr.File(keep, renamed) as f:
-        f.write(str(tmp))
-    return target
 
 
 def load_multilayer(path: Path) -> tuple[bpy.types.Image, dict[str, list[str]]]:
@@ -310,10 +292,8 @@ def load_multilayer(path: Path) -> tuple[bpy.types.Image, dict[str, list[str]]]:
 
 # --------------------------------------------------------------------------- the job
 def _check_writers() -> None:
-    """OpenEXR and matplotlib must import before a render is started."""
-    from ..leopol_addon.io.exr import _openexr
-
-    _openexr()
+    """matplotlib (previews) must import before a render is started (EXR files are written
+    with OpenEXR where it can write, else with leopol's numpy writer)."""
     try:
         import matplotlib  # noqa: F401
     except ImportError as err:
@@ -339,7 +319,8 @@ def render(context: bpy.types.Context, options: dict, output_dir: str = "",
     """Validate, render, write and load (module docstring); returns the summary dict.
     Raises :class:`LeopolError` for bad input with nothing written and the scene untouched."""
     from ..leopol_addon.imaging.render import RenderOptions, render_stokes, scene_bounds
-    from ..leopol_addon.io.exr import write_stokes_exr
+    from ..leopol_addon.io.exr import CHANNELS
+    from ..leopol_addon.io.exr_numpy import openexr_writes, write_stokes_exr_any
     from ..leopol_addon.io.previews import write_previews
 
     def step(message: str) -> None:
@@ -357,6 +338,7 @@ def render(context: bpy.types.Context, options: dict, output_dir: str = "",
     stem = _stem(options["file_stem"])
     out_dir = _planned_output_dir(scene, output_dir)
     _check_writers()
+    companion = not blender_reads_leopol_channels()
     objects = scene_adapter.scene_mesh_objects(scene, context.view_layer)
     if not objects:
         raise LeopolError(f"scene {scene.name!r} has no visible mesh object to render")
@@ -398,21 +380,24 @@ def render(context: bpy.types.Context, options: dict, output_dir: str = "",
     t_w = time.perf_counter()
     missing = [p for p in (out_dir, *out_dir.parents) if not p.exists()]
     out_dir = common.output_dir(scene, str(out_dir))
-    staging = Path(tempfile.mkdtemp(prefix=".leopol_render_", dir=out_dir))
-    companion = not blender_reads_leopol_channels()
+    image.metadata["exr_writer"] = "OpenEXR" if openexr_writes() else "leopol numpy writer"
+    staging = None
     try:
+        staging = Path(tempfile.mkdtemp(prefix=".leopol_render_", dir=out_dir))
         names = [f"{stem}.exr"] + [f"{stem}_{p}.png" for p in PREVIEW_NAMES]
-        write_stokes_exr(image, staging / names[0])
-        step(f"wrote {names[0]}")
+        _, writer = write_stokes_exr_any(image, staging / names[0])
+        step(f"wrote {names[0]} ({writer})")
         write_previews(image, staging, stem, which=PREVIEW_NAMES)
         step(f"wrote {len(PREVIEW_NAMES)} previews")
         if companion:
             names.append(f"{stem}_blender.exr")
-            write_blender_exr(staging / names[0], staging / names[-1])
+            write_stokes_exr_any(image, staging / names[-1], channel_names={
+                c: blender_channel_name(c) for c in CHANNELS})
         for name in names:
             os.replace(staging / name, out_dir / name)
     except BaseException:
-        shutil.rmtree(staging, ignore_errors=True)
+        if staging is not None:
+            shutil.rmtree(staging, ignore_errors=True)
         for folder in missing:  # the folders this render created, innermost first
             try:
                 folder.rmdir()
@@ -441,6 +426,7 @@ def render(context: bpy.types.Context, options: dict, output_dir: str = "",
         "files": [str(f) for f in files], "image": blender_image.name,
         "image_type": blender_image.type, "image_passes": passes,
         "companion_exr": str(files[-1]) if companion else None,
+        "exr_writer": image.metadata["exr_writer"],
         "defaulted_material_slots": list(adapted.defaulted),
     }
     blender_image[SUMMARY_KEY] = json.dumps(summary)
@@ -476,7 +462,8 @@ def summary_lines(summary: dict) -> list[str]:
         f"{t.get('cast_primary', 0) + t.get('cast_shadow', 0):.2f}, shading "
         f"{t.get('shade', 0) + t.get('raygen', 0) + t.get('output', 0):.2f}, files "
         f"{t['write']:.2f}, image load {t['load']:.2f}",
-        f"wrote {', '.join(Path(f).name for f in summary['files'])} in "
+        f"wrote {', '.join(Path(f).name for f in summary['files'])} (EXR by "
+        f"{summary['exr_writer']}) in "
         f"{Path(summary['files'][0]).parent}; image {summary['image']!r} in the Image Editor",
     ]
     if summary.get("companion_exr"):

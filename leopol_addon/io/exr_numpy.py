@@ -1,0 +1,154 @@
+"""A minimal OpenEXR writer in numpy + zlib, for Pythons where the OpenEXR package cannot write.
+
+Why: inside Debian's Blender 3.4 the ``OpenEXR`` wheel bundled in the legacy zip imports, but
+its writes fail ("Cannot initialize output part: Unable to set long name support flag"):
+Blender has already loaded its own ``libOpenEXR``/``libOpenEXRCore`` 3.1, and the wheel's
+statically linked OpenEXR 3.4 resolves some symbols against them. This module writes the same
+files without any OpenEXR library: :func:`openexr_writes` tells which writer works here.
+
+Format written (OpenEXR 2 file layout, single part, scanline): magic 20000630, version 2 (plus
+the long-names flag 0x400 when a name exceeds 31 bytes); header attributes ``channels``
+(chlist, sorted by name, all FLOAT, sampling 1), ``compression``, ``dataWindow``,
+``displayWindow``, ``lineOrder`` (INCREASING_Y), ``pixelAspectRatio`` 1, ``screenWindowCenter``
+(0, 0), ``screenWindowWidth`` 1, then the caller's string attributes; the offset table
+(uint64 per chunk); chunks of 16 scanlines (ZIP: byte interleave + delta predictor + zlib, or
+the raw bytes where compression would not shrink them, as OpenEXR itself does) or of 1
+scanline (NONE). Within a chunk: for each scanline, for each channel (sorted), its row.
+Array row 0 is the top scanline (y = 0), as everywhere in leopol.
+"""
+
+from __future__ import annotations
+
+import os
+import struct
+import tempfile
+import zlib
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import LeopolError
+from .atomic import atomic_write
+
+MAGIC = 20000630
+LONG_NAMES = 0x400
+COMPRESSION = {"none": (0, 1), "zip": (3, 16)}  # code, scanlines per chunk
+
+_openexr_writes: bool | None = None
+
+
+def _attr(name: str, type_name: str, value: bytes) -> bytes:
+    return (name.encode() + b"\0" + type_name.encode() + b"\0"
+            + struct.pack("<i", len(value)) + value)
+
+
+def _zip_block(raw: bytes) -> bytes:
+    """OpenEXR's ZIP pre-processing (interleave, predictor) and zlib; raw if not smaller."""
+    b = np.frombuffer(raw, np.uint8)
+    t = np.concatenate([b[0::2], b[1::2]])
+    d = t.astype(np.int16)
+    d[1:] = (t[1:].astype(np.int16) - t[:-1].astype(np.int16) + 384) % 256
+    packed = zlib.compress(d.astype(np.uint8).tobytes(), 6)
+    return packed if len(packed) < len(raw) else raw
+
+
+def encode_exr(channels: dict[str, NDArray], attributes: dict[str, str] | None = None,
+               compression: str = "zip") -> bytes:
+    """The bytes of a scanline EXR with FLOAT ``channels`` {name: (H, W)} (row 0 = top) and
+    string ``attributes`` {name: text}."""
+    if compression not in COMPRESSION:
+        raise LeopolError(f"compression must be one of {', '.join(COMPRESSION)} "
+                          f"(got {compression!r})")
+    if not channels:
+        raise LeopolError("an EXR needs at least one channel")
+    names = sorted(channels, key=lambda n: n.encode())
+    arrays = [np.ascontiguousarray(channels[n], dtype="<f4") for n in names]
+    shape = arrays[0].shape
+    if len(shape) != 2 or any(a.shape != shape for a in arrays):
+        raise LeopolError(f"EXR channels must all be (H, W) arrays of one shape "
+                          f"(got {[a.shape for a in arrays]})")
+    height, width = shape
+    if height < 1 or width < 1:
+        raise LeopolError(f"EXR size must be at least 1x1 (got {width}x{height})")
+    attrs = dict(attributes or {})
+    all_names = names + list(attrs)
+    if any(len(n.encode()) > 255 for n in all_names):
+        raise LeopolError("EXR channel and attribute names must be at most 255 bytes")
+    version = 2 | (LONG_NAMES if any(len(n.encode()) > 31 for n in all_names) else 0)
+    code, lines = COMPRESSION[compression]
+    chlist = b"".join(n.encode() + b"\0" + struct.pack("<iB3xii", 2, 0, 1, 1) for n in names)
+    window = struct.pack("<iiii", 0, 0, width - 1, height - 1)
+    header = [
+        _attr("channels", "chlist", chlist + b"\0"),
+        _attr("compression", "compression", bytes([code])),
+        _attr("dataWindow", "box2i", window),
+        _attr("displayWindow", "box2i", window),
+        _attr("lineOrder", "lineOrder", bytes([0])),
+        _attr("pixelAspectRatio", "float", struct.pack("<f", 1.0)),
+        _attr("screenWindowCenter", "v2f", struct.pack("<ff", 0.0, 0.0)),
+        _attr("screenWindowWidth", "float", struct.pack("<f", 1.0)),
+    ]
+    for name, value in attrs.items():
+        header.append(_attr(name, "string", str(value).encode("utf-8")))
+    head = struct.pack("<ii", MAGIC, version) + b"".join(header) + b"\0"
+    # (H, C, W) float32: per scanline, the channels' rows one after the other.
+    stack = np.stack(arrays, axis=1)
+    chunks = []
+    for y0 in range(0, height, lines):
+        raw = stack[y0:y0 + lines].tobytes()
+        data = _zip_block(raw) if code == 3 else raw
+        chunks.append(struct.pack("<ii", y0, len(data)) + data)
+    table_end = len(head) + 8 * len(chunks)
+    offsets, pos = [], table_end
+    for c in chunks:
+        offsets.append(pos)
+        pos += len(c)
+    return head + struct.pack(f"<{len(offsets)}Q", *offsets) + b"".join(chunks)
+
+
+def write_exr(path: str | os.PathLike[str], channels: dict[str, NDArray],
+              attributes: dict[str, str] | None = None, compression: str = "zip") -> Path:
+    """Write :func:`encode_exr` to ``path`` atomically; LeopolError if it cannot."""
+    target = Path(path)
+    data = encode_exr(channels, attributes, compression)
+    try:
+        with atomic_write(target) as tmp:
+            tmp.write_bytes(data)
+    except OSError as err:
+        raise LeopolError(f"cannot write the EXR file {str(target)!r}: {err}") from None
+    return target
+
+
+def openexr_writes() -> bool:
+    """Whether the ``OpenEXR`` package imports and writes a file here (probed once)."""
+    global _openexr_writes
+    if _openexr_writes is None:
+        try:
+            import OpenEXR
+
+            with tempfile.TemporaryDirectory(prefix="leopol_exr_") as folder:
+                path = os.path.join(folder, "probe.exr")
+                with OpenEXR.File({"compression": OpenEXR.ZIP_COMPRESSION,
+                                   "type": OpenEXR.scanlineimage},
+                                  {"V": np.zeros((1, 1), np.float32)}) as f:
+                    f.write(path)
+                _openexr_writes = os.path.getsize(path) > 0
+        except Exception:  # ImportError, or the library's RuntimeError (module docstring)
+            _openexr_writes = False
+    return _openexr_writes
+
+
+def write_stokes_exr_any(image, path: str | os.PathLike[str],
+                         channel_names: dict[str, str] | None = None) -> tuple[Path, str]:
+    """A Stokes image as leopol's multilayer EXR (the channels and header of
+    :mod:`.exr`) with OpenEXR where it writes, else with :func:`write_exr`; returns
+    (path, writer). ``channel_names`` renames channels (e.g. for Blender's reader)."""
+    from .exr import header_attributes, stokes_channels, write_stokes_exr
+
+    if channel_names is None and openexr_writes():
+        return write_stokes_exr(image, path), "OpenEXR"
+    channels = stokes_channels(image)
+    if channel_names:
+        channels = {channel_names.get(k, k): v for k, v in channels.items()}
+    return write_exr(path, channels, header_attributes(image)), "leopol numpy writer"

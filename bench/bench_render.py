@@ -139,7 +139,7 @@ def run_case(label: str, scene, size: int, backend: str, repeats: int, tmp: Path
     st = img.stats
     row = {
         "scene": label, "triangles": scene.n_triangles, "size": f"{size}x{size}",
-        "backend": backend + ("" if img.stats.pipelined else ", 1 thread"),
+        "backend": backend + ("" if backend != "embree" or pipeline else ", 1 thread"),
         "rays_primary": st.rays_primary, "rays_shadow": st.rays_shadow,
         "build_ms": 1e3 * build, "raygen_ms": 1e3 * med["raygen"],
         "cast_ms": 1e3 * (med["cast_primary"] + med["cast_shadow"]),

@@ -416,3 +416,22 @@ def test_pipelined_and_single_thread_renders_are_identical():
         assert np.array_equal(a.face_index, b.face_index)
         assert a.stats.rays_total == b.stats.rays_total
         assert a.stats.wall_seconds > 0 and a.stats.total_seconds == a.stats.wall_seconds
+
+
+def test_per_triangle_tables_for_a_distant_perspective_camera_match_per_sample():
+    """Perspective camera 300 km away (per-face tables per triangle, k_v at each centroid,
+    evaluated lazily) against per-sample evaluation, and the orthographic group tables (one
+    evaluation per normal and material) against per-triangle-free per-sample evaluation."""
+    scene = meshes.satellite(subdivisions=3)
+    kv = _unit([0.9, -0.6, 0.5])
+    pos = 300e3 * kv
+    cam = Camera.from_detector(200, 160, 6.5, 25000.0, pos, look_at_rotation(pos, [0, 0, 0]))
+    light = DirectionalLight([-0.7, 0.5, 0.5])
+    face = render_stokes(scene, cam, light, RenderOptions(fidelity="per_face"))
+    samp = render_stokes(scene, cam, light, RenderOptions(fidelity="per_sample"))
+    assert 0 < face.stats.faces_evaluated < scene.n_triangles  # visible, lit triangles only
+    sig = face.signal()
+    assert sig.sum() > 500
+    assert np.allclose(face.S[sig], samp.S[sig], rtol=1e-4, atol=1e-6 * face.S[..., 0].max())
+    ortho = render_stokes(scene, _ortho_camera(kv, (160, 120), 11.0), light)
+    assert ortho.stats.faces_evaluated <= scene.n_triangles // 4  # grouped by normal

@@ -260,6 +260,7 @@ class SceneTables:
         self.plane32 = np.einsum("ij,ij->i", self.normals, v0).astype(np.float32)
         self._scene = scene
         self._centroids: NDArray | None = None
+        self._groups: tuple[NDArray, NDArray, NDArray] | None = None
         self.bound_points = self._bound_points(scene)
 
     @staticmethod
@@ -301,6 +302,18 @@ class SceneTables:
             a, b, c = self.corner_index
             self._centroids = (v[a] + v[b] + v[c]) / 3.0
         return self._centroids
+
+    @property
+    def normal_groups(self) -> tuple[NDArray, NDArray, NDArray]:
+        """Triangles grouped by (normal rounded to 1e-12, material): (group of each triangle
+        (T,) int64, group normals (G, 3), group materials (G,)). Under a distant Sun and an
+        orthographic camera all triangles of a group have the same Stokes vector."""
+        if self._groups is None:
+            key = np.column_stack([np.round(self.normals, 12),
+                                   self._scene.material_index.astype(float)])
+            uniq, inverse = np.unique(key, axis=0, return_inverse=True)
+            self._groups = (inverse.reshape(-1), uniq[:, :3], uniq[:, 3].astype(np.int64))
+        return self._groups
 
     @staticmethod
     def cached(scene: SceneGeometry, caster: RayCaster) -> SceneTables | None:
@@ -495,6 +508,9 @@ class _Renderer:
         if self.fidelity != "per_face":
             return
         self.n32, self.offset32, self.plane32 = tab.n32, tab.offset32, tab.plane32
+        self.table_complete = False
+        if cam.is_orthographic and self.light.is_distant and self._group_tables():
+            return
         self.table32 = np.zeros((T + 1, 4), np.float32)  # last row: miss / unlit
         # The same memory as one complex128 per row: 1-D gathers are much faster.
         self.table_c = self.table32.view(np.complex128).reshape(-1)
@@ -516,6 +532,37 @@ class _Renderer:
             self.ks_face, self.e_face, _ = self.light.illumination(tab.centroids)
             self.cosi_face = np.einsum("ij,ij->i", self.normals, self.ks_face)
         self.cand_ext = np.append((cosv > 0) & (self.cosi_face > 0), False)
+
+    def _group_tables(self) -> bool:
+        """Distant Sun and orthographic camera: k_s and k_v are the same everywhere, so the
+        Stokes vector depends on (normal, material) only. When the mesh has many coplanar
+        triangles (subdivided or flat-shaded: at most T/4 groups) evaluate each group once
+        and expand the tables by triangle; else False (per-triangle tables, lazily)."""
+        T = self.T
+        gid, g_normals, g_mat = self.tab.normal_groups
+        g = len(g_normals)
+        if g > T // 4:
+            return False
+        cam, ks, kv = self.camera, self.light.direction_to_light, self.z_cam
+        self.stats.faces_evaluated = g
+        cosv = g_normals @ kv
+        cosi = g_normals @ ks
+        cand = (cosv > 0) & (cosi > 0)
+        s = pbrdf_stokes_unpolarized(
+            np.broadcast_to(ks, (g, 3)), np.broadcast_to(kv, (g, 3)), g_normals,
+            self.mat_n[g_mat], self.mat_k[g_mat], self.mat_sigma[g_mat],
+            diffuse_albedo=self.mat_rho[g_mat], options=self.opt.pbrdf,
+            out_basis=cam.stokes_basis(np.broadcast_to(kv, (g, 3))))
+        g_table = np.zeros((g + 1, 4), np.float32)  # row g: miss / unlit
+        g_table[:g] = s * np.where(cand, cosi * self.light.irradiance, 0.0)[:, None]
+        gid_ext = np.append(gid, g)
+        self.table32 = np.take(g_table, gid_ext, axis=0)
+        self.table_c = self.table32.view(np.complex128).reshape(-1)
+        self.cand_ext = np.take(np.append(cand, False), gid_ext)
+        self.ndot32 = np.take((-cosv).astype(np.float32), gid)
+        self.ks32 = ks.astype(np.float32)
+        self.table_complete = True
+        return True
 
     # ------------------------------------------------------------------ rays
     def _luts(self, off: NDArray, size: tuple[int, int] | None = None):
@@ -666,6 +713,8 @@ class _Renderer:
 
     def _ensure_faces(self, tris: NDArray) -> None:
         """Evaluate the per-face table for (candidate) triangles not seen before."""
+        if self.table_complete:
+            return
         seen = np.zeros(self.T, bool)
         seen[tris] = True
         new = np.flatnonzero(seen & ~self.known)

@@ -435,3 +435,21 @@ def test_per_triangle_tables_for_a_distant_perspective_camera_match_per_sample()
     assert np.allclose(face.S[sig], samp.S[sig], rtol=1e-4, atol=1e-6 * face.S[..., 0].max())
     ortho = render_stokes(scene, _ortho_camera(kv, (160, 120), 11.0), light)
     assert ortho.stats.faces_evaluated <= scene.n_triangles // 4  # grouped by normal
+
+
+def test_degenerate_triangles_are_ignored():
+    """Zero-area triangles (as exported meshes sometimes carry) change nothing, in the
+    grouped per-face tables too."""
+    scene = _box_and_plate(2)
+    bad = SceneGeometry(np.vstack([scene.vertices, [[0.1, 0.1, 0.1]] * 3]),
+                        np.vstack([scene.triangles, [[len(scene.vertices)] * 3,
+                                                     [0, 0, 1]]]),
+                        np.append(scene.material_index, [0, 0]), scene.materials,
+                        face_index=np.append(scene.face_index, [99, 98]))
+    cam = _ortho_camera(KV, (80, 64))
+    for fidelity in ("per_face", "per_sample"):
+        a = render_stokes(scene, cam, DirectionalLight(KS), RenderOptions(fidelity=fidelity))
+        b = render_stokes(bad, cam, DirectionalLight(KS), RenderOptions(fidelity=fidelity))
+        if fidelity == "per_face":
+            assert b.stats.faces_evaluated <= bad.n_triangles // 4  # the grouped tables
+        assert np.array_equal(a.S, b.S) and np.array_equal(a.face_index, b.face_index)

@@ -1,9 +1,13 @@
 """Ray-cast Stokes images: ``render_stokes(scene, camera, light, options) -> StokesImage``.
 
-Pipeline (architecture.md): rays only inside the target's projected bounding box → nearest hit
-(primary rays) → visibility and self-shadow tests (shadow rays toward the light) → Stokes per
-sample ``S = f · cos θi · E · (1, 0, 0, 0)`` in the camera basis (physics.md §6) → pixel value
-= mean over the pixel's samples (misses and unlit samples contribute 0).
+Pipeline (architecture.md): rays only inside the target's projected bounding box, and there
+only in the 8×8-pixel tiles touched by the projected bounds of some triangle (of clusters of
+neighbouring triangles above 4096 triangles) → nearest hit (primary rays) → visibility and
+self-shadow tests (shadow rays toward the light) → Stokes per sample
+``S = f · cos θi · E · (1, 0, 0, 0)`` in the camera basis (physics.md §6) → pixel value = mean
+over the pixel's samples (misses and unlit samples contribute 0). Rays go in batches of
+``chunk_rays``; with embree (which releases the GIL) the next batch is generated and cast in a
+worker thread while the current one is shaded (``pipeline``).
 
 Sampling: ``samples = n`` gives an n×n stratified pattern per pixel (n = 1: the pixel centre).
 ``adaptive=True`` casts the pixel centre first and the n×n pattern only in *edge* pixels —
@@ -14,7 +18,8 @@ centre sample sees are missed (use uniform sampling for those).
 Fidelity (architecture.md "Model no more than a scene needs"):
 * ``per_face`` evaluates the pBRDF once per hit triangle with k_s and k_v taken at the
   triangle's centroid (exact for a directional Sun and an orthographic camera, where both are
-  constant) and gathers by triangle index;
+  constant — then once per group of coplanar triangles of one material) and gathers by
+  triangle index;
 * ``per_sample`` evaluates it at every lit sample (near field: a lamp or a close perspective
   camera; and smooth shading, which interpolates per-corner normals);
 * ``auto`` picks per_face when the angular spreads of k_s and k_v across the target — the
@@ -31,9 +36,13 @@ Mask = fraction of the pixel's samples that hit the target (lit or not). Materia
 FaceIndex (the scene's ``face_index``, i.e. the source polygon) come from the sample nearest the
 pixel centre (the centre sample for odd n and in adaptive mode), −1 for background.
 
-Memory: before anything is allocated the request is estimated (``RenderStats``-independent:
-image and output buffers per pixel, rays per chunk, per-triangle tables) and refused with a
+Memory: before anything is allocated the request is estimated (image and output buffers per
+pixel, rays per batch, per-triangle tables: :func:`estimate_memory_bytes`) and refused with a
 :class:`LeopolError` stating the need when it exceeds ``memory_limit_mb``.
+
+For callers that render one scene many times (benchmarks, passes, the Mitsuba comparison):
+build the caster once (:func:`~leopol_addon.imaging.raycast.make_caster`) and pass it as
+``caster=``; the per-scene tables are cached on it, so later renders report ``build = 0``.
 """
 
 from __future__ import annotations
@@ -60,7 +69,7 @@ from .scene import SceneGeometry
 Fidelity = Literal["auto", "per_face", "per_sample"]
 
 #: Bytes per image pixel: the StokesImage (S float32 ×4, mask, two int32 index planes = 28)
-#: plus the EXR/preview products and their float64 temporaries (~56).
+#: plus the 14 float32 EXR channels (56).
 BYTES_PER_PIXEL = 28 + 56
 #: Side (pixels) of the tiles of the coverage test: rays are cast only in tiles touched by
 #: some triangle's projected bounding box.
@@ -547,7 +556,8 @@ class _Renderer:
         self.stats.faces_evaluated = g
         cosv = g_normals @ kv
         cosi = g_normals @ ks
-        cand = (cosv > 0) & (cosi > 0)
+        cand = (cosv > 0) & (cosi > 0)  # false for degenerate triangles (zero normal)
+        g_normals = np.where(np.any(g_normals, axis=1)[:, None], g_normals, [0.0, 0.0, 1.0])
         s = pbrdf_stokes_unpolarized(
             np.broadcast_to(ks, (g, 3)), np.broadcast_to(kv, (g, 3)), g_normals,
             self.mat_n[g_mat], self.mat_k[g_mat], self.mat_sigma[g_mat],

@@ -453,3 +453,27 @@ def test_degenerate_triangles_are_ignored():
         if fidelity == "per_face":
             assert b.stats.faces_evaluated <= bad.n_triangles // 4  # the grouped tables
         assert np.array_equal(a.S, b.S) and np.array_equal(a.face_index, b.face_index)
+
+
+def test_smooth_shading_uses_the_interpolated_normal():
+    """Per-corner normals tilted 10 deg from a flat plate's: every lit pixel shows the BRDF
+    and cosine of the tilted normal (the interpolation of equal corner normals), while the
+    geometric normal still decides visibility; without smooth_normals it is refused."""
+    plate = meshes.plate((0, 0, 0), (2, 0, 0), (0, 2, 0), subdivisions=2)
+    tilt = np.array([np.sin(np.radians(10)), 0.0, np.cos(np.radians(10))])
+    base = meshes.merge([plate], [AL])
+    smooth = SceneGeometry(base.vertices, base.triangles, base.material_index, base.materials,
+                           smooth_normals=np.broadcast_to(tilt, (base.n_triangles, 3, 3)))
+    ks = _unit([0.3, 0.2, 1.0])
+    kv = _unit([-0.5, 0.1, 1.0])
+    cam = _ortho_camera(kv, (64, 64), 3.0)
+    img = render_stokes(smooth, cam, DirectionalLight(ks), RenderOptions(smooth_shading=True))
+    assert img.stats.fidelity == "per_sample" and "smooth" in img.stats.fidelity_reason
+    lit = img.S[..., 0] > 0
+    assert lit.sum() > 1000
+    s0 = priest_meier_f00(ks, kv, tilt, AL.n, AL.k, AL.sigma) * (tilt @ ks)
+    assert np.allclose(img.S[lit, 0], s0, rtol=1e-5)
+    flat = render_stokes(smooth, cam, DirectionalLight(ks))
+    assert not np.allclose(flat.S[lit, 0], s0, rtol=1e-2)  # the option matters
+    with pytest.raises(LeopolError, match="smooth_normals"):
+        render_stokes(base, cam, DirectionalLight(ks), RenderOptions(smooth_shading=True))

@@ -767,13 +767,17 @@ class _Renderer:
             st = ht[sel]
             mi = self.scene.material_index[st]
             shade_n = geo_n[sel]
+            cos_shade = cos_i[sel]
             if self.opt.smooth_shading:
+                # The shading normal drives the BRDF and the cosine; the geometric normal
+                # decided visibility above.
                 shade_n = self._smooth_normals(st, p[sel])
+                cos_shade = np.maximum(np.einsum("ij,ij->i", shade_n, ks[sel]), 0.0)
             basis = self.camera.stokes_basis(kv[sel])
             s = pbrdf_stokes_unpolarized(
                 ks[sel], kv[sel], shade_n, self.mat_n[mi], self.mat_k[mi], self.mat_sigma[mi],
                 diffuse_albedo=self.mat_rho[mi], options=self.opt.pbrdf, out_basis=basis)
-            values[hidx[sel]] = s * (cos_i[sel] * e[sel])[:, None]
+            values[hidx[sel]] = s * (cos_shade * e[sel])[:, None]
         lit = np.zeros(len(tri), bool)
         lit[hidx[sel]] = True
         self.timings["shade"] += time.perf_counter() - t_a

@@ -3,10 +3,13 @@
 For every epoch of the pass (leopol > Orbit > Pass; the visible part only on request) the
 satellite's meshes — taken in its **body frame** (the model's axes mapped by nadir/wing axis,
 scene units × the unit scale = metres) — are rendered by the core
-(:func:`~..leopol_addon.imaging.lightcurve.light_curve`): an orthographic integration grid of
-``lc_pixels_across`` pixels across the satellite looking along −k_v, a distant Sun along k_s,
-per-face pBRDF evaluation, shadow rays, the image's Stokes vectors summed times the pixel area
-(radiant intensity per unit solar irradiance, m² sr⁻¹), scaled by the Earth-shadow sunlit
+(:func:`~..leopol_addon.imaging.lightcurve.light_curve`) for a distant Sun along k_s and a
+distant observer along k_v with per-face pBRDF evaluation and shadow rays: by default
+(``lc_method`` FACES) each face's exact Stokes vector times its exact projected area times its
+visible-and-lit fraction (sampled with rays at ``lc_pixels_across`` samples across the
+satellite), or (GRID) an orthographic integration image of ``lc_pixels_across`` pixels across
+the satellite summed times the pixel area — radiant intensity per unit solar irradiance,
+m² sr⁻¹ — scaled by the Earth-shadow sunlit
 fraction. The camera basis (image up toward the site's zenith) is the one
 ``leopol.place_from_orbit`` gives the scene camera, so AoP agrees with renders of the posed
 scene. Sun-pointing wings turn per epoch about their hinge (as ``keyframe_pass`` poses them);
@@ -75,8 +78,9 @@ def render(context: bpy.types.Context, output_dir: str = "", start: str = "", en
     pl = scene_placement(geo, inputs.c, s.world_frame.lower())
     out = common.output_dir(scene, output_dir)
     stem = safe_name(stem or "lightcurve")
-    options = LightCurveOptions(pixels_across=s.lc_pixels_across, samples=s.lc_samples,
-                                shadows=s.lc_shadows, pbrdf=scene.leopol.options())
+    options = LightCurveOptions(method=s.lc_method.lower(), pixels_across=s.lc_pixels_across,
+                                samples=s.lc_samples, shadows=s.lc_shadows,
+                                pbrdf=scene.leopol.options())
     frames_dir = out / f"{stem}_frames"
     on_image = None
     if s.lc_write_exr:
@@ -142,7 +146,8 @@ def render(context: bpy.types.Context, output_dir: str = "", start: str = "", en
                                 "(alt-az), propagation toward the observer",
                 "blend_file": bpy.data.filepath or None}
         title = (f"{geo.satellite} from {inputs.site.name}, {geo.attitude}, "
-                 f"{scene.leopol.wavelength_nm:g} nm — {s.lc_pixels_across} px grid, "
+                 f"{scene.leopol.wavelength_nm:g} nm — {s.lc_method.lower()}, "
+                 f"{s.lc_pixels_across} px across, "
                  f"{lc.rays_total:,} rays")
         paths = write_light_curve(
             lc, out, stem=stem, leading=leading, seconds=seconds, visible=geo.visible,
@@ -212,7 +217,9 @@ def add_cli_command(subparsers) -> None:
     orbit_ops.add_orbit_arguments(p)
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.add_argument("--stem", default="lightcurve", help="file name stem (default lightcurve)")
-    p.add_argument("--pixels", type=int, metavar="N", help="grid pixels across the satellite")
+    p.add_argument("--method", choices=("faces", "grid"), help="integrator (default faces)")
+    p.add_argument("--pixels", type=int, metavar="N",
+                   help="pixels across the satellite: sample density / grid size (default 64)")
     p.add_argument("--samples", type=int, metavar="N", help="n x n samples per grid pixel")
     p.add_argument("--exr", action="store_true", help="also write each epoch's EXR")
     p.add_argument("--no-shadows", action="store_true", help="no shadow rays")
@@ -233,6 +240,8 @@ def _run_cli(args) -> int:
         if not 1 <= args.samples <= 16:
             raise LeopolError(f"--samples must be in [1, 16] (got {args.samples})")
         s.lc_samples = args.samples
+    if args.method:
+        s.lc_method = args.method.upper()
     s.lc_write_exr = bool(args.exr)
     s.lc_shadows = not args.no_shadows
     status = cli.run_operator(bpy.ops.leopol.render_light_curve,

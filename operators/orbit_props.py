@@ -215,6 +215,13 @@ class LeopolOrbitSettings(bpy.types.PropertyGroup):
         description="Keep only epochs where the satellite is above the horizon, sunlit, and "
                     "the Sun is below -6 deg at the site")
 
+    lc_method: EnumProperty(
+        name="Integrator", default='FACES', items=[
+            ('FACES', "Faces", "Exact per-face Stokes and projected area; rays only for the "
+                               "visible, lit fraction of each face (jittered samples)"),
+            ('GRID', "Grid", "An orthographic integration image per epoch (render_stokes), "
+                             "summed over its pixels"),
+        ], description="Light curve: how the integrated Stokes vector is computed")
     lc_pixels_across: IntProperty(
         name="Grid pixels", default=64, min=4, soft_max=512, max=4096,
         description="Light curve: integration-grid pixels across the satellite's diameter "

@@ -62,32 +62,37 @@ GEOMETRIES = [  # (theta_i, phi_i, theta_r, phi_r) of k_s and k_v over the plate
     (30, 0, 40, 150), (45, 0, 45, 180), (60, 20, 10, 250), (15, 100, 70, 300), (50, 0, 50, 0)]
 
 
+@pytest.mark.parametrize("method", ["faces", "grid"])
 @pytest.mark.parametrize(("material", "nk"), [("Al", AL), ("Si", SI)])
-def test_flat_plate_against_the_closed_form(material: str, nk: tuple[float, float]) -> None:
+def test_flat_plate_against_the_closed_form(material: str, nk: tuple[float, float],
+                                            method: str) -> None:
     ks = np.array([unit(a, b) for a, b, _, _ in GEOMETRIES])
     kv = np.array([unit(c, d) for _, _, c, d in GEOMETRIES])
     up = np.array([[0.3, 1.0, 0.2]] * len(ks))
     lit = np.array([1.0, 0.75, 1.0, 0.3, 1.0])
     length, width = 2.0, 1.3
     g = plate(length, width, nk)
-    lc = light_curve(g, ks, kv, up, lit, options=LightCurveOptions(pixels_across=96,
-                                                                   backend="numpy"))
+    lc = light_curve(g, ks, kv, up, lit, options=LightCurveOptions(
+        method=method, pixels_across=96, backend="numpy"))
     normal = np.broadcast_to([0.0, 0.0, 1.0], ks.shape)
     f = pbrdf_stokes_unpolarized(ks, kv, normal, nk[0], nk[1], 0.2)
     cos_i, cos_r = ks[:, 2], kv[:, 2]
-    # exact bookkeeping: every hit pixel has S0 = f cos(theta_i); S_int = that x hit area
-    np.testing.assert_allclose(lc.S[:, 0], f[:, 0] * cos_i * lc.projected_area_m2 * lit,
-                               rtol=1e-6)
-    # hit area vs the projected plate area A cos(theta_r): Nosarzewska's bound
-    p = lc.pixel_size_m
     area = length * width * cos_r
-    perimeter = 2 * (length + width)  # >= the projected (foreshortened) plate's perimeter
-    bound = (perimeter / p / 2 + 1) * p**2
-    assert np.all(np.abs(lc.projected_area_m2 - area) < bound)
+    exact = f[:, 0] * cos_i * cos_r * length * width * lit  # I / E = f cos(th_i) cos(th_r) A
+    if method == "faces":  # exact: unoccluded faces, exact areas
+        np.testing.assert_allclose(lc.S[:, 0], exact, rtol=1e-9)
+        np.testing.assert_allclose(lc.projected_area_m2, area, rtol=1e-12)
+    else:
+        # exact bookkeeping: every hit pixel has S0 = f cos(theta_i); S_int = that x hit area
+        np.testing.assert_allclose(lc.S[:, 0], f[:, 0] * cos_i * lc.projected_area_m2 * lit,
+                                   rtol=1e-6)
+        # hit area vs the projected plate area A cos(theta_r): Nosarzewska's bound
+        p = lc.pixel_size_m
+        perimeter = 2 * (length + width)  # >= the projected (foreshortened) perimeter
+        bound = (perimeter / p / 2 + 1) * p**2
+        assert np.all(np.abs(lc.projected_area_m2 - area) < bound)
+        assert np.all(np.abs(lc.S[:, 0] / exact - 1) < bound / area)
     np.testing.assert_allclose(lc.lit_area_m2, lc.projected_area_m2)
-    # I = f cos(theta_i) cos(theta_r) A to the grid's accuracy
-    exact = f[:, 0] * cos_i * cos_r * length * width * lit
-    assert np.all(np.abs(lc.S[:, 0] / exact - 1) < bound / area)
     # physics.md section 5: DOP independent of sigma and orientation
     np.testing.assert_allclose(lc.dop, closed_form_dolp(np.sum(ks * kv, axis=1), *nk),
                                rtol=2e-5)
@@ -105,14 +110,15 @@ def test_flat_plate_against_the_closed_form(material: str, nk: tuple[float, floa
     assert lc.rays_total == int(lc.rays.sum()) > 0
 
 
-def test_more_pixels_converge_to_the_radiant_intensity() -> None:
+def test_more_grid_pixels_converge_to_the_radiant_intensity() -> None:
     ks, kv = unit(35, 0)[None], unit(25, 160)[None]
     g = plate(1.0, 1.0, AL)
     f = pbrdf_stokes_unpolarized(ks, kv, np.array([[0.0, 0.0, 1.0]]), *AL, 0.2)[0, 0]
     exact = f * ks[0, 2] * kv[0, 2]
     errors = []
     for n in (16, 64, 256):
-        lc = light_curve(g, ks, kv, options=LightCurveOptions(pixels_across=n, samples=2))
+        lc = light_curve(g, ks, kv, options=LightCurveOptions(method="grid", pixels_across=n,
+                                                              samples=2))
         errors.append(abs(lc.S[0, 0] / exact - 1))
     assert errors[2] < 2e-3 and errors[2] < errors[0]
     assert lc.rays[0] < 2 * (256 * 2) ** 2  # rays only inside the projected bounding box
@@ -137,7 +143,7 @@ def test_hinged_wing_equals_the_rotated_plate_and_is_shadowed_by_a_blocker() -> 
     rot = rotation_about_axis([0, 1, 0], 0.4)
     direct = SceneGeometry((base.vertices - [0.5, 0, 0]) @ rot.T + [0.5, 0, 0], base.triangles,
                            base.material_index, base.materials)
-    opt = LightCurveOptions(pixels_across=48, backend="numpy")
+    opt = LightCurveOptions(method="grid", pixels_across=48, backend="numpy")
     a = light_curve(ArticulatedGeometry(base, (hinge,)), ks, kv, hinge_angles=[[0.4]],
                     options=opt)
     b = light_curve(direct, ks, kv, options=opt)
@@ -151,19 +157,24 @@ def test_hinged_wing_equals_the_rotated_plate_and_is_shadowed_by_a_blocker() -> 
     both = SceneGeometry(np.vstack([base.vertices, half.vertices]),
                          np.vstack([base.triangles, half.triangles + 4]),
                          np.zeros(4, np.int64), base.materials)
-    opt = LightCurveOptions(pixels_across=256)
-    shadowed = light_curve(both, ks, kv, options=opt)
-    unblocked = light_curve(both, ks, kv, options=LightCurveOptions(pixels_across=256,
-                                                                    shadows=False))
     f = pbrdf_stokes_unpolarized(ks, kv, np.array([[0.0, 0.0, 1.0]]), *AL, 0.2)[0, 0]
     cos_i, cos_r = ks[0, 2], kv[0, 2]
-    p = shadowed.pixel_size_m[0]
-    # Nosarzewska with perimeters <= 3 m (lit half) and 4 m (whole plate), as projection shrinks
-    assert abs(shadowed.lit_area_m2[0] - 0.5 * cos_r) < (1.5 / p + 1) * p**2
-    assert abs(unblocked.lit_area_m2[0] - 1.0 * cos_r) < (2.0 / p + 1) * p**2
-    np.testing.assert_allclose(shadowed.S[0, 0], f * cos_i * shadowed.lit_area_m2[0], rtol=1e-6)
-    np.testing.assert_allclose(unblocked.S[0, 0], f * cos_i * unblocked.lit_area_m2[0],
-                               rtol=1e-6)
+    for method in ("grid", "faces"):
+        opt = LightCurveOptions(method=method, pixels_across=256)
+        shadowed = light_curve(both, ks, kv, options=opt)
+        unblocked = light_curve(both, ks, kv, options=LightCurveOptions(
+            method=method, pixels_across=256, shadows=False))
+        p = shadowed.pixel_size_m[0]
+        if method == "grid":  # Nosarzewska, perimeters <= 3 m (lit half) and 4 m (whole plate)
+            assert abs(shadowed.lit_area_m2[0] - 0.5 * cos_r) < (1.5 / p + 1) * p**2
+            assert abs(unblocked.lit_area_m2[0] - 1.0 * cos_r) < (2.0 / p + 1) * p**2
+        else:  # exact without the shadow; the shadow's edge crosses ~2 x 32 of 2 x 1024 strata
+            assert unblocked.lit_area_m2[0] == pytest.approx(cos_r, rel=1e-12)
+            assert shadowed.lit_area_m2[0] == pytest.approx(0.5 * cos_r, rel=0.03)
+        np.testing.assert_allclose(shadowed.S[0, 0], f * cos_i * shadowed.lit_area_m2[0],
+                                   rtol=1e-6)
+        np.testing.assert_allclose(unblocked.S[0, 0], f * cos_i * unblocked.lit_area_m2[0],
+                                   rtol=1e-6)
 
 def test_bad_input() -> None:
     g = plate(1.0, 1.0, AL)
@@ -205,3 +216,65 @@ def test_report_files(tmp_path) -> None:
 
     meta = json.loads(paths["json"].read_text())
     assert meta["rays_total"] == lc.rays_total and meta["satellite"] == "plate"
+
+
+def test_two_integrators_agree_on_an_occluded_shadowed_target() -> None:
+    """Face sampling and the render_stokes grid are independent estimates of the same integral:
+    a unit cube of six Al plates, a Si panel beside it and a tilted Ti fin that shadows and
+    hides parts of both, at three geometries."""
+    ti = get_material("Ti").nk(550.0)
+    parts = [plate(2.0, 1.0, SI, offset=(0.0, 1.2, 0.0)),
+             plate(1.5, 0.8, ti, rotation=rotation_about_axis([1, 0, 0], 1.0),
+                   offset=(0.2, 0.3, 0.9))]
+    cube = []
+    for axis in range(3):
+        for sign in (1.0, -1.0):
+            r = np.eye(3)
+            if axis == 0:
+                r = rotation_about_axis([0, 1, 0], sign * np.pi / 2)
+            elif axis == 1:
+                r = rotation_about_axis([1, 0, 0], -sign * np.pi / 2)
+            elif sign < 0:
+                r = rotation_about_axis([1, 0, 0], np.pi)
+            off = np.zeros(3)
+            off[axis] = 0.5 * sign
+            cube.append(plate(1.0, 1.0, AL, rotation=r, offset=off + [0.0, -0.2, 0.5]))
+    pieces = cube + parts
+    verts, tris, mats, optics = [], [], [], []
+    for piece in pieces:
+        tris.append(piece.triangles + sum(len(v) for v in verts))
+        verts.append(piece.vertices)
+        mats.append(np.full(len(piece.triangles), len(optics)))
+        optics.append(SurfaceOptics(f"m{len(optics)}", piece.materials[0].n,
+                                    piece.materials[0].k, 0.3, 0.0))
+    g = SceneGeometry(np.vstack(verts), np.vstack(tris), np.concatenate(mats), tuple(optics))
+    ks = np.array([unit(35, 20), unit(60, 80), unit(20, 200)])
+    kv = np.array([unit(45, 170), unit(30, 250), unit(55, 10)])
+    grid = light_curve(g, ks, kv, options=LightCurveOptions(method="grid", pixels_across=512,
+                                                            samples=2))
+    faces = light_curve(g, ks, kv, options=LightCurveOptions(pixels_across=256))
+    assert np.all(grid.lit_area_m2 < grid.projected_area_m2)  # shadows and occlusion occur
+    assert np.all(faces.S[:, 0] > 0)
+    np.testing.assert_allclose(faces.S[:, 0], grid.S[:, 0], rtol=1e-3)  # measured <= 8e-5
+    np.testing.assert_allclose(faces.dop, grid.dop, atol=5e-4)  # measured <= 4e-5
+    np.testing.assert_allclose(faces.projected_area_m2, grid.projected_area_m2, rtol=2e-3)
+
+
+def test_triangle_strata_partition_the_triangle() -> None:
+    from leopol_addon.imaging.lightcurve import triangle_samples, triangle_strata
+
+    rng = np.random.default_rng(1)
+    for k in (1, 2, 5, 9):
+        st = triangle_strata(k)
+        assert st.shape == (k * k, 3, 2)
+        e1, e2 = st[:, 1] - st[:, 0], st[:, 2] - st[:, 0]
+        areas = 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
+        np.testing.assert_allclose(areas, 0.5 / k**2)  # congruent, summing to the triangle
+        pts = triangle_samples(k, rng, 50)  # jittered: each point inside its own stratum
+        for j in range(k * k):
+            a, b, c = st[j]
+            m = np.column_stack([b - a, c - a])
+            lam = np.linalg.solve(m, (pts[:, j] - a).T).T
+            assert np.all(lam >= -1e-12) and np.all(lam.sum(axis=1) <= 1 + 1e-12)
+        centre = triangle_samples(k)[0]
+        np.testing.assert_allclose(centre, st.mean(axis=1))

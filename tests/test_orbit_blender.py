@@ -271,10 +271,11 @@ def closed_form_dolp(cos_2beta, n, k):
     return np.abs(rs - rp) / (rs + rp)
 
 
-def test_light_curve_of_a_flat_plate_against_the_closed_form(addon, tmp_path):
+@pytest.mark.parametrize("method", ["FACES", "GRID"])
+def test_light_curve_of_a_flat_plate_against_the_closed_form(addon, tmp_path, method):
     sc, area = plate_scene(tmp_path)
     o = sc.leopol.orbit
-    o.lc_pixels_across, o.lc_write_exr = 128, True
+    o.lc_pixels_across, o.lc_write_exr, o.lc_method = 128, True, method
     assert bpy.ops.leopol.render_light_curve(stem="plate") == {'FINISHED'}
     rows = list(csv.DictReader(open(tmp_path / "plate.csv", newline="")))
     times = time_grid(o.pass_start, o.pass_end, o.pass_step_s)
@@ -295,6 +296,9 @@ def test_light_curve_of_a_flat_plate_against_the_closed_form(addon, tmp_path):
     assert np.all(np.abs(proj - area * cos_r) < bound)
     exact = f[:, 0] * cos_i * cos_r * area  # I / E_sun = f cos(theta_i) cos(theta_r) A
     assert np.all(np.abs(s0 / exact - 1) < bound / (area * cos_r))
+    if method == "FACES":  # exact areas (float32 vertices) and no pixel edges
+        np.testing.assert_allclose(s0, exact, rtol=1e-6)
+        np.testing.assert_allclose(proj, area * cos_r, rtol=1e-6)
     dop = np.array([float(r["dop"]) for r in rows])
     np.testing.assert_allclose(dop, closed_form_dolp(np.sum(geo.k_s * geo.k_v, axis=1), n, k),
                                rtol=2e-5)

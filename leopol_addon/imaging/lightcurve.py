@@ -3,26 +3,42 @@
 Most LEO satellites are unresolved from the ground; what a polarimeter measures is the
 target's integrated Stokes vector over time. :func:`light_curve` computes it per epoch from the
 body-frame geometry (``k_s``, ``k_v`` and the camera's image-up direction per epoch, e.g. from
-:func:`~leopol_addon.orbit.placement.scene_placement`) with :func:`~.render.render_stokes`:
+:func:`~leopol_addon.orbit.placement.scene_placement`). The Sun and the observer are distant
+(a 10 m target at 400 km subtends 25 µrad: k_v is constant across it to 1e-5 rad), so the
+pBRDF is evaluated once per face, exactly, and rays decide only visibility and shadow.
 
-* Each epoch is rendered with an **orthographic** camera looking along ``-k_v`` (the distant
-  observer: a 10 m target at 400 km subtends 25 µrad, so k_v is constant across it to 1e-5 rad)
-  and a directional Sun along ``k_s``, with per-face pBRDF evaluation (exact for this pair).
-* The image is an **integration grid**, not the observer's detector: ``pixels_across`` pixels
-  span the target's bounding-sphere diameter (times ``1 + margin``), so the pixel footprint
-  ``p`` (metres) follows the target's size, and only the pixels inside the target's projected
-  bounding box cast rays. An unresolved target needs no megapixel image: the integral
-  converges as the pixel count along the silhouette (``rays_total`` is reported).
-* Integrated Stokes: ``S_int = Σ_pixels S_pixel · p²`` — pixel radiance per unit solar
-  irradiance (sr⁻¹) times the pixel's area perpendicular to the view (m²), i.e. the target's
-  **radiant intensity per unit solar irradiance**, units m² sr⁻¹ (an effective area per
-  steradian). For a flat plate of area A this is ``f · cos θi · cos θr · A``. The irradiance at
-  an observer at range r is ``E_sun · S0_int / r²``.
-* Earth's shadow: ``S_int`` is multiplied by the epoch's ``sunlit_fraction`` (the visible part
-  of the solar disc); epochs in umbra (fraction 0) cast no rays and are exactly 0.
+Quantity: ``S_int = ∫ S dA⊥`` over the target's visible, lit surface — radiance per unit solar
+irradiance (sr⁻¹) times area perpendicular to the line of sight (m²), i.e. the target's
+**radiant intensity per unit solar irradiance**, m² sr⁻¹ (an effective area per steradian).
+For a flat plate of area A: ``f · cos θi · cos θr · A``. The irradiance at an observer at range
+r is ``E_sun · S0_int / r²``. Earth's shadow: ``S_int`` is multiplied by the epoch's
+``sunlit_fraction`` (the visible part of the solar disc); epochs in umbra (fraction 0) cast no
+rays and are exactly 0.
+
+Two integrators (``LightCurveOptions.method``), both sized by the target, not by a detector:
+``pixels_across`` pixels span the target's bounding-sphere diameter (times ``1 + margin``),
+giving the footprint ``p`` (metres):
+
+* ``"faces"`` (default): ``S_int = Σ_faces S_f · A_f cos θr,f · v_f`` with the face's exact
+  Stokes ``S_f = f · cos θi`` (camera basis) and its exact projected area; only the fraction
+  ``v_f`` of the face that is both unoccluded toward the observer and unshadowed toward the Sun
+  is estimated, from points on the face (one per ``(p/samples)²`` of projected area, at least
+  one, at most ``max_face_samples``; jittered stratified: one uniform point in each of k²
+  congruent sub-triangles) with one ray toward the observer and, for the unoccluded ones, one
+  toward the Sun. A fully visible face is exact whatever its size, so small glinting facets are
+  not aliased away; ``projected_area_m2`` = Σ A_f cos θr,f · (unoccluded fraction) over the
+  faces turned toward the observer.
+* ``"grid"``: each epoch rendered by :func:`~.render.render_stokes` with an **orthographic**
+  camera looking along −k_v and a directional Sun along k_s, ``pixels_across`` pixels across,
+  per-face fidelity, rays only inside the target's projected bounding box; ``S_int =
+  Σ_pixels S_pixel · p²``. Edges and facets smaller than p are sampled by pixel centres, so the
+  error falls as the silhouette's pixel count; ``projected_area_m2`` is the hit-pixel area.
+  ``on_image`` receives these images (for EXRs) with either method.
+
+``bench/bench_lightcurve.py`` measures both against a dense reference on the sample satellite.
 
 Stokes basis: the camera's (physics.md §6: x = image right, y = image up, propagation toward
-the observer), constant across an orthographic image, so pixel Stokes vectors add. DOP =
+the observer), the same for every point of the target, so Stokes vectors add. DOP =
 sqrt(S1² + S2²)/S0 and AoP = ½ atan2(S2, S1) (degrees, counter-clockwise from image right) of
 the integrated vector; 0 and NaN where S0 = 0.
 
@@ -42,7 +58,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import LeopolError
-from ..optics.pbrdf import PAPER_MODE, PBRDFOptions
+from ..optics.pbrdf import PAPER_MODE, PBRDFOptions, pbrdf_stokes_unpolarized
 from .camera import Camera
 from .image import StokesImage
 from .lights import DirectionalLight
@@ -121,19 +137,33 @@ class ArticulatedGeometry:
 
 @dataclass(frozen=True)
 class LightCurveOptions:
-    """``pixels_across``: integration-grid pixels across the target's bounding-sphere diameter
-    (>= 4); ``margin``: relative margin around it; ``samples``/``adaptive``/``shadows``/
-    ``pbrdf``/``backend``: as :class:`~.render.RenderOptions` (fidelity is always per_face)."""
+    """``method``: ``"faces"`` (default) or ``"grid"`` (module docstring). ``pixels_across``:
+    pixels across the target's bounding-sphere diameter (>= 4), setting the pixel footprint
+    ``p`` of the grid and the sample density of the faces method (one sample per p², at least
+    one per face); ``margin``: relative margin around the sphere; ``samples``: n for n×n
+    samples per pixel (grid) or n² times the density (faces); ``adaptive``: the renderer's
+    adaptive supersampling (grid); ``max_face_samples``: cap per face (faces); ``seed``: of
+    the jittered face samples (faces; per epoch ``[seed, i]``, so runs repeat exactly; None:
+    stratum centroids, no jitter); ``shadows``,
+    ``pbrdf``, ``backend``: as :class:`~.render.RenderOptions` (evaluation is per face)."""
 
+    method: str = "faces"
     pixels_across: int = 64
     margin: float = 0.02
     samples: int = 1
     adaptive: bool = False
+    max_face_samples: int = 1024
+    seed: int | None = 0
     shadows: bool = True
     pbrdf: PBRDFOptions = PAPER_MODE
     backend: str = "auto"
 
     def __post_init__(self) -> None:
+        if self.method not in ("faces", "grid"):
+            raise LeopolError(f"method must be 'faces' or 'grid' (got {self.method!r})")
+        if int(self.max_face_samples) != self.max_face_samples or self.max_face_samples < 1:
+            raise LeopolError(f"max_face_samples must be a whole number >= 1 (got "
+                              f"{self.max_face_samples})")
         if int(self.pixels_across) != self.pixels_across or not 4 <= self.pixels_across <= 4096:
             raise LeopolError(f"pixels_across must be a whole number in [4, 4096] (got "
                               f"{self.pixels_across})")
@@ -154,9 +184,10 @@ class LightCurve:
 
     ``S`` (N, 4): integrated Stokes, m² sr⁻¹ (radiant intensity per unit solar irradiance),
     camera basis, already scaled by ``sunlit_fraction``. ``dop`` (N,), ``aop_deg`` (N,)
-    (NaN where S0 = 0). ``projected_area_m2``: area of the integration-grid pixels that hit the
-    target (its silhouette); ``lit_area_m2``: of those that are lit and seen. ``pixel_size_m``
-    (N,), ``rays`` (N,) primary + shadow rays per epoch. ``info``: backend, options, timing.
+    (NaN where S0 = 0). ``projected_area_m2``: the target's visible projected area (module
+    docstring, per method); ``lit_area_m2``: the part that is also lit (and faces the Sun).
+    ``pixel_size_m`` (N,): the footprint p; ``rays`` (N,): rays cast per epoch (view/primary +
+    shadow). ``info``: method, backend, options, timing.
     """
 
     S: NDArray[np.float64]
@@ -222,6 +253,99 @@ def _camera_rotation(k_v: NDArray, up: NDArray) -> NDArray[np.float64]:
         nx = np.linalg.norm(x)
     x = x / nx
     return np.column_stack([x, np.cross(z, x), z])
+
+
+_STRATA: dict[int, NDArray[np.float64]] = {}
+
+
+def triangle_strata(k: int) -> NDArray[np.float64]:
+    """(k², 3, 2) barycentric (u, v) corners of the k² congruent sub-triangles of a triangle
+    cut into k parts per side (points ``v0 + u (v1 − v0) + v (v2 − v0)``)."""
+    if k not in _STRATA:
+        g = np.array([[i / k, j / k] for i in range(k + 1) for j in range(k + 1)])
+        at = {(i, j): g[i * (k + 1) + j] for i in range(k + 1) for j in range(k + 1 - i)}
+        up = [(at[i, j], at[i + 1, j], at[i, j + 1]) for i in range(k) for j in range(k - i)]
+        down = [(at[i + 1, j], at[i + 1, j + 1], at[i, j + 1])
+                for i in range(k - 1) for j in range(k - 1 - i)]
+        _STRATA[k] = np.array(up + down, dtype=float)
+    return _STRATA[k]
+
+
+def triangle_samples(k: int, rng: np.random.Generator | None = None, count: int = 1
+                     ) -> NDArray[np.float64]:
+    """(count, k², 2) barycentric (u, v): one point per sub-triangle of
+    :func:`triangle_strata` — its centroid (``rng`` None) or uniform in it (jittered
+    stratification: unbiased, and no aliasing with regular structures such as cell grids)."""
+    st = triangle_strata(k)
+    if rng is None:
+        return np.broadcast_to(st.mean(axis=1), (count, len(st), 2))
+    r = rng.random((count, len(st), 2))
+    fold = r.sum(axis=-1) > 1.0
+    r[fold] = 1.0 - r[fold]
+    a = st[None, :, 0]
+    return a + r[..., :1] * (st[None, :, 1] - a) + r[..., 1:] * (st[None, :, 2] - a)
+
+
+def _faces_epoch(scene: SceneGeometry, caster: RayCaster, ks: NDArray, kv: NDArray,
+                 rot: NDArray, pixel: float, radius: float, opt: LightCurveOptions,
+                 rng: np.random.Generator | None) -> tuple[NDArray, float, float, int]:
+    """Integrated Stokes (4,), visible projected area, lit-and-visible projected area (m²) and
+    rays of one epoch by face sampling (module docstring)."""
+    normals = scene.face_normals
+    areas = scene.face_areas
+    cos_r = normals @ kv
+    cos_i = normals @ ks
+    front = np.flatnonzero((cos_r > 0) & (areas > 0))
+    if not len(front):
+        return np.zeros(4), 0.0, 0.0, 0
+    # samples per face: one per (pixel / samples)² of projected area, >= 1, <= the cap
+    density = (opt.samples / pixel) ** 2
+    m = np.clip(np.ceil(areas[front] * cos_r[front] * density), 1, opt.max_face_samples)
+    kk = np.ceil(np.sqrt(m)).astype(np.int64)
+    corners = scene.corners()
+    eps = 1e-5 * 2.0 * radius
+    pts, owner = [], []
+    for k in np.unique(kk):
+        sel = front[kk == k]
+        uv = triangle_samples(int(k), rng, len(sel))  # (F, k², 2)
+        c = corners[sel]
+        p = c[:, None, 0] + uv[..., :1] * (c[:, None, 1] - c[:, None, 0]) \
+            + uv[..., 1:] * (c[:, None, 2] - c[:, None, 0])
+        p = p + eps * normals[sel][:, None, :]
+        pts.append(p.reshape(-1, 3))
+        owner.append(np.repeat(sel, uv.shape[1]))
+    points = np.concatenate(pts)
+    face = np.concatenate(owner)
+    per_face = np.bincount(face, minlength=scene.n_triangles).astype(float)
+    hidden = caster.any_hit(points, np.broadcast_to(kv, points.shape))
+    rays = len(points)
+    seen = ~hidden
+    lit_ok = seen & (cos_i[face] > 0)
+    if opt.shadows and np.any(lit_ok):
+        idx = np.flatnonzero(lit_ok)
+        blocked = caster.any_hit(points[idx], np.broadcast_to(ks, (len(idx), 3)))
+        rays += len(idx)
+        lit_ok[idx[blocked]] = False
+    with np.errstate(invalid="ignore", divide="ignore"):
+        f_seen = np.bincount(face, weights=seen, minlength=scene.n_triangles) / per_face
+        f_lit = np.bincount(face, weights=lit_ok, minlength=scene.n_triangles) / per_face
+    proj_area = areas * np.clip(cos_r, 0.0, None)
+    visible_area = float(np.nansum((proj_area * f_seen)[front]))
+    good = np.flatnonzero(np.nan_to_num(f_lit) > 0)
+    if not len(good):
+        return np.zeros(4), visible_area, 0.0, rays
+    weight = proj_area[good] * f_lit[good]
+    mats = scene.materials
+    mi = scene.material_index[good]
+    table = np.array([[o.n, o.k, o.sigma, o.diffuse_albedo] for o in mats], dtype=float)[mi]
+    x_cam, y_cam = np.broadcast_to(rot[:, 0], (len(good), 3)), \
+        np.broadcast_to(rot[:, 1], (len(good), 3))
+    st = pbrdf_stokes_unpolarized(
+        np.broadcast_to(ks, (len(good), 3)), np.broadcast_to(kv, (len(good), 3)),
+        normals[good], table[:, 0], table[:, 1], table[:, 2], diffuse_albedo=table[:, 3],
+        options=opt.pbrdf, out_basis=(x_cam, y_cam))
+    total = (st * (cos_i[good] * weight)[:, None]).sum(axis=0)
+    return total, visible_area, float(weight.sum()), rays
 
 
 def light_curve(geometry: SceneGeometry | ArticulatedGeometry, k_s: ArrayLike, k_v: ArrayLike,
@@ -301,21 +425,31 @@ def light_curve(geometry: SceneGeometry | ArticulatedGeometry, k_s: ArrayLike, k
             backend = caster.name
         rot = rots[i] if rots is not None else _camera_rotation(kv[i], ups[i])
         scale = 2.0 * radius * (1.0 + opt.margin)
-        cam = Camera(position=center + 3.0 * radius * kv[i], rotation=rot,
-                     width=opt.pixels_across, height=opt.pixels_across,
-                     projection="orthographic", ortho_scale=scale, sensor_fit="HORIZONTAL")
         t0 = time.perf_counter()
-        image = render_stokes(scene, cam, DirectionalLight(ks[i], 1.0), render_opt,
-                              caster=caster)
+        image = None
+        if opt.method == "grid" or on_image is not None:
+            cam = Camera(position=center + 3.0 * radius * kv[i], rotation=rot,
+                         width=opt.pixels_across, height=opt.pixels_across,
+                         projection="orthographic", ortho_scale=scale, sensor_fit="HORIZONTAL")
+            image = render_stokes(scene, cam, DirectionalLight(ks[i], 1.0), render_opt,
+                                  caster=caster)
+        pix[i] = scale / opt.pixels_across
+        if opt.method == "grid":
+            p2 = pix[i] ** 2
+            s64 = image.S.astype(np.float64)
+            S[i] = s64.sum(axis=(0, 1)) * p2 * lit[i]
+            proj[i] = float(image.mask.astype(np.float64).sum()) * p2
+            lit_area[i] = float(np.count_nonzero(s64[..., 0] > 0)) * p2
+            rays[i] = image.stats.rays_total
+        else:
+            rng = None if opt.seed is None else np.random.default_rng([opt.seed, i])
+            s_i, proj[i], lit_area[i], rays[i] = _faces_epoch(
+                scene, caster, ks[i], kv[i], rot, pix[i], radius, opt, rng)
+            S[i] = s_i * lit[i]
+            if image is not None:  # the EXR's image was rendered on top
+                rays[i] += image.stats.rays_total
         timing["render"] += time.perf_counter() - t0
-        p2 = cam.pixel_size ** 2
-        s64 = image.S.astype(np.float64)
-        S[i] = s64.sum(axis=(0, 1)) * p2 * lit[i]
-        proj[i] = float(image.mask.astype(np.float64).sum()) * p2
-        lit_area[i] = float(np.count_nonzero(s64[..., 0] > 0)) * p2
-        pix[i] = cam.pixel_size
-        rays[i] = image.stats.rays_total
-        if on_image is not None:
+        if on_image is not None and image is not None:
             if lit[i] != 1.0:
                 image.S *= np.float32(lit[i])
             on_image(i, image)
@@ -328,10 +462,12 @@ def light_curve(geometry: SceneGeometry | ArticulatedGeometry, k_s: ArrayLike, k
         aop = np.where((s0 > 0) & pol, 0.5 * np.degrees(np.arctan2(S[:, 2], S[:, 1])), np.nan)
     aop = np.where(aop <= -90.0, aop + 180.0, aop)
     info = {
-        "units": "S: radiant intensity per unit solar irradiance, m^2 sr^-1 (sum of pixel "
-                 "radiance per unit irradiance times pixel area); camera Stokes basis",
-        "backend": backend, "epochs": n, "epochs_rendered": int(np.count_nonzero(lit > 0)),
+        "units": "S: radiant intensity per unit solar irradiance, m^2 sr^-1 (radiance per "
+                 "unit irradiance integrated over the projected area); camera Stokes basis",
+        "method": opt.method, "backend": backend, "epochs": n,
+        "epochs_rendered": int(np.count_nonzero(lit > 0)),
         "pixels_across": opt.pixels_across, "margin": opt.margin, "samples": opt.samples,
+        "max_face_samples": opt.max_face_samples, "seed": opt.seed,
         "adaptive": opt.adaptive, "shadows": opt.shadows,
         "shadowing": opt.pbrdf.shadowing, "diffuse": opt.pbrdf.diffuse,
         "n_triangles": art.base.n_triangles, "hinges": [hg.name for hg in art.hinges],

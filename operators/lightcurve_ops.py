@@ -219,7 +219,7 @@ def add_cli_command(subparsers) -> None:
     p.add_argument("--stem", default="lightcurve", help="file name stem (default lightcurve)")
     p.add_argument("--method", choices=("faces", "grid"), help="integrator (default faces)")
     p.add_argument("--pixels", type=int, metavar="N",
-                   help="pixels across the satellite: sample density / grid size (default 64)")
+                   help="pixels across the satellite: sample density / grid size (default 128)")
     p.add_argument("--samples", type=int, metavar="N", help="n x n samples per grid pixel")
     p.add_argument("--exr", action="store_true", help="also write each epoch's EXR")
     p.add_argument("--no-shadows", action="store_true", help="no shadow rays")

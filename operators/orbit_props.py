@@ -223,9 +223,9 @@ class LeopolOrbitSettings(bpy.types.PropertyGroup):
                              "summed over its pixels"),
         ], description="Light curve: how the integrated Stokes vector is computed")
     lc_pixels_across: IntProperty(
-        name="Grid pixels", default=64, min=4, soft_max=512, max=4096,
-        description="Light curve: integration-grid pixels across the satellite's diameter "
-                    "(count); the pixel footprint follows the satellite's size")
+        name="Pixels across", default=128, min=4, soft_max=512, max=4096,
+        description="Light curve: samples (faces) or grid pixels across the satellite's "
+                    "diameter (count); the footprint follows the satellite's size")
     lc_samples: IntProperty(
         name="Samples", default=1, min=1, max=16,
         description="Light curve: n x n samples per grid pixel (count)")

@@ -148,7 +148,7 @@ class LightCurveOptions:
     ``pbrdf``, ``backend``: as :class:`~.render.RenderOptions` (evaluation is per face)."""
 
     method: str = "faces"
-    pixels_across: int = 64
+    pixels_across: int = 128
     margin: float = 0.02
     samples: int = 1
     adaptive: bool = False

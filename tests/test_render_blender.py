@@ -491,6 +491,27 @@ def test_undo_flag_panel_and_summary(box_scene, tmp_path):
     assert bpy.ops.leopol.render_polarization(output_dir=str(tmp_path)) == {'FINISHED'}
     _, summary = ops().latest_summary()
     assert summary["samples"] == 1 and summary["resolution"] == [64, 48]
+    drawn = []  # the panel's draw() against a recording layout: every property exists
+
+    class Layout:
+        active = True
+
+        def __getattr__(self, name):
+            return lambda *a, **k: self
+
+        def prop(self, data, name, **_k):
+            assert hasattr(data, name), name
+            drawn.append(name)
+
+        def label(self, text="", **_k):
+            drawn.append(text)
+
+        def operator(self, idname, **_k):
+            drawn.append(idname)
+
+    panel.draw(SimpleNamespace(layout=Layout()), bpy.context)
+    assert set(ops().OPTION_NAMES) <= set(drawn) and "leopol.render_polarization" in drawn
+    assert f"Rays: {summary['rays_total']:,}" in drawn
     lines = ops().summary_lines(summary)
     assert any("fidelity" in line for line in lines) and any("rays" in line for line in lines)
 

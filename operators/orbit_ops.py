@@ -884,7 +884,7 @@ class LEOPOL_PT_orbit(bpy.types.Panel):
             layout.label(text="sgp4 is missing: orbit tools disabled", icon='ERROR')
         box = layout.box()
         box.label(text="TLE", icon='TEXT')
-        box.prop(s, "tle_source", expand=True)
+        box.row(align=True).prop(s, "tle_source", expand=True)
         box.prop(s, "tle_text" if s.tle_source == 'TEXT' else "tle_file")
         row = box.row(align=True)
         row.prop(s, "satellite_name")
@@ -917,6 +917,10 @@ class LEOPOL_PT_orbit(bpy.types.Panel):
         row.prop(s, "wing_axis")
         box.prop(s, "world_frame")
         box.prop(s, "satellite")
+        if s.satellite is None:
+            found = attitude_ops.attitude_objects(scene)
+            box.label(text=f"Using {found[0].name}" if len(found) == 1 else
+                      "Choose the satellite object", icon='INFO')
         box = layout.box()
         box.label(text="Place", icon='CAMERA_DATA')
         box.prop(s, "camera_mode", text="")

@@ -10,7 +10,8 @@ Backends
 * :class:`EmbreeCaster` — PyPI ``embreex`` (Embree 4), batched in C: several million rays per
   second per core. Chosen automatically when importable.
 * :class:`BVHTreeCaster` — Blender's ``mathutils.bvhtree.BVHTree`` (always present inside
-  Blender; outside it, ``import bpy`` registers ``mathutils``). One Python call per ray.
+  Blender; outside it, importing the ``bpy`` module registers ``mathutils``). One Python
+  call per ray.
 * :class:`NumpyCaster` — vectorised brute-force Möller–Trumbore in float64 over rays ×
   triangles: an independent reference for small test scenes (O(R·T)).
 
@@ -205,7 +206,7 @@ class EmbreeCaster(RayCaster):
 class BVHTreeCaster(RayCaster):
     """Blender's ``mathutils.bvhtree.BVHTree.FromPolygons`` (float32); one ``ray_cast`` call
     per ray from Python. ``mathutils`` is imported here, lazily (inside Blender it is always
-    there; with the ``bpy`` module, ``import bpy`` first)."""
+    there; with the ``bpy`` module, import that first)."""
 
     name = "bvh"
 
@@ -213,8 +214,8 @@ class BVHTreeCaster(RayCaster):
         try:
             from mathutils.bvhtree import BVHTree
         except ImportError as err:
-            raise LeopolError("the bvh backend needs mathutils (run inside Blender, or "
-                              f"import bpy first when using the bpy module): {err}") from None
+            raise LeopolError("the bvh backend needs mathutils (run inside Blender, or load "
+                              f"the bpy module first outside Blender): {err}") from None
         self._tree = BVHTree.FromPolygons(self._local_vertices.tolist(),
                                           scene.triangles.tolist(), all_triangles=True)
 

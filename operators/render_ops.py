@@ -114,6 +114,11 @@ def _settings_props(owner_is_operator: bool) -> dict:
         "backend": EnumProperty(
             name="Ray caster", items=BACKEND_ITEMS, default='AUTO', options=skip,
             description="Ray-casting backend"),
+        "smooth_shading": BoolProperty(
+            name="Smooth shading", default=False, options=skip,
+            description="Shade with the meshes' own shading normals (Shade Smooth, auto "
+                        "smooth, custom normals) interpolated across each triangle; needs "
+                        "per-sample fidelity (Auto picks it). Off: flat, geometric normals"),
         "resolution_scale": FloatProperty(
             name="Scale", default=0.0, min=0.0, max=400.0, precision=2, subtype='PERCENTAGE',
             options=skip,
@@ -347,10 +352,11 @@ def render(context: bpy.types.Context, options: dict, output_dir: str = "",
         fidelity=options["fidelity"].lower(),
         fidelity_tolerance_deg=float(options["fidelity_tolerance_deg"]),
         shadows=bool(options["shadows"]), pbrdf=settings.options(),
-        backend=options["backend"].lower())
+        backend=options["backend"].lower(), smooth_shading=bool(options["smooth_shading"]))
     depsgraph = context.evaluated_depsgraph_get()
     t_a = time.perf_counter()
-    adapted = scene_adapter.adapt_objects(depsgraph, objects, settings.wavelength_nm)
+    adapted = scene_adapter.adapt_objects(depsgraph, objects, settings.wavelength_nm,
+                                          shading_normals=opts.smooth_shading)
     geometry = adapted.geometry
     if geometry.n_triangles == 0:
         raise LeopolError(f"the visible meshes of scene {scene.name!r} have no faces")
@@ -543,6 +549,7 @@ class LEOPOL_PT_render(panels._SidebarPanel, bpy.types.Panel):
         row.active = s.fidelity == 'AUTO'
         row.prop(s, "fidelity_tolerance_deg")
         layout.prop(s, "shadows")
+        layout.prop(s, "smooth_shading")
         layout.prop(s, "backend")
         layout.prop(s, "resolution_scale")
         layout.prop(s, "file_stem")
@@ -598,6 +605,8 @@ def add_render_arguments(p) -> None:  # argparse.ArgumentParser
     p.add_argument("--shadows", action=argparse.BooleanOptionalAction, default=None,
                    help="shadow rays (--no-shadows: off)")
     p.add_argument("--backend", choices=["auto", "bvh", "embree"], default=None)
+    p.add_argument("--smooth", action=argparse.BooleanOptionalAction, default=None,
+                   help="smooth shading with the meshes' shading normals")
     p.add_argument("--scale", type=float, default=None, metavar="PERCENT",
                    help="percentage of the render resolution (default: the scene's)")
     p.add_argument("--stem", default=None, help="output file stem (default: the scene's)")
@@ -634,7 +643,8 @@ def run_cli(args) -> int:
     kwargs: dict[str, object] = {}
     for arg, prop in (("spp", "samples"), ("adaptive", "adaptive"), ("tolerance",
                       "fidelity_tolerance_deg"), ("shadows", "shadows"),
-                      ("scale", "resolution_scale"), ("stem", "file_stem")):
+                      ("scale", "resolution_scale"), ("stem", "file_stem"),
+                      ("smooth", "smooth_shading")):
         value = getattr(args, arg)
         if value is not None:
             kwargs[prop] = value

@@ -93,12 +93,15 @@ def _read(collection: bpy.types.bpy_prop_collection, attr: str, width: int,
 
 
 def adapt_objects(depsgraph: bpy.types.Depsgraph, objects: list[bpy.types.Object],
-                  wavelength_nm: float, *, evaluated: bool = True) -> AdaptedScene:
+                  wavelength_nm: float, *, evaluated: bool = True,
+                  shading_normals: bool = False) -> AdaptedScene:
     """Arrays of ``objects`` (mesh objects) as the depsgraph evaluates them, world space.
 
     evaluated=False reads the original mesh data (no modifiers) with the evaluated world
-    matrix, for writing attributes onto the original polygons. Raises :class:`LeopolError`
-    for a non-mesh object or a material with invalid optics.
+    matrix, for writing attributes onto the original polygons. shading_normals=True also
+    fills ``geometry.smooth_normals`` (T, 3, 3): each triangle corner's shading normal as
+    Blender shades it (Shade Smooth/Flat, auto smooth, custom normals), world space, unit.
+    Raises :class:`LeopolError` for a non-mesh object or a material with invalid optics.
     """
     for obj in objects:
         if obj.type != 'MESH':
@@ -106,7 +109,7 @@ def adapt_objects(depsgraph: bpy.types.Depsgraph, objects: list[bpy.types.Object
     optics: list[SurfaceOptics] = []
     names: list[str | None] = []
     defaulted: list[str] = []
-    verts, tris, mats, faces, owners = [], [], [], [], []
+    verts, tris, mats, faces, owners, corner_normals = [], [], [], [], [], []
     p_obj, p_idx, p_mat, p_counts = [], [], [], []
     offset = 0
 
@@ -132,13 +135,25 @@ def adapt_objects(depsgraph: bpy.types.Depsgraph, objects: list[bpy.types.Object
             tri_poly = _read(mesh.loop_triangles, "polygon_index", 1, np.int64)
             tri_mat = _read(mesh.loop_triangles, "material_index", 1, np.int64)
             n_poly = len(mesh.polygons)
+            if shading_normals:
+                if hasattr(mesh, "calc_normals_split"):  # Blender < 4.1 computes them on demand
+                    mesh.calc_normals_split()
+                split = _read(mesh.loop_triangles, "split_normals", 9, np.float64)
         finally:
             if evaluated:
                 obj_eval.to_mesh_clear()
         matrix = np.array(obj_eval.matrix_world, dtype=np.float64)
         world = co @ matrix[:3, :3].T + matrix[:3, 3]
+        if shading_normals:  # object → world: the inverse transpose, then unit length
+            normal_matrix = np.linalg.inv(matrix[:3, :3]).T
+            sn = split.reshape(-1, 3, 3) @ normal_matrix.T
+            sn /= np.maximum(np.linalg.norm(sn, axis=2, keepdims=True), 1e-300)
         if np.linalg.det(matrix[:3, :3]) < 0:  # mirrored: keep normals pointing outward
             tri = tri[:, ::-1]
+            if shading_normals:
+                sn = sn[:, ::-1]
+        if shading_normals:
+            corner_normals.append(sn)
         # The original materials: their leopol settings, not the depsgraph's copies, which
         # keep stale values until something tags the material for an update.
         slots = [None if slot.material is None else slot.material.original
@@ -169,7 +184,9 @@ def adapt_objects(depsgraph: bpy.types.Depsgraph, objects: list[bpy.types.Object
         vertices=cat(verts, (0, 3), np.float64), triangles=cat(tris, (0, 3), np.int64),
         material_index=cat(mats, (0,), np.int64), materials=tuple(optics),
         face_index=cat(faces, (0,), np.int64), object_index=cat(owners, (0,), np.int64),
-        object_names=tuple(obj.name for obj in objects))
+        object_names=tuple(obj.name for obj in objects),
+        smooth_normals=cat(corner_normals, (0, 3, 3), np.float64) if shading_normals
+        else None)
     # Per source polygon: sum triangle area vectors and area-weighted centroids.
     counts = np.array(p_counts, dtype=np.int64)
     starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)

@@ -367,6 +367,69 @@ def test_point_light_near_field_per_sample(plate_scene, tmp_path):
     assert np.ptp(dop) > 0.01  # near field: DOP varies across one material
 
 
+def test_smooth_shading_uses_blenders_shading_normals(addon, tmp_path):
+    """A Shade Smooth sphere (flat-shaded cap faces) under a lamp: the EXR equals the core's
+    render of geometry and corner normals read here from Blender's loop triangles; flat
+    shading gives another image."""
+    bpy.ops.wm.read_homefile(use_empty=True)
+    sc = bpy.context.scene
+    bpy.ops.mesh.primitive_uv_sphere_add(segments=16, ring_count=8, radius=1.0)
+    sphere = bpy.context.active_object
+    smooth = [p.center.z < 0.8 for p in sphere.data.polygons]  # the top cap stays flat
+    sphere.data.polygons.foreach_set("use_smooth", smooth)
+    sphere.data.materials.append(leopol_material("Ti", "Ti"))
+    sphere.location, sphere.scale = (0.2, 0.1, 0.0), (1.0, -1.5, 0.8)  # mirrored, squashed
+    sun = bpy.data.objects.new("Lamp", bpy.data.lights.new("Lamp", 'POINT'))
+    sc.collection.objects.link(sun)
+    sun.location = (4.0, -2.0, 5.0)
+    sc.leopol.sun = sun
+    add_camera((6.0, -5.0, 3.0), (0.2, 0.1, 0.0)).data.lens = 80.0
+    sc.render.resolution_x = sc.render.resolution_y = 48
+    bpy.context.view_layer.update()
+    assert bpy.ops.leopol.render_polarization(output_dir=str(tmp_path), smooth_shading=True,
+                                              file_stem="smooth") == {'FINISHED'}
+    assert bpy.ops.leopol.render_polarization(output_dir=str(tmp_path),
+                                              file_stem="flat") == {'FINISHED'}
+    got, header = read(tmp_path / "smooth.exr")
+    flat, _ = read(tmp_path / "flat.exr")
+    assert header["leopol.fidelity"] == "per_sample"
+    # independent geometry: Blender's evaluated loop triangles and their split normals
+    mesh = sphere.evaluated_get(bpy.context.evaluated_depsgraph_get()).data
+    mesh.calc_loop_triangles()
+    m = np.array(sphere.matrix_world)
+    verts = np.array([tuple(v.co) for v in mesh.vertices]) @ m[:3, :3].T + m[:3, 3]
+    tris = np.array([tuple(t.vertices) for t in mesh.loop_triangles])[:, ::-1]  # mirrored
+    corner = np.array([[tuple(n) for n in t.split_normals] for t in mesh.loop_triangles])
+    corner = (corner @ np.linalg.inv(m[:3, :3]))[:, ::-1]  # (M^-T n), same corner order
+    corner /= np.linalg.norm(corner, axis=2, keepdims=True)
+    scene_mod = addon_env.submodule("leopol_addon.imaging.scene")
+    spec = addon_env.submodule("leopol_addon.optics.spec")
+    core = addon_env.submodule("leopol_addon.imaging.render")
+    lights = addon_env.submodule("leopol_addon.imaging.lights")
+    n, k = get_material("Ti").nk(550.0)
+    geometry = scene_mod.SceneGeometry(
+        verts, tris, np.zeros(len(tris), np.int64),
+        (spec.SurfaceOptics("Ti", n, k, get_material("Ti").sigma, 0.0),),
+        face_index=np.array([t.polygon_index for t in mesh.loop_triangles]),
+        smooth_normals=corner)
+    center = 0.5 * (verts.min(axis=0) + verts.max(axis=0))
+    lamp = np.array(sun.location)
+    light = lights.PointLight(lamp, float(np.sum((lamp - center) ** 2)))
+    s = sc.leopol_render
+    want = core.render_stokes(geometry, ops().core_camera(sc, sc.camera), light,
+                              core.RenderOptions(samples=s.samples, adaptive=s.adaptive,
+                                                 smooth_shading=True))
+    from leopol_addon.io.exr import stokes_channels
+
+    expected = stokes_channels(want)
+    for name in ("Stokes.S0", "Stokes.S1", "Stokes.S2", "DOP.V", "Mask.V", "FaceIndex.V"):
+        np.testing.assert_allclose(got[name], expected[name], rtol=1e-5,
+                                   atol=1e-6 * float(expected["Stokes.S0"].max()), err_msg=name)
+    lit = got["Stokes.S0"] > 0
+    assert lit.sum() > 300
+    assert np.abs(got["Stokes.S0"] - flat["Stokes.S0"])[lit].max() > 0.05 * got["Stokes.S0"].max()
+
+
 # ---------------------------------------------------------------------------- camera mapping
 CAMERA_CASES = [(kind, size, fit) for kind in ('PERSP', 'ORTHO')
                 for size in ((320, 200), (200, 320)) for fit in ('AUTO', 'HORIZONTAL',

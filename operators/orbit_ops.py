@@ -1061,10 +1061,15 @@ def add_cli_command(subparsers) -> None:
 
 
 def _save(args) -> None:
+    """``--save OUT.blend`` (its folder is created)."""
     if args.save:
-        bpy.ops.wm.save_as_mainfile(filepath=str(Path(args.save).expanduser().resolve()),
-                                    copy=True)
-        common.console(f"saved {args.save}")
+        path = Path(args.save).expanduser().resolve()
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            bpy.ops.wm.save_as_mainfile(filepath=str(path), copy=True)
+        except (OSError, RuntimeError) as err:
+            raise LeopolError(f"--save: cannot write {str(path)!r}: {err}") from None
+        common.console(f"saved {path}")
 
 
 def _run_place(args) -> int:

@@ -111,7 +111,7 @@ def render(context: bpy.types.Context, output_dir: str = "", start: str = "", en
                     parts.append(light_curve(
                         art, pl.k_s[i:i + 1], pl.k_v[i:i + 1],
                         sunlit_fraction=geo.sunlit_fraction[i:i + 1], options=options,
-                        camera_rotations=pl.camera_rotation_body[i:i + 1],
+                        camera_rotations=pl.camera_rotation_body[i:i + 1], first_epoch=i,
                         on_image=None if on_image is None else
                         (lambda _j, im, i=i: on_image(i, im))))
                     step(i + 1, n, f"S0 {parts[-1].S[0, 0]:.4g} m2/sr")

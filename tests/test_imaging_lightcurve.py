@@ -278,3 +278,25 @@ def test_triangle_strata_partition_the_triangle() -> None:
             assert np.all(lam >= -1e-12) and np.all(lam.sum(axis=1) <= 1 + 1e-12)
         centre = triangle_samples(k)[0]
         np.testing.assert_allclose(centre, st.mean(axis=1))
+
+
+def test_piecewise_curve_reproduces_the_whole() -> None:
+    """Epoch i's jittered samples are seeded by [seed, i]: pieces computed with first_epoch
+    and concatenated equal the curve computed at once (BLENDER mode works piecewise)."""
+    from leopol_addon.imaging.lightcurve import LightCurve
+
+    g = plate(1.0, 1.0, AL)
+    blocker = plate(0.6, 0.6, SI, offset=(0.2, 0.1, 0.5))
+    both = SceneGeometry(np.vstack([g.vertices, blocker.vertices]),
+                         np.vstack([g.triangles, blocker.triangles + 4]), np.zeros(4, np.int64),
+                         g.materials)
+    ks = np.array([unit(20, 0), unit(25, 10), unit(30, 20)])
+    kv = np.array([unit(40, 150), unit(35, 160), unit(30, 170)])
+    whole = light_curve(both, ks, kv, options=LightCurveOptions(pixels_across=32))
+    parts = [light_curve(both, ks[i:i + 1], kv[i:i + 1], first_epoch=i,
+                         options=LightCurveOptions(pixels_across=32)) for i in range(3)]
+    joined = LightCurve.concatenate(parts)
+    np.testing.assert_array_equal(joined.S, whole.S)
+    assert joined.rays_total == whole.rays_total
+    shifted = light_curve(both, ks[1:2], kv[1:2], options=LightCurveOptions(pixels_across=32))
+    assert not np.array_equal(shifted.S[0], whole.S[1])  # other seed, other jitter

@@ -308,6 +308,30 @@ def test_light_curve_of_a_flat_plate_against_the_closed_form(addon, tmp_path, me
     assert "plate.png" in {Path(bpy.path.abspath(i.filepath)).name for i in bpy.data.images}
 
 
+def test_light_curve_in_blender_mode_equals_the_same_inertial_attitude(sample, tmp_path):
+    """BLENDER mode reads the satellite's rotation on each epoch's frame; a static rotation R
+    must give the light curve of the INERTIAL attitude q(R Cᵀ) (TEME world)."""
+    sc = sample
+    o = sc.leopol.orbit
+    o.pass_start, o.pass_end, o.pass_step_s = "2024-10-07T18:47:00Z", "2024-10-07T18:48:00Z", 30
+    o.world_frame, o.lc_pixels_across = 'TEME', 48
+    sat = sc.objects["Satellite"]
+    sat.rotation_mode = 'XYZ'
+    sat.rotation_euler = (0.4, -0.2, 1.1)
+    bpy.context.view_layer.update()
+    q = mathutils.Matrix((rot(sat) @ C_SAMPLE.T).tolist()).to_quaternion()
+    curves = {}
+    for mode in ('BLENDER', 'INERTIAL'):
+        o.attitude_mode, o.attitude_quaternion = mode, tuple(q)
+        assert bpy.ops.leopol.render_light_curve(output_dir=str(tmp_path), stem=mode) == \
+            {'FINISHED'}
+        rows = list(csv.DictReader(open(tmp_path / f"{mode}.csv", newline="")))
+        curves[mode] = np.array([[float(r[f"S{j}_m2_sr"]) for j in range(3)] for r in rows])
+    assert len(curves['BLENDER']) == 3 and np.all(curves['BLENDER'][:, 0] > 0)
+    np.testing.assert_allclose(curves['BLENDER'], curves['INERTIAL'], rtol=1e-4,
+                               atol=1e-6 * curves['INERTIAL'][:, 0].max())
+
+
 # ---------------------------------------------------------------------------- bad input
 def _tle_text(sc, text):
     o = sc.leopol.orbit

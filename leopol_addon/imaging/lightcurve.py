@@ -353,7 +353,7 @@ def light_curve(geometry: SceneGeometry | ArticulatedGeometry, k_s: ArrayLike, k
                 hinge_angles: ArrayLike | None = None, options: LightCurveOptions | None = None,
                 progress: Callable[[int, int, str], None] | None = None,
                 on_image: Callable[[int, StokesImage], None] | None = None,
-                camera_rotations: ArrayLike | None = None) -> LightCurve:
+                camera_rotations: ArrayLike | None = None, first_epoch: int = 0) -> LightCurve:
     """Integrated Stokes light curve of ``geometry`` (body frame, metres) over N epochs.
 
     ``k_s``, ``k_v`` (N, 3): body-frame unit vectors toward the Sun and the observer. ``up``
@@ -362,7 +362,9 @@ def light_curve(geometry: SceneGeometry | ArticulatedGeometry, k_s: ArrayLike, k
     to use as they are. ``sunlit_fraction`` (N,) in [0, 1] (default 1). ``hinge_angles``
     (N, H) rad for an :class:`ArticulatedGeometry` (default 0). ``progress(i, N, text)`` after
     each epoch; ``on_image(i, image)`` receives each epoch's integration-grid image (its S
-    scaled by the sunlit fraction) — e.g. to write EXRs. Returns a :class:`LightCurve`.
+    scaled by the sunlit fraction) — e.g. to write EXRs. ``first_epoch``: index of the first
+    epoch in a longer curve computed piecewise (it seeds the jittered samples, so pieces
+    reproduce the whole). Returns a :class:`LightCurve`.
     """
     opt = options or LightCurveOptions()
     if not isinstance(opt, LightCurveOptions):
@@ -442,7 +444,8 @@ def light_curve(geometry: SceneGeometry | ArticulatedGeometry, k_s: ArrayLike, k
             lit_area[i] = float(np.count_nonzero(s64[..., 0] > 0)) * p2
             rays[i] = image.stats.rays_total
         else:
-            rng = None if opt.seed is None else np.random.default_rng([opt.seed, i])
+            rng = None if opt.seed is None else np.random.default_rng([opt.seed,
+                                                                        first_epoch + i])
             s_i, proj[i], lit_area[i], rays[i] = _faces_epoch(
                 scene, caster, ks[i], kv[i], rot, pix[i], radius, opt, rng)
             S[i] = s_i * lit[i]

@@ -327,6 +327,7 @@ def render(context: bpy.types.Context, options: dict, output_dir: str = "",
     from ..leopol_addon.io.exr import CHANNELS
     from ..leopol_addon.io.exr_numpy import openexr_writes, write_stokes_exr_any
     from ..leopol_addon.io.previews import write_previews
+    from ..leopol_addon.io.render_report import write_render_report
 
     def step(message: str) -> None:
         if progress is not None:
@@ -394,7 +395,8 @@ def render(context: bpy.types.Context, options: dict, output_dir: str = "",
         _, writer = write_stokes_exr_any(image, staging / names[0])
         step(f"wrote {names[0]} ({writer})")
         write_previews(image, staging, stem, which=PREVIEW_NAMES)
-        step(f"wrote {len(PREVIEW_NAMES)} previews")
+        names += [p.name for p in write_render_report(image, staging, stem)]
+        step(f"wrote {len(PREVIEW_NAMES)} previews and the report")
         if companion:
             names.append(f"{stem}_blender.exr")
             write_stokes_exr_any(image, staging / names[-1], channel_names={

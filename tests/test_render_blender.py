@@ -154,8 +154,14 @@ def test_render_writes_exr_previews_and_loads_multilayer(box_scene, tmp_path):
     images_before = {i.name for i in bpy.data.images}
     assert bpy.ops.leopol.render_polarization(output_dir=str(tmp_path)) == {'FINISHED'}
     names = sorted(p.name for p in tmp_path.iterdir())
-    assert names == sorted(["render.exr"] + [f"render_{p}.png" for p in PREVIEWS])
+    assert names == sorted(["render.exr", "render_report.json", "render_report.md"]
+                           + [f"render_{p}.png" for p in PREVIEWS])
     channels, header = read(tmp_path / "render.exr")
+    report = json.loads((tmp_path / "render_report.json").read_text())
+    hit = channels["Mask.V"] > 0
+    assert report["target"]["pixels"] == int(hit.sum())
+    assert report["target"]["summed_stokes"][0] == pytest.approx(
+        float(channels["Stokes.S0"][hit].astype(float).sum()), rel=1e-5)
     assert set(channels) == set(CHANNELS) and len(channels) == 14  # exactly issue 4's list
     assert all(c.shape == (48, 64) for c in channels.values())
     assert header["leopol.version"] == __version__
@@ -637,7 +643,8 @@ def test_bpy_tool_renders_sample_satellite(tmp_path):
     assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
     folder = out / "attitude_2"
     assert sorted(p.name for p in folder.iterdir()) == sorted(
-        ["render.exr"] + [f"render_{p}.png" for p in PREVIEWS])
+        ["render.exr", "render_report.json", "render_report.md"]
+        + [f"render_{p}.png" for p in PREVIEWS])
     ch, header = read(folder / "render.exr")
     assert ch["Stokes.S0"].shape == (64, 64) and header["metadata"]["attitude"] == "attitude_2"
     for stage in ("[1/5]", "[2/5]", "[3/5]", "[4/5]", "[5/5]"):

@@ -68,8 +68,8 @@ def test_batch_render_from_legacy_zip(blender, user_scripts, tmp_path):
     else:
         assert "Stokes" in passes[""]
     files = sorted(p.name for p in out.iterdir())
-    expected = ["render.exr"] + [f"render_{p}.png" for p in ("intensity", "dop", "aop",
-                                                              "fusion")]
+    expected = ["render.exr", "render_report.json", "render_report.md"] + [
+        f"render_{p}.png" for p in ("intensity", "dop", "aop", "fusion")]
     assert set(expected) <= set(files) and len(files) == len(expected) + bool(
         summary["companion_exr"])
     channels, header = read_stokes_exr(out / "render.exr")  # the OpenEXR library reads it

@@ -79,17 +79,21 @@ def observer_camera(scene: bpy.types.Scene) -> bpy.types.Object:
     return cam
 
 
-def output_dir(scene: bpy.types.Scene, override: str = "") -> Path:
-    """``override`` or ``scene.leopol.output_dir`` as an absolute, existing, writable folder
-    (created if needed). A ``//``-relative path is relative to the saved .blend file's folder.
-    """
+def output_path(scene: bpy.types.Scene, override: str = "") -> Path:
+    """``override`` or ``scene.leopol.output_dir`` resolved to a path (nothing created or
+    checked on disk). A ``//``-relative path is relative to the saved .blend file's folder."""
     raw = (override or scene.leopol.output_dir).strip()
     if not raw:
         raise LeopolError("output folder is empty: set leopol > Scene > Output folder")
     if raw.startswith("//") and not bpy.data.filepath:
         raise LeopolError(f"output folder {raw!r} is relative to the .blend file, which is not "
                           "saved: save the file or give an absolute folder")
-    path = Path(bpy.path.abspath(raw)).expanduser()
+    return Path(bpy.path.abspath(raw)).expanduser()
+
+
+def output_dir(scene: bpy.types.Scene, override: str = "") -> Path:
+    """:func:`output_path` as an existing, writable folder (created if needed)."""
+    path = output_path(scene, override)
     try:
         path.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryFile(dir=path):

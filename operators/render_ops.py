@@ -197,15 +197,9 @@ def core_light(light_obj: bpy.types.Object, target_center: np.ndarray
 
 # --------------------------------------------------------------------------- output folder
 def _planned_output_dir(scene: bpy.types.Scene, override: str) -> Path:
-    """The output folder as :func:`common.output_dir` resolves it, checked for writability
+    """The output folder as :func:`common.output_path` resolves it, checked for writability
     without creating anything (it is created only once the render succeeded)."""
-    raw = (override or scene.leopol.output_dir).strip()
-    if not raw:
-        raise LeopolError("output folder is empty: set leopol > Scene > Output folder")
-    if raw.startswith("//") and not bpy.data.filepath:
-        raise LeopolError(f"output folder {raw!r} is relative to the .blend file, which is not "
-                          "saved: save the file or give an absolute folder")
-    path = Path(bpy.path.abspath(raw)).expanduser().absolute()
+    path = common.output_path(scene, override).absolute()
     probe = path
     while not probe.exists():
         if probe.parent == probe:
@@ -289,8 +283,7 @@ def blender_reads_leopol_channels() -> bool:
 
 def load_multilayer(path: Path) -> tuple[bpy.types.Image, dict[str, list[str]]]:
     """Load (or reload) an EXR as a Blender image; ({layer: passes}) as Blender reads it."""
-    image = bpy.data.images.load(str(path), check_existing=True)
-    image.reload()
+    (image,) = common.load_images([path])
     passes = image_passes(image)  # also makes Blender read the file (type becomes known)
     return image, passes
 

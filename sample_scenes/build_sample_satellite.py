@@ -49,7 +49,6 @@ material's ``material.leopol`` settings are stored in the file.
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import math
 import sys
 from pathlib import Path
@@ -59,6 +58,9 @@ from mathutils import Vector
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
+sys.path.insert(0, str(ROOT / "tools"))
+from leopol_bpy import load_addon  # noqa: E402  (registers this checkout as ``leopol``)
+
 ATTITUDES = {
     "attitude_1": (0.0, -35.0, -5.0),
     "attitude_2": (0.0, -20.0, 25.0),
@@ -77,20 +79,6 @@ MATERIALS = {  # name: (leopol preset, viewport RGBA)
     "Mast_White": ("white_paint", (0.95, 0.95, 0.95, 1.0)),
     "Baffle_Black": ("black_paint", (0.02, 0.02, 0.02, 1.0)),
 }
-
-
-def load_addon():
-    """Import this checkout as the add-on package ``leopol`` and register it."""
-    if "leopol" not in sys.modules:
-        spec = importlib.util.spec_from_file_location(
-            "leopol", ROOT / "__init__.py", submodule_search_locations=[str(ROOT)])
-        module = importlib.util.module_from_spec(spec)
-        sys.modules["leopol"] = module
-        spec.loader.exec_module(module)
-    addon = sys.modules["leopol"]
-    if not hasattr(bpy.types.Scene, "leopol"):
-        addon.register()
-    return addon
 
 
 def mesh_object(name, verts, faces, mats, face_mats, parent, location=(0, 0, 0)):

@@ -31,6 +31,18 @@ def closed_form_dop(k_s, k_v, n: float, k: float):
     return np.abs(rs - rp) / (rs + rp)
 
 
+def closed_form_dolp(cos_2beta, n, k):
+    """physics.md §5: |Rs − Rp|/(Rs + Rp) at the local angle β (cos 2β = k_s·k_v), with
+    N = n − ik and the Re ≥ 0 branch of the transmitted cosine; n, k may be arrays."""
+    cb = np.cos(0.5 * np.arccos(np.clip(cos_2beta, -1, 1)))
+    big_n = n - 1j * k
+    w = np.sqrt(big_n**2 - (1 - cb**2) + 0j)
+    w = np.where(w.real < 0, -w, w)
+    rs = np.abs((cb - w) / (cb + w)) ** 2
+    rp = np.abs((big_n**2 * cb - w) / (big_n**2 * cb + w)) ** 2
+    return np.abs(rs - rp) / (rs + rp)
+
+
 def priest_meier_f00(k_s, k_v, normal, n: float, k: float, sigma: float):
     """Seed Eq. 2, element 00, sr⁻¹ (0 where the facet is turned away)."""
     k_s, k_v, normal = (np.asarray(a, dtype=float) for a in (k_s, k_v, normal))

@@ -16,6 +16,7 @@ import sys
 import numpy as np
 import pytest
 from conftest import require
+from imaging_oracles import closed_form_dolp
 
 bpy = require("bpy")
 mathutils = require("mathutils")
@@ -96,17 +97,6 @@ def expected_faces(sc, obj):
                                  options=PBRDFOptions())
     return np.hypot(s[:, 1], s[:, 2]) / np.where(s[:, 0] > 0, s[:, 0], 1), s[:, 0], k_s, k_v, \
         normals, nk
-
-
-def closed_form_dolp(cos_2beta, n, k):
-    """physics.md §5: |Rs - Rp| / (Rs + Rp) at the local angle beta (cos 2beta = k_s . k_v)."""
-    cb = np.cos(0.5 * np.arccos(np.clip(cos_2beta, -1, 1)))
-    big_n = n - 1j * k
-    w = np.sqrt(big_n**2 - (1 - cb**2) + 0j)
-    w = np.where(w.real < 0, -w, w)
-    rs = np.abs((cb - w) / (cb + w)) ** 2
-    rp = np.abs((big_n**2 * cb - w) / (big_n**2 * cb + w)) ** 2
-    return np.abs(rs - rp) / (rs + rp)
 
 
 def face_attribute(mesh, name):

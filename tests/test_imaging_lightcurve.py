@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from imaging_oracles import closed_form_dolp
 
 from leopol_addon.errors import LeopolError
 from leopol_addon.imaging.lightcurve import (
@@ -46,16 +47,6 @@ def plate(length: float, width: float, nk: tuple[float, float], sigma: float = 0
     v = v + np.asarray(offset)
     return SceneGeometry(v, np.array([[0, 1, 2], [0, 2, 3]]), np.zeros(2, np.int64),
                          (SurfaceOptics("plate", nk[0], nk[1], sigma, 0.0),))
-
-
-def closed_form_dolp(cos_2beta: np.ndarray, n: float, k: float) -> np.ndarray:
-    cb = np.cos(0.5 * np.arccos(np.clip(cos_2beta, -1, 1)))
-    big_n = n - 1j * k
-    w = np.sqrt(big_n**2 - (1 - cb**2) + 0j)
-    w = np.where(w.real < 0, -w, w)
-    rs = np.abs((cb - w) / (cb + w)) ** 2
-    rp = np.abs((big_n**2 * cb - w) / (big_n**2 * cb + w)) ** 2
-    return np.abs(rs - rp) / (rs + rp)
 
 
 GEOMETRIES = [  # (theta_i, phi_i, theta_r, phi_r) of k_s and k_v over the plate normal +z

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import require
+from imaging_oracles import closed_form_dolp
 
 bpy = require("bpy")
 mathutils = require("mathutils")
@@ -259,16 +260,6 @@ def plate_scene(tmp_path, size=(2.0, 1.2)):
     o.attitude_mode, o.attitude_quaternion = 'INERTIAL', tuple(q)
     sc.leopol.output_dir = str(tmp_path)
     return sc, lx * ly
-
-
-def closed_form_dolp(cos_2beta, n, k):
-    cb = np.cos(0.5 * np.arccos(np.clip(cos_2beta, -1, 1)))
-    big_n = n - 1j * k
-    w = np.sqrt(big_n**2 - (1 - cb**2) + 0j)
-    w = np.where(w.real < 0, -w, w)
-    rs = np.abs((cb - w) / (cb + w)) ** 2
-    rp = np.abs((big_n**2 * cb - w) / (big_n**2 * cb + w)) ** 2
-    return np.abs(rs - rp) / (rs + rp)
 
 
 @pytest.mark.parametrize("method", ["FACES", "GRID"])

@@ -2,7 +2,7 @@
 
 ``require(name)`` imports an optional test dependency. Locally a missing one skips the test;
 under CI (``CI=true``) it fails, because ``.ci/run`` installs every dependency and a skip there
-would hide a broken install.
+would hide a broken install. ``run_cli(capsys, *argv)`` runs ``leopol_addon.cli.main``.
 """
 
 from __future__ import annotations
@@ -35,3 +35,16 @@ def require_binary(name: str) -> str:
             pytest.fail(f"{name} is required in CI but is not on PATH")
         pytest.skip(f"{name} not on PATH")
     return path
+
+
+def run_cli(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
+    """(exit status, stdout, stderr) of ``leopol_addon.cli.main(argv)``; an argparse error's
+    ``SystemExit`` becomes its status."""
+    from leopol_addon.cli import main
+
+    try:
+        rc = main(list(argv))
+    except SystemExit as exc:  # argparse errors
+        rc = int(exc.code)
+    out = capsys.readouterr()
+    return rc, out.out, out.err

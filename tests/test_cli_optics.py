@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import run_cli as run
 
 from leopol_addon.cli import main
 from leopol_addon.optics.analysis import hemisphere_map, material_contrast
@@ -21,15 +22,6 @@ from leopol_addon.optics.materials import get_material
 
 ROOT = Path(__file__).resolve().parents[1]
 ORACLE = ["--theta-i", "30", "--phi-i", "0", "--theta-r", "40", "--phi-r", "150"]
-
-
-def run(capsys, *argv: str) -> tuple[int, str, str]:
-    try:
-        rc = main(list(argv))
-    except SystemExit as exc:  # argparse errors
-        rc = int(exc.code)
-    out = capsys.readouterr()
-    return rc, out.out, out.err
 
 
 def brdf_json(capsys, *argv: str) -> dict:

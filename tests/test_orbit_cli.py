@@ -8,8 +8,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import run_cli as run
 
-from leopol_addon.cli import main
 from leopol_addon.orbit.passes import get_observatory, pass_geometry
 from leopol_addon.orbit.tle import load_tle_file, select_tle
 
@@ -20,15 +20,6 @@ BASE = ["pass", "--tle", TLE_FILE, "--name", "ISS (ZARYA)", "--site", "Siding Sp
 FIELDS = {"time", "az_deg", "el_deg", "range_km", "range_rate_km_s", "sun_az_deg", "sun_el_deg",
           "phase_angle_deg", "sunlit_fraction", "twilight", "visible", "k_s", "k_v",
           "wing_angle_deg"}
-
-
-def run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
-    try:
-        rc = main(list(argv))
-    except SystemExit as exc:  # argparse errors
-        rc = int(exc.code)
-    out = capsys.readouterr()
-    return rc, out.out, out.err
 
 
 def test_pass_json_records(capsys: pytest.CaptureFixture[str]) -> None:

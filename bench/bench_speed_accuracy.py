@@ -47,6 +47,7 @@ sys.path.insert(0, str(ROOT))
 
 from bench.mitsuba_ref import (  # noqa: E402
     OrthoView,
+    neighbourhood_constant,
     pick_variant,
     render_scene_geometry,
 )
@@ -68,17 +69,6 @@ SIGNAL_REL = 1e-6  # S0 above this fraction of the image maximum counts as signa
 
 
 # --------------------------------------------------------------------------- metrics
-def _constant3(a: np.ndarray) -> np.ndarray:
-    out = np.zeros(a.shape, bool)
-    c = a[1:-1, 1:-1]
-    ok = np.ones(c.shape, bool)
-    for dr in (-1, 0, 1):
-        for dc in (-1, 0, 1):
-            ok &= a[1 + dr:a.shape[0] - 1 + dr, 1 + dc:a.shape[1] - 1 + dc] == c
-    out[1:-1, 1:-1] = ok
-    return out
-
-
 def _dop(s: np.ndarray) -> np.ndarray:
     s0 = s[..., 0]
     return np.where(s0 > 0, np.hypot(s[..., 1], s[..., 2]) / np.where(s0 > 0, s0, 1.0), 0.0)
@@ -141,7 +131,8 @@ def make_reference(img, scene, k_s, k_v) -> Reference:
     full = np.asarray(img.mask) >= 1.0
     s = np.asarray(img.S, dtype=float)
     lit = s[..., 0] > SIGNAL_REL * s[..., 0].max()
-    interior = _constant3(face) & _constant3(full) & _constant3(lit) & full & lit & (face >= 0)
+    interior = (neighbourhood_constant(face) & neighbourhood_constant(full)
+                & neighbourhood_constant(lit) & full & lit & (face >= 0))
     dop_c = closed_form_dop(scene, k_s, k_v)
     mat = np.asarray(img.material_index)
     closed = np.where(mat >= 0, dop_c[np.maximum(mat, 0)], np.nan)

@@ -442,3 +442,17 @@ def smith_factor_image(img: MitsubaImage, vertices: ArrayLike, triangles: ArrayL
     ok = img.triangle >= 0
     out[ok] = g_face[img.triangle[ok]]
     return out
+
+
+def neighbourhood_constant(a: ArrayLike) -> NDArray[np.bool_]:
+    """(H, W) True where the 3×3 neighbourhood of a pixel has one value (border: False): the
+    interior pixels where leopol and Mitsuba images are compared."""
+    a = np.asarray(a)
+    out = np.zeros(a.shape, bool)
+    c = a[1:-1, 1:-1]
+    ok = np.ones(c.shape, bool)
+    for dr in (-1, 0, 1):
+        for dc in (-1, 0, 1):
+            ok &= a[1 + dr:a.shape[0] - 1 + dr, 1 + dc:a.shape[1] - 1 + dc] == c
+    out[1:-1, 1:-1] = ok
+    return out

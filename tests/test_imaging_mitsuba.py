@@ -33,6 +33,7 @@ from conftest import require
 from bench.mitsuba_ref import (
     Material,
     OrthoView,
+    neighbourhood_constant,
     render_mitsuba,
     render_scene_geometry,
     smith_factor_image,
@@ -134,18 +135,6 @@ def _setup(name):
     return scene, cam, DirectionalLight(ks), ks
 
 
-def _neighbourhood_constant(a: np.ndarray) -> np.ndarray:
-    """(H, W) True where the 3×3 neighbourhood of a pixel has one value (border: False)."""
-    out = np.zeros(a.shape, bool)
-    c = a[1:-1, 1:-1]
-    ok = np.ones(c.shape, bool)
-    for dr in (-1, 0, 1):
-        for dc in (-1, 0, 1):
-            ok &= a[1 + dr:a.shape[0] - 1 + dr, 1 + dc:a.shape[1] - 1 + dc] == c
-    out[1:-1, 1:-1] = ok
-    return out
-
-
 #: (view, leopol backend, fidelity, Mitsuba variant: None = the fast one when it loads)
 CASES = [("dish_side", "embree", "per_face", None), ("tilted", "embree", "per_face", None),
          ("dish_side", "bvh", "per_face", None), ("tilted", "embree", "per_sample", None),
@@ -173,7 +162,7 @@ def test_stokes_image_matches_mitsuba(mitsuba, view, backend, fidelity, variant)
     face_m = ref.triangle
     differ = face_l != face_m
     assert differ.sum() <= 0.002 * leo_hit.sum()
-    assert not np.any(differ & _neighbourhood_constant(face_l))
+    assert not np.any(differ & neighbourhood_constant(face_l))
 
     # Mitsuba without its Smith factor = leopol's paper mode.
     g = smith_factor_image(ref, scene.vertices, scene.triangles, scene.material_index, mats,
@@ -188,12 +177,12 @@ def test_stokes_image_matches_mitsuba(mitsuba, view, backend, fidelity, variant)
     # dark in Mitsuba too, away from the shadow's edge.
     nrm = scene.face_normals[np.where(leo_hit, face_l, 0)]
     facing = leo_hit & (nrm @ ks > 0) & (nrm @ cam.rotation[:, 2] > 0)
-    shadowed = facing & (s_l[..., 0] == 0) & _neighbourhood_constant(sig_l)
+    shadowed = facing & (s_l[..., 0] == 0) & neighbourhood_constant(sig_l)
     assert shadowed.sum() >= MIN_SHADOWED[view]
     assert np.all(ref.s0[shadowed] == 0)
 
-    interior = (_neighbourhood_constant(face_l) & _neighbourhood_constant(face_m)
-                & _neighbourhood_constant(sig_l) & _neighbourhood_constant(sig_m)
+    interior = (neighbourhood_constant(face_l) & neighbourhood_constant(face_m)
+                & neighbourhood_constant(sig_l) & neighbourhood_constant(sig_m)
                 & (face_l == face_m) & sig_l & sig_m)
     n_int = int(interior.sum())
     assert n_int > 0.5 * sig_l.sum()

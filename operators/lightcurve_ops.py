@@ -180,7 +180,7 @@ class LEOPOL_OT_render_light_curve(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context: bpy.types.Context) -> bool:
-        return context.scene is not None and hasattr(context.scene.leopol, "orbit")
+        return orbit_ops.has_settings(context)
 
     def execute(self, context: bpy.types.Context) -> set[str]:
         def body() -> set[str]:

@@ -88,6 +88,11 @@ def settings(scene: bpy.types.Scene):
     return scene.leopol.orbit
 
 
+def has_settings(context: bpy.types.Context) -> bool:
+    """Whether the context has a scene with ``scene.leopol.orbit`` (the orbit operators' poll)."""
+    return context.scene is not None and hasattr(context.scene.leopol, "orbit")
+
+
 def read_tle(scene: bpy.types.Scene):
     """The selected, validated TLE (LeopolError naming the problem)."""
     from ..leopol_addon.orbit.tle import load_tle_file, parse_tle_text, select_tle
@@ -719,7 +724,7 @@ class LEOPOL_OT_place_from_orbit(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context: bpy.types.Context) -> bool:
-        return context.scene is not None and hasattr(context.scene.leopol, "orbit")
+        return has_settings(context)
 
     def execute(self, context: bpy.types.Context) -> set[str]:
         def body() -> set[str]:
@@ -755,7 +760,7 @@ class LEOPOL_OT_keyframe_pass(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context: bpy.types.Context) -> bool:
-        return context.scene is not None and hasattr(context.scene.leopol, "orbit")
+        return has_settings(context)
 
     def execute(self, context: bpy.types.Context) -> set[str]:
         def body() -> set[str]:
@@ -790,7 +795,7 @@ class LEOPOL_OT_orbit_time_now(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context: bpy.types.Context) -> bool:
-        return context.scene is not None and hasattr(context.scene.leopol, "orbit")
+        return has_settings(context)
 
     def execute(self, context: bpy.types.Context) -> set[str]:
         now = _dt.datetime.now(_dt.UTC).replace(tzinfo=None)
@@ -852,7 +857,7 @@ class LEOPOL_OT_orbit_pick_satellite(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context: bpy.types.Context) -> bool:
-        return context.scene is not None and hasattr(context.scene.leopol, "orbit")
+        return has_settings(context)
 
     def execute(self, context: bpy.types.Context) -> set[str]:
         if self.satellite == "NONE":

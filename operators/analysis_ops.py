@@ -103,8 +103,7 @@ class LEOPOL_OT_analyse_materials(bpy.types.Operator):
     def execute(self, context: bpy.types.Context) -> set[str]:
         def body() -> set[str]:
             files, warnings = analyse(context.scene, context, self.output_dir)
-            for w in warnings:
-                self.report({'WARNING'}, f"leopol: {w}")
+            common.report_warnings(self, warnings)
             pngs = sum(p.suffix == ".png" for p in files)
             self.report({'INFO'}, f"leopol: wrote {len(files)} files ({pngs} PNG loaded as "
                         f"images) to {files[0].parent}")

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import sys
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 
 import bpy
@@ -31,6 +31,12 @@ def run_guarded(op: bpy.types.Operator, body: Callable[[], set[str]]) -> set[str
     except LeopolError as err:
         op.report({'ERROR'}, f"leopol: {err}")
         return {'CANCELLED'}
+
+
+def report_warnings(op: bpy.types.Operator, warnings: Iterable[str]) -> None:
+    """Each warning as a ``WARNING`` report of ``op`` (prefixed ``leopol:``)."""
+    for w in warnings:
+        op.report({'WARNING'}, f"leopol: {w}")
 
 
 class Progress:

@@ -185,8 +185,7 @@ class LEOPOL_OT_face_polarization(bpy.types.Operator):
             if out is not None:
                 path = write_csv(out / "face_polarization.csv", results)
                 self.report({'INFO'}, f"leopol: wrote {path}")
-            for w in warnings:
-                self.report({'WARNING'}, f"leopol: {w}")
+            common.report_warnings(self, warnings)
             dops = np.concatenate([r[1] for r in results])
             lit = np.concatenate([r[2] for r in results]) > 0
             self.report({'INFO'}, (

@@ -188,8 +188,7 @@ class LEOPOL_OT_render_light_curve(bpy.types.Operator):
                                               self.step_s, self.stem)
             if "png" in paths:
                 common.load_images([paths["png"]])
-            for w in warnings:
-                self.report({'WARNING'}, f"leopol: {w}")
+            common.report_warnings(self, warnings)
             lit = lc.S[:, 0] > 0
             s0 = (f"S0 {lc.S[lit, 0].min():.4g}-{lc.S[lit, 0].max():.4g} m2/sr, DOP "
                   f"{lc.dop[lit].min():.3f}-{lc.dop[lit].max():.3f}" if lit.any()

@@ -734,8 +734,7 @@ class LEOPOL_OT_place_from_orbit(bpy.types.Operator):
                 if self.time_utc:
                     settings(scene).time_utc = self.time_utc
                 progress.step(summary(geo, 0))
-            for w in warnings:
-                self.report({'WARNING'}, f"leopol: {w}")
+            common.report_warnings(self, warnings)
             self.report({'INFO'}, f"leopol: {geo.satellite} from {geo.site.name} at "
                                   f"{summary(geo, 0)}")
             return {'FINISHED'}
@@ -775,8 +774,7 @@ class LEOPOL_OT_keyframe_pass(bpy.types.Operator):
                 s.pass_end = self.end
             if self.step_s > 0:
                 s.pass_step_s = self.step_s
-            for w in warnings:
-                self.report({'WARNING'}, f"leopol: {w}")
+            common.report_warnings(self, warnings)
             vis = int(np.count_nonzero(geo.visible))
             self.report({'INFO'}, f"leopol: {geo.satellite}: {len(frames)} frames "
                                   f"{frames[0]}-{frames[-1]} ({geo.time[0]} .. {geo.time[-1]}), "

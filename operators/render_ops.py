@@ -515,8 +515,7 @@ class LEOPOL_OT_render_polarization(bpy.types.Operator):
                 summary = render(context, opts, self.output_dir, progress)
             for line in summary_lines(summary):
                 self.report({'INFO'}, f"leopol: {line}")
-            for warning in check_loaded(summary):
-                self.report({'WARNING'}, f"leopol: {warning}")
+            common.report_warnings(self, check_loaded(summary))
             if summary["defaulted_material_slots"]:
                 d = summary["defaulted_material_slots"]
                 self.report({'WARNING'}, f"leopol: {len(d)} material slot(s) without leopol "

@@ -21,7 +21,7 @@ import json
 import math
 import re
 import warnings
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -88,6 +88,19 @@ def _csv_field(text: str) -> str:
 def _row_format(name: str, n_numbers: int) -> str:
     """A printf format for np.savetxt: the (quoted) name, then n_numbers floats."""
     return _csv_field(name).replace("%", "%%") + ("," + _FLOAT) * n_numbers
+
+
+def _write_long_csv(path: Path, columns: Sequence[str],
+                    blocks: Iterable[tuple[str, np.ndarray]]) -> Path:
+    """A CSV (atomically): the header ``columns``, then the rows of each (np.savetxt format,
+    2-D array) block in turn."""
+    with atomic_write(path) as tmp, open(tmp, "w", encoding="utf-8", newline="") as fh:
+        fh.write(",".join(columns) + "\n")
+        for fmt, block in blocks:
+            buf = io.StringIO()
+            np.savetxt(buf, block, fmt=fmt)
+            fh.write(buf.getvalue())
+    return path
 
 
 def _jsonable(value: Any) -> Any:
@@ -208,20 +221,16 @@ def write_hemisphere_files(
                 mlist, out / f"{prefix}_{safe_name(name)}_{quantity}.png", quantity,
                 wavelength_nm=wavelength_nm))
 
-    csv_path = out / f"{prefix}.csv"
-    with atomic_write(csv_path) as tmp, open(tmp, "w", encoding="utf-8", newline="") as fh:
-        fh.write(",".join(HEMISPHERE_CSV_COLUMNS) + "\n")
+    def blocks():
         for name, mlist in maps.items():
             fmt = _row_format(name, len(HEMISPHERE_CSV_COLUMNS) - 2) + ",%d"
             for m in mlist:
                 tt, pp = m.mesh_deg()
-                block = np.column_stack([
+                yield fmt, np.column_stack([
                     np.full(tt.size, m.theta_i_deg), tt.ravel(), pp.ravel(), m.dop.ravel(),
                     m.brdf.ravel(), m.aop_deg.ravel(), m.lit.ravel().astype(float)])
-                buf = io.StringIO()
-                np.savetxt(buf, block, fmt=fmt)
-                fh.write(buf.getvalue())
-    paths.append(csv_path)
+
+    paths.append(_write_long_csv(out / f"{prefix}.csv", HEMISPHERE_CSV_COLUMNS, blocks()))
 
     first = next(iter(maps.values()))[0]
     names = list(maps)
@@ -343,20 +352,16 @@ def write_contrast_files(
             plotting.plot_contrasts(result, out / f"{prefix}_fig5_contrasts.png",
                                     wavelength_nm=wavelength_nm),
         ]
-    csv_path = out / f"{prefix}.csv"
-    ti = result.theta_i_deg
-    nan = np.full(ti.shape, np.nan)
-    with atomic_write(csv_path) as tmp, open(tmp, "w", encoding="utf-8", newline="") as fh:
-        fh.write(",".join(CONTRAST_CSV_COLUMNS) + "\n")
+    def blocks():
+        ti = result.theta_i_deg
+        nan = np.full(ti.shape, np.nan)
         for name in result.names:
-            block = np.column_stack([
+            yield _row_format(name, len(CONTRAST_CSV_COLUMNS) - 1), np.column_stack([
                 ti, np.full(ti.shape, result.theta_r_deg), np.full(ti.shape, result.phi_r_deg),
                 result.brdf[name], result.dop[name], result.c_b.get(name, nan),
                 result.c_p.get(name, nan), result.delta_pct.get(name, nan)])
-            buf = io.StringIO()
-            np.savetxt(buf, block, fmt=_row_format(name, len(CONTRAST_CSV_COLUMNS) - 1))
-            fh.write(buf.getvalue())
-    paths.append(csv_path)
+
+    paths.append(_write_long_csv(out / f"{prefix}.csv", CONTRAST_CSV_COLUMNS, blocks()))
     json_path = out / f"{prefix}.json"
     record = contrast_record(result, wavelength_nm)
     record["plots"] = plot_note or "written"

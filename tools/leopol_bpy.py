@@ -37,7 +37,6 @@ ROOT = Path(__file__).resolve().parents[1]
 
 #: Commands of this tool only (name -> main(argv) -> exit status); others go to the add-on.
 TOOL_COMMANDS: dict[str, Callable[[list[str]], int]] = {}
-LOCAL_COMMANDS = TOOL_COMMANDS  # the same table under its first name
 
 
 def load_addon():

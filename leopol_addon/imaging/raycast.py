@@ -69,10 +69,8 @@ class RayCaster(ABC):
     def __init__(self, scene: SceneGeometry) -> None:
         if scene.n_triangles == 0:
             raise LeopolError("the scene has no triangles: nothing to ray cast")
-        used = np.zeros(len(scene.vertices), bool)
-        used[scene.triangles.ravel()] = True
-        v = scene.vertices[used]
-        self.origin = 0.5 * (v.min(axis=0) + v.max(axis=0))
+        lo, hi = scene.bounds()
+        self.origin = 0.5 * (lo + hi)
         self.n_triangles = scene.n_triangles
         self.scene = scene
         #: Per-scene data other code derives once and keeps with the caster (the renderer's

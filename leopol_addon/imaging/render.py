@@ -221,13 +221,10 @@ def _aabb_distance(p: NDArray, lo: NDArray, hi: NDArray) -> float:
 
 # --------------------------------------------------------------------------- the renderer
 def scene_bounds(scene: SceneGeometry) -> tuple[NDArray, NDArray]:
-    """(min, max) corners of the used vertices, in O(T) (no sort)."""
+    """(min, max) corners of the used vertices (:meth:`SceneGeometry.bounds`)."""
     if scene.n_triangles == 0:
         raise LeopolError("the scene is empty: no triangles to render")
-    used = np.zeros(len(scene.vertices), bool)
-    used[scene.triangles.ravel()] = True
-    v = scene.vertices if used.all() else scene.vertices[used]
-    return v.min(axis=0), v.max(axis=0)
+    return scene.bounds()
 
 
 def _morton3(x: NDArray, y: NDArray, z: NDArray) -> NDArray:

@@ -88,8 +88,13 @@ class SceneGeometry:
         return 0.5 * np.linalg.norm(np.cross(c[:, 1] - c[:, 0], c[:, 2] - c[:, 0]), axis=1)
 
     def bounds(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Axis-aligned bounding box (min, max) of the used vertices."""
+        """Axis-aligned bounding box (min, max) of the vertices the triangles use, world
+        metres; O(V + T) (a boolean mask of the referenced vertices, no sort)."""
         if not len(self.triangles):
             raise LeopolError("the scene has no triangles")
-        used = self.vertices[np.unique(self.triangles)]
-        return used.min(axis=0), used.max(axis=0)
+        used = np.zeros(len(self.vertices), bool)
+        used[self.triangles.ravel()] = True
+        v = self.vertices if used.all() else self.vertices[used]
+        # Column by column: a reduction over the long axis of an (N, 3) array is slow.
+        return (np.array([v[:, j].min() for j in range(3)]),
+                np.array([v[:, j].max() for j in range(3)]))

@@ -260,13 +260,18 @@ class SceneTables:
         self.mat_k = np.array([m.k for m in mats], dtype=float)
         self.mat_sigma = np.array([m.sigma for m in mats], dtype=float)
         self.mat_rho = np.array([m.diffuse_albedo for m in mats], dtype=float)
-        self.n32 = self.normals.astype(np.float32)
-        self.offset32 = (self.eps * self.normals).astype(np.float32)
         v0 = scene.vertices[self.corner_index[0]] - origin
-        self.plane32 = np.einsum("ij,ij->i", self.normals, v0).astype(np.float32)
+        # One 32-byte float32 row per triangle for the shadow-ray origins (a single gather):
+        # unit normal (3), plane offset n·v0 in the caster's frame, eps·normal (3), padding.
+        geo = np.zeros((len(tri), 8), np.float32)
+        geo[:, :3] = self.normals
+        geo[:, 3] = np.einsum("ij,ij->i", self.normals, v0)
+        geo[:, 4:7] = self.eps * self.normals
+        self.geo_rows = geo.view(np.dtype((np.void, 32))).reshape(-1)
         self._scene = scene
         self._centroids: NDArray | None = None
         self._groups: tuple[NDArray, NDArray, NDArray] | None = None
+        self._group_ext: NDArray | None = None
         self.bound_points = self._bound_points(scene)
 
     @staticmethod
@@ -320,6 +325,15 @@ class SceneTables:
             uniq, inverse = np.unique(key, axis=0, return_inverse=True)
             self._groups = (inverse.reshape(-1), uniq[:, :3], uniq[:, 3].astype(np.int64))
         return self._groups
+
+    @property
+    def group_ext(self) -> NDArray[np.int32]:
+        """(T + 1,) int32 group of each triangle (:attr:`normal_groups`), then G for index −1
+        (a miss), so that ``group_ext[triangle]`` maps caster output to group rows."""
+        if self._group_ext is None:
+            gid, g_normals, _ = self.normal_groups
+            self._group_ext = np.append(gid, len(g_normals)).astype(np.int32)
+        return self._group_ext
 
     @staticmethod
     def cached(scene: SceneGeometry, caster: RayCaster) -> SceneTables | None:
@@ -513,7 +527,10 @@ class _Renderer:
         self.base32 = self.base.astype(np.float32)
         if self.fidelity != "per_face":
             return
-        self.n32, self.offset32, self.plane32 = tab.n32, tab.offset32, tab.plane32
+        # Shading tables are indexed by a per-ray *code*: the triangle (per-triangle tables) or
+        # its (normal, material) group (``code_of[triangle]``); the last row (code −1) is a
+        # miss or an unlit sample.
+        self.code_of: NDArray | None = None
         self.table_complete = False
         if cam.is_orthographic and self.light.is_distant and self._group_tables():
             return
@@ -524,7 +541,7 @@ class _Renderer:
         if cam.is_orthographic:
             self.kv_face = np.broadcast_to(self.z_cam, (T, 3))
             cosv = self.normals @ self.z_cam
-            self.ndot32 = (-cosv).astype(np.float32)
+            self.ndot_code = (-cosv).astype(np.float32)
         else:
             self.kv_face = cam.direction_to_camera(tab.centroids)
             cosv = np.einsum("ij,ij->i", self.normals, self.kv_face)
@@ -545,7 +562,7 @@ class _Renderer:
         triangles (subdivided or flat-shaded: at most T/4 groups) evaluate each group once
         and expand the tables by triangle; else False (per-triangle tables, lazily)."""
         T = self.T
-        gid, g_normals, g_mat = self.tab.normal_groups
+        _, g_normals, g_mat = self.tab.normal_groups
         g = len(g_normals)
         if g > T // 4:
             return False
@@ -559,14 +576,15 @@ class _Renderer:
             np.broadcast_to(ks, (g, 3)), np.broadcast_to(kv, (g, 3)), g_normals,
             self.mat_n[g_mat], self.mat_k[g_mat], self.mat_sigma[g_mat],
             diffuse_albedo=self.mat_rho[g_mat], options=self.opt.pbrdf,
-            out_basis=cam.stokes_basis(np.broadcast_to(kv, (g, 3))))
+            out_basis=tuple(np.broadcast_to(b, (g, 3)) for b in cam.stokes_basis(kv[None])))
         g_table = np.zeros((g + 1, 4), np.float32)  # row g: miss / unlit
         g_table[:g] = s * np.where(cand, cosi * self.light.irradiance, 0.0)[:, None]
-        gid_ext = np.append(gid, g)
-        self.table32 = np.take(g_table, gid_ext, axis=0)
-        self.table_c = self.table32.view(np.complex128).reshape(-1)
-        self.cand_ext = np.take(np.append(cand, False), gid_ext)
-        self.ndot32 = np.take((-cosv).astype(np.float32), gid)
+        # Tables per group (G + 1 rows, cache-resident), reached through code_of[triangle].
+        self.code_of = self.tab.group_ext
+        self.table32 = g_table
+        self.table_c = g_table.view(np.complex128).reshape(-1)
+        self.cand_ext = np.append(cand, False)
+        self.ndot_code = (-cosv).astype(np.float32)
         self.ks32 = ks.astype(np.float32)
         self.table_complete = True
         return True
@@ -680,26 +698,15 @@ class _Renderer:
     # ------------------------------------------------------------------ shading
     def _shade_per_face(self, o: NDArray, d: NDArray, tri: NDArray):
         t_a = time.perf_counter()
-        cand = self.cand_ext[tri]
+        code = tri if self.code_of is None else np.take(self.code_of, tri)
+        cand = np.take(self.cand_ext, code)
         idx = np.flatnonzero(cand)
-        code = tri
         if len(idx):
             ti = np.take(tri, idx)
             self._ensure_faces(ti)
             if self.opt.shadows:
                 t_s = time.perf_counter()
-                oi = np.take(o, idx, axis=0) if o.strides[0] else o[:1]
-                ni = np.take(self.n32, ti, axis=0)
-                if self.camera.is_orthographic:
-                    di = self.dir32
-                    ndot = np.take(self.ndot32, ti)
-                else:
-                    di = np.take(d, idx, axis=0)
-                    ndot = np.einsum("ij,ij->i", ni, di)
-                # The hit point from the triangle's plane (t was not asked of the caster).
-                t = (np.take(self.plane32, ti) - np.einsum("ij,ij->i", ni, oi)) / ndot
-                so = oi + t[:, None] * di
-                so += np.take(self.offset32, ti, axis=0)
+                so = self._shadow_origins(o, d, idx, ti, None if code is tri else code)
                 if self.light.is_distant:
                     ks = np.broadcast_to(self.ks32, so.shape)
                     tmax = np.inf
@@ -711,12 +718,41 @@ class _Renderer:
                 self.timings["shade"] += t_s - t_a
                 blocked = self._occluded(so, ks, tmax)
                 t_a = time.perf_counter()
-                code = tri.copy()
-                code[idx[blocked]] = -1
+                blocked_idx = idx[blocked]
+                if len(blocked_idx):
+                    if code is tri:
+                        code = tri.copy()
+                    code[blocked_idx] = -1  # the table's last row: unlit
         values = np.take(self.table_c, code)
-        lit = cand if code is tri else cand & (code >= 0)
+        lit = (cand & (code >= 0)) if self.need_lit else None
         self.timings["shade"] += time.perf_counter() - t_a
         return values, lit
+
+    def _shadow_origins(self, o: NDArray, d: NDArray, idx: NDArray, ti: NDArray,
+                        code: NDArray) -> NDArray:
+        """float32 (k, 3) shadow-ray origins of the primary rays ``idx`` (hitting triangles
+        ``ti``): the hit point from the triangle's plane (t is not asked of the caster), moved
+        ``eps`` along the normal. Column by column, from one gather of the triangles' rows."""
+        oi = np.take(o, idx, axis=0) if o.strides[0] else o[:1]
+        g = np.take(self.tab.geo_rows, ti).view(np.float32).reshape(-1, 8)
+        if self.camera.is_orthographic:
+            di = self.dir32
+            ndot = np.take(self.ndot_code, ti if code is None else np.take(code, idx))
+        else:
+            di = np.take(d, idx, axis=0)
+            ndot = np.einsum("ij,ij->i", g[:, :3], di)
+        dot = g[:, 0] * oi[:, 0]
+        dot += g[:, 1] * oi[:, 1]
+        dot += g[:, 2] * oi[:, 2]
+        t = np.subtract(g[:, 3], dot, out=dot)
+        t /= ndot
+        so = np.empty((len(idx), 3), np.float32)
+        for j in range(3):
+            c = so[:, j]
+            np.multiply(t, di[j] if di.ndim == 1 else di[:, j], out=c)
+            c += oi[:, j]
+            c += g[:, 4 + j]
+        return so
 
     def _ensure_faces(self, tris: NDArray) -> None:
         """Evaluate the per-face table for (candidate) triangles not seen before."""
@@ -814,6 +850,7 @@ class _Renderer:
         m_flat, mat_flat, face_flat = mask.reshape(-1), mat.reshape(-1), face.reshape(-1)
         n = opt.samples
         adaptive = opt.adaptive and n > 1
+        self.need_lit = True  # the writes below take it
         uniform_off = stratified_offsets(n)
         first_off = stratified_offsets(1) if adaptive else uniform_off
         s = len(first_off)
@@ -840,7 +877,7 @@ class _Renderer:
                     np.complex128).reshape(-1)
                 hit = (tri >= 0).reshape(P, s).mean(axis=1)
                 ct = tri.reshape(P, s)[:, centre]
-                clit = lit.reshape(P, s)[:, centre]
+                clit = lit.reshape(P, s)[:, centre] if lit is not None else None
             # Image and window flat indices of the tiles' pixels.
             flat = ((tr * TILE + r0) * W + tc * TILE + c0)[:, None] + img_off
             win = None

@@ -357,6 +357,15 @@ def _tile_aligned(lo: int, hi: int, limit: int) -> tuple[int, int]:
     return max(hi - n, 0), hi
 
 
+def _tile_view(a: NDArray, window: tuple[int, int, int, int]) -> NDArray:
+    """(th, TILE, tw, TILE) view of the tile-aligned ``window`` (r0, r1, c0, c1) of a 2-D
+    array (never a copy: setting ``shape`` raises if a view is impossible)."""
+    r0, r1, c0, c1 = window
+    v = a[r0:r1, c0:c1].view()
+    v.shape = ((r1 - r0) // TILE, TILE, (c1 - c0) // TILE, TILE)
+    return v
+
+
 def _rows_cols(mask: NDArray[np.bool_]) -> tuple[NDArray, NDArray]:
     """(rows, cols) of the True entries of a 2-D mask, row-major (faster than np.nonzero)."""
     h, w = mask.shape
@@ -631,6 +640,17 @@ class _Renderer:
                              np.take(yl, pr, axis=0).reshape(n))
         return self._origins(d), d
 
+    def _tile_luts(self, off: NDArray, th: int, tw: int):
+        """:meth:`_luts` over whole tiles from the window's corner, laid out for
+        :meth:`_tile_rays`: orthographic (X (tw, TILE·s·3) per tile column, Y (th, TILE,
+        TILE·s·3) per tile row, repeated over the tile's columns, so that one add with a long
+        inner loop makes a tile's origins); perspective as :meth:`_luts`."""
+        xl, yl, s = self._luts(off, (th * TILE, tw * TILE))
+        if not self.camera.is_orthographic:
+            return xl, yl, s
+        yrep = np.repeat(yl.reshape(th * TILE, 1, s * 3), TILE, axis=1)
+        return xl.reshape(tw, TILE * s * 3), yrep.reshape(th, TILE, TILE * s * 3), s
+
     def _tile_rays(self, tr: NDArray, tc: NDArray, luts) -> tuple[NDArray, NDArray]:
         """Rays of whole tiles (tile rows tr, tile columns tc): (Nt·TILE²·s, 3), tile-major,
         row-major inside a tile, pixel-major over samples."""
@@ -638,9 +658,8 @@ class _Renderer:
         nt = len(tr)
         n = nt * TILE * TILE * s
         if self.camera.is_orthographic:
-            xt = np.take(xl.reshape(-1, TILE, s, 3), tc, axis=0)  # (Nt, TILE, s, 3)
-            yt = np.take(yl.reshape(-1, TILE, s, 3), tr, axis=0)
-            o = yt[:, :, None] + xt[:, None, :]
+            o = np.take(yl, tr, axis=0)  # (Nt, TILE, TILE·s·3)
+            o += np.take(xl, tc, axis=0)[:, None, :]
             return o.reshape(n, 3), np.broadcast_to(self.dir32, (n, 3))
         xt = np.take(xl.reshape(-1, TILE, s), tc, axis=0)
         yt = np.take(yl.reshape(-1, TILE, s), tr, axis=0)
@@ -671,17 +690,23 @@ class _Renderer:
             values, lit = self._shade_per_sample(o, d, tri, t)
         return tri, values, lit
 
-    def _batches(self, make_rays, arg_list: list[tuple]):
+    def _batches(self, make_rays, arg_list: list[tuple], before=None):
         """Yield (args, shaded batch) for each argument tuple; with a GIL-releasing caster
-        (embree) the next batch is generated and cast in a worker thread meanwhile."""
+        (embree) the next batch is generated and cast in a worker thread meanwhile.
+        ``before()`` runs once before the first batch is shaded (pipelined: while the first
+        batch is cast)."""
         if not (self.opt.pipeline and getattr(self.caster, "releases_gil", False)
                 and len(arg_list) > 1):
+            if before is not None:
+                before()
             for args in arg_list:
                 yield args, self._shade(self._cast(make_rays, *args))
             return
         self.stats.pipelined = True
         with ThreadPoolExecutor(max_workers=1) as pool:
             future = pool.submit(self._cast, make_rays, *arg_list[0])
+            if before is not None:
+                before()
             for i, args in enumerate(arg_list):
                 cast = future.result()
                 if i + 1 < len(arg_list):
@@ -837,20 +862,13 @@ class _Renderer:
 
     # ------------------------------------------------------------------ passes
     def run(self) -> StokesImage:
-        cam, opt = self.camera, self.opt
-        H, W = cam.height, cam.width
+        opt = self.opt
         r0, r1, c0, c1 = self.window
         h, w = r1 - r0, c1 - c0
         t_a = time.perf_counter()
-        S = np.zeros((H, W, 4), np.float32)
-        mask = np.zeros((H, W), np.float32)
-        mat = np.full((H, W), -1, np.int32)
-        face = np.full((H, W), -1, np.int32)
-        s_flat = S.view(np.complex128).reshape(-1)  # one complex128 = one Stokes quadruple
-        m_flat, mat_flat, face_flat = mask.reshape(-1), mat.reshape(-1), face.reshape(-1)
         n = opt.samples
         adaptive = opt.adaptive and n > 1
-        self.need_lit = True  # the writes below take it
+        self.need_lit = adaptive
         uniform_off = stratified_offsets(n)
         first_off = stratified_offsets(1) if adaptive else uniform_off
         s = len(first_off)
@@ -860,14 +878,18 @@ class _Renderer:
             np.ones((-(-h // TILE), -(-w // TILE)), bool)
         th, tw = tiles.shape
         tr_all, tc_all = np.nonzero(tiles)
-        luts = self._luts(first_off, (th * TILE, tw * TILE))
-        dy, dx = np.divmod(np.arange(TILE * TILE), TILE)
-        img_off, win_off = dy * W + dx, dy * w + dx
+        luts = self._tile_luts(first_off, th, tw)
         partial = th * TILE != h or tw * TILE != w
-        self.timings["output"] += time.perf_counter() - t_a
+        self.timings["raygen"] += time.perf_counter() - t_a
+        out: dict[str, NDArray] = {}
+
+        def allocate() -> None:
+            self._allocate_outputs(out)
+
         per = max(1, opt.chunk_rays // (TILE * TILE * s))
         jobs = [(tr_all[a:a + per], tc_all[a:a + per], luts) for a in range(0, len(tr_all), per)]
-        for (tr, tc, _), (tri, values, lit) in self._batches(self._tile_rays, jobs):
+        views = None
+        for (tr, tc, _), (tri, values, lit) in self._batches(self._tile_rays, jobs, allocate):
             t_a = time.perf_counter()
             P = len(tr) * TILE * TILE
             if s == 1:
@@ -878,40 +900,34 @@ class _Renderer:
                 hit = (tri >= 0).reshape(P, s).mean(axis=1)
                 ct = tri.reshape(P, s)[:, centre]
                 clit = lit.reshape(P, s)[:, centre] if lit is not None else None
-            # Image and window flat indices of the tiles' pixels.
-            flat = ((tr * TILE + r0) * W + tc * TILE + c0)[:, None] + img_off
-            win = None
-            if partial or keys is not None:
-                win = ((tr * TILE) * w + tc * TILE)[:, None] + win_off
-            if partial:  # tiles overhanging the image border
-                pr = (tr[:, None] * TILE + dy).ravel()
-                pc = (tc[:, None] * TILE + dx).ravel()
-                ok = (pr < h) & (pc < w)
-                flat, win, values, hit, ct, clit = (
-                    x[ok] for x in (flat.ravel(), win.ravel(), values, hit, ct, clit))
-            flat = flat.ravel()
-            self.stats.pixels_cast += len(flat)
-            # Misses leave the background as allocated (0, 0, -1, -1): write hits only.
-            any_hit = np.flatnonzero(ct >= 0) if s == 1 else np.flatnonzero(hit > 0)
-            if len(any_hit) < len(flat):
-                f_h = np.take(flat, any_hit)
-                s_flat[f_h] = np.take(values, any_hit)
-                m_flat[f_h] = np.take(hit, any_hit)
-                ct_h = np.take(ct, any_hit)
-                face_flat[f_h] = np.take(self.fidx_ext, ct_h)
-                mat_flat[f_h] = np.take(self.midx_ext, ct_h)
-            else:
-                s_flat[flat] = values
-                m_flat[flat] = hit
-                face_flat[flat] = np.take(self.fidx_ext, ct)
-                mat_flat[flat] = np.take(self.midx_ext, ct)
-            if keys is not None:
-                keys[win.ravel()] = (np.take(self.fidx_ext, ct) + 1) * 2 + clit
+            face_v = np.take(self.fidx_ext, ct)
+            if not partial:
+                # Whole tiles straight into (tile row, row, tile column, column) views of the
+                # window: misses write the background values, no index arrays.
+                if views is None:
+                    views = [_tile_view(out[k], self.window) for k in ("s_c", "mask", "mat",
+                                                                        "face")]
+                    if keys is not None:
+                        views.append(keys.reshape(th, TILE, tw, TILE))
+                shape = (len(tr), TILE, TILE)
+                views[0][tr, :, tc] = values.reshape(shape)
+                views[1][tr, :, tc] = hit.reshape(shape)
+                views[2][tr, :, tc] = np.take(self.midx_ext, ct).reshape(shape)
+                views[3][tr, :, tc] = face_v.reshape(shape)
+                if keys is not None:
+                    views[4][tr, :, tc] = ((face_v + 1) * 2 + clit).reshape(shape)
+                self.stats.pixels_cast += P
+            else:  # tiles overhanging the image border: flat indices of the pixels inside
+                self._write_flat(out, tr, tc, values, hit, ct, face_v, clit, keys)
             self.timings["shade"] += time.perf_counter() - t_a
+        if not out:
+            allocate()
+        s_flat, m_flat = out["s_c"].reshape(-1), out["mask"].reshape(-1)
         if keys is not None:
             self._refine_edges(keys.reshape(h, w), s_flat, m_flat, uniform_off)
         t_a = time.perf_counter()
-        image = StokesImage(S, mask, mat, face, self._metadata(), self.stats)
+        image = StokesImage(out["S"], out["mask"], out["mat"], out["face"], self._metadata(),
+                            self.stats)
         self.timings["output"] += time.perf_counter() - t_a
         self.stats.timings = dict(self.timings)
         image.metadata["render"]["timings_s"] = dict(self.timings)
@@ -919,6 +935,40 @@ class _Renderer:
         image.metadata["render"]["rays_shadow"] = self.stats.rays_shadow
         image.metadata["render"]["edge_pixels"] = self.stats.edge_pixels
         return image
+
+    def _allocate_outputs(self, out: dict[str, NDArray]) -> None:
+        """The full-size outputs (background 0, 0, −1, −1) into ``out``. With the pipeline
+        this runs while the first batch is cast."""
+        t_b = time.perf_counter()
+        H, W = self.camera.height, self.camera.width
+        out["S"] = np.zeros((H, W, 4), np.float32)
+        out["mask"] = np.zeros((H, W), np.float32)
+        out["mat"] = np.full((H, W), -1, np.int32)
+        out["face"] = np.full((H, W), -1, np.int32)
+        # One complex128 = one Stokes quadruple: 16-byte elements for the writes.
+        out["s_c"] = out["S"].view(np.complex128)[..., 0]
+        self.timings["output"] += time.perf_counter() - t_b
+
+    def _write_flat(self, out: dict[str, NDArray], tr: NDArray, tc: NDArray, values: NDArray,
+                    hit: NDArray, ct: NDArray, face_v: NDArray, clit: NDArray | None,
+                    keys: NDArray | None) -> None:
+        """Write the pixels of tiles (tr, tc) that lie inside the window (flat indices)."""
+        W = self.camera.width
+        r0, r1, c0, c1 = self.window
+        h, w = r1 - r0, c1 - c0
+        dy, dx = np.divmod(np.arange(TILE * TILE), TILE)
+        pr = (tr[:, None] * TILE + dy).ravel()
+        pc = (tc[:, None] * TILE + dx).ravel()
+        ok = np.flatnonzero((pr < h) & (pc < w))
+        pr, pc = pr[ok], pc[ok]
+        flat = (pr + r0) * W + pc + c0
+        out["s_c"].reshape(-1)[flat] = values[ok]
+        out["mask"].reshape(-1)[flat] = hit[ok]
+        out["mat"].reshape(-1)[flat] = np.take(self.midx_ext, ct[ok])
+        out["face"].reshape(-1)[flat] = face_v[ok]
+        if keys is not None:
+            keys[pr * w + pc] = (face_v[ok] + 1) * 2 + clit[ok]  # type: ignore[index]
+        self.stats.pixels_cast += len(flat)
 
     def _refine_edges(self, keys: NDArray, s_flat: NDArray, m_flat: NDArray,
                       off: NDArray) -> None:

@@ -357,6 +357,16 @@ def _tile_aligned(lo: int, hi: int, limit: int) -> tuple[int, int]:
     return max(hi - n, 0), hi
 
 
+def _row_min_max(a: NDArray) -> tuple[NDArray, NDArray]:
+    """(min, max) over the short last axis of a (K, P) array, column by column (a reduction
+    along a short axis is many times slower in numpy)."""
+    lo, hi = a[:, 0].copy(), a[:, 0].copy()
+    for j in range(1, a.shape[1]):
+        np.minimum(lo, a[:, j], out=lo)
+        np.maximum(hi, a[:, j], out=hi)
+    return lo, hi
+
+
 def _tile_view(a: NDArray, window: tuple[int, int, int, int]) -> NDArray:
     """(th, TILE, tw, TILE) view of the tile-aligned ``window`` (r0, r1, c0, c1) of a 2-D
     array (never a copy: setting ``shape`` raises if a view is impossible)."""
@@ -442,13 +452,14 @@ class _Renderer:
         every pixel of the image)."""
         cam = self.camera
         H, W = cam.height, cam.width
-        u, v, depth = cam.project(self.tab.bound_points)  # (K, P) each
+        pts = self.tab.bound_points  # (K, P, 3)
+        u, v, depth = (a.reshape(pts.shape[:2]) for a in cam.project(pts.reshape(-1, 3)))
         if not np.any(depth > 0):
             raise LeopolError("the target is behind the camera")
         if not cam.is_orthographic and depth.min() <= 1e-9 * self.radius:
             return (0, H, 0, W), None  # part of it behind the camera: no projected box
-        umin, umax = u.min(axis=1), u.max(axis=1)
-        vmin, vmax = v.min(axis=1), v.max(axis=1)
+        umin, umax = _row_min_max(u)
+        vmin, vmax = _row_min_max(v)
         c0 = max(int(math.floor(umin.min())) - 1, 0)
         c1 = min(int(math.ceil(umax.max())) + 1, W)
         r0 = max(int(math.floor(vmin.min())) - 1, 0)

@@ -6,8 +6,9 @@ neighbouring triangles above 4096 triangles) → nearest hit (primary rays) → 
 self-shadow tests (shadow rays toward the light) → Stokes per sample
 ``S = f · cos θi · E · (1, 0, 0, 0)`` in the camera basis (physics.md §6) → pixel value = mean
 over the pixel's samples (misses and unlit samples contribute 0). Rays go in batches of
-``chunk_rays``; with embree (which releases the GIL) the next batch is generated and cast in a
-worker thread while the current one is shaded (``pipeline``).
+``chunk_rays``; with embree (which releases the GIL) the next batches (up to
+:data:`PIPELINE_DEPTH`) are generated and cast in a worker thread while the current one is
+shaded (``pipeline``), and the full-size outputs are allocated while the first batch is cast.
 
 Sampling: ``samples = n`` gives an n×n stratified pattern per pixel (n = 1: the pixel centre).
 ``adaptive=True`` casts the pixel centre first and the n×n pattern only in *edge* pixels —
@@ -50,6 +51,7 @@ from __future__ import annotations
 import math
 import os
 import time
+from collections import deque
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field
 from typing import Any, Literal
@@ -76,6 +78,9 @@ BYTES_PER_PIXEL = 28 + 56
 TILE = 8
 #: Above this many triangles the coverage test bounds clusters of triangles, not each one.
 MAX_CLUSTERS = 4096
+#: Batches queued for the worker thread when pipelining (so that it never waits for the
+#: shading thread to hand it the next one).
+PIPELINE_DEPTH = 2
 #: Bytes per ray in flight (origins, directions, hits, shading temporaries).
 BYTES_PER_RAY = 200
 #: Bytes per triangle (per-face tables, caster copy, acceleration structure).
@@ -116,7 +121,7 @@ class RenderOptions:
     backend: str = "auto"
     smooth_shading: bool = False
     memory_limit_mb: float | None = None
-    chunk_rays: int = 1 << 16
+    chunk_rays: int = 1 << 15
     pipeline: bool = True
 
     def __post_init__(self) -> None:
@@ -199,7 +204,8 @@ def estimate_memory_bytes(camera: Camera, scene: SceneGeometry,
                           options: RenderOptions) -> int:
     """Peak memory (bytes) a render and its outputs need, estimated before allocation."""
     pixels = camera.width * camera.height
-    return int(pixels * BYTES_PER_PIXEL + options.chunk_rays * BYTES_PER_RAY
+    in_flight = 1 + (PIPELINE_DEPTH if options.pipeline else 0)
+    return int(pixels * BYTES_PER_PIXEL + in_flight * options.chunk_rays * BYTES_PER_RAY
                + scene.n_triangles * BYTES_PER_TRIANGLE + (pixels * 16 if options.adaptive
                                                           else 0))
 
@@ -714,14 +720,15 @@ class _Renderer:
                 yield args, self._shade(self._cast(make_rays, *args))
             return
         self.stats.pipelined = True
+        depth = PIPELINE_DEPTH
         with ThreadPoolExecutor(max_workers=1) as pool:
-            future = pool.submit(self._cast, make_rays, *arg_list[0])
+            pending = deque(pool.submit(self._cast, make_rays, *a) for a in arg_list[:depth])
             if before is not None:
                 before()
             for i, args in enumerate(arg_list):
-                cast = future.result()
-                if i + 1 < len(arg_list):
-                    future = pool.submit(self._cast, make_rays, *arg_list[i + 1])
+                cast = pending.popleft().result()
+                if i + depth < len(arg_list):
+                    pending.append(pool.submit(self._cast, make_rays, *arg_list[i + depth]))
                 yield args, self._shade(cast)
 
     def _occluded(self, so: NDArray, ks: NDArray, tmax) -> NDArray[np.bool_]:

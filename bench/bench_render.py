@@ -17,7 +17,11 @@ For each backend (embree, Blender's BVHTree):
   (``cast_raw`` / ``occluded_raw`` on the identical arrays), median; for BVHTree also the
   bare ``ray_cast`` loop over ready-made Python lists (``bare loop``: what is left once
   numpy → list conversion is excluded);
-* ``ratio`` = render / floor; ``EXR``: writing the 14-channel EXR (separate from the render).
+* ``floor, 2 threads``: for the pipelined embree rows, the same recorded batches cast by the
+  caster alone in two threads (each thread every other batch): the fair floor for a render
+  that uses two threads;
+* ``ratio`` = render / floor; for pipelined rows also render / floor, 2 threads; ``EXR``:
+  writing the 14-channel EXR (separate from the render).
 
 embree runs twice: as leopol uses it by default (``pipeline``: rays of the next batch are
 generated and cast in a worker thread while the current batch is shaded — 2 threads; embree
@@ -34,10 +38,12 @@ from __future__ import annotations
 import argparse
 import csv
 import itertools
+import os
 import platform
 import sys
 import tempfile
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -91,6 +97,21 @@ def floor_seconds(caster, rec: RecordingCaster) -> float:
     return time.perf_counter() - t0
 
 
+def floor_two_threads_seconds(caster, rec: RecordingCaster, pool: ThreadPoolExecutor) -> float:
+    """The recorded batches cast by the caster alone in two threads (even / odd batches)."""
+    calls = [(caster.cast_raw, b) for b in rec.primary] + \
+        [(caster.occluded_raw, b) for b in rec.shadow]
+
+    def run(part):
+        for f, args in part:
+            f(*args)
+
+    t0 = time.perf_counter()
+    for f in [pool.submit(run, calls[0::2]), pool.submit(run, calls[1::2])]:
+        f.result()
+    return time.perf_counter() - t0
+
+
 def bare_bvh_loop_seconds(caster, rec: RecordingCaster) -> float:
     """The BVHTree.ray_cast loop alone, over Python lists prepared beforehand."""
     rc = caster._tree.ray_cast
@@ -123,15 +144,19 @@ def run_case(label: str, scene, size: int, backend: str, repeats: int, tmp: Path
     img = render_stokes(scene, cam, light, options, caster=rec)  # warm-up + record
     # Enough repeats for ~1 s per case (the machine is shared: medians of interleaved runs).
     n = int(min(15, max(repeats, np.ceil(1.0 / max(time.perf_counter() - t0, 1e-3)))))
-    walls, splits, floors, bare = [], [], [], []
-    for _ in range(n):
-        t0 = time.perf_counter()
-        img = render_stokes(scene, cam, light, options, caster=caster)
-        walls.append(time.perf_counter() - t0)
-        splits.append(img.stats.timings)
-        floors.append(floor_seconds(caster, rec))
-        if backend == "bvh":
-            bare.append(bare_bvh_loop_seconds(caster, rec))
+    walls, splits, floors, floors2, bare = [], [], [], [], []
+    two = img.stats.pipelined
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        for _ in range(n):
+            t0 = time.perf_counter()
+            img = render_stokes(scene, cam, light, options, caster=caster)
+            walls.append(time.perf_counter() - t0)
+            splits.append(img.stats.timings)
+            floors.append(floor_seconds(caster, rec))
+            if two:
+                floors2.append(floor_two_threads_seconds(caster, rec, pool))
+            if backend == "bvh":
+                bare.append(bare_bvh_loop_seconds(caster, rec))
     t0 = time.perf_counter()
     write_stokes_exr(img, tmp / f"{label}_{size}_{backend}.exr")
     exr = time.perf_counter() - t0
@@ -145,10 +170,12 @@ def run_case(label: str, scene, size: int, backend: str, repeats: int, tmp: Path
         "cast_ms": 1e3 * (med["cast_primary"] + med["cast_shadow"]),
         "shade_ms": 1e3 * med["shade"], "output_ms": 1e3 * med["output"],
         "render_ms": 1e3 * float(np.median(walls)), "floor_ms": 1e3 * float(np.median(floors)),
+        "floor2_ms": 1e3 * float(np.median(floors2)) if floors2 else float("nan"),
         "bare_loop_ms": 1e3 * float(np.median(bare)) if bare else float("nan"),
         "exr_ms": 1e3 * exr, "repeats": n,
     }
     row["ratio"] = row["render_ms"] / row["floor_ms"]
+    row["ratio_floor2"] = row["render_ms"] / row["floor2_ms"]
     row["ratio_with_build"] = (row["render_ms"] + row["build_ms"]) / (
         row["floor_ms"] + row["build_ms"])
     row["mrays_per_s"] = (st.rays_total / 1e6) / (row["render_ms"] / 1e3)
@@ -157,7 +184,8 @@ def run_case(label: str, scene, size: int, backend: str, repeats: int, tmp: Path
 
 COLUMNS = ["scene", "triangles", "size", "backend", "rays_primary", "rays_shadow", "build_ms",
            "raygen_ms", "cast_ms", "shade_ms", "output_ms", "render_ms", "floor_ms",
-           "bare_loop_ms", "ratio", "ratio_with_build", "mrays_per_s", "exr_ms", "repeats"]
+           "floor2_ms", "bare_loop_ms", "ratio", "ratio_floor2", "ratio_with_build",
+           "mrays_per_s", "exr_ms", "repeats"]
 
 
 def _fmt(v) -> str:
@@ -166,7 +194,7 @@ def _fmt(v) -> str:
     return str(v)
 
 
-def write_results(rows: list[dict], repeats: int) -> str:
+def write_results(rows: list[dict], repeats: int, load: str = "") -> str:
     RESULTS.mkdir(parents=True, exist_ok=True)
     with open(RESULTS / "render.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=COLUMNS)
@@ -174,8 +202,9 @@ def write_results(rows: list[dict], repeats: int) -> str:
         for r in rows:
             w.writerow({k: r[k] for k in COLUMNS})
     head = ["scene (triangles)", "image", "backend", "rays (primary + shadow)", "build",
-            "raygen", "cast", "shade", "output", "**render**", "floor", "bare loop",
-            "**render / floor**", "(+ build)", "M rays/s", "EXR write"]
+            "raygen", "cast", "shade", "output", "**render**", "floor", "floor, 2 threads",
+            "bare loop", "**render / floor**", "render / floor, 2 threads", "(+ build)",
+            "M rays/s", "EXR write"]
     lines = [
         "# leopol render timings (bench/bench_render.py)",
         "",
@@ -183,14 +212,18 @@ def write_results(rows: list[dict], repeats: int) -> str:
         f"{np.__version__}; 2 cores shared with other work. Times in ms, medians of "
         f"{repeats}–15 interleaved repeats (render, then floor) in one run. Orthographic "
         "camera framing the generated satellite, distant Sun, 1 sample per pixel, shadow rays "
-        "on, fidelity auto (per_face).",
+        "on, fidelity auto (per_face)." + (f" Load average (1 min) {load}." if load else ""),
         "",
         "*floor* = the identical rays (recorded during the render) cast again by the same "
         "caster alone; *bare loop* = BVHTree.ray_cast over ready-made Python lists (no numpy "
         "conversion). *render* excludes *build* (caster + per-scene tables, cached on the "
-        "caster) and the EXR write. *embree*: leopol's default pipeline (next batch cast in "
-        "a worker thread while this one is shaded: 2 threads); *1 thread*: no pipeline. "
-        "Stage columns are per-stage sums (they overlap when pipelined).",
+        "caster) and the EXR write. *embree*: leopol's default pipeline (the next batches "
+        "cast in a worker thread while this one is shaded: 2 threads), compared with the "
+        "1-thread floor and with *floor, 2 threads* (the same batches cast by the caster "
+        "alone in two threads); *1 thread*: no pipeline, the like-for-like comparison with "
+        "the 1-thread floor. Stage columns are per-stage sums (they overlap when pipelined); "
+        "*output* is mostly allocating and initialising the full-size planes (28 bytes per "
+        "pixel).",
         "",
         "| " + " | ".join(head) + " |",
         "|" + "---|" * len(head),
@@ -201,7 +234,9 @@ def write_results(rows: list[dict], repeats: int) -> str:
             f"{r['rays_primary']:,} + {r['rays_shadow']:,}", _fmt(r["build_ms"]),
             _fmt(r["raygen_ms"]), _fmt(r["cast_ms"]), _fmt(r["shade_ms"]),
             _fmt(r["output_ms"]), f"**{_fmt(r['render_ms'])}**", _fmt(r["floor_ms"]),
-            _fmt(r["bare_loop_ms"]), f"**{r['ratio']:.2f}**", f"{r['ratio_with_build']:.2f}",
+            _fmt(r["floor2_ms"]), _fmt(r["bare_loop_ms"]), f"**{r['ratio']:.2f}**",
+            "–" if np.isnan(r["ratio_floor2"]) else f"{r['ratio_floor2']:.2f}",
+            f"{r['ratio_with_build']:.2f}",
             f"{r['mrays_per_s']:.2f}", _fmt(r["exr_ms"])]) + " |")
     text = "\n".join(lines) + "\n"
     (RESULTS / "render.md").write_text(text)
@@ -227,6 +262,7 @@ def main() -> None:
         cases.append(("satellite", small, 2048))
         cases.append(("satellite 250k", meshes.satellite(subdivisions=59), 1024))
     rows = []
+    load0 = os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as tmp:
         for label, scene, size in cases:
             for b in backends:
@@ -236,7 +272,8 @@ def main() -> None:
                           f"{row['render_ms']:8.1f} ms  floor {row['floor_ms']:8.1f} ms  "
                           f"ratio {row['ratio']:.2f}", flush=True)
                     rows.append(row)
-    print(write_results(rows, repeats))
+    load = f"{load0:.2f} before the run, {os.getloadavg()[0]:.2f} after"
+    print(write_results(rows, repeats, load))
 
 
 if __name__ == "__main__":

@@ -1,10 +1,15 @@
-"""Time ``render_stokes`` per backend against the bare cost of its caster (the floor).
+"""Time ``render_stokes`` per backend against the bare cost of its caster (the floor) and
+against Mitsuba 3 rendering the same image (issue 4, "Speed").
 
-Scenes: the generated satellite of :func:`leopol_addon.imaging.meshes.satellite` (bus, two
-wings on booms, an antenna box) with 6×6 cells per box side (2,592 triangles, about the
-sample satellite's ~3,000) at 256², 1024² and 2048², and the same shape with 59×59 cells
-(250,632 triangles) at 1024²; orthographic camera framing the satellite, distant Sun, 1 sample
-per pixel, self-shadowing on, pure Priest–Meier (fidelity auto → per_face).
+Scenes: the sample satellite ``sample_scenes/sample_satellite.blend`` in ``attitude_1``, read
+through the add-on's adapter in the ``bpy`` module (:mod:`bench.sample_geometry`; 2,664
+triangles; cached as an NPZ so later runs need no bpy) at 256², 1024² and 2048², and the same
+model with every edge cut 9 times (262,548 triangles, same shape) at 1024². Orthographic camera
+along the scene camera's direction framing the satellite, distant Sun from the scene's Sun
+light, 1 sample per pixel, self-shadowing on, pure Priest–Meier (fidelity auto → per_face;
+leopol's default ignores the materials' diffuse albedo, so the Mitsuba scene gets none).
+Without bpy and without the cache the generated satellite of
+:func:`leopol_addon.imaging.meshes.satellite` is used instead, and the output says so.
 
 For each backend (embree, Blender's BVHTree):
 
@@ -21,12 +26,20 @@ For each backend (embree, Blender's BVHTree):
   caster alone in two threads (each thread every other batch): the fair floor for a render
   that uses two threads;
 * ``ratio`` = render / floor; for pipelined rows also render / floor, 2 threads; ``EXR``:
-  writing the 14-channel EXR (separate from the render).
+  writing the 14-channel EXR (separate from the render);
+* ``Mitsuba``: :func:`bench.mitsuba_ref.render_scene_geometry` of the same mesh, camera and
+  light (``llvm_ad_mono_polarized`` when it loads, ``stokes(aov(direct))`` with the depth /
+  primitive / shape AOVs that give its hit mask and faces, stratified sampler without jitter:
+  1 sample at each pixel centre), scene built beforehand, ``mi.render`` + evaluation only,
+  median of the repeats after the first (which compiles kernels); one figure per image, shown
+  on each backend's row with ``render / Mitsuba``; ``mask =`` the fraction of pixels whose hit
+  state agrees between leopol and Mitsuba (a check that it is the same image).
 
 embree runs twice: as leopol uses it by default (``pipeline``: rays of the next batch are
 generated and cast in a worker thread while the current batch is shaded — 2 threads; embree
 releases the GIL) and in the calling thread only ("1 thread"). The floor is always the caster
-alone in one thread. BVHTree holds the GIL, so it always runs in one thread.
+alone in one thread. BVHTree holds the GIL, so it always runs in one thread. Mitsuba's LLVM
+backend uses every core (2 here).
 
 Usage: ``.venv/bin/python bench/bench_render.py [--repeats 3] [--quick]`` (``--quick``: 256²
 and 1024² only, 1 repeat, for development). Writes ``bench/results/render.md`` and
@@ -51,6 +64,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from bench.mitsuba_ref import OrthoView, pick_variant, render_scene_geometry  # noqa: E402
+from bench.sample_geometry import CUTS_250K, load_sample, without_diffuse  # noqa: E402
 from leopol_addon.imaging import meshes  # noqa: E402
 from leopol_addon.imaging.camera import Camera, rotation_from_view  # noqa: E402
 from leopol_addon.imaging.lights import DirectionalLight  # noqa: E402
@@ -126,14 +141,34 @@ def bare_bvh_loop_seconds(caster, rec: RecordingCaster) -> float:
     return time.perf_counter() - t0
 
 
-def camera(size: int) -> Camera:
-    return Camera(20 * K_V, rotation_from_view(K_V), size, size, projection="orthographic",
-                  ortho_scale=11.0)
+def camera(scene, k_v: np.ndarray, size: int, margin: float = 1.05) -> Camera:
+    """Orthographic camera looking along −k_v, centred on the satellite's projected extent,
+    ``ortho_scale`` = its larger side × ``margin``."""
+    rot = rotation_from_view(k_v)
+    lo, hi = scene.bounds()
+    centre = 0.5 * (np.asarray(lo) + np.asarray(hi))
+    p = (scene.vertices - centre) @ rot[:, :2]
+    mid = 0.5 * (p.min(axis=0) + p.max(axis=0))
+    extent = float(np.max(p.max(axis=0) - p.min(axis=0)))
+    radius = float(np.max(np.linalg.norm(scene.vertices - centre, axis=1)))
+    pos = centre + rot[:, :2] @ mid + (2.0 * radius + 1.0) * rot[:, 2]
+    return Camera(pos, rot, size, size, projection="orthographic", ortho_scale=margin * extent)
 
 
-def run_case(label: str, scene, size: int, backend: str, repeats: int, tmp: Path,
-             pipeline: bool = True) -> dict:
-    cam, light = camera(size), DirectionalLight(K_S)
+def mitsuba_case(scene, cam: Camera, light: DirectionalLight, repeats: int,
+                 leopol_hit: np.ndarray | None) -> dict:
+    """Mitsuba's render time of the same image (module docstring), ms, and mask agreement."""
+    img = render_scene_geometry(without_diffuse(scene), OrthoView.from_camera(cam),
+                                light.direction_to_light, spp=1, jitter=False,
+                                repeats=max(3, repeats) + 1)
+    agree = float(np.mean(img.hit == leopol_hit)) if leopol_hit is not None else float("nan")
+    return {"mitsuba_ms": 1e3 * img.render_seconds, "mitsuba_build_ms": 1e3 * img.build_seconds,
+            "mitsuba_variant": img.variant, "mask_agree": agree}
+
+
+def run_case(label: str, scene, cam: Camera, light: DirectionalLight, backend: str,
+             repeats: int, tmp: Path, pipeline: bool = True) -> tuple[dict, np.ndarray]:
+    size = cam.width
     options = RenderOptions(pipeline=pipeline)
     t0 = time.perf_counter()
     caster = make_caster(scene, backend)
@@ -179,13 +214,14 @@ def run_case(label: str, scene, size: int, backend: str, repeats: int, tmp: Path
     row["ratio_with_build"] = (row["render_ms"] + row["build_ms"]) / (
         row["floor_ms"] + row["build_ms"])
     row["mrays_per_s"] = (st.rays_total / 1e6) / (row["render_ms"] / 1e3)
-    return row
+    return row, np.asarray(img.mask) > 0
 
 
 COLUMNS = ["scene", "triangles", "size", "backend", "rays_primary", "rays_shadow", "build_ms",
            "raygen_ms", "cast_ms", "shade_ms", "output_ms", "render_ms", "floor_ms",
            "floor2_ms", "bare_loop_ms", "ratio", "ratio_floor2", "ratio_with_build",
-           "mrays_per_s", "exr_ms", "repeats"]
+           "mrays_per_s", "exr_ms", "mitsuba_ms", "ratio_mitsuba", "mask_agree",
+           "mitsuba_build_ms", "mitsuba_variant", "repeats"]
 
 
 def _fmt(v) -> str:
@@ -194,7 +230,7 @@ def _fmt(v) -> str:
     return str(v)
 
 
-def write_results(rows: list[dict], repeats: int, load: str = "") -> str:
+def write_results(rows: list[dict], repeats: int, load: str = "", source: str = "") -> str:
     RESULTS.mkdir(parents=True, exist_ok=True)
     with open(RESULTS / "render.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=COLUMNS)
@@ -204,14 +240,16 @@ def write_results(rows: list[dict], repeats: int, load: str = "") -> str:
     head = ["scene (triangles)", "image", "backend", "rays (primary + shadow)", "build",
             "raygen", "cast", "shade", "output", "**render**", "floor", "floor, 2 threads",
             "bare loop", "**render / floor**", "render / floor, 2 threads", "(+ build)",
-            "M rays/s", "EXR write"]
+            "M rays/s", "EXR write", "**Mitsuba**", "**render / Mitsuba**", "mask ="]
+    variants = sorted({r["mitsuba_variant"] for r in rows if r["mitsuba_variant"]})
     lines = [
         "# leopol render timings (bench/bench_render.py)",
         "",
         f"Machine: {platform.machine()}, CPython {platform.python_version()}, numpy "
         f"{np.__version__}; 2 cores shared with other work. Times in ms, medians of "
-        f"{repeats}–15 interleaved repeats (render, then floor) in one run. Orthographic "
-        "camera framing the generated satellite, distant Sun, 1 sample per pixel, shadow rays "
+        f"{repeats}–15 interleaved repeats (render, then floor) in one run. Scene: {source}. "
+        "Orthographic camera along the scene camera's direction framing the satellite, "
+        "distant Sun from the scene's Sun light, 1 sample per pixel, shadow rays "
         "on, fidelity auto (per_face)." + (f" Load average (1 min) {load}." if load else ""),
         "",
         "*floor* = the identical rays (recorded during the render) cast again by the same "
@@ -225,6 +263,14 @@ def write_results(rows: list[dict], repeats: int, load: str = "") -> str:
         "*output* is mostly allocating and initialising the full-size planes (28 bytes per "
         "pixel).",
         "",
+        f"*Mitsuba* = Mitsuba 3 ({', '.join(variants) or 'not run'}, "
+        "`stokes(aov(direct))` with depth/primitive/shape AOVs, stratified sampler without "
+        "jitter, 1 sample at each pixel centre, all cores) rendering the same mesh, camera "
+        "and light: `mi.render` + evaluation only (scene built beforehand), median of the "
+        "repeats after the first (kernel compilation); one figure per image, repeated on each "
+        "backend's row. *mask =*: fraction of pixels whose hit state agrees between leopol "
+        "and Mitsuba.",
+        "",
         "| " + " | ".join(head) + " |",
         "|" + "---|" * len(head),
     ]
@@ -237,18 +283,48 @@ def write_results(rows: list[dict], repeats: int, load: str = "") -> str:
             _fmt(r["floor2_ms"]), _fmt(r["bare_loop_ms"]), f"**{r['ratio']:.2f}**",
             "–" if np.isnan(r["ratio_floor2"]) else f"{r['ratio_floor2']:.2f}",
             f"{r['ratio_with_build']:.2f}",
-            f"{r['mrays_per_s']:.2f}", _fmt(r["exr_ms"])]) + " |")
+            f"{r['mrays_per_s']:.2f}", _fmt(r["exr_ms"]), f"**{_fmt(r['mitsuba_ms'])}**",
+            "–" if np.isnan(r["ratio_mitsuba"]) else f"**{r['ratio_mitsuba']:.2f}**",
+            "–" if np.isnan(r["mask_agree"]) else f"{r['mask_agree']:.5f}"]) + " |")
     text = "\n".join(lines) + "\n"
     (RESULTS / "render.md").write_text(text)
     return text
+
+
+def scenes(quick: bool) -> tuple[list[tuple], str]:
+    """[(label, scene, size, k_s, k_v)], and a description of where the scenes came from."""
+    sizes = (256, 1024) if quick else (256, 1024, 2048)
+    try:
+        small, big = load_sample(), (None if quick else load_sample(cuts=CUTS_250K))
+    except ImportError as err:
+        print(f"bpy not importable ({err}) and no cached sample geometry: FALLING BACK to the "
+              "generated satellite (leopol_addon.imaging.meshes.satellite)", flush=True)
+        gen = meshes.satellite(subdivisions=6)
+        cases = [("generated satellite", gen, n, K_S, K_V) for n in sizes]
+        if not quick:
+            cases.append(("generated satellite 250k", meshes.satellite(subdivisions=59), 1024,
+                          K_S, K_V))
+        return cases, ("FALLBACK: the generated satellite of leopol_addon.imaging.meshes "
+                       "(bpy not available, no cached sample geometry)")
+    cases = [("sample satellite", small.geometry, n, small.to_sun, small.to_observer)
+             for n in sizes]
+    if big is not None:
+        cases.append(("sample satellite, edges cut 9x", big.geometry, 1024, big.to_sun,
+                      big.to_observer))
+    how = "via bpy now" if small.source == "bpy" else "from the NPZ cache of an earlier run"
+    return cases, ("the sample satellite sample_scenes/sample_satellite.blend, attitude_1, "
+                   f"adapted by operators/scene_adapter.py ({how}; bench/sample_geometry.py)")
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--no-mitsuba", action="store_true")
     args = ap.parse_args()
     repeats = 1 if args.quick else args.repeats
+    cases, source = scenes(args.quick)
+    print(f"scene: {source}", flush=True)
     backends = ["embree"] if embree_available() else []
     try:
         import bpy  # noqa: F401  (registers mathutils for the BVHTree backend)
@@ -256,24 +332,41 @@ def main() -> None:
         backends.append("bvh")
     except ImportError:
         print("bpy not importable: BVHTree backend skipped")
-    small = meshes.satellite(subdivisions=6)
-    cases = [("satellite", small, 256), ("satellite", small, 1024)]
-    if not args.quick:
-        cases.append(("satellite", small, 2048))
-        cases.append(("satellite 250k", meshes.satellite(subdivisions=59), 1024))
+    mitsuba = not args.no_mitsuba
+    if mitsuba:
+        try:
+            pick_variant()
+            import mitsuba as _  # noqa: F401
+        except ImportError:
+            print("mitsuba not importable: Mitsuba column skipped")
+            mitsuba = False
     rows = []
     load0 = os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as tmp:
-        for label, scene, size in cases:
+        for label, scene, size, k_s, k_v in cases:
+            cam, light = camera(scene, k_v, size), DirectionalLight(k_s)
+            case_rows, hit = [], None
             for b in backends:
                 for pipeline in ((True, False) if b == "embree" else (False,)):
-                    row = run_case(label, scene, size, b, repeats, Path(tmp), pipeline)
+                    row, hit = run_case(label, scene, cam, light, b, repeats, Path(tmp),
+                                        pipeline)
                     print(f"{label:15s} {size:5d}² {row['backend']:17s} render "
                           f"{row['render_ms']:8.1f} ms  floor {row['floor_ms']:8.1f} ms  "
                           f"ratio {row['ratio']:.2f}", flush=True)
-                    rows.append(row)
+                    case_rows.append(row)
+            mit = (mitsuba_case(scene, cam, light, repeats, hit) if mitsuba else
+                   {"mitsuba_ms": float("nan"), "mitsuba_build_ms": float("nan"),
+                    "mitsuba_variant": "", "mask_agree": float("nan")})
+            if mitsuba:
+                print(f"{label:15s} {size:5d}² Mitsuba ({mit['mitsuba_variant']}) "
+                      f"{mit['mitsuba_ms']:8.1f} ms, mask agreement {mit['mask_agree']:.5f}",
+                      flush=True)
+            for row in case_rows:
+                row.update(mit)
+                row["ratio_mitsuba"] = row["render_ms"] / mit["mitsuba_ms"]
+            rows += case_rows
     load = f"{load0:.2f} before the run, {os.getloadavg()[0]:.2f} after"
-    print(write_results(rows, repeats, load))
+    print(write_results(rows, repeats, load, source))
 
 
 if __name__ == "__main__":

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import json
 import os
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -121,16 +122,46 @@ COMPRESSIONS = {"zip": "ZIP_COMPRESSION", "zips": "ZIPS_COMPRESSION", "piz": "PI
                 "rle": "RLE_COMPRESSION", "none": "NO_COMPRESSION"}
 
 
+def _available_cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+@contextmanager
+def _compression_threads(OpenEXR, threads: int):
+    """OpenEXR's process-wide thread pool at least ``threads`` wide while writing (chunks are
+    compressed in parallel), set back to what it was afterwards. No-op for OpenEXR builds
+    without ``set_global_thread_count``."""
+    get = getattr(OpenEXR, "global_thread_count", None)
+    put = getattr(OpenEXR, "set_global_thread_count", None)
+    before = get() if get and put else None
+    if before is None or threads <= 1 or before >= threads:
+        yield
+        return
+    put(threads)
+    try:
+        yield
+    finally:
+        put(before)
+
+
 def write_stokes_exr(image: StokesImage, path: str | os.PathLike[str],
-                     s0_threshold: float | None = None, compression: str = "zip") -> Path:
+                     s0_threshold: float | None = None, compression: str = "zip",
+                     threads: int | None = None) -> Path:
     """Write ``image`` as a multilayer EXR at ``path`` (atomically); return the path.
 
-    ``compression``: "zip" (default: smallest files), "zips", "piz", "rle" or "none" (fastest
-    to write, ~56 bytes per pixel). Raises :class:`LeopolError` if the file cannot be written
-    (no file is left behind)."""
+    ``compression``: "zip" (default: smallest files, and with threads the fastest of the
+    compressed ones), "zips", "piz", "rle" or "none" (~56 bytes per pixel). ``threads``:
+    OpenEXR compression threads (default: the cores this process may use; the library's
+    process-wide pool is widened for the write only). Raises :class:`LeopolError` if the file
+    cannot be written (no file is left behind)."""
     if compression not in COMPRESSIONS:
         raise LeopolError(f"compression must be one of {', '.join(COMPRESSIONS)} "
                           f"(got {compression!r})")
+    if threads is not None and threads < 1:
+        raise LeopolError(f"threads must be >= 1 (got {threads})")
     OpenEXR = _openexr()
     target = Path(path)
     channels = stokes_channels(image, s0_threshold)
@@ -138,7 +169,10 @@ def write_stokes_exr(image: StokesImage, path: str | os.PathLike[str],
               "type": OpenEXR.scanlineimage}
     header.update(header_attributes(image, s0_threshold))
     try:
-        with atomic_write(target) as tmp, OpenEXR.File(header, channels) as f:
+        # The pool first: a File takes its thread count when it is constructed.
+        with atomic_write(target) as tmp, \
+                _compression_threads(OpenEXR, threads or _available_cores()), \
+                OpenEXR.File(header, channels) as f:
             f.write(str(tmp))
     except OSError as err:
         raise LeopolError(f"cannot write the EXR file {str(target)!r}: {err}") from None

@@ -85,6 +85,9 @@ PIPELINE_DEPTH = 2
 BYTES_PER_RAY = 200
 #: Bytes per triangle (per-face tables, caster copy, acceleration structure).
 BYTES_PER_TRIANGLE = 300
+#: Per-face tables: one pBRDF call costs about as much as evaluating this many rows, so all
+#: candidate rows are evaluated at once when there are fewer than this many per batch.
+ROWS_PER_CALL = 1500
 
 
 def default_memory_limit_mb() -> float:
@@ -278,6 +281,7 @@ class SceneTables:
         self._centroids: NDArray | None = None
         self._groups: tuple[NDArray, NDArray, NDArray] | None = None
         self._group_ext: NDArray | None = None
+        self._exact: tuple[NDArray, NDArray, NDArray] | None = None
         self.bound_points = self._bound_points(scene)
 
     @staticmethod
@@ -340,6 +344,30 @@ class SceneTables:
             gid, g_normals, _ = self.normal_groups
             self._group_ext = np.append(gid, len(g_normals)).astype(np.int32)
         return self._group_ext
+
+    @property
+    def exact_groups(self) -> tuple[NDArray, NDArray, NDArray]:
+        """Triangles grouped by bit-identical (normal, material): (group of each triangle then
+        G for index −1, (T + 1,) int32; group normals (G, 3) (copies of a member's); group
+        materials (G,)). Every input of a per-face evaluation under a distant Sun and
+        an orthographic camera is then bitwise the same across a group, so one evaluation
+        per group gives exactly the per-triangle values. O(T log T) once per scene."""
+        if self._exact is None:
+            T = len(self.normals)
+            key = np.empty((T, 4), np.int64)  # bit patterns: no -0.0 == 0.0 merging
+            key[:, :3] = np.ascontiguousarray(self.normals, dtype=np.float64).view(np.int64)
+            key[:, 3] = self._scene.material_index
+            order = np.lexsort(key.T[::-1])
+            k = key[order]
+            start = np.ones(T, bool)
+            start[1:] = np.any(k[1:] != k[:-1], axis=1)
+            gid_sorted = np.cumsum(start) - 1
+            gid = np.empty(T + 1, np.int32)
+            gid[order] = gid_sorted
+            gid[T] = int(gid_sorted[-1]) + 1
+            rep = order[start]
+            self._exact = (gid, self.normals[rep], self._scene.material_index[rep].astype(np.int64))
+        return self._exact
 
     @staticmethod
     def cached(scene: SceneGeometry, caster: RayCaster) -> SceneTables | None:
@@ -555,32 +583,73 @@ class _Renderer:
             return
         # Shading tables are indexed by a per-ray *code*: the triangle (per-triangle tables) or
         # its (normal, material) group (``code_of[triangle]``); the last row (code −1) is a
-        # miss or an unlit sample.
+        # miss or an unlit sample. Rows are evaluated for the codes of lit hits only
+        # (lazily, batch by batch) or, when few rows are candidates, all at once
+        # (:meth:`_evaluate_candidates`).
         self.code_of: NDArray | None = None
         self.table_complete = False
-        if cam.is_orthographic and self.light.is_distant and self._group_tables():
+        self._basis1: tuple[NDArray, NDArray] | None = None  # the Stokes basis of one k_v
+        if cam.is_orthographic and self.light.is_distant:
+            if self._group_tables():
+                return
+            self._exact_group_tables()
             return
-        self.table32 = np.zeros((T + 1, 4), np.float32)  # last row: miss / unlit
-        # The same memory as one complex128 per row: 1-D gathers are much faster.
-        self.table_c = self.table32.view(np.complex128).reshape(-1)
-        self.known = np.zeros(T, bool)
+        # Per-triangle rows: normal, material, k_s, k_v, cos θi and irradiance of each.
+        self.row_normals = self.normals
+        self.row_mat = self.scene.material_index
         if cam.is_orthographic:
-            self.kv_face = np.broadcast_to(self.z_cam, (T, 3))
+            self.row_kv = self.z_cam  # one row for all
             cosv = self.normals @ self.z_cam
             self.ndot_code = (-cosv).astype(np.float32)
         else:
-            self.kv_face = cam.direction_to_camera(tab.centroids)
-            cosv = np.einsum("ij,ij->i", self.normals, self.kv_face)
+            self.row_kv = cam.direction_to_camera(tab.centroids)
+            cosv = np.einsum("ij,ij->i", self.normals, self.row_kv)
         if self.light.is_distant:
             ks = self.light.direction_to_light
-            self.ks_face = np.broadcast_to(ks, (T, 3))
-            self.e_face = np.broadcast_to(self.light.irradiance, (T,))
-            self.cosi_face = self.normals @ ks
+            self.row_ks = ks
+            self.row_e = self.light.irradiance
+            self.row_cosi = self.normals @ ks
             self.ks32 = ks.astype(np.float32)
         else:
-            self.ks_face, self.e_face, _ = self.light.illumination(tab.centroids)
-            self.cosi_face = np.einsum("ij,ij->i", self.normals, self.ks_face)
-        self.cand_ext = np.append((cosv > 0) & (self.cosi_face > 0), False)
+            self.row_ks, self.row_e, _ = self.light.illumination(tab.centroids)
+            self.row_cosi = np.einsum("ij,ij->i", self.normals, self.row_ks)
+        self._new_table(T, (cosv > 0) & (self.row_cosi > 0))
+
+    def _new_table(self, rows: int, cand: NDArray) -> None:
+        """An all-zero table of ``rows`` + 1 rows (the last: miss / unlit), none evaluated;
+        ``cand``: rows whose normal faces both the camera and the light."""
+        self.table32 = np.zeros((rows + 1, 4), np.float32)
+        # The same memory as one complex128 per row: 1-D gathers are much faster.
+        self.table_c = self.table32.view(np.complex128).reshape(-1)
+        self.known = np.zeros(rows, bool)
+        self.cand_ext = np.append(cand, False)
+
+    def _exact_group_tables(self) -> None:
+        """Distant Sun and orthographic camera, too few coplanar triangles for
+        :meth:`_group_tables`: rows per group of bit-identical (normal, material)
+        (:attr:`SceneTables.exact_groups`) — the same values as per-triangle rows, one
+        evaluation per group, tables of G + 1 rows."""
+        gid, g_normals, g_mat = self.tab.exact_groups
+        ks = self.light.direction_to_light
+        cosv = g_normals @ self.z_cam
+        self.code_of = gid
+        self.row_normals, self.row_mat = g_normals, g_mat
+        self.row_kv, self.row_ks, self.row_e = self.z_cam, ks, self.light.irradiance
+        self.row_cosi = g_normals @ ks
+        self.ndot_code = (-cosv).astype(np.float32)
+        self.ks32 = ks.astype(np.float32)
+        self._new_table(len(g_normals), (cosv > 0) & (self.row_cosi > 0))
+
+    def _evaluate_candidates(self, batches: int) -> None:
+        """Evaluate every candidate row now when that costs less than the lazy evaluation's
+        per-batch calls would (each pBRDF call costs about as much as
+        :data:`ROWS_PER_CALL` rows): fine meshes in many batches."""
+        if self.fidelity != "per_face" or self.table_complete:
+            return
+        cand = np.flatnonzero(self.cand_ext[:-1])
+        if len(cand) <= max(1, batches) * ROWS_PER_CALL:
+            self._evaluate_rows(cand)
+            self.table_complete = True
 
     def _group_tables(self) -> bool:
         """Distant Sun and orthographic camera: k_s and k_v are the same everywhere, so the
@@ -746,7 +815,7 @@ class _Renderer:
         idx = np.flatnonzero(cand)
         if len(idx):
             ti = np.take(tri, idx)
-            self._ensure_faces(ti)
+            lit_idx = idx
             if self.opt.shadows:
                 t_s = time.perf_counter()
                 so = self._shadow_origins(o, d, idx, ti, None if code is tri else code)
@@ -766,6 +835,9 @@ class _Renderer:
                     if code is tri:
                         code = tri.copy()
                     code[blocked_idx] = -1  # the table's last row: unlit
+                    lit_idx = idx[~blocked]
+            if not self.table_complete:
+                self._ensure_rows(np.take(code, lit_idx))
         values = np.take(self.table_c, code)
         lit = (cand & (code >= 0)) if self.need_lit else None
         self.timings["shade"] += time.perf_counter() - t_a
@@ -797,25 +869,44 @@ class _Renderer:
             c += g[:, 4 + j]
         return so
 
-    def _ensure_faces(self, tris: NDArray) -> None:
-        """Evaluate the per-face table for (candidate) triangles not seen before."""
-        if self.table_complete:
+    def _ensure_rows(self, codes: NDArray) -> None:
+        """Evaluate the table rows of ``codes`` (codes of lit hits) not evaluated before."""
+        c = codes[~np.take(self.known, codes)]
+        if not len(c):
             return
-        seen = np.zeros(self.T, bool)
-        seen[tris] = True
-        new = np.flatnonzero(seen & ~self.known)
-        if not len(new):
-            return
+        if len(c) * 16 > len(self.known):
+            seen = np.zeros(len(self.known), bool)
+            seen[c] = True
+            new = np.flatnonzero(seen)
+        else:
+            new = np.unique(c)
+        self._evaluate_rows(new)
+
+    def _evaluate_rows(self, new: NDArray) -> None:
+        """Table rows ``new``: pBRDF Stokes vector × cos θi × E of each row."""
         self.known[new] = True
         self.stats.faces_evaluated += len(new)
-        mi = self.scene.material_index[new]
-        kv = self.kv_face[new]
-        basis = self.camera.stokes_basis(kv)
+        if not len(new):
+            return
+        n = len(new)
+        mi = self.row_mat[new]
+
+        def rows(a: NDArray) -> NDArray:
+            return np.broadcast_to(a, (n, 3)) if a.ndim == 1 else a[new]
+
+        kv = rows(self.row_kv)
+        if self.row_kv.ndim == 1:
+            if self._basis1 is None:
+                self._basis1 = self.camera.stokes_basis(self.row_kv[None])
+            basis = tuple(np.broadcast_to(b, (n, 3)) for b in self._basis1)
+        else:
+            basis = self.camera.stokes_basis(kv)
+        e = self.row_e if np.ndim(self.row_e) == 0 else self.row_e[new]
         s = pbrdf_stokes_unpolarized(
-            self.ks_face[new], kv, self.normals[new], self.mat_n[mi], self.mat_k[mi],
+            rows(self.row_ks), kv, self.row_normals[new], self.mat_n[mi], self.mat_k[mi],
             self.mat_sigma[mi], diffuse_albedo=self.mat_rho[mi], options=self.opt.pbrdf,
             out_basis=basis)
-        self.table32[new] = s * (self.cosi_face[new] * self.e_face[new])[:, None]
+        self.table32[new] = s * (self.row_cosi[new] * e)[:, None]
 
     def _shade_per_sample(self, o: NDArray, d: NDArray, tri: NDArray, t: NDArray):
         t_a = time.perf_counter()
@@ -898,7 +989,6 @@ class _Renderer:
         tr_all, tc_all = np.nonzero(tiles)
         luts = self._tile_luts(first_off, th, tw)
         partial = th * TILE != h or tw * TILE != w
-        self.timings["raygen"] += time.perf_counter() - t_a
         out: dict[str, NDArray] = {}
 
         def allocate() -> None:
@@ -906,6 +996,10 @@ class _Renderer:
 
         per = max(1, opt.chunk_rays // (TILE * TILE * s))
         jobs = [(tr_all[a:a + per], tc_all[a:a + per], luts) for a in range(0, len(tr_all), per)]
+        self.timings["raygen"] += time.perf_counter() - t_a
+        t_a = time.perf_counter()
+        self._evaluate_candidates(len(jobs))
+        self.timings["shade"] += time.perf_counter() - t_a
         views = None
         for (tr, tc, _), (tri, values, lit) in self._batches(self._tile_rays, jobs, allocate):
             t_a = time.perf_counter()

@@ -888,17 +888,18 @@ class _Renderer:
         self.stats.faces_evaluated += len(new)
         if not len(new):
             return
-        n = len(new)
         mi = self.row_mat[new]
 
         def rows(a: NDArray) -> NDArray:
-            return np.broadcast_to(a, (n, 3)) if a.ndim == 1 else a[new]
+            # A direction common to all rows goes in as one (1, 3) row: the model then
+            # validates it (and a constant basis) once; it broadcasts to the same values.
+            return a[None] if a.ndim == 1 else a[new]
 
         kv = rows(self.row_kv)
         if self.row_kv.ndim == 1:
             if self._basis1 is None:
-                self._basis1 = self.camera.stokes_basis(self.row_kv[None])
-            basis = tuple(np.broadcast_to(b, (n, 3)) for b in self._basis1)
+                self._basis1 = self.camera.stokes_basis(kv)
+            basis = self._basis1
         else:
             basis = self.camera.stokes_basis(kv)
         e = self.row_e if np.ndim(self.row_e) == 0 else self.row_e[new]

@@ -643,11 +643,11 @@ class _Renderer:
     def _evaluate_candidates(self, batches: int) -> None:
         """Evaluate every candidate row now when that costs less than the lazy evaluation's
         per-batch calls would (each pBRDF call costs about as much as
-        :data:`ROWS_PER_CALL` rows): fine meshes in many batches."""
+        :data:`ROWS_PER_CALL` rows): few rows, many batches (one batch: lit rows only)."""
         if self.fidelity != "per_face" or self.table_complete:
             return
         cand = np.flatnonzero(self.cand_ext[:-1])
-        if len(cand) <= max(1, batches) * ROWS_PER_CALL:
+        if batches > 1 and len(cand) <= batches * ROWS_PER_CALL:
             self._evaluate_rows(cand)
             self.table_complete = True
 
@@ -907,7 +907,9 @@ class _Renderer:
             rows(self.row_ks), kv, self.row_normals[new], self.mat_n[mi], self.mat_k[mi],
             self.mat_sigma[mi], diffuse_albedo=self.mat_rho[mi], options=self.opt.pbrdf,
             out_basis=basis)
-        self.table32[new] = s * (self.row_cosi[new] * e)[:, None]
+        # float64 products rounded to float32 once, scattered as 16-byte rows.
+        rows32 = np.multiply(s, (self.row_cosi[new] * e)[:, None]).astype(np.float32, order="C")
+        self.table_c[new] = rows32.view(np.complex128).reshape(-1)
 
     def _shade_per_sample(self, o: NDArray, d: NDArray, tri: NDArray, t: NDArray):
         t_a = time.perf_counter()

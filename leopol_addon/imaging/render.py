@@ -17,10 +17,10 @@ hit/miss) — so interior pixels cost one ray; features thinner than the pixel s
 centre sample sees are missed (use uniform sampling for those).
 
 Fidelity (architecture.md "Model no more than a scene needs"):
-* ``per_face`` evaluates the pBRDF once per hit triangle with k_s and k_v taken at the
+* ``per_face`` evaluates the pBRDF once per lit, hit triangle with k_s and k_v taken at the
   triangle's centroid (exact for a directional Sun and an orthographic camera, where both are
-  constant — then once per group of coplanar triangles of one material) and gathers by
-  triangle index;
+  constant — then once per group of coplanar triangles of one material, or of triangles with
+  bit-identical normal and material) and gathers by triangle (or group) index;
 * ``per_sample`` evaluates it at every lit sample (near field: a lamp or a close perspective
   camera; and smooth shading, which interpolates per-corner normals);
 * ``auto`` picks per_face when the angular spreads of k_s and k_v across the target — the

@@ -61,7 +61,13 @@ from numpy.typing import NDArray
 
 from .. import __version__
 from ..errors import LeopolError
-from ..optics.pbrdf import PAPER_MODE, PBRDFOptions, pbrdf_stokes_unpolarized
+from ..optics.pbrdf import (
+    PAPER_MODE,
+    PBRDFOptions,
+    _check_constants,
+    _stokes_unpolarized_trusted,
+    pbrdf_stokes_unpolarized,
+)
 from .camera import Camera, stratified_offsets
 from .image import StokesImage
 from .lights import DirectionalLight, PointLight
@@ -259,6 +265,9 @@ class SceneTables:
         self.radius = max(0.5 * float(np.linalg.norm(self.hi - self.lo)), 1e-12)
         self.normals = scene.face_normals
         self.nondegenerate = bool(np.any(self.normals))
+        # Every non-zero normal unit to 1e-12 (as the pBRDF's own check computes it): then
+        # any set of rows passes that check unchanged, and the renderer may skip it.
+        self.unit_normals = _unit_rows(self.normals, nonzero_only=True)
         self.eps = 1e-5 * 2.0 * self.radius  # shadow-ray offset, metres
         tri = scene.triangles
         self.corner_index = tuple(np.ascontiguousarray(tri[:, i]) for i in range(3))
@@ -269,6 +278,7 @@ class SceneTables:
         self.mat_k = np.array([m.k for m in mats], dtype=float)
         self.mat_sigma = np.array([m.sigma for m in mats], dtype=float)
         self.mat_rho = np.array([m.diffuse_albedo for m in mats], dtype=float)
+        self._constants_ok: bool | None = None
         v0 = scene.vertices[self.corner_index[0]] - origin
         # One 32-byte float32 row per triangle for the shadow-ray origins (a single gather):
         # unit normal (3), plane offset n·v0 in the caster's frame, eps·normal (3), padding.
@@ -369,6 +379,17 @@ class SceneTables:
             self._exact = (gid, self.normals[rep], self._scene.material_index[rep].astype(np.int64))
         return self._exact
 
+    @property
+    def constants_ok(self) -> bool:
+        """Whether the materials' optical constants pass the pBRDF's input check (once)."""
+        if self._constants_ok is None:
+            try:
+                _check_constants(self.mat_n, self.mat_k, self.mat_sigma, self.mat_rho)
+                self._constants_ok = True
+            except LeopolError:
+                self._constants_ok = False
+        return self._constants_ok
+
     @staticmethod
     def cached(scene: SceneGeometry, caster: RayCaster) -> SceneTables | None:
         tables = caster.cache.get("render_tables")
@@ -382,6 +403,26 @@ class SceneTables:
             tables = cls(scene, caster.origin)
             caster.cache["render_tables"] = tables
         return tables
+
+
+def _unit_rows(v: NDArray, nonzero_only: bool = False) -> bool:
+    """True when every (non-zero, with ``nonzero_only``) row of the float64 (..., 3) array
+    ``v`` has a norm within 1e-12 of 1, computed as the pBRDF's input check computes it (then
+    it uses the rows as given)."""
+    v = np.asarray(v, dtype=float)
+    x, y, z = v[..., 0], v[..., 1], v[..., 2]
+    norm = np.sqrt(x * x + y * y + z * z)
+    if nonzero_only:
+        norm = norm[norm != 0]
+    return bool(np.all(np.isfinite(norm)) and np.all(np.abs(norm - 1.0) < 1e-12))
+
+
+def _unit_row(v: NDArray) -> bool:
+    """:func:`_unit_rows` of one float64 3-vector, in Python floats (the same IEEE
+    operations, in the same order)."""
+    x, y, z = (float(c) for c in v)
+    norm = math.sqrt(x * x + y * y + z * z)
+    return math.isfinite(norm) and abs(norm - 1.0) < 1e-12
 
 
 def _tile_aligned(lo: int, hi: int, limit: int) -> tuple[int, int]:
@@ -588,6 +629,8 @@ class _Renderer:
         # (:meth:`_evaluate_candidates`).
         self.code_of: NDArray | None = None
         self.table_complete = False
+        self.defer = False  # single thread: rows of lit codes collected, evaluated once
+        self._trusted: bool | None = None  # pBRDF inputs validated once (_inputs_trusted)
         self._basis1: tuple[NDArray, NDArray] | None = None  # the Stokes basis of one k_v
         if cam.is_orthographic and self.light.is_distant:
             if self._group_tables():
@@ -776,13 +819,17 @@ class _Renderer:
             values, lit = self._shade_per_sample(o, d, tri, t)
         return tri, values, lit
 
+    def _pipelines(self, batches: int) -> bool:
+        """Whether :meth:`_batches` pipelines ``batches`` batches (a worker thread)."""
+        return bool(self.opt.pipeline and getattr(self.caster, "releases_gil", False)
+                    and batches > 1)
+
     def _batches(self, make_rays, arg_list: list[tuple], before=None):
         """Yield (args, shaded batch) for each argument tuple; with a GIL-releasing caster
         (embree) the next batch is generated and cast in a worker thread meanwhile.
         ``before()`` runs once before the first batch is shaded (pipelined: while the first
         batch is cast)."""
-        if not (self.opt.pipeline and getattr(self.caster, "releases_gil", False)
-                and len(arg_list) > 1):
+        if not self._pipelines(len(arg_list)):
             if before is not None:
                 before()
             for args in arg_list:
@@ -836,9 +883,12 @@ class _Renderer:
                         code = tri.copy()
                     code[blocked_idx] = -1  # the table's last row: unlit
                     lit_idx = idx[~blocked]
-            if not self.table_complete:
+            if self.defer:
+                self.wanted[np.take(code, lit_idx)] = True
+            elif not self.table_complete:
                 self._ensure_rows(np.take(code, lit_idx))
-        values = np.take(self.table_c, code)
+        # Deferred (run): the codes stand in for the values until the rows are evaluated.
+        values = code if self.defer else np.take(self.table_c, code)
         lit = (cand & (code >= 0)) if self.need_lit else None
         self.timings["shade"] += time.perf_counter() - t_a
         return values, lit
@@ -882,6 +932,19 @@ class _Renderer:
             new = np.unique(c)
         self._evaluate_rows(new)
 
+    def _inputs_trusted(self) -> bool:
+        """Whether the per-face rows may skip the pBRDF's per-call input validation: a k_s and
+        k_v common to all rows, unit to 1e-12, unit normals (:attr:`SceneTables.unit_normals`)
+        and materials whose constants pass the model's check — exactly the conditions under
+        which the public function would use the inputs as given (so the results are bitwise
+        the same). Else (or when a check fails, which the public call then reports) False."""
+        if self._trusted is None:
+            ok = (self.row_ks.ndim == 1 and self.row_kv.ndim == 1 and self.tab.unit_normals
+                  and _unit_row(self.row_ks) and _unit_row(self.row_kv)
+                  and self.tab.constants_ok)
+            self._trusted = bool(ok)
+        return self._trusted
+
     def _evaluate_rows(self, new: NDArray) -> None:
         """Table rows ``new``: pBRDF Stokes vector × cos θi × E of each row."""
         self.known[new] = True
@@ -903,10 +966,16 @@ class _Renderer:
         else:
             basis = self.camera.stokes_basis(kv)
         e = self.row_e if np.ndim(self.row_e) == 0 else self.row_e[new]
-        s = pbrdf_stokes_unpolarized(
-            rows(self.row_ks), kv, self.row_normals[new], self.mat_n[mi], self.mat_k[mi],
-            self.mat_sigma[mi], diffuse_albedo=self.mat_rho[mi], options=self.opt.pbrdf,
-            out_basis=basis)
+        if self._inputs_trusted():
+            # Validated once per render (_inputs_trusted): no per-call checks.
+            s = _stokes_unpolarized_trusted(
+                rows(self.row_ks), kv, self.row_normals[new], self.mat_n[mi], self.mat_k[mi],
+                self.mat_sigma[mi], self.mat_rho[mi], self.opt.pbrdf, basis)
+        else:
+            s = pbrdf_stokes_unpolarized(
+                rows(self.row_ks), kv, self.row_normals[new], self.mat_n[mi], self.mat_k[mi],
+                self.mat_sigma[mi], diffuse_albedo=self.mat_rho[mi], options=self.opt.pbrdf,
+                out_basis=basis)
         # float64 products rounded to float32 once, scattered as 16-byte rows.
         rows32 = np.multiply(s, (self.row_cosi[new] * e)[:, None]).astype(np.float32, order="C")
         self.table_c[new] = rows32.view(np.complex128).reshape(-1)
@@ -1002,10 +1071,19 @@ class _Renderer:
         self.timings["raygen"] += time.perf_counter() - t_a
         t_a = time.perf_counter()
         self._evaluate_candidates(len(jobs))
+        # One thread, per-face rows still to evaluate, one sample per pixel: collect the codes
+        # of lit hits over all batches and evaluate their rows in one pBRDF call (one call's
+        # fixed cost instead of one per batch); the batches are written afterwards.
+        deferred: list[tuple] | None = None
+        if (self.fidelity == "per_face" and not self.table_complete and s == 1
+                and len(jobs) > 1 and not self._pipelines(len(jobs))):
+            self.defer, deferred = True, []
+            self.wanted = np.zeros(len(self.known), bool)
         self.timings["shade"] += time.perf_counter() - t_a
         views = None
-        for (tr, tc, _), (tri, values, lit) in self._batches(self._tile_rays, jobs, allocate):
-            t_a = time.perf_counter()
+
+        def write(tr, tc, tri, values, lit) -> None:
+            nonlocal views
             P = len(tr) * TILE * TILE
             if s == 1:
                 hit, ct, clit = tri >= 0, tri, lit
@@ -1034,6 +1112,20 @@ class _Renderer:
                 self.stats.pixels_cast += P
             else:  # tiles overhanging the image border: flat indices of the pixels inside
                 self._write_flat(out, tr, tc, values, hit, ct, face_v, clit, keys)
+
+        for (tr, tc, _), (tri, values, lit) in self._batches(self._tile_rays, jobs, allocate):
+            t_a = time.perf_counter()
+            if deferred is not None:
+                deferred.append((tr, tc, tri, values, lit))
+            else:
+                write(tr, tc, tri, values, lit)
+            self.timings["shade"] += time.perf_counter() - t_a
+        if deferred is not None:
+            t_a = time.perf_counter()
+            self.defer = False
+            self._evaluate_rows(np.flatnonzero(self.wanted))
+            for tr, tc, tri, code, lit in deferred:
+                write(tr, tc, tri, np.take(self.table_c, code), lit)
             self.timings["shade"] += time.perf_counter() - t_a
         if not out:
             allocate()

@@ -217,7 +217,7 @@ def _beam_cos_sin(x: Vec, s: Vec, p: Vec) -> tuple[NDArray, NDArray]:
 
 
 def _resolve_basis(name: str, basis: Basis | None, default_x: Vec, fallback_x: Vec,
-                   k_prop: Vec) -> Vec:
+                   k_prop: Vec, check: bool = True) -> Vec:
     """The x vector of a beam basis; validates the handedness of a caller's basis."""
     if basis is None:
         ux, norm = _unit(default_x)
@@ -225,7 +225,7 @@ def _resolve_basis(name: str, basis: Basis | None, default_x: Vec, fallback_x: V
         return _select(degenerate, fallback_x, ux) if np.any(degenerate) else ux
     x = _split3(np.asarray(basis[0], dtype=float))
     y = _split3(np.asarray(basis[1], dtype=float))
-    if np.any(_dot(_cross(x, y), k_prop) <= 0):
+    if check and np.any(_dot(_cross(x, y), k_prop) <= 0):
         raise LeopolError(f"{name} must be right-handed with the beam's propagation direction")
     return x
 
@@ -240,6 +240,14 @@ def _mueller_parts(k_s, k_v, normal, n, k, sigma, diffuse_albedo, in_basis, out_
     n, k, sigma, rho = _check_constants(n, k, sigma, diffuse_albedo)
     if not isinstance(options, PBRDFOptions):
         raise LeopolError("options must be a PBRDFOptions")
+    return _parts_checked(k_s, k_v, normal, n, k, sigma, rho, in_basis, out_basis, options,
+                          need_input)
+
+
+def _parts_checked(k_s: Vec, k_v: Vec, normal: Vec, n, k, sigma, rho, in_basis, out_basis,
+                   options: PBRDFOptions, need_input: bool, check_bases: bool = True):
+    """:func:`_mueller_parts` after its validation (directions split and unit, constants
+    checked, σ clamped)."""
     shape = np.broadcast_shapes(k_s[0].shape, k_v[0].shape, normal[0].shape)
     k_s, k_v, normal = (tuple(np.broadcast_to(c, shape) for c in v) for v in (k_s, k_v, normal))
 
@@ -250,7 +258,7 @@ def _mueller_parts(k_s, k_v, normal, n, k, sigma, diffuse_albedo, in_basis, out_
     if np.any(degenerate):
         s = _select(degenerate, _any_perpendicular(k_s), s)
     p_out = _cross(k_v, s)
-    x_out = _resolve_basis("out_basis", out_basis, _cross(normal, k_v), s, k_v)
+    x_out = _resolve_basis("out_basis", out_basis, _cross(normal, k_v), s, k_v, check_bases)
     c_out, s_out = _beam_cos_sin(x_out, s, p_out)
     if need_input:
         p_in = _cross(_neg(k_s), s)
@@ -343,9 +351,31 @@ def pbrdf_stokes_unpolarized(
     """Stokes vector (..., 4) in sr⁻¹ of ``f @ (1, 0, 0, 0)``: the reflected light per unit
     unpolarized irradiance (multiply by cos θi · E for radiance). Column 0 of
     :func:`pbrdf_mueller`, at a fraction of its cost."""
-    g, (fa, fb, _, _), (_, _, co, so), diffuse = _mueller_parts(
+    return _stokes_from_parts(*_mueller_parts(
         k_s, k_v, normal, n, k, sigma, diffuse_albedo, None, out_basis, options,
-        need_input=False)
+        need_input=False))
+
+
+def _stokes_unpolarized_trusted(k_s: NDArray, k_v: NDArray, normal: NDArray, n: NDArray,
+                                k: NDArray, sigma: NDArray, diffuse_albedo: NDArray,
+                                options: PBRDFOptions, out_basis: Basis) -> NDArray[np.float64]:
+    """:func:`pbrdf_stokes_unpolarized` without its input validation, for callers that
+    validated their inputs once (the renderer: once per render, not once per call).
+
+    The caller guarantees what the public function checks: ``k_s``, ``k_v``, ``normal``
+    float64 (..., 3) arrays whose norms are all within 1e-12 of 1 (then the public function
+    uses them as given, so the results are bitwise the same), ``n``, ``k``, ``sigma``,
+    ``diffuse_albedo`` float64 arrays that pass :func:`_check_constants` (σ is clamped here
+    again, idempotently), ``options`` a :class:`PBRDFOptions` and ``out_basis`` an (x, y)
+    pair right-handed with ``k_v`` (not checked)."""
+    return _stokes_from_parts(*_parts_checked(
+        _split3(k_s), _split3(k_v), _split3(normal), n, k, np.maximum(sigma, SIGMA_FLOOR),
+        diffuse_albedo, None, out_basis, options, False, check_bases=False))
+
+
+def _stokes_from_parts(g, terms, rot, diffuse) -> NDArray[np.float64]:
+    fa, fb = terms[0], terms[1]
+    co, so = rot[2], rot[3]
     out = np.empty((4,) + g.cos_i.shape)
     out[0] = fa
     out[1] = co * fb

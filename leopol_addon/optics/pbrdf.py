@@ -245,11 +245,17 @@ def _mueller_parts(k_s, k_v, normal, n, k, sigma, diffuse_albedo, in_basis, out_
 
 
 def _parts_checked(k_s: Vec, k_v: Vec, normal: Vec, n, k, sigma, rho, in_basis, out_basis,
-                   options: PBRDFOptions, need_input: bool, check_bases: bool = True):
+                   options: PBRDFOptions, need_input: bool, check_bases: bool = True,
+                   expand: bool = True):
     """:func:`_mueller_parts` after its validation (directions split and unit, constants
-    checked, σ clamped)."""
+    checked, σ clamped). ``expand=False``: k_s and k_v keep their own shapes, so the terms
+    that depend on them only (β, the facet s/p basis, the beam rotations) are computed once
+    per distinct row — elementwise the same IEEE operations on the same values, broadcast
+    afterwards (the renderer's per-face rows: one k_s and one k_v for all rows)."""
     shape = np.broadcast_shapes(k_s[0].shape, k_v[0].shape, normal[0].shape)
-    k_s, k_v, normal = (tuple(np.broadcast_to(c, shape) for c in v) for v in (k_s, k_v, normal))
+    if expand:
+        k_s, k_v = (tuple(np.broadcast_to(c, shape) for c in v) for v in (k_s, k_v))
+    normal = tuple(np.broadcast_to(c, shape) for c in normal)
 
     g = _facet_geometry(k_s, k_v, normal)
     # Facet s/p bases: s = k_s × k_v / |…| (the same for both beams).
@@ -267,7 +273,7 @@ def _parts_checked(k_s: Vec, k_v: Vec, normal: Vec, n, k, sigma, rho, in_basis, 
     else:
         c_in = s_in = None
 
-    a_s, a_p = fresnel_amplitudes(g.cos_beta, n, k)
+    a_s, a_p = fresnel_amplitudes(np.broadcast_to(g.cos_beta, shape), n, k)
     rs = a_s.real ** 2 + a_s.imag ** 2
     rp = a_p.real ** 2 + a_p.imag ** 2
 
@@ -370,7 +376,7 @@ def _stokes_unpolarized_trusted(k_s: NDArray, k_v: NDArray, normal: NDArray, n: 
     pair right-handed with ``k_v`` (not checked)."""
     return _stokes_from_parts(*_parts_checked(
         _split3(k_s), _split3(k_v), _split3(normal), n, k, np.maximum(sigma, SIGMA_FLOOR),
-        diffuse_albedo, None, out_basis, options, False, check_bases=False))
+        diffuse_albedo, None, out_basis, options, False, check_bases=False, expand=False))
 
 
 def _stokes_from_parts(g, terms, rot, diffuse) -> NDArray[np.float64]:

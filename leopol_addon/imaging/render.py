@@ -969,8 +969,8 @@ class _Renderer:
         if self._inputs_trusted():
             # Validated once per render (_inputs_trusted): no per-call checks.
             s = _stokes_unpolarized_trusted(
-                rows(self.row_ks), kv, self.row_normals[new], self.mat_n[mi], self.mat_k[mi],
-                self.mat_sigma[mi], self.mat_rho[mi], self.opt.pbrdf, basis)
+                rows(self.row_ks), kv, self.row_normals[new], self.mat_n, self.mat_k,
+                self.mat_sigma[mi], self.mat_rho[mi], self.opt.pbrdf, basis, nk_index=mi)
         else:
             s = pbrdf_stokes_unpolarized(
                 rows(self.row_ks), kv, self.row_normals[new], self.mat_n[mi], self.mat_k[mi],

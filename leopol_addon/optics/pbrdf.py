@@ -246,12 +246,14 @@ def _mueller_parts(k_s, k_v, normal, n, k, sigma, diffuse_albedo, in_basis, out_
 
 def _parts_checked(k_s: Vec, k_v: Vec, normal: Vec, n, k, sigma, rho, in_basis, out_basis,
                    options: PBRDFOptions, need_input: bool, check_bases: bool = True,
-                   expand: bool = True):
+                   expand: bool = True, nk_index: NDArray | None = None):
     """:func:`_mueller_parts` after its validation (directions split and unit, constants
     checked, σ clamped). ``expand=False``: k_s and k_v keep their own shapes, so the terms
     that depend on them only (β, the facet s/p basis, the beam rotations) are computed once
     per distinct row — elementwise the same IEEE operations on the same values, broadcast
-    afterwards (the renderer's per-face rows: one k_s and one k_v for all rows)."""
+    afterwards (the renderer's per-face rows: one k_s and one k_v for all rows).
+    ``nk_index``: ``n`` and ``k`` are per material, row i uses entry ``nk_index[i]``; with a
+    single β the Fresnel terms are then evaluated once per material and gathered by row."""
     shape = np.broadcast_shapes(k_s[0].shape, k_v[0].shape, normal[0].shape)
     if expand:
         k_s, k_v = (tuple(np.broadcast_to(c, shape) for c in v) for v in (k_s, k_v))
@@ -273,9 +275,17 @@ def _parts_checked(k_s: Vec, k_v: Vec, normal: Vec, n, k, sigma, rho, in_basis, 
     else:
         c_in = s_in = None
 
-    a_s, a_p = fresnel_amplitudes(np.broadcast_to(g.cos_beta, shape), n, k)
-    rs = a_s.real ** 2 + a_s.imag ** 2
-    rp = a_p.real ** 2 + a_p.imag ** 2
+    if nk_index is not None and g.cos_beta.size == 1:
+        a_s, a_p = fresnel_amplitudes(np.broadcast_to(g.cos_beta, np.shape(n)), n, k)
+        rs = (a_s.real ** 2 + a_s.imag ** 2)[nk_index]
+        rp = (a_p.real ** 2 + a_p.imag ** 2)[nk_index]
+        a_s, a_p = a_s[nk_index], a_p[nk_index]
+    else:
+        if nk_index is not None:
+            n, k = n[nk_index], k[nk_index]
+        a_s, a_p = fresnel_amplitudes(np.broadcast_to(g.cos_beta, shape), n, k)
+        rs = a_s.real ** 2 + a_s.imag ** 2
+        rp = a_p.real ** 2 + a_p.imag ** 2
 
     scale = slope_distribution(g.cos_alpha, sigma) / (
         4.0 * np.maximum(g.cos_i, COS_FLOOR) * np.maximum(g.cos_r, COS_FLOOR))
@@ -364,7 +374,8 @@ def pbrdf_stokes_unpolarized(
 
 def _stokes_unpolarized_trusted(k_s: NDArray, k_v: NDArray, normal: NDArray, n: NDArray,
                                 k: NDArray, sigma: NDArray, diffuse_albedo: NDArray,
-                                options: PBRDFOptions, out_basis: Basis) -> NDArray[np.float64]:
+                                options: PBRDFOptions, out_basis: Basis,
+                                nk_index: NDArray | None = None) -> NDArray[np.float64]:
     """:func:`pbrdf_stokes_unpolarized` without its input validation, for callers that
     validated their inputs once (the renderer: once per render, not once per call).
 
@@ -373,10 +384,12 @@ def _stokes_unpolarized_trusted(k_s: NDArray, k_v: NDArray, normal: NDArray, n: 
     uses them as given, so the results are bitwise the same), ``n``, ``k``, ``sigma``,
     ``diffuse_albedo`` float64 arrays that pass :func:`_check_constants` (σ is clamped here
     again, idempotently), ``options`` a :class:`PBRDFOptions` and ``out_basis`` an (x, y)
-    pair right-handed with ``k_v`` (not checked)."""
+    pair right-handed with ``k_v`` (not checked). ``nk_index``: ``n`` and ``k`` per material,
+    row i using entry ``nk_index[i]`` (the same values as ``n[nk_index]``, ``k[nk_index]``)."""
     return _stokes_from_parts(*_parts_checked(
         _split3(k_s), _split3(k_v), _split3(normal), n, k, np.maximum(sigma, SIGMA_FLOOR),
-        diffuse_albedo, None, out_basis, options, False, check_bases=False, expand=False))
+        diffuse_albedo, None, out_basis, options, False, check_bases=False, expand=False,
+        nk_index=nk_index))
 
 
 def _stokes_from_parts(g, terms, rot, diffuse) -> NDArray[np.float64]:

@@ -425,6 +425,19 @@ def _unit_row(v: NDArray) -> bool:
     return math.isfinite(norm) and abs(norm - 1.0) < 1e-12
 
 
+def _stokes_basis1(y_cam: NDArray, k_v: NDArray) -> tuple[NDArray, NDArray]:
+    """:meth:`Camera.stokes_basis` of one float64 k_v row as (1, 3) arrays, in Python floats
+    (the same IEEE operations in the same order as its np.cross / np.linalg.norm: bitwise
+    the same values, without the array calls' fixed cost)."""
+    a0, a1, a2 = (float(c) for c in y_cam)
+    b0, b1, b2 = (float(c) for c in k_v)
+    x0, x1, x2 = a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+    norm = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+    x0, x1, x2 = x0 / norm, x1 / norm, x2 / norm
+    return (np.array([[x0, x1, x2]]),
+            np.array([[b1 * x2 - b2 * x1, b2 * x0 - b0 * x2, b0 * x1 - b1 * x0]]))
+
+
 def _tile_aligned(lo: int, hi: int, limit: int) -> tuple[int, int]:
     """Grow [lo, hi) to a whole number of tiles inside [0, limit) where the image allows."""
     n = -(-(hi - lo) // TILE) * TILE
@@ -961,7 +974,7 @@ class _Renderer:
         kv = rows(self.row_kv)
         if self.row_kv.ndim == 1:
             if self._basis1 is None:
-                self._basis1 = self.camera.stokes_basis(kv)
+                self._basis1 = _stokes_basis1(self.camera.rotation[:, 1], self.row_kv)
             basis = self._basis1
         else:
             basis = self.camera.stokes_basis(kv)

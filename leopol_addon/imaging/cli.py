@@ -23,6 +23,7 @@ import numpy as np
 
 from ..errors import LeopolError
 from ..io.atomic import atomic_write_text
+from ..optics.stokes import stokes_from_polarizers
 from .image import StokesImage
 from .measured import SensorModel, analyse_frames, simulate_frames
 
@@ -83,8 +84,7 @@ def cmd_polarimetry(args: argparse.Namespace) -> int:
     if args.photons is not None:
         if not args.photons > 0:
             raise LeopolError(f"--photons must be > 0 (got {args.photons})")
-        s_true = np.stack([0.5 * sum(frames), frames[0] - frames[2], frames[1] - frames[3],
-                           np.zeros_like(frames[0])], axis=-1)
+        s_true = stokes_from_polarizers(*frames)
         peak = float(s_true[..., 0].max())
         if peak <= 0:
             raise LeopolError("the frames are all dark: nothing to simulate")

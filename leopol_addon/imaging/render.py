@@ -445,16 +445,6 @@ def _tile_aligned(lo: int, hi: int, limit: int) -> tuple[int, int]:
     return max(hi - n, 0), hi
 
 
-def _row_min_max(a: NDArray) -> tuple[NDArray, NDArray]:
-    """(min, max) over the short last axis of a (K, P) array, column by column (a reduction
-    along a short axis is many times slower in numpy)."""
-    lo, hi = a[:, 0].copy(), a[:, 0].copy()
-    for j in range(1, a.shape[1]):
-        np.minimum(lo, a[:, j], out=lo)
-        np.maximum(hi, a[:, j], out=hi)
-    return lo, hi
-
-
 def _tile_view(a: NDArray, window: tuple[int, int, int, int]) -> NDArray:
     """(th, TILE, tw, TILE) view of the tile-aligned ``window`` (r0, r1, c0, c1) of a 2-D
     array (never a copy: setting ``shape`` raises if a view is impossible)."""
@@ -541,41 +531,69 @@ class _Renderer:
         cam = self.camera
         H, W = cam.height, cam.width
         pts = self.tab.bound_points  # (K, P, 3)
-        u, v, depth = (a.reshape(pts.shape[:2]) for a in cam.project(pts.reshape(-1, 3)))
-        if not np.any(depth > 0):
-            raise LeopolError("the target is behind the camera")
-        if not cam.is_orthographic and depth.min() <= 1e-9 * self.radius:
-            return (0, H, 0, W), None  # part of it behind the camera: no projected box
-        umin, umax = _row_min_max(u)
-        vmin, vmax = _row_min_max(v)
-        c0 = max(int(math.floor(umin.min())) - 1, 0)
-        c1 = min(int(math.ceil(umax.max())) + 1, W)
-        r0 = max(int(math.floor(vmin.min())) - 1, 0)
-        r1 = min(int(math.ceil(vmax.max())) + 1, H)
+        if cam.is_orthographic:
+            # Camera.project's affine map as one (N, 3) @ (3, 3) product: u, v in pixels,
+            # minus the depth (exact to rounding; the tiles below keep 1e-6 px of slack).
+            pix, sx, sy = cam._plane
+            rot = cam.rotation
+            a = rot * np.array([1.0 / pix, -1.0 / pix, 1.0])
+            b = cam.position @ a
+            uvd = pts.reshape(-1, 3) @ a
+            u = (uvd[:, 0] + (0.5 * W - sx - b[0])).reshape(pts.shape[:2])
+            v = (uvd[:, 1] + (0.5 * H + sy - b[1])).reshape(pts.shape[:2])
+            if not uvd[:, 2].min() < b[2]:  # every point at depth >= 0 behind the camera
+                raise LeopolError("the target is behind the camera")
+        else:
+            u, v, depth = (a.reshape(pts.shape[:2]) for a in cam.project(pts.reshape(-1, 3)))
+            if not np.any(depth > 0):
+                raise LeopolError("the target is behind the camera")
+            if depth.min() <= 1e-9 * self.radius:
+                return (0, H, 0, W), None  # part of it behind the camera: no projected box
+        # Each bound's box: rows u min, u max, v min, v max (column by column over the P
+        # points: a reduction along a short axis is many times slower in numpy).
+        box = np.empty((4, u.shape[0]))
+        for row, a in ((0, u), (2, v)):
+            lo, hi = box[row], box[row + 1]
+            np.minimum(a[:, 0], a[:, 1], out=lo)
+            np.maximum(a[:, 0], a[:, 1], out=hi)
+            for k in range(2, a.shape[1]):
+                np.minimum(lo, a[:, k], out=lo)
+                np.maximum(hi, a[:, k], out=hi)
+        c0 = max(int(math.floor(box[0].min())) - 1, 0)
+        c1 = min(int(math.ceil(box[1].max())) + 1, W)
+        r0 = max(int(math.floor(box[2].min())) - 1, 0)
+        r1 = min(int(math.ceil(box[3].max())) + 1, H)
         if c0 >= c1 or r0 >= r1:
             raise LeopolError("the target is outside the camera's field of view (its projected "
                               "bounding box does not overlap the image)")
         r0, r1 = _tile_aligned(r0, r1, H)
         c0, c1 = _tile_aligned(c0, c1, W)
         h, w = r1 - r0, c1 - c0
-        # Pixel ranges (inclusive) of each triangle's box — samples lie strictly inside
-        # pixels; 1e-6 px slack for rounding — painted onto TILE×TILE-pixel tiles with a
-        # 2-D difference array.
-        slack = 1e-6
-        a0 = np.floor(umin - slack).astype(np.int64) - c0
-        a1 = np.floor(umax + slack).astype(np.int64) - c0
-        b0 = np.floor(vmin - slack).astype(np.int64) - r0
-        b1 = np.floor(vmax + slack).astype(np.int64) - r0
-        keep = (a1 >= 0) & (a0 < w) & (b1 >= 0) & (b0 < h)
         th, tw = -(-h // TILE), -(-w // TILE)
-        ta0 = np.clip(a0[keep], 0, w - 1) // TILE
-        ta1 = np.clip(a1[keep], 0, w - 1) // TILE + 1
-        tb0 = np.clip(b0[keep], 0, h - 1) // TILE
-        tb1 = np.clip(b1[keep], 0, h - 1) // TILE + 1
+        # Pixel ranges (inclusive) of each box — samples lie strictly inside pixels; 1e-6 px
+        # slack for rounding — as tile ranges [t0, t1) (floor(y)//TILE = floor(y/TILE); a
+        # box overlaps the window where floor(max) >= window start and floor(min) < end),
+        # painted onto the TILE×TILE-pixel tiles with a 2-D difference array.
+        slack = 1e-6
+        keep = (box[1] >= c0 - slack) & (box[0] < c1 + slack) & (box[3] >= r0 - slack) & \
+            (box[2] < r1 + slack)
+        rel = box if keep.all() else box[:, keep]  # all, unless the image clips the window
+        for row, shift in enumerate((-slack - c0, slack - c0, -slack - r0, slack - r0)):
+            rel[row] += shift
+        rel *= 1.0 / TILE
+        np.floor(rel, out=rel)
+        np.maximum(rel, 0.0, out=rel)
+        np.minimum(rel[:2], tw - 1, out=rel[:2])
+        np.minimum(rel[2:], th - 1, out=rel[2:])
+        # Corners of each tile range [t0, t1) as flat indices of the (th + 1, tw + 1) array
+        # (small whole numbers: exact in float64).
+        rel[1] += 1.0
+        rel[3] += 1.0
+        rel[2:] *= tw + 1
         size = (th + 1) * (tw + 1)
-        plus = np.bincount(np.concatenate([tb0 * (tw + 1) + ta0, tb1 * (tw + 1) + ta1]),
+        plus = np.bincount(np.concatenate([rel[2] + rel[0], rel[3] + rel[1]]).astype(np.intp),
                            minlength=size)
-        minus = np.bincount(np.concatenate([tb0 * (tw + 1) + ta1, tb1 * (tw + 1) + ta0]),
+        minus = np.bincount(np.concatenate([rel[2] + rel[1], rel[3] + rel[0]]).astype(np.intp),
                             minlength=size)
         count = (plus - minus).reshape(th + 1, tw + 1)
         np.cumsum(count, axis=0, out=count)
@@ -1098,12 +1116,13 @@ class _Renderer:
         def write(tr, tc, tri, values, lit) -> None:
             nonlocal views
             P = len(tr) * TILE * TILE
+            # The hit fraction as float32 before the scatter (a casting scatter costs ~5x).
             if s == 1:
-                hit, ct, clit = tri >= 0, tri, lit
+                hit, ct, clit = (tri >= 0).astype(np.float32), tri, lit
             else:
                 values = values.view(np.float32).reshape(P, s, 4).mean(axis=1).view(
                     np.complex128).reshape(-1)
-                hit = (tri >= 0).reshape(P, s).mean(axis=1)
+                hit = (tri >= 0).reshape(P, s).mean(axis=1).astype(np.float32)
                 ct = tri.reshape(P, s)[:, centre]
                 clit = lit.reshape(P, s)[:, centre] if lit is not None else None
             face_v = np.take(self.fidx_ext, ct)
@@ -1220,7 +1239,7 @@ class _Renderer:
             flat = (pr + r0) * W + (pc + c0)
             quads = values.view(np.float32).reshape(P, s, 4)
             s_flat[flat] = quads.mean(axis=1).view(np.complex128).reshape(-1)
-            m_flat[flat] = (tri >= 0).reshape(P, s).mean(axis=1)
+            m_flat[flat] = (tri >= 0).reshape(P, s).mean(axis=1).astype(np.float32)
             self.timings["shade"] += time.perf_counter() - t_b
 
     def _metadata(self) -> dict[str, Any]:

@@ -418,6 +418,87 @@ def test_pipelined_and_single_thread_renders_are_identical():
         assert a.stats.wall_seconds > 0 and a.stats.total_seconds == a.stats.wall_seconds
 
 
+def test_two_thread_lazy_table_rows_match_one_thread(monkeypatch):
+    """Two threads evaluating per-triangle table rows lazily (a distant perspective camera:
+    k_v per centroid; rows evaluated batch by batch under a lock, marked known only once
+    written) give the single thread's image bit for bit, with the same rows and rays."""
+    require("embreex")
+    from leopol_addon.imaging import render as render_module
+
+    scene = meshes.satellite(subdivisions=40)
+    kv = _unit([0.9, -0.6, 0.5])
+    pos = 60e3 * kv
+    cam = Camera.from_detector(768, 768, 6.5, 25000.0, pos, look_at_rotation(pos, [0, 0, 0]))
+    light = DirectionalLight([-0.7, 0.5, 0.5])
+    opts = {"fidelity": "per_face", "chunk_rays": 8192, "backend": "embree"}
+    calls = []
+    evaluate = render_module._Renderer._evaluate_rows
+
+    def counted(self, new):
+        calls.append(len(new))
+        return evaluate(self, new)
+
+    monkeypatch.setattr(render_module._Renderer, "_evaluate_rows", counted)
+    two = render_stokes(scene, cam, light, RenderOptions(**opts))
+    lazy_calls = len(calls)
+    one = render_stokes(scene, cam, light, RenderOptions(pipeline=False, **opts))
+    assert two.stats.pipelined and not one.stats.pipelined
+    assert lazy_calls > 2  # the lazy path: rows evaluated as batches find them
+    for a, b in ((two.S, one.S), (two.mask, one.mask), (two.face_index, one.face_index),
+                 (two.material_index, one.material_index)):
+        assert np.array_equal(a, b)
+    assert two.stats.faces_evaluated == one.stats.faces_evaluated
+    assert (two.stats.rays_primary, two.stats.rays_shadow, two.stats.pixels_cast) == \
+        (one.stats.rays_primary, one.stats.rays_shadow, one.stats.pixels_cast)
+
+
+def test_an_error_in_either_thread_ends_the_render_with_that_error():
+    """A caster failing on some batch (in the worker or the calling thread) stops both
+    threads and the render raises the caster's error, without hanging."""
+    require("embreex")
+    import threading
+
+    from leopol_addon.imaging.raycast import make_caster
+
+    scene = meshes.satellite(subdivisions=4)
+    cam = _ortho_camera(_unit([0.9, -0.6, 0.5]), (256, 192), 11.0)
+    light = DirectionalLight([-0.7, 0.5, 0.5])
+
+    class Failing:
+        """The embree caster, raising on the ``fail_at``-th primary batch."""
+
+        def __init__(self, fail_at):
+            self._c, self.calls, self.fail_at = make_caster(scene, "embree"), 0, fail_at
+            self._lock = threading.Lock()
+
+        def __getattr__(self, name):
+            return getattr(self._c, name)
+
+        def cast_raw(self, o, d, need_t=True):
+            with self._lock:
+                self.calls += 1
+                n = self.calls
+            if n == self.fail_at:
+                raise LeopolError(f"caster failed on batch {n}")
+            return self._c.cast_raw(o, d, need_t)
+
+    for fail_at in (1, 2, 5):
+        caster = Failing(fail_at)
+        result = {}
+
+        def run(caster=caster, result=result):
+            try:
+                render_stokes(scene, cam, light, RenderOptions(chunk_rays=1024), caster=caster)
+            except LeopolError as err:
+                result["error"] = str(err)
+
+        t = threading.Thread(target=run, daemon=True)
+        t.start()
+        t.join(60)
+        assert not t.is_alive(), "the render hung after a failing batch"
+        assert result.get("error") == f"caster failed on batch {fail_at}"
+
+
 def test_per_triangle_tables_for_a_distant_perspective_camera_match_per_sample():
     """Perspective camera 300 km away (per-face tables per triangle, k_v at each centroid,
     evaluated lazily) against per-sample evaluation, and the orthographic group tables (one

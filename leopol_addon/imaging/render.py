@@ -6,9 +6,10 @@ neighbouring triangles above 4096 triangles) → nearest hit (primary rays) → 
 self-shadow tests (shadow rays toward the light) → Stokes per sample
 ``S = f · cos θi · E · (1, 0, 0, 0)`` in the camera basis (physics.md §6) → pixel value = mean
 over the pixel's samples (misses and unlit samples contribute 0). Rays go in batches of
-``chunk_rays``; with embree (which releases the GIL) the next batches (up to
-:data:`PIPELINE_DEPTH`) are generated and cast in a worker thread while the current one is
-shaded (``pipeline``), and the full-size outputs are allocated while the first batch is cast.
+``chunk_rays``; with embree (which releases the GIL, as numpy's array operations do) two
+threads — the caller's and a worker — take batches in turn and each generates, casts, shades
+and writes its own (``pipeline``; batches cover disjoint tiles, table rows are evaluated under
+a lock), and the full-size outputs are allocated while the worker casts its first batch.
 
 Sampling: ``samples = n`` gives an n×n stratified pattern per pixel (n = 1: the pixel centre).
 ``adaptive=True`` casts the pixel centre first and the n×n pattern only in *edge* pixels —
@@ -50,8 +51,8 @@ from __future__ import annotations
 
 import math
 import os
+import threading
 import time
-from collections import deque
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field
 from typing import Any, Literal
@@ -84,9 +85,9 @@ BYTES_PER_PIXEL = 28 + 56
 TILE = 8
 #: Above this many triangles the coverage test bounds clusters of triangles, not each one.
 MAX_CLUSTERS = 4096
-#: Batches queued for the worker thread when pipelining (so that it never waits for the
-#: shading thread to hand it the next one).
-PIPELINE_DEPTH = 2
+#: With two threads, images of at least this many covered tiles go in two or more batches
+#: (so that both threads have work); smaller ones in one.
+MIN_TILES_TO_SPLIT = 64
 #: Bytes per ray in flight (origins, directions, hits, shading temporaries).
 BYTES_PER_RAY = 200
 #: Bytes per triangle (per-face tables, caster copy, acceleration structure).
@@ -116,9 +117,9 @@ class RenderOptions:
     caster is passed; smooth_shading: interpolate the scene's per-corner normals (forces
     per_sample; the geometric normal still decides visibility); memory_limit_mb: refuse larger
     requests (None: :func:`default_memory_limit_mb`); chunk_rays: rays per batch; pipeline:
-    with a caster that releases the GIL (embree), generate and cast the next batch in a
-    second thread while this one is shaded (2 threads; False: everything in the calling
-    thread, as with BVHTree, which holds the GIL).
+    with a caster that releases the GIL (embree), process the batches in two threads, the
+    calling one and a worker, each generating, casting, shading and writing whole batches
+    (False: everything in the calling thread, as with BVHTree, which holds the GIL).
     """
 
     samples: int = 1
@@ -167,8 +168,8 @@ class RenderStats:
     ``shade`` (pBRDF evaluation, gathering, accumulation, adaptive edge detection),
     ``output`` (assembling the StokesImage). ``window`` = (row0, row1, col0, col1), half-open;
     ``pixels_cast``: pixels of the first pass (those in covered tiles of the window).
-    ``pipelined``: ray generation + primary casting ran in a worker thread, overlapping the
-    shading (then the stage times add up to more than ``wall_seconds``).
+    ``pipelined``: the batches ran in two threads (the stage times are sums over both, so
+    they add up to more than ``wall_seconds``).
     """
 
     backend: str
@@ -213,7 +214,7 @@ def estimate_memory_bytes(camera: Camera, scene: SceneGeometry,
                           options: RenderOptions) -> int:
     """Peak memory (bytes) a render and its outputs need, estimated before allocation."""
     pixels = camera.width * camera.height
-    in_flight = 1 + (PIPELINE_DEPTH if options.pipeline else 0)
+    in_flight = 2 if options.pipeline else 1  # batches in flight: one per thread
     return int(pixels * BYTES_PER_PIXEL + in_flight * options.chunk_rays * BYTES_PER_RAY
                + scene.n_triangles * BYTES_PER_TRIANGLE + (pixels * 16 if options.adaptive
                                                           else 0))
@@ -461,12 +462,29 @@ def _rows_cols(mask: NDArray[np.bool_]) -> tuple[NDArray, NDArray]:
     return rows, np.flatnonzero(mask) - rows * w
 
 
+_TIMING_KEYS = ("build", "raygen", "cast_primary", "cast_shadow", "shade", "output")
+_COUNT_KEYS = ("rays_primary", "rays_shadow", "pixels_cast")
+
+
+class _Tally:
+    """One thread's stage times (seconds) and ray / pixel counts."""
+
+    __slots__ = ("timings", "counts")
+
+    def __init__(self) -> None:
+        self.timings = dict.fromkeys(_TIMING_KEYS, 0.0)
+        self.counts = dict.fromkeys(_COUNT_KEYS, 0)
+
+
 class _Renderer:
     def __init__(self, scene: SceneGeometry, camera: Camera, light: DirectionalLight | PointLight,
                  options: RenderOptions, caster: RayCaster | None) -> None:
         self.scene, self.camera, self.light, self.opt = scene, camera, light, options
-        self.timings = {"build": 0.0, "raygen": 0.0, "cast_primary": 0.0, "cast_shadow": 0.0,
-                        "shade": 0.0, "output": 0.0}
+        # Stage times and counts per thread (summed at the end of run), table rows under a
+        # lock: the batches may run in two threads (_process).
+        self._tls = threading.local()
+        self._tallies: list[_Tally] = []
+        self._rows_lock = threading.Lock()
         self._validate_inputs()
         start = time.perf_counter()
         built = caster is None
@@ -493,6 +511,24 @@ class _Renderer:
         t_a = time.perf_counter()
         self._prepare_tables()
         self.timings["shade"] += time.perf_counter() - t_a
+
+    def _tally(self) -> _Tally:
+        try:
+            return self._tls.tally
+        except AttributeError:
+            tally = self._tls.tally = _Tally()
+            self._tallies.append(tally)
+            return tally
+
+    @property
+    def timings(self) -> dict[str, float]:
+        """This thread's stage times (seconds)."""
+        return self._tally().timings
+
+    @property
+    def counts(self) -> dict[str, int]:
+        """This thread's ray and pixel counts."""
+        return self._tally().counts
 
     # ------------------------------------------------------------------ checks and setup
     def _validate_inputs(self) -> None:
@@ -843,7 +879,7 @@ class _Renderer:
         o, d, tri, t, t_gen, t_cast = cast
         self.timings["raygen"] += t_gen
         self.timings["cast_primary"] += t_cast
-        self.stats.rays_primary += len(o)
+        self.counts["rays_primary"] += len(o)
         if self.fidelity == "per_face":
             values, lit = self._shade_per_face(o, d, tri)
         else:
@@ -851,38 +887,67 @@ class _Renderer:
         return tri, values, lit
 
     def _pipelines(self, batches: int) -> bool:
-        """Whether :meth:`_batches` pipelines ``batches`` batches (a worker thread)."""
+        """Whether :meth:`_process` runs ``batches`` batches in two threads."""
         return bool(self.opt.pipeline and getattr(self.caster, "releases_gil", False)
                     and batches > 1)
 
-    def _batches(self, make_rays, arg_list: list[tuple], before=None):
-        """Yield (args, shaded batch) for each argument tuple; with a GIL-releasing caster
-        (embree) the next batch is generated and cast in a worker thread meanwhile.
-        ``before()`` runs once before the first batch is shaded (pipelined: while the first
-        batch is cast)."""
+    def _process(self, make_rays, arg_list: list[tuple], consume, before=None) -> None:
+        """Generate, cast and shade the batch of each argument tuple and hand it to
+        ``consume(args, (tri, values, lit))``. With a GIL-releasing caster (embree; numpy's
+        array operations release it too) two threads — this one and a worker — take the
+        batches in turn, each running the whole chain on its own (``consume`` must write
+        disjoint outputs). ``before()`` runs once before the first batch is consumed (in two
+        threads: while the worker casts its first batch)."""
         if not self._pipelines(len(arg_list)):
             if before is not None:
                 before()
             for args in arg_list:
-                yield args, self._shade(self._cast(make_rays, *args))
+                consume(args, self._shade(self._cast(make_rays, *args)))
             return
         self.stats.pipelined = True
-        depth = PIPELINE_DEPTH
+        jobs = iter(arg_list)
+        take = threading.Lock()
+        ready = threading.Event()  # set once before() has run
+        failed = threading.Event()
+
+        def work() -> None:
+            try:
+                while not failed.is_set():
+                    with take:
+                        args = next(jobs, None)
+                    if args is None:
+                        return
+                    shaded = self._shade(self._cast(make_rays, *args))
+                    ready.wait()
+                    if failed.is_set():
+                        return
+                    consume(args, shaded)
+            except BaseException:
+                failed.set()
+                raise
+
         with ThreadPoolExecutor(max_workers=1) as pool:
-            pending = deque(pool.submit(self._cast, make_rays, *a) for a in arg_list[:depth])
-            if before is not None:
-                before()
-            for i, args in enumerate(arg_list):
-                cast = pending.popleft().result()
-                if i + depth < len(arg_list):
-                    pending.append(pool.submit(self._cast, make_rays, *arg_list[i + depth]))
-                yield args, self._shade(cast)
+            other = pool.submit(work)
+            try:
+                if before is not None:
+                    before()
+            except BaseException:
+                failed.set()
+                raise
+            finally:
+                ready.set()
+            try:
+                work()
+            except BaseException:
+                other.exception()  # wait for the worker; this thread's error is reported
+                raise
+            other.result()
 
     def _occluded(self, so: NDArray, ks: NDArray, tmax) -> NDArray[np.bool_]:
         t_a = time.perf_counter()
         blocked = self.caster.occluded_raw(so, ks, tmax)
         self.timings["cast_shadow"] += time.perf_counter() - t_a
-        self.stats.rays_shadow += len(so)
+        self.counts["rays_shadow"] += len(so)
         return blocked
 
     # ------------------------------------------------------------------ shading
@@ -951,17 +1016,22 @@ class _Renderer:
         return so
 
     def _ensure_rows(self, codes: NDArray) -> None:
-        """Evaluate the table rows of ``codes`` (codes of lit hits) not evaluated before."""
+        """Evaluate the table rows of ``codes`` (codes of lit hits) not evaluated before.
+        Thread-safe: a row is marked known only once it is written."""
         c = codes[~np.take(self.known, codes)]
         if not len(c):
             return
-        if len(c) * 16 > len(self.known):
-            seen = np.zeros(len(self.known), bool)
-            seen[c] = True
-            new = np.flatnonzero(seen)
-        else:
-            new = np.unique(c)
-        self._evaluate_rows(new)
+        with self._rows_lock:
+            c = c[~np.take(self.known, c)]  # rows another thread evaluated meanwhile
+            if not len(c):
+                return
+            if len(c) * 16 > len(self.known):
+                seen = np.zeros(len(self.known), bool)
+                seen[c] = True
+                new = np.flatnonzero(seen)
+            else:
+                new = np.unique(c)
+            self._evaluate_rows(new)
 
     def _inputs_trusted(self) -> bool:
         """Whether the per-face rows may skip the pBRDF's per-call input validation: a k_s and
@@ -977,8 +1047,8 @@ class _Renderer:
         return self._trusted
 
     def _evaluate_rows(self, new: NDArray) -> None:
-        """Table rows ``new``: pBRDF Stokes vector × cos θi × E of each row."""
-        self.known[new] = True
+        """Table rows ``new``: pBRDF Stokes vector × cos θi × E of each row (then marked
+        known)."""
         self.stats.faces_evaluated += len(new)
         if not len(new):
             return
@@ -1010,6 +1080,7 @@ class _Renderer:
         # float64 products rounded to float32 once, scattered as 16-byte rows.
         rows32 = np.multiply(s, (self.row_cosi[new] * e)[:, None]).astype(np.float32, order="C")
         self.table_c[new] = rows32.view(np.complex128).reshape(-1)
+        self.known[new] = True
 
     def _shade_per_sample(self, o: NDArray, d: NDArray, tri: NDArray, t: NDArray):
         t_a = time.perf_counter()
@@ -1093,11 +1164,19 @@ class _Renderer:
         luts = self._tile_luts(first_off, th, tw)
         partial = th * TILE != h or tw * TILE != w
         out: dict[str, NDArray] = {}
+        views: list[NDArray] = []
 
         def allocate() -> None:
             self._allocate_outputs(out)
+            if not partial:
+                views.extend(_tile_view(out[k], self.window) for k in ("s_c", "mask", "mat",
+                                                                        "face"))
+                if keys is not None:
+                    views.append(keys.reshape(th, TILE, tw, TILE))
 
         per = max(1, opt.chunk_rays // (TILE * TILE * s))
+        if len(tr_all) >= MIN_TILES_TO_SPLIT and self._pipelines(2):
+            per = min(per, -(-len(tr_all) // 2))  # two threads: at least two batches
         jobs = [(tr_all[a:a + per], tc_all[a:a + per], luts) for a in range(0, len(tr_all), per)]
         self.timings["raygen"] += time.perf_counter() - t_a
         t_a = time.perf_counter()
@@ -1111,10 +1190,8 @@ class _Renderer:
             self.defer, deferred = True, []
             self.wanted = np.zeros(len(self.known), bool)
         self.timings["shade"] += time.perf_counter() - t_a
-        views = None
 
         def write(tr, tc, tri, values, lit) -> None:
-            nonlocal views
             P = len(tr) * TILE * TILE
             # The hit fraction as float32 before the scatter (a casting scatter costs ~5x).
             if s == 1:
@@ -1129,11 +1206,6 @@ class _Renderer:
             if not partial:
                 # Whole tiles straight into (tile row, row, tile column, column) views of the
                 # window: misses write the background values, no index arrays.
-                if views is None:
-                    views = [_tile_view(out[k], self.window) for k in ("s_c", "mask", "mat",
-                                                                        "face")]
-                    if keys is not None:
-                        views.append(keys.reshape(th, TILE, tw, TILE))
                 shape = (len(tr), TILE, TILE)
                 views[0][tr, :, tc] = values.reshape(shape)
                 views[1][tr, :, tc] = hit.reshape(shape)
@@ -1141,17 +1213,19 @@ class _Renderer:
                 views[3][tr, :, tc] = face_v.reshape(shape)
                 if keys is not None:
                     views[4][tr, :, tc] = ((face_v + 1) * 2 + clit).reshape(shape)
-                self.stats.pixels_cast += P
+                self.counts["pixels_cast"] += P
             else:  # tiles overhanging the image border: flat indices of the pixels inside
                 self._write_flat(out, tr, tc, values, hit, ct, face_v, clit, keys)
 
-        for (tr, tc, _), (tri, values, lit) in self._batches(self._tile_rays, jobs, allocate):
+        def consume(args, shaded) -> None:
             t_a = time.perf_counter()
             if deferred is not None:
-                deferred.append((tr, tc, tri, values, lit))
+                deferred.append((args[0], args[1], *shaded))
             else:
-                write(tr, tc, tri, values, lit)
+                write(args[0], args[1], *shaded)
             self.timings["shade"] += time.perf_counter() - t_a
+
+        self._process(self._tile_rays, jobs, consume, allocate)
         if deferred is not None:
             t_a = time.perf_counter()
             self.defer = False
@@ -1168,16 +1242,20 @@ class _Renderer:
         image = StokesImage(out["S"], out["mask"], out["mat"], out["face"], self._metadata(),
                             self.stats)
         self.timings["output"] += time.perf_counter() - t_a
-        self.stats.timings = dict(self.timings)
-        image.metadata["render"]["timings_s"] = dict(self.timings)
+        # Stage times and counts summed over the threads that rendered.
+        timings = {k: sum(t.timings[k] for t in self._tallies) for k in _TIMING_KEYS}
+        for k in _COUNT_KEYS:
+            setattr(self.stats, k, sum(t.counts[k] for t in self._tallies))
+        self.stats.timings = timings
+        image.metadata["render"]["timings_s"] = dict(timings)
         image.metadata["render"]["rays_primary"] = self.stats.rays_primary
         image.metadata["render"]["rays_shadow"] = self.stats.rays_shadow
         image.metadata["render"]["edge_pixels"] = self.stats.edge_pixels
         return image
 
     def _allocate_outputs(self, out: dict[str, NDArray]) -> None:
-        """The full-size outputs (background 0, 0, −1, −1) into ``out``. With the pipeline
-        this runs while the first batch is cast."""
+        """The full-size outputs (background 0, 0, −1, −1) into ``out``. With two threads
+        this runs while the worker casts its first batch."""
         t_b = time.perf_counter()
         H, W = self.camera.height, self.camera.width
         out["S"] = np.zeros((H, W, 4), np.float32)
@@ -1207,7 +1285,7 @@ class _Renderer:
         out["face"].reshape(-1)[flat] = face_v[ok]
         if keys is not None:
             keys[pr * w + pc] = (face_v[ok] + 1) * 2 + clit[ok]  # type: ignore[index]
-        self.stats.pixels_cast += len(flat)
+        self.counts["pixels_cast"] += len(flat)
 
     def _refine_edges(self, keys: NDArray, s_flat: NDArray, m_flat: NDArray,
                       off: NDArray) -> None:
@@ -1233,14 +1311,19 @@ class _Renderer:
         W = self.camera.width
         per = max(1, self.opt.chunk_rays // s)
         jobs = [(pr_all[a:a + per], pc_all[a:a + per], luts) for a in range(0, len(pr_all), per)]
-        for (pr, pc, _), (tri, values, _) in self._batches(self._rays, jobs):
+
+        def consume(args, shaded) -> None:
             t_b = time.perf_counter()
+            pr, pc, _ = args
+            tri, values, _ = shaded
             P = len(pr)
             flat = (pr + r0) * W + (pc + c0)
             quads = values.view(np.float32).reshape(P, s, 4)
             s_flat[flat] = quads.mean(axis=1).view(np.complex128).reshape(-1)
             m_flat[flat] = (tri >= 0).reshape(P, s).mean(axis=1).astype(np.float32)
             self.timings["shade"] += time.perf_counter() - t_b
+
+        self._process(self._rays, jobs, consume)
 
     def _metadata(self) -> dict[str, Any]:
         opt = self.opt

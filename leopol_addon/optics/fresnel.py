@@ -50,6 +50,34 @@ def fresnel_amplitudes(
     return a_s, a_p
 
 
+def half_sum_diff_one_beta(cos_beta: float, n: NDArray, k: NDArray) -> NDArray[np.float64]:
+    """``[0.5 (Rs + Rp), 0.5 (Rs - Rp)]`` (2, ...) at one β for arrays of n, k (k >= 0 finite).
+
+    For the pBRDF's trusted entry: bitwise the values of :func:`fresnel_amplitudes` with
+    ``Rs = a_s.real² + a_s.imag²`` (likewise Rp) at ``cos_beta`` (a float in [0, 1]) broadcast
+    to n's shape — the same IEEE operations on the same values, a_s and a_p evaluated as one
+    (2, ...) array, the branch forced in place (tests/test_optics_pbrdf_trusted.py)."""
+    eta = complex_index(n, k)
+    eta2 = eta * eta
+    z = eta2 - (1.0 - cos_beta * cos_beta)
+    zi = z.imag
+    np.abs(zi, out=zi)
+    np.negative(zi, out=zi)  # branch_sqrt: Im forced to -|Im|
+    w = np.sqrt(z)
+    top = np.empty((2,) + z.shape, dtype=complex)
+    top[0] = cos_beta
+    np.multiply(eta2, cos_beta, out=top[1])
+    amp = np.subtract(top, w)
+    amp /= np.add(top, w, out=top)  # (a_s, a_p)
+    r = np.square(amp.real)
+    r += np.square(amp.imag)
+    half = np.empty_like(r)
+    np.add(r[0], r[1], out=half[0])
+    np.subtract(r[0], r[1], out=half[1])
+    half *= 0.5
+    return half
+
+
 def fresnel_reflectance(
     cos_beta: ArrayLike, n: ArrayLike, k: ArrayLike
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:

@@ -28,6 +28,7 @@ to pin it down).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Literal
 
@@ -35,7 +36,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import LeopolError
-from .fresnel import fresnel_amplitudes
+from .fresnel import fresnel_amplitudes, half_sum_diff_one_beta
 from .spec import SIGMA_FLOOR
 
 #: Floor of cos θi and cos θr in the 1/(4 cos θi cos θr) factor (grazing angles stay finite).
@@ -44,6 +45,8 @@ COS_FLOOR = 1e-6
 HORIZON_COS = 1e-12
 #: Below this |k_s × k_v| the plane of scattering is treated as undefined (backscatter).
 _DEGENERATE = 1e-12
+#: Rows per block of the trusted entry's common case (float temporaries of 64 kB).
+_BLOCK = 8192
 
 Shadowing = Literal["none", "smith"]
 Basis = tuple[ArrayLike, ArrayLike]
@@ -386,10 +389,123 @@ def _stokes_unpolarized_trusted(k_s: NDArray, k_v: NDArray, normal: NDArray, n: 
     again, idempotently), ``options`` a :class:`PBRDFOptions` and ``out_basis`` an (x, y)
     pair right-handed with ``k_v`` (not checked). ``nk_index``: ``n`` and ``k`` per material,
     row i using entry ``nk_index[i]`` (the same values as ``n[nk_index]``, ``k[nk_index]``)."""
+    if nk_index is not None:
+        out = _stokes_one_beta(k_s, k_v, normal, n, k, sigma, diffuse_albedo, options,
+                               out_basis, nk_index)
+        if out is not None:
+            return out
     return _stokes_from_parts(*_parts_checked(
         _split3(k_s), _split3(k_v), _split3(normal), n, k, np.maximum(sigma, SIGMA_FLOOR),
         diffuse_albedo, None, out_basis, options, False, check_bases=False, expand=False,
         nk_index=nk_index))
+
+
+def _stokes_one_beta(k_s: NDArray, k_v: NDArray, normal: NDArray, n: NDArray, k: NDArray,
+                     sigma: NDArray, rho: NDArray, options: PBRDFOptions, out_basis: Basis,
+                     nk_index: NDArray) -> NDArray[np.float64] | None:
+    """The trusted entry for its common case, with a small fixed cost: one k_s, one k_v and one
+    out-basis x (size-3 arrays), (R, 3) normals, per-material ``n``, ``k`` (M,) with
+    ``nk_index`` (R,), ``sigma`` and ``rho`` (R,) or scalars; else (or for a degenerate β or
+    facet basis) None, and the caller takes the general path.
+
+    Bitwise the same as :func:`_parts_checked` + :func:`_stokes_from_parts`: the same IEEE
+    operations in the same order on the same values, with the one-row terms (β, the facet
+    s/p basis, the out-beam rotation) in Python floats (double precision, correctly rounded
+    sqrt, as numpy's), cos θi and cos θr evaluated as one (2, R) array, and the per-material
+    Fresnel terms 0.5 (Rs ± Rp) gathered by row instead of Rs and Rp. Where the general path
+    masks (``n·k <= 0``) it also gives exactly 0; within the valid rows cos α > 0, so its
+    ``cos α > 0`` selection is the identity there."""
+    x_out = np.asarray(out_basis[0])
+    rows = normal.shape[0] if normal.ndim == 2 else -1
+    if (rows < 1 or normal.shape[1] != 3 or n.ndim != 1 or k.shape != n.shape
+            or nk_index.shape != (rows,)
+            or any(v.ndim > 2 or v.size != 3 or v.shape[-1] != 3 for v in (k_s, k_v, x_out))
+            or any(np.ndim(v) > 1 or np.size(v) not in (1, rows) for v in (sigma, rho))):
+        return None
+    ks0, ks1, ks2 = k_s.reshape(3).tolist()
+    kv0, kv1, kv2 = k_v.reshape(3).tolist()
+    x0, x1, x2 = x_out.reshape(3).tolist()
+    # β (_facet_geometry on the one row).
+    cos2b = min(max(ks0 * kv0 + ks1 * kv1 + ks2 * kv2, -1.0), 1.0)
+    hnorm = math.sqrt(2.0 + 2.0 * cos2b)
+    # Facet s = k_s × k_v / |…| (_unit), p_out = k_v × s, out-beam rotation (_beam_cos_sin).
+    q0, q1, q2 = ks1 * kv2 - ks2 * kv1, ks2 * kv0 - ks0 * kv2, ks0 * kv1 - ks1 * kv0
+    q_norm = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2)
+    if not (hnorm > 0 and q_norm > _DEGENERATE):
+        return None  # backscatter or forward scatter: the general path's fallbacks
+    cos_beta = min(0.5 * hnorm, 1.0)
+    inv = 1.0 / q_norm
+    f0, f1, f2 = q0 * inv, q1 * inv, q2 * inv
+    p0, p1, p2 = kv1 * f2 - kv2 * f1, kv2 * f0 - kv0 * f2, kv0 * f1 - kv1 * f0
+    cx = x0 * f0 + x1 * f1 + x2 * f2
+    sx = x0 * p0 + x1 * p1 + x2 * p2
+    c_out, s_out = cx * cx - sx * sx, 2.0 * cx * sx
+
+    # Fresnel once per material (fresnel_amplitudes of the broadcast cos β), 0.5 (Rs ± Rp).
+    half = half_sum_diff_one_beta(cos_beta, n, k)
+
+    k_rows = ((ks0, ks1, ks2), (kv0, kv1, kv2))
+    sig = np.broadcast_to(np.maximum(sigma, SIGMA_FLOOR), (rows,))
+    smith = options.shadowing == "smith"
+    rho_d = np.broadcast_to(np.divide(rho, np.pi), (rows,)) if options.diffuse else None
+    # Stokes (A, co·B, -so·B, 0) element-major, returned as an (R, 4) view (_stokes_from_parts).
+    out = np.empty((4, rows))
+    # Blocks of rows: every operation is elementwise, so blocking changes no value; it keeps
+    # the temporaries small (cache-resident, reused heap memory instead of fresh pages).
+    with np.errstate(over="ignore", under="ignore"):
+        for lo in range(0, rows, _BLOCK):
+            hi = min(lo + _BLOCK, rows)
+            whole = lo == 0 and hi == rows
+            # cos θi, cos θr: ((k0 n0 + k1 n1) + k2 n2), as _dot, as one (2, B) array.
+            nb = normal if whole else normal[lo:hi]
+            n0, n1, n2 = nb[:, 0], nb[:, 1], nb[:, 2]
+            cos_ir = np.empty((2, hi - lo))
+            tmp = np.empty(hi - lo)
+            for row, (k0, k1, k2) in zip(cos_ir, k_rows, strict=True):
+                np.multiply(k0, n0, out=row)
+                row += np.multiply(k1, n1, out=tmp)
+                row += np.multiply(k2, n2, out=tmp)
+            above = cos_ir > HORIZON_COS
+            valid = np.logical_and(above[0], above[1])
+            # cos α = min((cos θi + cos θr)/|k_s + k_v|, 1) (> 0 where valid), 1 elsewhere.
+            cos_a = np.add(cos_ir[0], cos_ir[1])
+            cos_a /= hnorm
+            np.minimum(cos_a, 1.0, out=cos_a)
+            c2 = np.where(valid, cos_a, 1.0)
+            c2 *= c2
+            sg = sig if whole else sig[lo:hi]
+            s2 = np.multiply(sg, sg, out=cos_a)
+            # slope_distribution exp(-tan²α / 2σ²) / (2π σ² cos⁴α), / (4 cos θi cos θr).
+            d = np.subtract(1.0, c2)
+            np.maximum(d, 0.0, out=d)
+            d /= c2
+            np.negative(d, out=d)
+            den = np.multiply(2.0, s2)
+            d /= den
+            np.exp(d, out=d)
+            np.multiply(2.0 * np.pi, s2, out=den)
+            den *= c2
+            den *= c2
+            d /= den
+            floor = np.maximum(cos_ir, COS_FLOOR)
+            np.multiply(4.0, floor[0], out=den)
+            den *= floor[1]
+            d /= den
+            if smith:
+                g1 = smith_g1(cos_ir, sg)
+                d *= g1[0]
+                d *= g1[1]
+            scale = np.where(valid, d, 0.0)
+            o = out if whole else out[:, lo:hi]
+            ab = o[:2]
+            np.multiply(np.take(half, nk_index if whole else nk_index[lo:hi], axis=1), scale,
+                        out=ab)
+            np.multiply(o[1], -s_out, out=o[2])
+            o[1] *= c_out
+            o[3] = 0.0
+            if rho_d is not None:
+                o[0] += np.where(valid, rho_d if whole else rho_d[lo:hi], 0.0)
+    return out.T
 
 
 def _stokes_from_parts(g, terms, rot, diffuse) -> NDArray[np.float64]:

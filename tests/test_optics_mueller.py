@@ -76,7 +76,9 @@ def test_rotation_mueller_matches_basis_change():
 @settings(max_examples=200, deadline=None)
 @given(st.lists(st.floats(-3, 3, allow_nan=False), min_size=12, max_size=12))
 def test_realizability_output_dop_le_one(vals):
-    """Any Jones matrix maps fully polarized light to light with DOP <= 1 (here: = 1)."""
+    """Any Jones matrix maps fully polarized light to fully polarized light: |S1..3| = S0
+    (DOP = 1 <= 1), to rounding — the product M·S cancels down to S0 from terms of size
+    max|M|·S0_in, so the tolerance is a few ulps of that, not of the (possibly tiny) S0."""
     v = np.array(vals)
     j = (v[:4] + 1j * v[4:8]).reshape(2, 2)
     if np.abs(j).max() < 1e-6:
@@ -84,7 +86,8 @@ def test_realizability_output_dop_le_one(vals):
     e = v[8:10] + 1j * v[10:12]
     if np.abs(e).max() < 1e-6:
         return
-    s_out = jones_to_mueller(j) @ stokes_from_field(e)
-    if s_out[0] < 1e-9:
-        return
-    assert np.linalg.norm(s_out[1:]) <= s_out[0] * (1 + 1e-9)
+    m, s_in = jones_to_mueller(j), stokes_from_field(e)
+    s_out = m @ s_in
+    tol = 64 * np.finfo(float).eps * np.abs(m).max() * s_in[0]
+    assert s_out[0] >= -tol
+    assert abs(np.linalg.norm(s_out[1:]) - s_out[0]) <= tol

@@ -418,10 +418,12 @@ def test_pipelined_and_single_thread_renders_are_identical():
         assert a.stats.wall_seconds > 0 and a.stats.total_seconds == a.stats.wall_seconds
 
 
-def test_two_thread_lazy_table_rows_match_one_thread(monkeypatch):
-    """Two threads evaluating per-triangle table rows lazily (a distant perspective camera:
-    k_v per centroid; rows evaluated batch by batch under a lock, marked known only once
-    written) give the single thread's image bit for bit, with the same rows and rays."""
+def test_two_thread_table_rows_match_one_thread(monkeypatch):
+    """Per-triangle table rows (a distant perspective camera: k_v per centroid) in two
+    threads give the single thread's image bit for bit, with the same rows and rays: with one
+    sample per pixel the threads only flag the rows their lit hits need and one call
+    evaluates them all; with 2×2 samples each batch evaluates its new rows (under a lock,
+    marked known only once written)."""
     require("embreex")
     from leopol_addon.imaging import render as render_module
 
@@ -430,7 +432,6 @@ def test_two_thread_lazy_table_rows_match_one_thread(monkeypatch):
     pos = 60e3 * kv
     cam = Camera.from_detector(768, 768, 6.5, 25000.0, pos, look_at_rotation(pos, [0, 0, 0]))
     light = DirectionalLight([-0.7, 0.5, 0.5])
-    opts = {"fidelity": "per_face", "chunk_rays": 8192, "backend": "embree"}
     calls = []
     evaluate = render_module._Renderer._evaluate_rows
 
@@ -439,17 +440,25 @@ def test_two_thread_lazy_table_rows_match_one_thread(monkeypatch):
         return evaluate(self, new)
 
     monkeypatch.setattr(render_module._Renderer, "_evaluate_rows", counted)
-    two = render_stokes(scene, cam, light, RenderOptions(**opts))
-    lazy_calls = len(calls)
-    one = render_stokes(scene, cam, light, RenderOptions(pipeline=False, **opts))
-    assert two.stats.pipelined and not one.stats.pipelined
-    assert lazy_calls > 2  # the lazy path: rows evaluated as batches find them
-    for a, b in ((two.S, one.S), (two.mask, one.mask), (two.face_index, one.face_index),
-                 (two.material_index, one.material_index)):
-        assert np.array_equal(a, b)
-    assert two.stats.faces_evaluated == one.stats.faces_evaluated
-    assert (two.stats.rays_primary, two.stats.rays_shadow, two.stats.pixels_cast) == \
-        (one.stats.rays_primary, one.stats.rays_shadow, one.stats.pixels_cast)
+    for samples, chunk in ((1, 8192), (2, 32768)):
+        opts = {"fidelity": "per_face", "chunk_rays": chunk, "backend": "embree",
+                "samples": samples}
+        calls.clear()
+        two = render_stokes(scene, cam, light, RenderOptions(**opts))
+        two_calls, two_rows = len(calls), sum(calls)
+        one = render_stokes(scene, cam, light, RenderOptions(pipeline=False, **opts))
+        assert two.stats.pipelined and not one.stats.pipelined
+        assert one.stats.rays_primary > 6 * chunk  # several batches for each thread
+        # After the flags: one evaluation (or its two halves, one per thread); lazily: one
+        # per batch with new rows. Each row once either way.
+        assert two_calls <= 2 if samples == 1 else two_calls > 2
+        assert two_rows == two.stats.faces_evaluated
+        for a, b in ((two.S, one.S), (two.mask, one.mask), (two.face_index, one.face_index),
+                     (two.material_index, one.material_index)):
+            assert np.array_equal(a, b)
+        assert two.stats.faces_evaluated == one.stats.faces_evaluated
+        assert (two.stats.rays_primary, two.stats.rays_shadow, two.stats.pixels_cast) == \
+            (one.stats.rays_primary, one.stats.rays_shadow, one.stats.pixels_cast)
 
 
 def test_an_error_in_either_thread_ends_the_render_with_that_error():

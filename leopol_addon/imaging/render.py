@@ -463,7 +463,7 @@ def _rows_cols(mask: NDArray[np.bool_]) -> tuple[NDArray, NDArray]:
 
 
 _TIMING_KEYS = ("build", "raygen", "cast_primary", "cast_shadow", "shade", "output")
-_COUNT_KEYS = ("rays_primary", "rays_shadow", "pixels_cast")
+_COUNT_KEYS = ("rays_primary", "rays_shadow", "pixels_cast", "faces_evaluated")
 
 
 class _Tally:
@@ -772,7 +772,7 @@ class _Renderer:
         if g > T // 4:
             return False
         cam, ks, kv = self.camera, self.light.direction_to_light, self.z_cam
-        self.stats.faces_evaluated = g
+        self.counts["faces_evaluated"] += g
         cosv = g_normals @ kv
         cosi = g_normals @ ks
         cand = (cosv > 0) & (cosi > 0)  # false for degenerate triangles (zero normal)
@@ -893,35 +893,46 @@ class _Renderer:
 
     def _process(self, make_rays, arg_list: list[tuple], consume, before=None) -> None:
         """Generate, cast and shade the batch of each argument tuple and hand it to
-        ``consume(args, (tri, values, lit))``. With a GIL-releasing caster (embree; numpy's
-        array operations release it too) two threads — this one and a worker — take the
-        batches in turn, each running the whole chain on its own (``consume`` must write
-        disjoint outputs). ``before()`` runs once before the first batch is consumed (in two
-        threads: while the worker casts its first batch)."""
-        if not self._pipelines(len(arg_list)):
+        ``consume(args, (tri, values, lit))`` — in two threads when :meth:`_pipelines`
+        (``consume`` must then write disjoint outputs). ``before()`` runs once before the
+        first batch is consumed (in two threads: while the worker casts its first batch)."""
+
+        def step(args, wait) -> None:
+            shaded = self._shade(self._cast(make_rays, *args))
+            if wait():
+                consume(args, shaded)
+
+        self._in_threads(arg_list, step, before)
+
+    def _in_threads(self, items: list, step, before=None) -> None:
+        """``step(item, wait)`` for each item; ``wait()`` blocks until ``before()`` has run
+        and returns False once the render has failed. With a GIL-releasing caster (embree;
+        numpy's array operations release the GIL too) two threads — this one and a worker —
+        take the items in turn, each running the whole step on its own."""
+        if not self._pipelines(len(items)):
             if before is not None:
                 before()
-            for args in arg_list:
-                consume(args, self._shade(self._cast(make_rays, *args)))
+            for item in items:
+                step(item, lambda: True)
             return
         self.stats.pipelined = True
-        jobs = iter(arg_list)
+        queue = iter(items)
         take = threading.Lock()
         ready = threading.Event()  # set once before() has run
         failed = threading.Event()
+
+        def wait() -> bool:
+            ready.wait()
+            return not failed.is_set()
 
         def work() -> None:
             try:
                 while not failed.is_set():
                     with take:
-                        args = next(jobs, None)
-                    if args is None:
+                        item = next(queue, None)
+                    if item is None:
                         return
-                    shaded = self._shade(self._cast(make_rays, *args))
-                    ready.wait()
-                    if failed.is_set():
-                        return
-                    consume(args, shaded)
+                    step(item, wait)
             except BaseException:
                 failed.set()
                 raise
@@ -1049,7 +1060,7 @@ class _Renderer:
     def _evaluate_rows(self, new: NDArray) -> None:
         """Table rows ``new``: pBRDF Stokes vector × cos θi × E of each row (then marked
         known)."""
-        self.stats.faces_evaluated += len(new)
+        self.counts["faces_evaluated"] += len(new)
         if not len(new):
             return
         mi = self.row_mat[new]
@@ -1181,12 +1192,12 @@ class _Renderer:
         self.timings["raygen"] += time.perf_counter() - t_a
         t_a = time.perf_counter()
         self._evaluate_candidates(len(jobs))
-        # One thread, per-face rows still to evaluate, one sample per pixel: collect the codes
-        # of lit hits over all batches and evaluate their rows in one pBRDF call (one call's
-        # fixed cost instead of one per batch); the batches are written afterwards.
+        # Per-face rows still to evaluate, one sample per pixel: collect the codes of lit hits
+        # over all batches (threads only ever set flags) and evaluate their rows in one pBRDF
+        # call (one call's fixed cost instead of one per batch); the batches are written
+        # afterwards.
         deferred: list[tuple] | None = None
-        if (self.fidelity == "per_face" and not self.table_complete and s == 1
-                and len(jobs) > 1 and not self._pipelines(len(jobs))):
+        if self.fidelity == "per_face" and not self.table_complete and s == 1 and len(jobs) > 1:
             self.defer, deferred = True, []
             self.wanted = np.zeros(len(self.known), bool)
         self.timings["shade"] += time.perf_counter() - t_a
@@ -1229,10 +1240,26 @@ class _Renderer:
         if deferred is not None:
             t_a = time.perf_counter()
             self.defer = False
-            self._evaluate_rows(np.flatnonzero(self.wanted))
-            for tr, tc, tri, code, lit in deferred:
-                write(tr, tc, tri, np.take(self.table_c, code), lit)
+            wanted = np.flatnonzero(self.wanted)
+            # In two threads (disjoint rows) when there are enough to share.
+            halves = [wanted[:len(wanted) // 2], wanted[len(wanted) // 2:]] \
+                if len(wanted) >= 2 * ROWS_PER_CALL else [wanted]
             self.timings["shade"] += time.perf_counter() - t_a
+
+            def evaluate(rows, _wait) -> None:
+                t_b = time.perf_counter()
+                self._evaluate_rows(rows)
+                self.timings["shade"] += time.perf_counter() - t_b
+
+            self._in_threads(halves, evaluate)
+
+            def write_deferred(item, _wait) -> None:
+                t_b = time.perf_counter()
+                tr, tc, tri, code, lit = item
+                write(tr, tc, tri, np.take(self.table_c, code), lit)
+                self.timings["shade"] += time.perf_counter() - t_b
+
+            self._in_threads(deferred, write_deferred)
         if not out:
             allocate()
         s_flat, m_flat = out["s_c"].reshape(-1), out["mask"].reshape(-1)

@@ -22,9 +22,9 @@ For each backend (embree, Blender's BVHTree):
   (``cast_raw`` / ``occluded_raw`` on the identical arrays), median; for BVHTree also the
   bare ``ray_cast`` loop over ready-made Python lists (``bare loop``: what is left once
   numpy → list conversion is excluded);
-* ``floor, 2 threads``: for the pipelined embree rows, the same recorded batches cast by the
-  caster alone in two threads (each thread every other batch): the fair floor for a render
-  that uses two threads;
+* ``floor, 2 threads``: for the two-thread embree rows, the same recorded calls cast by the
+  caster alone in two threads (each taking the next call from a shared queue): the fair
+  floor for a render that uses two threads;
 * ``ratio`` = render / floor; for pipelined rows also render / floor, 2 threads; ``EXR``:
   writing the 14-channel EXR (separate from the render);
 * ``Mitsuba``: :func:`bench.mitsuba_ref.render_scene_geometry` of the same mesh, camera and
@@ -35,11 +35,11 @@ For each backend (embree, Blender's BVHTree):
   on each backend's row with ``render / Mitsuba``; ``mask =`` the fraction of pixels whose hit
   state agrees between leopol and Mitsuba (a check that it is the same image).
 
-embree runs twice: as leopol uses it by default (``pipeline``: rays of the next batch are
-generated and cast in a worker thread while the current batch is shaded — 2 threads; embree
-releases the GIL) and in the calling thread only ("1 thread"). The floor is always the caster
-alone in one thread. BVHTree holds the GIL, so it always runs in one thread. Mitsuba's LLVM
-backend uses every core (2 here).
+embree runs twice: as leopol uses it by default (``pipeline``: two threads, the caller's and a
+worker, each generating, casting, shading and writing whole batches; embree and numpy's array
+operations release the GIL) and in the calling thread only ("1 thread"). *floor* is the
+caster alone in one thread, *floor, 2 threads* in two. BVHTree holds the GIL, so it always runs
+in one thread. Mitsuba's LLVM backend uses every core (2 here).
 
 Usage: ``.venv/bin/python bench/bench_render.py [--repeats 3] [--quick]`` (``--quick``: 256²
 and 1024² only, 1 repeat, for development). Writes ``bench/results/render.md`` and
@@ -55,6 +55,7 @@ import os
 import platform
 import sys
 import tempfile
+import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -113,16 +114,22 @@ def floor_seconds(caster, rec: RecordingCaster) -> float:
 
 
 def floor_two_threads_seconds(caster, rec: RecordingCaster, pool: ThreadPoolExecutor) -> float:
-    """The recorded batches cast by the caster alone in two threads (even / odd batches)."""
-    calls = [(caster.cast_raw, b) for b in rec.primary] + \
-        [(caster.occluded_raw, b) for b in rec.shadow]
+    """The recorded calls cast by the caster alone in two threads, each taking the next call
+    from a shared queue (as the render's two threads take batches)."""
+    calls = iter([(caster.cast_raw, b) for b in rec.primary]
+                 + [(caster.occluded_raw, b) for b in rec.shadow])
+    lock = threading.Lock()
 
-    def run(part):
-        for f, args in part:
-            f(*args)
+    def run():
+        while True:
+            with lock:
+                call = next(calls, None)
+            if call is None:
+                return
+            call[0](*call[1])
 
     t0 = time.perf_counter()
-    for f in [pool.submit(run, calls[0::2]), pool.submit(run, calls[1::2])]:
+    for f in [pool.submit(run), pool.submit(run)]:
         f.result()
     return time.perf_counter() - t0
 
@@ -199,7 +206,8 @@ def run_case(label: str, scene, cam: Camera, light: DirectionalLight, backend: s
     st = img.stats
     row = {
         "scene": label, "triangles": scene.n_triangles, "size": f"{size}x{size}",
-        "backend": backend + ("" if backend != "embree" or pipeline else ", 1 thread"),
+        "backend": backend + ("" if backend != "embree" else ", 2 threads" if pipeline else
+                              ", 1 thread"),
         "rays_primary": st.rays_primary, "rays_shadow": st.rays_shadow,
         "build_ms": 1e3 * build, "raygen_ms": 1e3 * med["raygen"],
         "cast_ms": 1e3 * (med["cast_primary"] + med["cast_shadow"]),
@@ -255,11 +263,12 @@ def write_results(rows: list[dict], repeats: int, load: str = "", source: str = 
         "*floor* = the identical rays (recorded during the render) cast again by the same "
         "caster alone; *bare loop* = BVHTree.ray_cast over ready-made Python lists (no numpy "
         "conversion). *render* excludes *build* (caster + per-scene tables, cached on the "
-        "caster) and the EXR write. *embree*: leopol's default pipeline (the next batches "
-        "cast in a worker thread while this one is shaded: 2 threads), compared with the "
-        "1-thread floor and with *floor, 2 threads* (the same batches cast by the caster "
-        "alone in two threads); *1 thread*: no pipeline, the like-for-like comparison with "
-        "the 1-thread floor. Stage columns are per-stage sums (they overlap when pipelined); "
+        "caster) and the EXR write. *embree*: leopol's default (two threads, each generating, "
+        "casting, shading and writing whole batches), compared with the 1-thread floor and "
+        "with *floor, 2 threads* (the same calls cast by the caster alone in two threads "
+        "taking them from one queue); *1 thread*: everything in the calling thread, the "
+        "like-for-like comparison with the 1-thread floor. Stage columns are per-stage sums "
+        "over the threads (more than the wall time with two); "
         "*output* is mostly allocating and initialising the full-size planes (28 bytes per "
         "pixel).",
         "",

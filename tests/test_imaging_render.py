@@ -508,6 +508,32 @@ def test_an_error_in_either_thread_ends_the_render_with_that_error():
         assert result.get("error") == f"caster failed on batch {fail_at}"
 
 
+def test_concurrent_two_thread_renders_share_the_worker_pool():
+    """Four renders started at once from four threads (each wanting a worker from the shared
+    two-thread pool) all finish and equal the one-thread image."""
+    require("embreex")
+    import threading
+
+    scene = meshes.satellite(subdivisions=4)
+    cam = _ortho_camera(_unit([0.9, -0.6, 0.5]), (256, 192), 11.0)
+    light = DirectionalLight([-0.7, 0.5, 0.5])
+    ref = render_stokes(scene, cam, light, RenderOptions(chunk_rays=2048, pipeline=False))
+    images = [None] * 4
+
+    def run(i):
+        images[i] = render_stokes(scene, cam, light, RenderOptions(chunk_rays=2048))
+
+    threads = [threading.Thread(target=run, args=(i,), daemon=True) for i in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(60)
+    assert not any(t.is_alive() for t in threads), "a render hung"
+    for img in images:
+        assert img is not None and img.stats.pipelined
+        assert np.array_equal(img.S, ref.S) and np.array_equal(img.face_index, ref.face_index)
+
+
 def test_per_triangle_tables_for_a_distant_perspective_camera_match_per_sample():
     """Perspective camera 300 km away (per-face tables per triangle, k_v at each centroid,
     evaluated lazily) against per-sample evaluation, and the orthographic group tables (one

@@ -97,6 +97,21 @@ BYTES_PER_TRIANGLE = 300
 ROWS_PER_CALL = 1500
 
 
+_POOL: ThreadPoolExecutor | None = None
+_POOL_LOCK = threading.Lock()
+
+
+def _worker_pool() -> ThreadPoolExecutor:
+    """The renders' shared worker threads (created once: starting a thread per render would
+    cost more than a small render's shading). Two, so that renders in different threads
+    rarely wait for each other's worker."""
+    global _POOL
+    with _POOL_LOCK:
+        if _POOL is None:
+            _POOL = ThreadPoolExecutor(max_workers=2, thread_name_prefix="leopol-render")
+        return _POOL
+
+
 def default_memory_limit_mb() -> float:
     """min(8 GiB, half the physical memory) in MiB (8 GiB where it cannot be read)."""
     try:
@@ -937,22 +952,18 @@ class _Renderer:
                 failed.set()
                 raise
 
-        with ThreadPoolExecutor(max_workers=1) as pool:
-            other = pool.submit(work)
-            try:
-                if before is not None:
-                    before()
-            except BaseException:
-                failed.set()
-                raise
-            finally:
-                ready.set()
-            try:
-                work()
-            except BaseException:
-                other.exception()  # wait for the worker; this thread's error is reported
-                raise
-            other.result()
+        other = _worker_pool().submit(work)
+        try:
+            if before is not None:
+                before()
+            ready.set()
+            work()
+        except BaseException:
+            failed.set()
+            ready.set()
+            other.exception()  # wait for the worker; this thread's error is reported
+            raise
+        other.result()
 
     def _occluded(self, so: NDArray, ks: NDArray, tmax) -> NDArray[np.bool_]:
         t_a = time.perf_counter()

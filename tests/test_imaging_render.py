@@ -508,6 +508,30 @@ def test_an_error_in_either_thread_ends_the_render_with_that_error():
         assert result.get("error") == f"caster failed on batch {fail_at}"
 
 
+def test_deferred_values_equal_a_single_batch_with_border_tiles():
+    """Per-triangle rows deferred over many batches (planes written per batch, the Stokes
+    values once the rows are evaluated) give the one-batch image bit for bit, also where the
+    tiles overhang the image border (333 × 250 pixels) and in two threads."""
+    scene = meshes.satellite(subdivisions=40)
+    kv = _unit([0.9, -0.6, 0.5])
+    pos = 40e3 * kv
+    cam = Camera.from_detector(333, 250, 6.5, 25000.0, pos, look_at_rotation(pos, [0, 0, 0]))
+    light = DirectionalLight([-0.7, 0.5, 0.5])
+    one = render_stokes(scene, cam, light, RenderOptions(fidelity="per_face",
+                                                         chunk_rays=1 << 20, pipeline=False))
+    assert one.stats.rays_primary > 3 * 8192 and one.S[..., 0].max() > 0
+    r0, r1, c0, c1 = one.stats.window
+    assert (r1 - r0) % 8 or (c1 - c0) % 8  # tiles overhang the image border
+    for pipeline in (False, True):
+        many = render_stokes(scene, cam, light, RenderOptions(
+            fidelity="per_face", chunk_rays=8192, pipeline=pipeline))
+        assert many.stats.faces_evaluated == one.stats.faces_evaluated
+        for a, b in ((many.S, one.S), (many.mask, one.mask),
+                     (many.face_index, one.face_index),
+                     (many.material_index, one.material_index)):
+            assert np.array_equal(a, b)
+
+
 def test_concurrent_two_thread_renders_share_the_worker_pool():
     """Four renders started at once from four threads (each wanting a worker from the shared
     two-thread pool) all finish and equal the one-thread image."""

@@ -1214,6 +1214,7 @@ class _Renderer:
         self.timings["shade"] += time.perf_counter() - t_a
 
         def write(tr, tc, tri, values, lit) -> None:
+            """The batch's planes; its Stokes values later (write_values) when None."""
             P = len(tr) * TILE * TILE
             # The hit fraction as float32 before the scatter (a casting scatter costs ~5x).
             if s == 1:
@@ -1229,7 +1230,8 @@ class _Renderer:
                 # Whole tiles straight into (tile row, row, tile column, column) views of the
                 # window: misses write the background values, no index arrays.
                 shape = (len(tr), TILE, TILE)
-                views[0][tr, :, tc] = values.reshape(shape)
+                if values is not None:
+                    views[0][tr, :, tc] = values.reshape(shape)
                 views[1][tr, :, tc] = hit.reshape(shape)
                 views[2][tr, :, tc] = np.take(self.midx_ext, ct).reshape(shape)
                 views[3][tr, :, tc] = face_v.reshape(shape)
@@ -1239,10 +1241,21 @@ class _Renderer:
             else:  # tiles overhanging the image border: flat indices of the pixels inside
                 self._write_flat(out, tr, tc, values, hit, ct, face_v, clit, keys)
 
+        def write_values(tr, tc, values) -> None:
+            if not partial:
+                views[0][tr, :, tc] = values.reshape(len(tr), TILE, TILE)
+            else:
+                ok, _, _, flat = self._flat_index(tr, tc)
+                out["s_c"].reshape(-1)[flat] = values[ok]
+
         def consume(args, shaded) -> None:
             t_a = time.perf_counter()
             if deferred is not None:
-                deferred.append((args[0], args[1], *shaded))
+                # Every plane but the Stokes values now, while the batch is in cache; the
+                # values (the codes stand in for them) once their rows are evaluated.
+                tri, code, lit = shaded
+                write(args[0], args[1], tri, None, lit)
+                deferred.append((args[0], args[1], code))
             else:
                 write(args[0], args[1], *shaded)
             self.timings["shade"] += time.perf_counter() - t_a
@@ -1266,8 +1279,8 @@ class _Renderer:
 
             def write_deferred(item, _wait) -> None:
                 t_b = time.perf_counter()
-                tr, tc, tri, code, lit = item
-                write(tr, tc, tri, np.take(self.table_c, code), lit)
+                tr, tc, code = item
+                write_values(tr, tc, np.take(self.table_c, code))
                 self.timings["shade"] += time.perf_counter() - t_b
 
             self._in_threads(deferred, write_deferred)
@@ -1304,10 +1317,9 @@ class _Renderer:
         out["s_c"] = out["S"].view(np.complex128)[..., 0]
         self.timings["output"] += time.perf_counter() - t_b
 
-    def _write_flat(self, out: dict[str, NDArray], tr: NDArray, tc: NDArray, values: NDArray,
-                    hit: NDArray, ct: NDArray, face_v: NDArray, clit: NDArray | None,
-                    keys: NDArray | None) -> None:
-        """Write the pixels of tiles (tr, tc) that lie inside the window (flat indices)."""
+    def _flat_index(self, tr: NDArray, tc: NDArray) -> tuple[NDArray, NDArray, NDArray, NDArray]:
+        """The pixels of tiles (tr, tc) inside the window: their positions in the tiles'
+        pixel order, window rows and columns, and flat image indices."""
         W = self.camera.width
         r0, r1, c0, c1 = self.window
         h, w = r1 - r0, c1 - c0
@@ -1316,8 +1328,18 @@ class _Renderer:
         pc = (tc[:, None] * TILE + dx).ravel()
         ok = np.flatnonzero((pr < h) & (pc < w))
         pr, pc = pr[ok], pc[ok]
-        flat = (pr + r0) * W + pc + c0
-        out["s_c"].reshape(-1)[flat] = values[ok]
+        return ok, pr, pc, (pr + r0) * W + pc + c0
+
+    def _write_flat(self, out: dict[str, NDArray], tr: NDArray, tc: NDArray,
+                    values: NDArray | None,
+                    hit: NDArray, ct: NDArray, face_v: NDArray, clit: NDArray | None,
+                    keys: NDArray | None) -> None:
+        """Write the pixels of tiles (tr, tc) that lie inside the window (flat indices); the
+        Stokes values unless ``values`` is None."""
+        ok, pr, pc, flat = self._flat_index(tr, tc)
+        w = self.window[3] - self.window[2]
+        if values is not None:
+            out["s_c"].reshape(-1)[flat] = values[ok]
         out["mask"].reshape(-1)[flat] = hit[ok]
         out["mat"].reshape(-1)[flat] = np.take(self.midx_ext, ct[ok])
         out["face"].reshape(-1)[flat] = face_v[ok]

@@ -1198,7 +1198,10 @@ class _Renderer:
 
         per = max(1, opt.chunk_rays // (TILE * TILE * s))
         if len(tr_all) >= MIN_TILES_TO_SPLIT and self._pipelines(2):
-            per = min(per, -(-len(tr_all) // 2))  # two threads: at least two batches
+            # Two threads: an even number of batches (at least two), so that neither thread
+            # is left with the last batch alone.
+            nb = -(-len(tr_all) // per)
+            per = -(-len(tr_all) // (nb + nb % 2))
         jobs = [(tr_all[a:a + per], tc_all[a:a + per], luts) for a in range(0, len(tr_all), per)]
         self.timings["raygen"] += time.perf_counter() - t_a
         t_a = time.perf_counter()

@@ -10,6 +10,8 @@ over the pixel's samples (misses and unlit samples contribute 0). Rays go in bat
 threads — the caller's and a worker — take batches in turn and each generates, casts, shades
 and writes its own (``pipeline``; batches cover disjoint tiles, table rows are evaluated under
 a lock), and the full-size outputs are allocated while the worker casts its first batch.
+With the optional ``numba`` package the per-face work between the caster's calls (codes,
+shadow-ray origins, output planes) runs as compiled kernels (:mod:`.kernels`), bitwise the same.
 
 Sampling: ``samples = n`` gives an n×n stratified pattern per pixel (n = 1: the pixel centre).
 ``adaptive=True`` casts the pixel centre first and the n×n pattern only in *edge* pixels —
@@ -69,6 +71,7 @@ from ..optics.pbrdf import (
     _stokes_unpolarized_trusted,
     pbrdf_stokes_unpolarized,
 )
+from . import kernels
 from .camera import Camera, stratified_offsets
 from .image import StokesImage
 from .lights import DirectionalLight, PointLight
@@ -767,12 +770,12 @@ class _Renderer:
 
     def _evaluate_candidates(self, batches: int) -> None:
         """Evaluate every candidate row now when that costs less than the lazy evaluation's
-        per-batch calls would (each pBRDF call costs about as much as
-        :data:`ROWS_PER_CALL` rows): few rows, many batches (one batch: lit rows only)."""
+        per-batch calls and bookkeeping would (each pBRDF call costs about as much as
+        :data:`ROWS_PER_CALL` rows): at most that many rows per batch."""
         if self.fidelity != "per_face" or self.table_complete:
             return
         cand = np.flatnonzero(self.cand_ext[:-1])
-        if batches > 1 and len(cand) <= batches * ROWS_PER_CALL:
+        if len(cand) <= max(batches, 1) * ROWS_PER_CALL:
             self._evaluate_rows(cand)
             self.table_complete = True
 
@@ -975,15 +978,22 @@ class _Renderer:
     # ------------------------------------------------------------------ shading
     def _shade_per_face(self, o: NDArray, d: NDArray, tri: NDArray):
         t_a = time.perf_counter()
-        code = tri if self.code_of is None else np.take(self.code_of, tri)
-        cand = np.take(self.cand_ext, code)
-        idx = np.flatnonzero(cand)
+        if self.kernel_prep:
+            # One compiled pass: codes, candidate hits and their shadow origins (kernels).
+            code, idx, so = kernels.shadow_prep(tri, self.code_of, self.cand_ext, o,
+                                                self.geo32, self.ndot_code, self.dir32)
+            cand = None
+        else:
+            code = tri if self.code_of is None else np.take(self.code_of, tri)
+            cand = np.take(self.cand_ext, code)
+            idx = np.flatnonzero(cand)
         if len(idx):
-            ti = np.take(tri, idx)
             lit_idx = idx
             if self.opt.shadows:
                 t_s = time.perf_counter()
-                so = self._shadow_origins(o, d, idx, ti, None if code is tri else code)
+                if not self.kernel_prep:
+                    so = self._shadow_origins(o, d, idx, np.take(tri, idx),
+                                              None if code is tri else code)
                 if self.light.is_distant:
                     ks = np.broadcast_to(self.ks32, so.shape)
                     tmax = np.inf
@@ -1005,8 +1015,8 @@ class _Renderer:
                 self.wanted[np.take(code, lit_idx)] = True
             elif not self.table_complete:
                 self._ensure_rows(np.take(code, lit_idx))
-        # Deferred (run): the codes stand in for the values until the rows are evaluated.
-        values = code if self.defer else np.take(self.table_c, code)
+        # Deferred (run) or written by a kernel: the codes stand in for the values.
+        values = code if self.defer or self.kernel_write else np.take(self.table_c, code)
         lit = (cand & (code >= 0)) if self.need_lit else None
         self.timings["shade"] += time.perf_counter() - t_a
         return values, lit
@@ -1187,6 +1197,18 @@ class _Renderer:
         partial = th * TILE != h or tw * TILE != w
         out: dict[str, NDArray] = {}
         views: list[NDArray] = []
+        # Compiled kernels (numba, when installed) for the per-face LEO case: codes and
+        # shadow origins in one pass (orthographic camera, distant light, grouped tables,
+        # shadows, no adaptive keys), and the planes of whole tiles in one pass.
+        per_face = self.fidelity == "per_face"
+        self.kernel_prep = bool(
+            kernels.enabled() and per_face and self.camera.is_orthographic
+            and self.light.is_distant and self.code_of is not None and opt.shadows
+            and not self.need_lit)
+        self.kernel_write = bool(kernels.enabled() and per_face and s == 1 and not partial
+                                 and keys is None)
+        if self.kernel_prep:
+            self.geo32 = self.tab.geo_rows.view(np.float32).reshape(-1, 8)
 
         def allocate() -> None:
             self._allocate_outputs(out)
@@ -1253,7 +1275,14 @@ class _Renderer:
 
         def consume(args, shaded) -> None:
             t_a = time.perf_counter()
-            if deferred is not None:
+            if self.kernel_write:
+                tri, code, _ = shaded
+                kernels.write_tiles(args[0], args[1], tri, code, self.table32, self.fidx_ext,
+                                    self.midx_ext, out, r0, c0, TILE, deferred is None)
+                self.counts["pixels_cast"] += len(tri)
+                if deferred is not None:
+                    deferred.append((args[0], args[1], code))
+            elif deferred is not None:
                 # Every plane but the Stokes values now, while the batch is in cache; the
                 # values (the codes stand in for them) once their rows are evaluated.
                 tri, code, lit = shaded
@@ -1283,7 +1312,10 @@ class _Renderer:
             def write_deferred(item, _wait) -> None:
                 t_b = time.perf_counter()
                 tr, tc, code = item
-                write_values(tr, tc, np.take(self.table_c, code))
+                if self.kernel_write:
+                    kernels.write_values(tr, tc, code, self.table32, out, r0, c0, TILE)
+                else:
+                    write_values(tr, tc, np.take(self.table_c, code))
                 self.timings["shade"] += time.perf_counter() - t_b
 
             self._in_threads(deferred, write_deferred)

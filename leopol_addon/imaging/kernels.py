@@ -1,0 +1,171 @@
+"""Optional compiled per-ray kernels for the renderer's per-face hot path (numba).
+
+The per-face renderer (:mod:`.render`) does a handful of gathers and float32 operations per
+ray between the caster's calls: the ray's table code, whether its face can be lit, the
+shadow-ray origin, then the four output planes. In numpy each of those is a pass of its own
+over the batch (~15 passes); with the batched embree caster they cost ~25 % of the casting
+time. When the PyPI ``numba`` package is installed these kernels do the same work in one
+compiled pass each (``nogil``, so the renderer's two threads run them side by side), with
+the same float32 operations in the same order — the results are bitwise those of the numpy
+path (tests/test_imaging_render.py compares both). Without numba (inside Blender, by
+default) nothing changes: :data:`AVAILABLE` is False and the renderer uses numpy.
+
+Set the environment variable ``LEOPOL_NUMBA=0`` to turn the kernels off. The first use in a
+process compiles them (about a second; cached on disk where the package directory is
+writable).
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+try:  # pragma: no cover - depends on the environment
+    if os.environ.get("LEOPOL_NUMBA", "1") == "0":
+        raise ImportError("disabled by LEOPOL_NUMBA=0")
+    import numba
+except ImportError:
+    numba = None
+
+#: Whether the compiled kernels can be used (numba importable and not disabled).
+AVAILABLE = numba is not None
+
+_compiled: dict[str, Any] = {}
+
+
+def enabled() -> bool:
+    """Whether the renderer should use the kernels (may be switched off at run time by
+    setting :data:`AVAILABLE` to False, e.g. in tests comparing both paths)."""
+    return AVAILABLE
+
+
+def _jit(fn):
+    return numba.njit(cache=True, nogil=True, boundscheck=False)(fn)
+
+
+def _shadow_prep_py(tri, code_of, cand_ext, o, geo, ndot_code, d0, d1, d2):
+    """Codes of a batch's hits, the indices of the candidate hits (face toward camera and
+    light) and their shadow-ray origins: the hit point on the face's plane (orthographic:
+    one direction ``d``) moved along the normal (``geo`` rows: normal, plane offset,
+    eps·normal, pad)."""
+    n = tri.shape[0]
+    code = np.empty(n, np.int32)
+    idx = np.empty(n, np.int64)
+    k = 0
+    g_last = cand_ext.shape[0] - 1
+    for i in range(n):
+        t = tri[i]
+        c = code_of[t] if t >= 0 else code_of[code_of.shape[0] - 1]
+        code[i] = c
+        if cand_ext[c if c >= 0 else g_last]:
+            idx[k] = i
+            k += 1
+    idx = idx[:k]
+    so = np.empty((k, 3), np.float32)
+    for j in range(k):
+        i = idx[j]
+        t = tri[i]
+        g = geo[t]
+        dot = g[0] * o[i, 0]
+        dot += g[1] * o[i, 1]
+        dot += g[2] * o[i, 2]
+        tt = g[3] - dot
+        tt /= ndot_code[code[i]]
+        c0 = tt * d0
+        c0 += o[i, 0]
+        c0 += g[4]
+        c1 = tt * d1
+        c1 += o[i, 1]
+        c1 += g[5]
+        c2 = tt * d2
+        c2 += o[i, 2]
+        c2 += g[6]
+        so[j, 0] = c0
+        so[j, 1] = c1
+        so[j, 2] = c2
+    return code, idx, so
+
+
+def _write_tiles_py(tr, tc, tri, code, table, fidx_ext, midx_ext, s_img, mask, mat, face,
+                    r0, c0, tile, with_values):
+    """The batch's pixels (whole tiles, tile-major, row-major inside a tile) into the
+    output planes at window offset (r0, c0): Stokes row of the code (unless not
+    ``with_values``), hit fraction, material and face of the triangle (−1: miss)."""
+    nt = tr.shape[0]
+    last = fidx_ext.shape[0] - 1
+    for b in range(nt):
+        rb = r0 + tr[b] * tile
+        cb = c0 + tc[b] * tile
+        base = b * tile * tile
+        for dy in range(tile):
+            r = rb + dy
+            for dx in range(tile):
+                i = base + dy * tile + dx
+                c = cb + dx
+                t = tri[i]
+                if with_values:
+                    row = code[i]
+                    if row < 0:
+                        row = table.shape[0] - 1
+                    for q in range(4):
+                        s_img[r, c, q] = table[row, q]
+                if t >= 0:
+                    mask[r, c] = 1.0
+                    mat[r, c] = midx_ext[t]
+                    face[r, c] = fidx_ext[t]
+                else:
+                    mask[r, c] = 0.0
+                    mat[r, c] = midx_ext[last]
+                    face[r, c] = fidx_ext[last]
+
+
+def _write_values_py(tr, tc, code, table, s_img, r0, c0, tile):
+    """The Stokes rows of the codes of whole tiles into the Stokes plane."""
+    nt = tr.shape[0]
+    last = table.shape[0] - 1
+    for b in range(nt):
+        rb = r0 + tr[b] * tile
+        cb = c0 + tc[b] * tile
+        base = b * tile * tile
+        for dy in range(tile):
+            r = rb + dy
+            for dx in range(tile):
+                row = code[base + dy * tile + dx]
+                if row < 0:
+                    row = last
+                for q in range(4):
+                    s_img[r, cb + dx, q] = table[row, q]
+
+
+def _get(name: str):
+    fn = _compiled.get(name)
+    if fn is None:
+        fn = _compiled[name] = _jit(globals()[f"_{name}_py"])
+    return fn
+
+
+def shadow_prep(tri: NDArray, code_of: NDArray, cand_ext: NDArray, o: NDArray, geo: NDArray,
+                ndot_code: NDArray, d: NDArray) -> tuple[NDArray, NDArray, NDArray]:
+    """Compiled :func:`_shadow_prep_py`: (code (R,) int32, idx (k,) int64, origins (k, 3)
+    float32). ``code_of``: (T + 1,) int32 code of each triangle, then the miss code;
+    ``cand_ext`` (G + 1,) bool, last False; ``o`` (R, 3) float32 ray origins; ``geo`` (T, 8)
+    float32; ``ndot_code`` (G,) float32; ``d`` (3,) float32 ray direction."""
+    return _get("shadow_prep")(tri, code_of, cand_ext, o, geo, ndot_code,
+                               d[0], d[1], d[2])
+
+
+def write_tiles(tr: NDArray, tc: NDArray, tri: NDArray, code: NDArray, table: NDArray,
+                fidx_ext: NDArray, midx_ext: NDArray, out: dict[str, NDArray], r0: int, c0: int,
+                tile: int, with_values: bool) -> None:
+    """Compiled :func:`_write_tiles_py` into ``out`` (``S``, ``mask``, ``mat``, ``face``)."""
+    _get("write_tiles")(tr, tc, tri, code, table, fidx_ext, midx_ext, out["S"], out["mask"],
+                        out["mat"], out["face"], r0, c0, tile, with_values)
+
+
+def write_values(tr: NDArray, tc: NDArray, code: NDArray, table: NDArray,
+                 out: dict[str, NDArray], r0: int, c0: int, tile: int) -> None:
+    """Compiled :func:`_write_values_py` into ``out["S"]``."""
+    _get("write_values")(tr, tc, code, table, out["S"], r0, c0, tile)

@@ -1,0 +1,163 @@
+"""The optional compiled kernels (leopol_addon/imaging/kernels.py) against the numpy path.
+
+The kernels must change speed only: every render below is compared bit for bit (S, mask,
+material and face planes, rays, rows evaluated) with the same render through numpy. Their
+Python sources are also checked directly against the numpy formulas, so the logic is tested
+even where numba is missing (locally; CI requires it)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import require
+
+from leopol_addon.imaging import kernels, meshes
+from leopol_addon.imaging import render as render_module
+from leopol_addon.imaging.camera import Camera, look_at_rotation, rotation_from_view
+from leopol_addon.imaging.lights import DirectionalLight
+from leopol_addon.imaging.raycast import make_caster
+from leopol_addon.imaging.render import TILE, RenderOptions, render_stokes
+
+
+def _unit(v):
+    v = np.asarray(v, float)
+    return v / np.linalg.norm(v)
+
+
+def _ortho(kv, size, scale):
+    rot = rotation_from_view(_unit(kv))
+    return Camera(30.0 * rot[:, 2], rot, size[0], size[1], projection="orthographic",
+                  ortho_scale=scale)
+
+
+def _planes(img):
+    return img.S, img.mask, img.material_index, img.face_index
+
+
+def _render_both(monkeypatch, scene, cam, light, **opts):
+    """(with kernels, through numpy, the renderer's kernel flags of the first)."""
+    flags = {}
+    run = render_module._Renderer.run
+
+    def spy(self):
+        image = run(self)
+        if not flags:  # the first render (with kernels)
+            flags.update(prep=self.kernel_prep, write=self.kernel_write)
+        return image
+
+    monkeypatch.setattr(render_module._Renderer, "run", spy)
+    fast = render_stokes(scene, cam, light, RenderOptions(**opts))
+    monkeypatch.setattr(kernels, "AVAILABLE", False)
+    slow = render_stokes(scene, cam, light, RenderOptions(**opts))
+    monkeypatch.setattr(kernels, "AVAILABLE", True)
+    return fast, slow, flags
+
+
+CASES = [
+    # (mesh subdivisions, camera, options, kernel passes expected (prep, write))
+    ("group tables, 1 thread", 6, "ortho", {"pipeline": False}, (True, True)),
+    ("group tables, 2 threads", 6, "ortho", {"chunk_rays": 2048}, (True, True)),
+    ("tiles over the border", 6, "ortho_odd", {"pipeline": False}, (True, False)),
+    ("adaptive 3x3", 6, "ortho", {"samples": 3, "adaptive": True}, (False, False)),
+    ("uniform 2x2", 6, "ortho", {"samples": 2, "chunk_rays": 4096}, (True, False)),
+    ("no shadows", 6, "ortho", {"shadows": False}, (False, True)),
+    ("per-triangle rows, deferred", 40, "far", {"fidelity": "per_face", "chunk_rays": 8192},
+     (False, True)),
+    ("per-sample", 6, "ortho", {"fidelity": "per_sample"}, (False, False)),
+]
+
+
+@pytest.mark.parametrize("label,subdiv,camera,opts,expect", CASES, ids=[c[0] for c in CASES])
+def test_kernels_give_the_numpy_image_bit_for_bit(monkeypatch, label, subdiv, camera, opts,
+                                                  expect):
+    require("numba")
+    require("embreex")
+    assert kernels.AVAILABLE
+    scene = meshes.satellite(subdivisions=subdiv)
+    kv = [0.9, -0.6, 0.5]
+    light = DirectionalLight([-0.7, 0.5, 0.5])
+    if camera == "far":
+        pos = 40e3 * _unit(kv)
+        cam = Camera.from_detector(512, 384, 6.5, 25000.0, pos, look_at_rotation(pos, [0, 0, 0]))
+    else:
+        # ortho_odd: the satellite overfills a 301 × 203 frame, so tiles overhang its border.
+        cam = _ortho(kv, (301, 203), 6.0) if camera == "ortho_odd" else \
+            _ortho(kv, (320, 256), 11.0)
+    fast, slow, flags = _render_both(monkeypatch, scene, cam, light, backend="embree", **opts)
+    assert (flags["prep"], flags["write"]) == expect
+    assert fast.S[..., 0].max() > 0
+    for a, b in zip(_planes(fast), _planes(slow), strict=True):
+        assert a.dtype == b.dtype and np.array_equal(a, b)
+    for key in ("rays_primary", "rays_shadow", "pixels_cast", "faces_evaluated"):
+        assert getattr(fast.stats, key) == getattr(slow.stats, key), key
+
+
+def test_shadow_prep_source_matches_the_numpy_formulas():
+    """The kernel's Python source (as numba compiles it) against the renderer's numpy
+    shadow-origin code on one real batch, without numba."""
+    scene = meshes.satellite(subdivisions=6)
+    cam = _ortho([0.9, -0.6, 0.5], (256, 192), 11.0)
+    light = DirectionalLight([-0.7, 0.5, 0.5])
+    caster = make_caster(scene, "numpy")
+    r = render_module._Renderer(scene, cam, light, RenderOptions(pipeline=False), caster)
+    assert r.code_of is not None
+    th, tw = r.cover.shape
+    luts = r._tile_luts(np.array([[0.5, 0.5]]), th, tw)
+    tr, tc = np.nonzero(r.cover)
+    o, d = r._tile_rays(tr, tc, luts)
+    tri, _ = caster.cast_raw(o, d, need_t=False)
+    tri = tri.astype(np.int32)
+    geo = r.tab.geo_rows.view(np.float32).reshape(-1, 8)
+    code, idx, so = kernels._shadow_prep_py(tri, r.code_of, r.cand_ext, o, geo, r.ndot_code,
+                                            *r.dir32)
+    ref_code = np.take(r.code_of, tri)
+    ref_idx = np.flatnonzero(np.take(r.cand_ext, ref_code))
+    assert len(ref_idx) > 1000
+    assert np.array_equal(code, ref_code) and np.array_equal(idx, ref_idx)
+    ref_so = r._shadow_origins(o, d, ref_idx, np.take(tri, ref_idx), ref_code)
+    assert so.dtype == np.float32 and np.array_equal(so, ref_so)
+
+
+def test_write_sources_match_the_tile_views():
+    """The plane-writing kernels' Python sources put each tile's pixels where the renderer's
+    tile views do (random tiles, codes and triangles, misses and unlit samples included)."""
+    rng = np.random.default_rng(3)
+    H, W, r0, c0 = 64, 80, 8, 16
+    th, tw = 5, 7
+    cells = rng.choice(th * tw, 20, replace=False)
+    tr, tc = (cells // tw).astype(np.intp), (cells % tw).astype(np.intp)
+    P = len(tr) * TILE * TILE
+    T, G = 50, 12
+    tri = rng.integers(-1, T, P).astype(np.int32)
+    code = rng.integers(-1, G, P).astype(np.int32)
+    table = rng.random((G + 1, 4)).astype(np.float32)
+    table[G] = 0.0
+    fidx = np.append(rng.integers(0, 9, T), -1).astype(np.int32)
+    midx = np.append(rng.integers(0, 3, T), -1).astype(np.int32)
+
+    def blank():
+        return {"S": np.zeros((H, W, 4), np.float32), "mask": np.zeros((H, W), np.float32),
+                "mat": np.full((H, W), -1, np.int32), "face": np.full((H, W), -1, np.int32)}
+
+    got = blank()
+    kernels._write_tiles_py(tr, tc, tri, code, table, fidx, midx, got["S"], got["mask"],
+                            got["mat"], got["face"], r0, c0, TILE, True)
+    ref = blank()
+    window = (r0, r0 + th * TILE, c0, c0 + tw * TILE)
+    views = {k: render_module._tile_view(ref[k] if k != "S" else
+                                         ref["S"].view(np.complex128)[..., 0], window)
+             for k in ("S", "mask", "mat", "face")}
+    shape = (len(tr), TILE, TILE)
+    values = table.view(np.complex128).reshape(-1)[code]
+    views["S"][tr, :, tc] = values.reshape(shape)
+    views["mask"][tr, :, tc] = (tri >= 0).astype(np.float32).reshape(shape)
+    views["mat"][tr, :, tc] = midx[tri].reshape(shape)
+    views["face"][tr, :, tc] = fidx[tri].reshape(shape)
+    for k in ref:
+        assert np.array_equal(got[k], ref[k]), k
+    later = blank()
+    kernels._write_tiles_py(tr, tc, tri, code, table, fidx, midx, later["S"], later["mask"],
+                            later["mat"], later["face"], r0, c0, TILE, False)
+    assert not later["S"].any() and np.array_equal(later["face"], ref["face"])
+    kernels._write_values_py(tr, tc, code, table, later["S"], r0, c0, TILE)
+    assert np.array_equal(later["S"], ref["S"])

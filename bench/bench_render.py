@@ -67,7 +67,7 @@ sys.path.insert(0, str(ROOT))
 
 from bench.mitsuba_ref import OrthoView, pick_variant, render_scene_geometry  # noqa: E402
 from bench.sample_geometry import CUTS_250K, load_sample, without_diffuse  # noqa: E402
-from leopol_addon.imaging import meshes  # noqa: E402
+from leopol_addon.imaging import kernels, meshes  # noqa: E402
 from leopol_addon.imaging.camera import Camera, rotation_from_view  # noqa: E402
 from leopol_addon.imaging.lights import DirectionalLight  # noqa: E402
 from leopol_addon.imaging.raycast import embree_available, make_caster  # noqa: E402
@@ -254,7 +254,8 @@ def write_results(rows: list[dict], repeats: int, load: str = "", source: str = 
         "# leopol render timings (bench/bench_render.py)",
         "",
         f"Machine: {platform.machine()}, CPython {platform.python_version()}, numpy "
-        f"{np.__version__}; 2 cores shared with other work. Times in ms, medians of "
+        f"{np.__version__}; {kernels.describe()}; 2 cores shared with other work. Times in ms, "
+        "medians of "
         f"{repeats}–15 interleaved repeats (render, then floor) in one run. Scene: {source}. "
         "Orthographic camera along the scene camera's direction framing the satellite, "
         "distant Sun from the scene's Sun light, 1 sample per pixel, shadow rays "

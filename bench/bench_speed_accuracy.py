@@ -52,6 +52,7 @@ from bench.mitsuba_ref import (  # noqa: E402
     render_scene_geometry,
 )
 from bench.satellite import satellite_scene  # noqa: E402
+from leopol_addon.imaging import kernels  # noqa: E402
 from leopol_addon.imaging.camera import Camera, look_at_rotation  # noqa: E402
 from leopol_addon.imaging.lights import DirectionalLight, PointLight  # noqa: E402
 from leopol_addon.imaging.raycast import embree_available, make_caster  # noqa: E402
@@ -410,7 +411,8 @@ def write_md(rows_a, meta_a, eq, rows_b, meta_b, path: Path) -> str:
     lines = ["# Speed and accuracy of leopol's Stokes renderer (bench/bench_speed_accuracy.py)",
              "",
              f"Machine: {platform.machine()}, {platform.python_implementation()} "
-             f"{platform.python_version()}; 2 cores shared; times are medians of repeats in "
+             f"{platform.python_version()}; {kernels.describe()}; 2 cores shared; times are "
+             "medians of repeats in "
              "one run, renders only (caster / Mitsuba scene built beforehand).", "",
              f"## (a) Satellite at {meta_a['size']}², orthographic camera, distant Sun",
              "",

@@ -42,6 +42,13 @@ def enabled() -> bool:
     return AVAILABLE
 
 
+def describe() -> str:
+    """One line for reports and benchmarks: whether the kernels run, and which numba."""
+    if not AVAILABLE:
+        return "numba kernels off (numpy path)"
+    return f"numba {numba.__version__} kernels on"
+
+
 def _jit(fn):
     return numba.njit(cache=True, nogil=True, boundscheck=False)(fn)
 

@@ -1439,7 +1439,9 @@ class _Renderer:
                        "fidelity_tolerance_deg": opt.fidelity_tolerance_deg,
                        "shadows": opt.shadows, "backend": self.caster.name,
                        "window_rows_cols": list(self.window),
-                       "n_triangles": self.scene.n_triangles},
+                       "n_triangles": self.scene.n_triangles,
+                       "threads": 2 if self.stats.pipelined else 1,
+                       "compiled_kernels": bool(self.kernel_prep or self.kernel_write)},
             "target_bounds_m": [self.lo.tolist(), self.hi.tolist()],
         }
 

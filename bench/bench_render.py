@@ -174,7 +174,18 @@ def mitsuba_case(scene, cam: Camera, light: DirectionalLight, repeats: int,
 
 
 def run_case(label: str, scene, cam: Camera, light: DirectionalLight, backend: str,
-             repeats: int, tmp: Path, pipeline: bool = True) -> tuple[dict, np.ndarray]:
+             repeats: int, tmp: Path, pipeline: bool = True,
+             numpy_only: bool = False) -> tuple[dict, np.ndarray]:
+    """One row; ``numpy_only``: with the numba kernels switched off (the numpy path)."""
+    had_kernels = kernels.AVAILABLE
+    kernels.AVAILABLE = had_kernels and not numpy_only
+    try:
+        return _run_case(label, scene, cam, light, backend, repeats, tmp, pipeline, numpy_only)
+    finally:
+        kernels.AVAILABLE = had_kernels
+
+
+def _run_case(label, scene, cam, light, backend, repeats, tmp, pipeline, numpy_only):
     size = cam.width
     options = RenderOptions(pipeline=pipeline)
     t0 = time.perf_counter()
@@ -207,7 +218,7 @@ def run_case(label: str, scene, cam: Camera, light: DirectionalLight, backend: s
     row = {
         "scene": label, "triangles": scene.n_triangles, "size": f"{size}x{size}",
         "backend": backend + ("" if backend != "embree" else ", 2 threads" if pipeline else
-                              ", 1 thread"),
+                              ", 1 thread") + (", numpy path" if numpy_only else ""),
         "rays_primary": st.rays_primary, "rays_shadow": st.rays_shadow,
         "build_ms": 1e3 * build, "raygen_ms": 1e3 * med["raygen"],
         "cast_ms": 1e3 * (med["cast_primary"] + med["cast_shadow"]),
@@ -268,7 +279,8 @@ def write_results(rows: list[dict], repeats: int, load: str = "", source: str = 
         "casting, shading and writing whole batches), compared with the 1-thread floor and "
         "with *floor, 2 threads* (the same calls cast by the caster alone in two threads "
         "taking them from one queue); *1 thread*: everything in the calling thread, the "
-        "like-for-like comparison with the 1-thread floor. Stage columns are per-stage sums "
+        "like-for-like comparison with the 1-thread floor; *numpy path*: the same with the "
+        "optional numba kernels switched off. Stage columns are per-stage sums "
         "over the threads (more than the wall time with two); "
         "*output* is mostly allocating and initialising the full-size planes (28 bytes per "
         "pixel).",
@@ -357,9 +369,14 @@ def main() -> None:
             cam, light = camera(scene, k_v, size), DirectionalLight(k_s)
             case_rows, hit = [], None
             for b in backends:
-                for pipeline in ((True, False) if b == "embree" else (False,)):
+                # embree: the default (2 threads), 1 thread, and 1 thread without the numba
+                # kernels (when they are installed: the numpy path's cost in the same run).
+                variants = [(False, False)] if b != "embree" else \
+                    [(True, False), (False, False)] + ([(False, True)] if kernels.AVAILABLE
+                                                       else [])
+                for pipeline, numpy_only in variants:
                     row, hit = run_case(label, scene, cam, light, b, repeats, Path(tmp),
-                                        pipeline)
+                                        pipeline, numpy_only)
                     print(f"{label:15s} {size:5d}² {row['backend']:17s} render "
                           f"{row['render_ms']:8.1f} ms  floor {row['floor_ms']:8.1f} ms  "
                           f"ratio {row['ratio']:.2f}", flush=True)

@@ -141,7 +141,7 @@ def test_write_sources_match_the_tile_views():
 
     got = blank()
     kernels._write_tiles_py(tr, tc, tri, code, table, fidx, midx, got["S"], got["mask"],
-                            got["mat"], got["face"], r0, c0, TILE, True)
+                            got["mat"], got["face"], r0, c0, TILE, True, True)
     ref = blank()
     window = (r0, r0 + th * TILE, c0, c0 + tw * TILE)
     views = {k: render_module._tile_view(ref[k] if k != "S" else
@@ -157,7 +157,9 @@ def test_write_sources_match_the_tile_views():
         assert np.array_equal(got[k], ref[k]), k
     later = blank()
     kernels._write_tiles_py(tr, tc, tri, code, table, fidx, midx, later["S"], later["mask"],
-                            later["mat"], later["face"], r0, c0, TILE, False)
+                            later["mat"], later["face"], r0, c0, TILE, False, True)
     assert not later["S"].any() and np.array_equal(later["face"], ref["face"])
-    kernels._write_values_py(tr, tc, code, table, later["S"], r0, c0, TILE)
-    assert np.array_equal(later["S"], ref["S"])
+    kernels._write_tiles_py(tr, tc, code, code, table, fidx, midx, later["S"], later["mask"],
+                            later["mat"], later["face"], r0, c0, TILE, True, False)
+    for k in ref:
+        assert np.array_equal(later[k], ref[k]), k

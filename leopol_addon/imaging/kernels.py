@@ -97,12 +97,14 @@ def _shadow_prep_py(tri, code_of, cand_ext, o, geo, ndot_code, d0, d1, d2):
 
 
 def _write_tiles_py(tr, tc, tri, code, table, fidx_ext, midx_ext, s_img, mask, mat, face,
-                    r0, c0, tile, with_values):
+                    r0, c0, tile, values, planes):
     """The batch's pixels (whole tiles, tile-major, row-major inside a tile) into the
-    output planes at window offset (r0, c0): Stokes row of the code (unless not
-    ``with_values``), hit fraction, material and face of the triangle (−1: miss)."""
+    output planes at window offset (r0, c0): the Stokes row of the code (``values``; code −1:
+    the table's last row), and (``planes``) hit fraction, material and face of the triangle
+    (−1: a miss, the tables' last entries)."""
     nt = tr.shape[0]
     last = fidx_ext.shape[0] - 1
+    t_last = table.shape[0] - 1
     for b in range(nt):
         rb = r0 + tr[b] * tile
         cb = c0 + tc[b] * tile
@@ -112,39 +114,19 @@ def _write_tiles_py(tr, tc, tri, code, table, fidx_ext, midx_ext, s_img, mask, m
             for dx in range(tile):
                 i = base + dy * tile + dx
                 c = cb + dx
-                t = tri[i]
-                if with_values:
+                if values:
                     row = code[i]
                     if row < 0:
-                        row = table.shape[0] - 1
+                        row = t_last
                     for q in range(4):
                         s_img[r, c, q] = table[row, q]
-                if t >= 0:
-                    mask[r, c] = 1.0
+                if planes:
+                    t = tri[i]
+                    if t < 0:
+                        t = last
+                    mask[r, c] = 1.0 if t != last else 0.0
                     mat[r, c] = midx_ext[t]
                     face[r, c] = fidx_ext[t]
-                else:
-                    mask[r, c] = 0.0
-                    mat[r, c] = midx_ext[last]
-                    face[r, c] = fidx_ext[last]
-
-
-def _write_values_py(tr, tc, code, table, s_img, r0, c0, tile):
-    """The Stokes rows of the codes of whole tiles into the Stokes plane."""
-    nt = tr.shape[0]
-    last = table.shape[0] - 1
-    for b in range(nt):
-        rb = r0 + tr[b] * tile
-        cb = c0 + tc[b] * tile
-        base = b * tile * tile
-        for dy in range(tile):
-            r = rb + dy
-            for dx in range(tile):
-                row = code[base + dy * tile + dx]
-                if row < 0:
-                    row = last
-                for q in range(4):
-                    s_img[r, cb + dx, q] = table[row, q]
 
 
 def _get(name: str):
@@ -167,12 +149,15 @@ def shadow_prep(tri: NDArray, code_of: NDArray, cand_ext: NDArray, o: NDArray, g
 def write_tiles(tr: NDArray, tc: NDArray, tri: NDArray, code: NDArray, table: NDArray,
                 fidx_ext: NDArray, midx_ext: NDArray, out: dict[str, NDArray], r0: int, c0: int,
                 tile: int, with_values: bool) -> None:
-    """Compiled :func:`_write_tiles_py` into ``out`` (``S``, ``mask``, ``mat``, ``face``)."""
+    """Compiled :func:`_write_tiles_py` into ``out`` (``S``, ``mask``, ``mat``, ``face``):
+    every plane, the Stokes values only ``with_values``."""
     _get("write_tiles")(tr, tc, tri, code, table, fidx_ext, midx_ext, out["S"], out["mask"],
-                        out["mat"], out["face"], r0, c0, tile, with_values)
+                        out["mat"], out["face"], r0, c0, tile, with_values, True)
 
 
-def write_values(tr: NDArray, tc: NDArray, code: NDArray, table: NDArray,
-                 out: dict[str, NDArray], r0: int, c0: int, tile: int) -> None:
-    """Compiled :func:`_write_values_py` into ``out["S"]``."""
-    _get("write_values")(tr, tc, code, table, out["S"], r0, c0, tile)
+def write_values(tr: NDArray, tc: NDArray, code: NDArray, table: NDArray, fidx_ext: NDArray,
+                 midx_ext: NDArray, out: dict[str, NDArray], r0: int, c0: int,
+                 tile: int) -> None:
+    """Compiled :func:`_write_tiles_py`: the Stokes values of whole tiles only."""
+    _get("write_tiles")(tr, tc, code, code, table, fidx_ext, midx_ext, out["S"], out["mask"],
+                        out["mat"], out["face"], r0, c0, tile, True, False)

@@ -1313,7 +1313,8 @@ class _Renderer:
                 t_b = time.perf_counter()
                 tr, tc, code = item
                 if self.kernel_write:
-                    kernels.write_values(tr, tc, code, self.table32, out, r0, c0, TILE)
+                    kernels.write_values(tr, tc, code, self.table32, self.fidx_ext,
+                                         self.midx_ext, out, r0, c0, TILE)
                 else:
                     write_values(tr, tc, np.take(self.table_c, code))
                 self.timings["shade"] += time.perf_counter() - t_b

@@ -163,3 +163,68 @@ def test_write_sources_match_the_tile_views():
                             later["mat"], later["face"], r0, c0, TILE, True, False)
     for k in ref:
         assert np.array_equal(later[k], ref[k]), k
+
+
+def test_coverage_kernels_give_the_numpy_window_and_tiles(monkeypatch):
+    """The coverage test's box and painting kernels against its numpy path on random
+    cameras (orthographic and perspective, framed, clipped by the image, odd sizes), for
+    per-triangle bounds (P = 3) and cluster bounds (P = 8, above 4096 triangles)."""
+    require("numba")
+    rng = np.random.default_rng(11)
+    cases = 0
+    for subdiv in (4, 40):
+        scene = meshes.satellite(subdivisions=subdiv)
+        caster = make_caster(scene, "numpy")
+        for i in range(25):
+            kv = _unit(rng.normal(size=3))
+            size = (int(rng.integers(9, 700)), int(rng.integers(9, 500)))
+            if i % 2:
+                pos = float(rng.uniform(15.0, 80.0)) * kv
+                cam = Camera(pos, look_at_rotation(pos, rng.normal(size=3)), *size,
+                             focal_length_mm=float(rng.uniform(20, 200)))
+            else:
+                cam = _ortho(kv, size, float(rng.uniform(3.0, 16.0)))
+            light = DirectionalLight([-0.7, 0.5, 0.5])
+            got = {}
+            for on in (True, False):
+                monkeypatch.setattr(kernels, "AVAILABLE", on)
+                try:
+                    r = render_module._Renderer(scene, cam, light, RenderOptions(), caster)
+                    got[on] = (r.window, r.cover)
+                except render_module.LeopolError as err:
+                    got[on] = str(err)
+            monkeypatch.setattr(kernels, "AVAILABLE", True)
+            if isinstance(got[True], str):
+                assert got[True] == got[False]
+                continue
+            (w1, c1), (w0, c0) = got[True], got[False]
+            assert w1 == w0
+            assert (c1 is None and c0 is None) or np.array_equal(c1, c0)
+            cases += c1 is not None and c1.any()
+    assert cases >= 30
+
+
+def test_coverage_sources_match_numpy_without_numba():
+    """The coverage kernels' Python sources against the numpy formulas, without numba."""
+    rng = np.random.default_rng(5)
+    # Small triangles (a few pixels) scattered over and beyond a 104 × 80 pixel window.
+    u = rng.uniform(-20, 120, (300, 1)) + rng.uniform(0, 6, (300, 3))
+    v = rng.uniform(-10, 100, (300, 1)) + rng.uniform(0, 6, (300, 3))
+    box = np.empty((4, 300))
+    kernels._box_bounds_py(u, v, box)
+    assert np.array_equal(box, np.stack([u.min(1), u.max(1), v.min(1), v.max(1)]))
+    c0, c1, r0, r1, th, tw, slack = 0, 104, 8, 88, 10, 13, 1e-6
+    count = np.zeros((th + 1, tw + 1), np.int64)
+    kernels._paint_tiles_py(box, c0, c1, r0, r1, th, tw, slack, TILE, count)
+    ref = np.zeros((th, tw), bool)
+    for k in range(300):
+        if not (box[1, k] >= c0 - slack and box[0, k] < c1 + slack
+                and box[3, k] >= r0 - slack and box[2, k] < r1 + slack):
+            continue
+        x0 = int(np.clip(np.floor((box[0, k] - slack - c0) / TILE), 0, tw - 1))
+        x1 = int(np.clip(np.floor((box[1, k] + slack - c0) / TILE), 0, tw - 1))
+        y0 = int(np.clip(np.floor((box[2, k] - slack - r0) / TILE), 0, th - 1))
+        y1 = int(np.clip(np.floor((box[3, k] + slack - r0) / TILE), 0, th - 1))
+        ref[y0:y1 + 1, x0:x1 + 1] = True
+    assert ref.any() and not ref.all()
+    assert np.array_equal(count[:th, :tw] > 0, ref)

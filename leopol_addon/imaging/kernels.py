@@ -129,6 +129,56 @@ def _write_tiles_py(tr, tc, tri, code, table, fidx_ext, midx_ext, s_img, mask, m
                     face[r, c] = fidx_ext[t]
 
 
+def _box_bounds_py(u, v, box):
+    """Rows u min, u max, v min, v max (into ``box`` (4, K)) of the K point sets (K, P)."""
+    for k in range(u.shape[0]):
+        ulo = uhi = u[k, 0]
+        vlo = vhi = v[k, 0]
+        for p in range(1, u.shape[1]):
+            ulo = min(ulo, u[k, p])
+            uhi = max(uhi, u[k, p])
+            vlo = min(vlo, v[k, p])
+            vhi = max(vhi, v[k, p])
+        box[0, k] = ulo
+        box[1, k] = uhi
+        box[2, k] = vlo
+        box[3, k] = vhi
+
+
+def _paint_tiles_py(box, c0, c1, r0, r1, th, tw, slack, tile, count):
+    """The renderer's coverage test (render.py, _window_and_coverage) for boxes (4, K):
+    tile ranges of the boxes overlapping the window, painted on a (th + 1, tw + 1) difference
+    array ``count`` (int64, zero) and summed up; the same float operations in the same order."""
+    inv = 1.0 / tile
+    for k in range(box.shape[1]):
+        if not (box[1, k] >= c0 - slack and box[0, k] < c1 + slack
+                and box[3, k] >= r0 - slack and box[2, k] < r1 + slack):
+            continue
+        q = np.empty(4)
+        q[0] = np.floor((box[0, k] + (-slack - c0)) * inv)
+        q[1] = np.floor((box[1, k] + (slack - c0)) * inv)
+        q[2] = np.floor((box[2, k] + (-slack - r0)) * inv)
+        q[3] = np.floor((box[3, k] + (slack - r0)) * inv)
+        for j in range(4):
+            top = tw - 1 if j < 2 else th - 1
+            if q[j] < 0.0:
+                q[j] = 0.0
+            if q[j] > top:
+                q[j] = top
+        x0, x1 = int(q[0]), int(q[1]) + 1
+        y0, y1 = int(q[2]), int(q[3]) + 1
+        count[y0, x0] += 1
+        count[y1, x1] += 1
+        count[y0, x1] -= 1
+        count[y1, x0] -= 1
+    for y in range(1, th + 1):
+        for x in range(tw + 1):
+            count[y, x] += count[y - 1, x]
+    for y in range(th + 1):
+        for x in range(1, tw + 1):
+            count[y, x] += count[y, x - 1]
+
+
 def _get(name: str):
     fn = _compiled.get(name)
     if fn is None:
@@ -161,3 +211,18 @@ def write_values(tr: NDArray, tc: NDArray, code: NDArray, table: NDArray, fidx_e
     """Compiled :func:`_write_tiles_py`: the Stokes values of whole tiles only."""
     _get("write_tiles")(tr, tc, code, code, table, fidx_ext, midx_ext, out["S"], out["mask"],
                         out["mat"], out["face"], r0, c0, tile, True, False)
+
+
+def box_bounds(u: NDArray, v: NDArray) -> NDArray:
+    """Compiled :func:`_box_bounds_py`: (4, K) float64."""
+    box = np.empty((4, u.shape[0]))
+    _get("box_bounds")(np.ascontiguousarray(u), np.ascontiguousarray(v), box)
+    return box
+
+
+def paint_tiles(box: NDArray, c0: int, c1: int, r0: int, r1: int, th: int, tw: int,
+                slack: float, tile: int) -> NDArray:
+    """Compiled :func:`_paint_tiles_py`: the (th, tw) bool coverage of the window's tiles."""
+    count = np.zeros((th + 1, tw + 1), np.int64)
+    _get("paint_tiles")(box, c0, c1, r0, r1, th, tw, slack, tile, count)
+    return count[:th, :tw] > 0

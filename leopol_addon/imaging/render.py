@@ -605,8 +605,9 @@ class _Renderer:
                 return (0, H, 0, W), None  # part of it behind the camera: no projected box
         # Each bound's box: rows u min, u max, v min, v max (column by column over the P
         # points: a reduction along a short axis is many times slower in numpy).
-        box = np.empty((4, u.shape[0]))
-        for row, a in ((0, u), (2, v)):
+        fast = kernels.enabled()
+        box = kernels.box_bounds(u, v) if fast else np.empty((4, u.shape[0]))
+        for row, a in (() if fast else ((0, u), (2, v))):
             lo, hi = box[row], box[row + 1]
             np.minimum(a[:, 0], a[:, 1], out=lo)
             np.maximum(a[:, 0], a[:, 1], out=hi)
@@ -629,6 +630,9 @@ class _Renderer:
         # box overlaps the window where floor(max) >= window start and floor(min) < end),
         # painted onto the TILE×TILE-pixel tiles with a 2-D difference array.
         slack = 1e-6
+        if fast:
+            return (r0, r1, c0, c1), kernels.paint_tiles(box, c0, c1, r0, r1, th, tw, slack,
+                                                         TILE)
         keep = (box[1] >= c0 - slack) & (box[0] < c1 + slack) & (box[3] >= r0 - slack) & \
             (box[2] < r1 + slack)
         rel = box if keep.all() else box[:, keep]  # all, unless the image clips the window

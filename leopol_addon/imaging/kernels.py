@@ -145,6 +145,16 @@ def _box_bounds_py(u, v, box):
         box[3, k] = vhi
 
 
+def _tile_index_py(x, inv, top):
+    """floor(x · inv) clipped to [0, top], as an int."""
+    q = np.floor(x * inv)
+    if q < 0.0:
+        q = 0.0
+    if q > top:
+        q = top
+    return int(q)
+
+
 def _paint_tiles_py(box, c0, c1, r0, r1, th, tw, slack, tile, count):
     """The renderer's coverage test (render.py, _window_and_coverage) for boxes (4, K):
     tile ranges of the boxes overlapping the window, painted on a (th + 1, tw + 1) difference
@@ -154,19 +164,10 @@ def _paint_tiles_py(box, c0, c1, r0, r1, th, tw, slack, tile, count):
         if not (box[1, k] >= c0 - slack and box[0, k] < c1 + slack
                 and box[3, k] >= r0 - slack and box[2, k] < r1 + slack):
             continue
-        q = np.empty(4)
-        q[0] = np.floor((box[0, k] + (-slack - c0)) * inv)
-        q[1] = np.floor((box[1, k] + (slack - c0)) * inv)
-        q[2] = np.floor((box[2, k] + (-slack - r0)) * inv)
-        q[3] = np.floor((box[3, k] + (slack - r0)) * inv)
-        for j in range(4):
-            top = tw - 1 if j < 2 else th - 1
-            if q[j] < 0.0:
-                q[j] = 0.0
-            if q[j] > top:
-                q[j] = top
-        x0, x1 = int(q[0]), int(q[1]) + 1
-        y0, y1 = int(q[2]), int(q[3]) + 1
+        x0 = _tile_index(box[0, k] + (-slack - c0), inv, tw - 1)
+        x1 = _tile_index(box[1, k] + (slack - c0), inv, tw - 1) + 1
+        y0 = _tile_index(box[2, k] + (-slack - r0), inv, th - 1)
+        y1 = _tile_index(box[3, k] + (slack - r0), inv, th - 1) + 1
         count[y0, x0] += 1
         count[y1, x1] += 1
         count[y0, x1] -= 1
@@ -177,6 +178,11 @@ def _paint_tiles_py(box, c0, c1, r0, r1, th, tw, slack, tile, count):
     for y in range(th + 1):
         for x in range(1, tw + 1):
             count[y, x] += count[y, x - 1]
+
+
+# Helpers called from inside kernels: the compiled version when numba is there, else the
+# Python one (so that the sources run as plain Python in the tests).
+_tile_index = _jit(_tile_index_py) if AVAILABLE else _tile_index_py
 
 
 def _get(name: str):

@@ -228,3 +228,27 @@ def test_coverage_sources_match_numpy_without_numba():
         ref[y0:y1 + 1, x0:x1 + 1] = True
     assert ref.any() and not ref.all()
     assert np.array_equal(count[:th, :tw] > 0, ref)
+
+
+def test_a_failing_kernel_build_falls_back_to_numpy(monkeypatch):
+    """If the kernels cannot be compiled or loaded (a broken numba install or cache), the
+    first render switches them off with a warning saying why and renders through numpy."""
+    scene = meshes.satellite(subdivisions=4)
+    cam = _ortho([0.9, -0.6, 0.5], (128, 96), 11.0)
+    light = DirectionalLight([-0.7, 0.5, 0.5])
+    monkeypatch.setattr(kernels, "AVAILABLE", False)
+    ref = render_stokes(scene, cam, light, RenderOptions(backend="numpy"))
+
+    def broken():
+        raise RuntimeError("cannot load the cache")
+
+    monkeypatch.setattr(kernels, "AVAILABLE", True)
+    monkeypatch.setattr(kernels, "_ready", False)
+    monkeypatch.setattr(kernels, "FAILURE", "")
+    monkeypatch.setattr(kernels, "_warm_up", broken)
+    with pytest.warns(RuntimeWarning, match="cannot load the cache"):
+        img = render_stokes(scene, cam, light, RenderOptions(backend="numpy"))
+    assert not kernels.AVAILABLE and "cannot load the cache" in kernels.FAILURE
+    assert img.metadata["render"]["compiled_kernels"] is False
+    for a, b in zip(_planes(img), _planes(ref), strict=True):
+        assert np.array_equal(a, b)

@@ -12,12 +12,13 @@ default) nothing changes: :data:`AVAILABLE` is False and the renderer uses numpy
 
 Set the environment variable ``LEOPOL_NUMBA=0`` to turn the kernels off. The first use in a
 process compiles them (about a second; cached on disk where the package directory is
-writable).
+writable and the module has its own name, :data:`_CACHE`).
 """
 
 from __future__ import annotations
 
 import os
+import warnings
 from typing import Any
 
 import numpy as np
@@ -36,10 +37,43 @@ AVAILABLE = numba is not None
 _compiled: dict[str, Any] = {}
 
 
+#: Why the kernels were switched off at their first use ("" while they work).
+FAILURE = ""
+_ready = False
+
+
 def enabled() -> bool:
-    """Whether the renderer should use the kernels (may be switched off at run time by
-    setting :data:`AVAILABLE` to False, e.g. in tests comparing both paths)."""
+    """Whether the renderer should use the kernels: numba importable, not switched off
+    (:data:`AVAILABLE`, e.g. by tests comparing both paths) and every kernel compiled (or
+    loaded from the cache) on tiny inputs of the renderer's types at the first call — if
+    that fails the kernels stay off for the process (:data:`FAILURE` says why) and the
+    renderer uses numpy."""
+    global AVAILABLE, FAILURE, _ready
+    if not AVAILABLE or _ready:
+        return AVAILABLE
+    try:
+        _warm_up()
+        _ready = True
+    except Exception as err:  # a broken numba install or cache: numpy instead
+        AVAILABLE, FAILURE = False, f"{type(err).__name__}: {err}"
+        warnings.warn(f"leopol: numba kernels switched off ({FAILURE})", RuntimeWarning,
+                      stacklevel=2)
     return AVAILABLE
+
+
+def _warm_up() -> None:
+    """Each kernel once on tiny inputs with the renderer's dtypes and layouts."""
+    i32, f32 = np.zeros(1, np.int32), np.zeros(1, np.float32)
+    tiles = np.zeros(1, np.int64)
+    shadow_prep(np.full(1, -1, np.int32), i32, np.zeros(1, bool), np.zeros((1, 3), np.float32),
+                np.zeros((1, 8), np.float32), f32, np.zeros(3, np.float32))
+    out = {"S": np.zeros((1, 1, 4), np.float32), "mask": np.zeros((1, 1), np.float32),
+           "mat": np.zeros((1, 1), np.int32), "face": np.zeros((1, 1), np.int32)}
+    write_tiles(tiles, tiles, np.full(1, -1, np.int32), np.full(1, -1, np.int32),
+                np.zeros((1, 4), np.float32), i32, i32, out, 0, 0, 1, True)
+    write_values(tiles, tiles, np.full(1, -1, np.int32), np.zeros((1, 4), np.float32), i32,
+                 i32, out, 0, 0, 1)
+    paint_tiles(box_bounds(np.zeros((1, 3)), np.zeros((1, 3))), 0, 8, 0, 8, 1, 1, 1e-6, 8)
 
 
 def describe() -> str:
@@ -49,8 +83,15 @@ def describe() -> str:
     return f"numba {numba.__version__} kernels on"
 
 
+#: numba's on-disk cache refers to this module by name: only where it is imported as
+#: ``leopol_addon.imaging.kernels`` (tests, command line, bpy-module tools) is it cached; the
+#: add-on inside Blender imports it under its extension's package, compiles it once per
+#: session and leaves the cache alone (loading a cache written under the other name fails).
+_CACHE = __name__ == "leopol_addon.imaging.kernels"
+
+
 def _jit(fn):
-    return numba.njit(cache=True, nogil=True, boundscheck=False)(fn)
+    return numba.njit(cache=_CACHE, nogil=True, boundscheck=False)(fn)
 
 
 def _shadow_prep_py(tri, code_of, cand_ext, o, geo, ndot_code, d0, d1, d2):

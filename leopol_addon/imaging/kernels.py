@@ -17,6 +17,7 @@ writable and the module has its own name, :data:`_CACHE`).
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import warnings
 from typing import Any
@@ -24,15 +25,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-try:  # pragma: no cover - depends on the environment
-    if os.environ.get("LEOPOL_NUMBA", "1") == "0":
-        raise ImportError("disabled by LEOPOL_NUMBA=0")
-    import numba
-except ImportError:
-    numba = None
-
-#: Whether the compiled kernels can be used (numba importable and not disabled).
-AVAILABLE = numba is not None
+#: Whether the compiled kernels can be used: numba installed and not disabled (it is
+#: imported at the first use, not with leopol: importing numba takes ~0.3 s).
+AVAILABLE = (os.environ.get("LEOPOL_NUMBA", "1") != "0"
+             and importlib.util.find_spec("numba") is not None)
 
 _compiled: dict[str, Any] = {}
 
@@ -80,6 +76,8 @@ def describe() -> str:
     """One line for reports and benchmarks: whether the kernels run, and which numba."""
     if not AVAILABLE:
         return "numba kernels off (numpy path)"
+    import numba
+
     return f"numba {numba.__version__} kernels on"
 
 
@@ -91,6 +89,8 @@ _CACHE = __name__ == "leopol_addon.imaging.kernels"
 
 
 def _jit(fn):
+    import numba
+
     return numba.njit(cache=_CACHE, nogil=True, boundscheck=False)(fn)
 
 
@@ -221,14 +221,17 @@ def _paint_tiles_py(box, c0, c1, r0, r1, th, tw, slack, tile, count):
             count[y, x] += count[y, x - 1]
 
 
-# Helpers called from inside kernels: the compiled version when numba is there, else the
-# Python one (so that the sources run as plain Python in the tests).
-_tile_index = _jit(_tile_index_py) if AVAILABLE else _tile_index_py
+# Helpers called from inside kernels: the Python one until the kernels are compiled (so that
+# the sources run as plain Python in the tests), then the compiled one (_get).
+_tile_index = _tile_index_py
 
 
 def _get(name: str):
+    global _tile_index
     fn = _compiled.get(name)
     if fn is None:
+        if _tile_index is _tile_index_py:
+            _tile_index = _jit(_tile_index_py)
         fn = _compiled[name] = _jit(globals()[f"_{name}_py"])
     return fn
 

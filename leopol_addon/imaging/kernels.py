@@ -7,12 +7,12 @@ over the batch (~15 passes); with the batched embree caster they cost ~25 % of t
 time. When the PyPI ``numba`` package is installed these kernels do the same work in one
 compiled pass each (``nogil``, so the renderer's two threads run them side by side), with
 the same float32 operations in the same order — the results are bitwise those of the numpy
-path (tests/test_imaging_render.py compares both). Without numba (inside Blender, by
+path (tests/test_imaging_kernels.py compares both). Without numba (inside Blender, by
 default) nothing changes: :data:`AVAILABLE` is False and the renderer uses numpy.
 
 Set the environment variable ``LEOPOL_NUMBA=0`` to turn the kernels off. The first use in a
-process compiles them (about a second; cached on disk where the package directory is
-writable and the module has its own name, :data:`_CACHE`).
+process compiles them (~1.5 s; or loads them from numba's on-disk cache in ~0.4 s where the
+package directory is writable and the module has its own name, :data:`_CACHE`).
 """
 
 from __future__ import annotations

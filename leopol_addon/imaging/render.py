@@ -464,6 +464,20 @@ def _tile_aligned(lo: int, hi: int, limit: int) -> tuple[int, int]:
     return max(hi - n, 0), hi
 
 
+def _box_bounds(u: NDArray, v: NDArray) -> NDArray:
+    """Rows u min, u max, v min, v max (4, K) of K point sets (K, P), column by column over
+    the P points (a reduction along a short axis is many times slower in numpy)."""
+    box = np.empty((4, u.shape[0]))
+    for row, a in ((0, u), (2, v)):
+        lo, hi = box[row], box[row + 1]
+        np.minimum(a[:, 0], a[:, 1], out=lo)
+        np.maximum(a[:, 0], a[:, 1], out=hi)
+        for k in range(2, a.shape[1]):
+            np.minimum(lo, a[:, k], out=lo)
+            np.maximum(hi, a[:, k], out=hi)
+    return box
+
+
 def _tile_view(a: NDArray, window: tuple[int, int, int, int]) -> NDArray:
     """(th, TILE, tw, TILE) view of the tile-aligned ``window`` (r0, r1, c0, c1) of a 2-D
     array (never a copy: setting ``shape`` raises if a view is impossible)."""
@@ -603,17 +617,9 @@ class _Renderer:
                 raise LeopolError("the target is behind the camera")
             if depth.min() <= 1e-9 * self.radius:
                 return (0, H, 0, W), None  # part of it behind the camera: no projected box
-        # Each bound's box: rows u min, u max, v min, v max (column by column over the P
-        # points: a reduction along a short axis is many times slower in numpy).
+        # Each bound's box: rows u min, u max, v min, v max.
         fast = kernels.enabled()
-        box = kernels.box_bounds(u, v) if fast else np.empty((4, u.shape[0]))
-        for row, a in (() if fast else ((0, u), (2, v))):
-            lo, hi = box[row], box[row + 1]
-            np.minimum(a[:, 0], a[:, 1], out=lo)
-            np.maximum(a[:, 0], a[:, 1], out=hi)
-            for k in range(2, a.shape[1]):
-                np.minimum(lo, a[:, k], out=lo)
-                np.maximum(hi, a[:, k], out=hi)
+        box = kernels.box_bounds(u, v) if fast else _box_bounds(u, v)
         c0 = max(int(math.floor(box[0].min())) - 1, 0)
         c1 = min(int(math.ceil(box[1].max())) + 1, W)
         r0 = max(int(math.floor(box[2].min())) - 1, 0)

@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import bpy
 import numpy as np
-from bpy.props import FloatProperty, StringProperty
+from bpy.props import StringProperty
 
 from ..leopol_addon.errors import LeopolError
 from . import common, orbit_ops, scene_adapter
@@ -158,7 +158,7 @@ def render(context: bpy.types.Context, output_dir: str = "", start: str = "", en
     return lc, geo, paths, warnings
 
 
-class LEOPOL_OT_render_light_curve(bpy.types.Operator):
+class LEOPOL_OT_render_light_curve(orbit_ops.PassRangeProperties, bpy.types.Operator):
     """Render the pass (leopol > Orbit > Pass) as a polarimetric light curve of the whole
     satellite: integrated S0, S1, S2, DOP and AoP versus time, CSV + plot PNG"""
 
@@ -171,12 +171,6 @@ class LEOPOL_OT_render_light_curve(bpy.types.Operator):
         description="Folder for the CSV, JSON and PNG; empty: the scene's leopol output folder")
     stem: StringProperty(name="File name", default="lightcurve", options={'SKIP_SAVE'},
                          description="File name stem of the outputs")
-    start: StringProperty(name="Start (UTC)", default="", options={'SKIP_SAVE'},
-                          description="First epoch, ISO 8601 UTC; empty: the scene's pass start")
-    end: StringProperty(name="End (UTC)", default="", options={'SKIP_SAVE'},
-                        description="Last epoch, ISO 8601 UTC; empty: the scene's pass end")
-    step_s: FloatProperty(name="Step", default=0.0, min=0.0, options={'SKIP_SAVE'},
-                          description="Step in seconds; 0: the scene's pass step")
 
     @classmethod
     def poll(cls, context: bpy.types.Context) -> bool:

@@ -742,13 +742,8 @@ class LEOPOL_OT_place_from_orbit(bpy.types.Operator):
         return common.run_guarded(self, body)
 
 
-class LEOPOL_OT_keyframe_pass(bpy.types.Operator):
-    """Keyframe the whole pass (leopol > Orbit > Pass) on scene frames, one frame per step:
-    Sun, camera, satellite attitude and wings, so the timeline scrubs through it"""
-
-    bl_idname = "leopol.keyframe_pass"
-    bl_label = "Keyframe Pass"
-    bl_options = {'REGISTER', 'UNDO'}
+class PassRangeProperties:
+    """Mixin: an operator's override of the scene's pass range (empty / 0: the scene's)."""
 
     start: StringProperty(name="Start (UTC)", default="", options={'SKIP_SAVE'},
                           description="First epoch, ISO 8601 UTC; empty: the scene's pass start")
@@ -756,6 +751,15 @@ class LEOPOL_OT_keyframe_pass(bpy.types.Operator):
                         description="Last epoch, ISO 8601 UTC; empty: the scene's pass end")
     step_s: FloatProperty(name="Step", default=0.0, min=0.0, options={'SKIP_SAVE'},
                           description="Step in seconds; 0: the scene's pass step")
+
+
+class LEOPOL_OT_keyframe_pass(PassRangeProperties, bpy.types.Operator):
+    """Keyframe the whole pass (leopol > Orbit > Pass) on scene frames, one frame per step:
+    Sun, camera, satellite attitude and wings, so the timeline scrubs through it"""
+
+    bl_idname = "leopol.keyframe_pass"
+    bl_label = "Keyframe Pass"
+    bl_options = {'REGISTER', 'UNDO'}
 
     @classmethod
     def poll(cls, context: bpy.types.Context) -> bool:

@@ -7,6 +7,8 @@ even where numba is missing (locally; CI requires it)."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from conftest import require
@@ -17,6 +19,8 @@ from leopol_addon.imaging.camera import Camera, look_at_rotation, rotation_from_
 from leopol_addon.imaging.lights import DirectionalLight
 from leopol_addon.imaging.raycast import make_caster
 from leopol_addon.imaging.render import TILE, RenderOptions, render_stokes
+from leopol_addon.optics import pbrdf
+from leopol_addon.optics.pbrdf import PBRDFOptions
 
 
 def _unit(v):
@@ -42,7 +46,7 @@ def _render_both(monkeypatch, scene, cam, light, **opts):
     def spy(self):
         image = run(self)
         if not flags:  # the first render (with kernels)
-            flags.update(prep=self.kernel_prep, write=self.kernel_write)
+            flags.update(prep=self.kernel_prep, write=self.kernel_write, rows=self.kernel_rows)
         return image
 
     monkeypatch.setattr(render_module._Renderer, "run", spy)
@@ -53,17 +57,37 @@ def _render_both(monkeypatch, scene, cam, light, **opts):
     return fast, slow, flags
 
 
+def _jittered(subdivisions, seed=2):
+    """The test satellite with its vertices moved by up to 0.2 mm and diffuse albedos: (nearly)
+    every triangle has a normal of its own, so the renderer keeps tables of exact (normal,
+    material) groups (more than T/4 groups) and evaluates their rows as the hits need them."""
+    s = meshes.satellite(subdivisions=subdivisions)
+    rng = np.random.default_rng(seed)
+    mats = tuple(dataclasses.replace(m, diffuse_albedo=0.1 + 0.2 * i)
+                 for i, m in enumerate(s.materials))
+    moved = s.vertices + rng.uniform(-2e-4, 2e-4, s.vertices.shape)
+    return dataclasses.replace(s, vertices=moved, materials=mats)
+
+
+SMITH_DIFFUSE = PBRDFOptions(shadowing="smith", diffuse=True)
 CASES = [
-    # (mesh subdivisions, camera, options, kernel passes expected (prep, write))
-    ("group tables, 1 thread", 6, "ortho", {"pipeline": False}, (True, True)),
-    ("group tables, 2 threads", 6, "ortho", {"chunk_rays": 2048}, (True, True)),
-    ("tiles over the border", 6, "ortho_odd", {"pipeline": False}, (True, False)),
-    ("adaptive 3x3", 6, "ortho", {"samples": 3, "adaptive": True}, (False, False)),
-    ("uniform 2x2", 6, "ortho", {"samples": 2, "chunk_rays": 4096}, (True, False)),
-    ("no shadows", 6, "ortho", {"shadows": False}, (False, True)),
+    # (mesh subdivisions (negative: jittered), camera, options, kernel passes expected
+    # (prep, write, rows))
+    ("group tables, 1 thread", 6, "ortho", {"pipeline": False}, (True, True, False)),
+    ("group tables, 2 threads", 6, "ortho", {"chunk_rays": 2048}, (True, True, False)),
+    ("tiles over the border", 6, "ortho_odd", {"pipeline": False}, (True, False, False)),
+    ("adaptive 3x3", 6, "ortho", {"samples": 3, "adaptive": True}, (False, False, False)),
+    ("uniform 2x2", 6, "ortho", {"samples": 2, "chunk_rays": 4096}, (True, False, False)),
+    ("no shadows", 6, "ortho", {"shadows": False}, (False, True, False)),
     ("per-triangle rows, deferred", 40, "far", {"fidelity": "per_face", "chunk_rays": 8192},
-     (False, True)),
-    ("per-sample", 6, "ortho", {"fidelity": "per_sample"}, (False, False)),
+     (False, True, False)),
+    ("per-sample", 6, "ortho", {"fidelity": "per_sample"}, (False, False, False)),
+    ("exact groups, rows at once", -6, "ortho", {"pipeline": False}, (True, True, True)),
+    ("exact groups, deferred rows, 2 threads", -24, "ortho", {}, (True, True, True)),
+    ("exact groups, lazy rows, Smith + diffuse, 2x2", -24, "ortho",
+     {"samples": 2, "chunk_rays": 1 << 16, "pbrdf": SMITH_DIFFUSE}, (True, False, True)),
+    ("exact groups, adaptive, Smith + diffuse", -24, "ortho",
+     {"samples": 2, "adaptive": True, "pbrdf": SMITH_DIFFUSE}, (False, False, True)),
 ]
 
 
@@ -73,7 +97,7 @@ def test_kernels_give_the_numpy_image_bit_for_bit(monkeypatch, label, subdiv, ca
     require("numba")
     require("embreex")
     assert kernels.AVAILABLE
-    scene = meshes.satellite(subdivisions=subdiv)
+    scene = meshes.satellite(subdivisions=subdiv) if subdiv > 0 else _jittered(-subdiv)
     kv = [0.9, -0.6, 0.5]
     light = DirectionalLight([-0.7, 0.5, 0.5])
     if camera == "far":
@@ -84,7 +108,7 @@ def test_kernels_give_the_numpy_image_bit_for_bit(monkeypatch, label, subdiv, ca
         cam = _ortho(kv, (301, 203), 6.0) if camera == "ortho_odd" else \
             _ortho(kv, (320, 256), 11.0)
     fast, slow, flags = _render_both(monkeypatch, scene, cam, light, backend="embree", **opts)
-    assert (flags["prep"], flags["write"]) == expect
+    assert (flags["prep"], flags["write"], flags["rows"]) == expect
     assert fast.S[..., 0].max() > 0
     for a, b in zip(_planes(fast), _planes(slow), strict=True):
         assert a.dtype == b.dtype and np.array_equal(a, b)
@@ -252,3 +276,71 @@ def test_a_failing_kernel_build_falls_back_to_numpy(monkeypatch):
     assert img.metadata["render"]["compiled_kernels"] is False
     for a, b in zip(_planes(img), _planes(ref), strict=True):
         assert np.array_equal(a, b)
+
+
+@pytest.mark.parametrize("shadowing,diffuse", [("none", False), ("smith", False),
+                                               ("none", True), ("smith", True)])
+def test_table_rows_kernel_gives_the_pbrdf_rows(shadowing, diffuse):
+    """The per-face row kernel (its Python source and, with numba, the compiled one) against
+    the pBRDF's trusted entry times cos θi · E, rounded to float32 like the renderer's numpy
+    path: normals over the whole sphere (about half of them facing away: exactly zero rows),
+    grazing ones (cos θ of 1e-13, 1e-7, 1e-3) and σ below the model's floor. The float64
+    steps are the same; only exp may round differently (libm against numpy's own), so the
+    float32 rows agree to 1 ulp, and where the pBRDF masks they are exactly zero."""
+    rng = np.random.default_rng(17)
+    ks, kv = _unit([0.3, -0.5, 0.8]), _unit([-0.2, 0.1, 0.97])
+    x_out = _unit(np.cross([0.0, 1.0, 0.0], kv))
+    normals = rng.normal(size=(400, 3)) + 0.6 * (ks + kv)  # about half face both
+    # Grazing: normals at cos θ = 1e-13, 1e-7, 1e-3 to k_s and to k_v.
+    for j, c in enumerate((1e-13, 1e-7, 1e-3)):
+        for k, tag in enumerate((ks, kv)):
+            perp = _unit(np.cross(tag, rng.normal(size=3)))
+            normals[6 * j + 2 * k] = c * tag + np.sqrt(1 - c * c) * perp
+    normals /= np.linalg.norm(normals, axis=1)[:, None]
+    mat_n, mat_k = np.array([1.2, 0.9, 2.6]), np.array([7.0, 0.0, 3.1])
+    sigma, rho = np.array([0.001, 0.12, 0.4]), np.array([0.0, 0.3, 0.8])
+    mi = rng.integers(0, 3, len(normals))
+    opts = PBRDFOptions(shadowing=shadowing, diffuse=diffuse)
+    terms = pbrdf.one_beta_terms(ks, kv, x_out, mat_n, mat_k)
+    s = pbrdf._stokes_one_beta(ks, kv, normals, mat_n, mat_k, sigma[mi], rho[mi], opts,
+                               (x_out, np.cross(kv, x_out)), mi)
+    cosi, e = normals @ ks, 1361.0
+    ref = np.multiply(s, (cosi * e)[:, None]).astype(np.float32)
+    assert (ref[:, 0] == 0).sum() > 100 and (ref[:, 0] > 0).sum() > 100
+    new = rng.permutation(len(normals))[:350]  # rows in any order; the others untouched
+    runs = [kernels._table_rows_py]
+    if kernels.AVAILABLE:
+        runs.append(lambda *a: kernels.table_rows(
+            a[0], a[1], a[2], a[3], a[4], terms, a[7], a[8], a[9], e, a[10], a[11]))
+    for fn in runs:
+        table = np.full((len(normals) + 1, 4), 7.0, np.float32)
+        known = np.zeros(len(normals), bool)
+        p = np.array([*terms.k_s, *terms.k_v, terms.hnorm, terms.c_out, terms.s_out, e])
+        fn(new, normals, mi, sigma, rho, terms.half, p, shadowing == "smith", diffuse, cosi,
+           table, known)
+        assert np.array_equal(known, np.isin(np.arange(len(normals)), new))
+        assert np.all(table[:-1][~known] == 7.0) and np.all(table[-1] == 7.0)
+        got = table[:-1][known]
+        want = ref[known]
+        np.testing.assert_array_max_ulp(got, want, maxulp=1)
+        assert np.array_equal(got == 0, want == 0)
+
+
+def test_project_bounds_source_matches_the_numpy_path():
+    """The coverage test's projection kernel (Python source) against the renderer's numpy
+    path: the same explicit sums, so the same boxes and least depth, bit for bit."""
+    rng = np.random.default_rng(8)
+    pts = rng.normal(size=(500, 8, 3)) * 5.0
+    a = rng.normal(size=(3, 3))
+    off_u, off_v = 123.4, -56.7
+    box = np.empty((4, 500))
+    dmin = kernels._project_bounds_py(pts, a, off_u, off_v, box)
+    x, y, z = pts[..., 0], pts[..., 1], pts[..., 2]
+    u, v, d = (x * a[0, j] + y * a[1, j] + z * a[2, j] for j in range(3))
+    u += off_u
+    v += off_v
+    assert dmin == d.min()
+    assert np.array_equal(box, render_module._box_bounds(u, v))
+    if kernels.AVAILABLE:
+        got, got_min = kernels.project_bounds(pts, a, off_u, off_v)
+        assert got_min == dmin and np.array_equal(got, box)

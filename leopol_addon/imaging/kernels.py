@@ -18,12 +18,23 @@ package directory is writable and the module has its own name, :data:`_CACHE`).
 from __future__ import annotations
 
 import importlib.util
+import math
 import os
 import warnings
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+
+from ..optics.pbrdf import COS_FLOOR as _COS_FLOOR
+from ..optics.pbrdf import HORIZON_COS as _HORIZON_COS
+from ..optics.pbrdf import OneBetaTerms
+from ..optics.spec import SIGMA_FLOOR as _SIGMA_FLOOR
+
+# Constants as numpy's path computes them (np.sqrt(2.0), 2.0 * np.pi, np.sqrt(np.pi)).
+_SQRT2 = math.sqrt(2.0)
+_TWO_PI = 2.0 * math.pi
+_SQRT_PI = math.sqrt(math.pi)
 
 #: Whether the compiled kernels can be used: numba installed and not disabled (it is
 #: imported at the first use, not with leopol: importing numba takes ~0.3 s).
@@ -70,6 +81,11 @@ def _warm_up() -> None:
     write_values(tiles, tiles, np.full(1, -1, np.int32), np.zeros((1, 4), np.float32), i32,
                  i32, out, 0, 0, 1)
     paint_tiles(box_bounds(np.zeros((1, 3)), np.zeros((1, 3))), 0, 8, 0, 8, 1, 1, 1e-6, 8)
+    project_bounds(np.zeros((1, 3, 3)), np.eye(3), 0.0, 0.0)
+    terms = OneBetaTerms((0.0, 0.0, 1.0), (0.0, 0.6, 0.8), 1.0, 1.0, 0.0, np.zeros((2, 1)))
+    table_rows(np.zeros(1, np.int64), np.array([[0.0, 0.0, 1.0]]), np.zeros(1, np.int64),
+               np.ones(1), np.zeros(1), terms, True, True, np.ones(1), 1.0,
+               np.zeros((2, 4), np.float32), np.zeros(1, bool))
 
 
 def describe() -> str:
@@ -170,6 +186,137 @@ def _write_tiles_py(tr, tc, tri, code, table, fidx_ext, midx_ext, s_img, mask, m
                     face[r, c] = fidx_ext[t]
 
 
+def _erf_py(x):
+    """pbrdf._erf on one float (the Numerical Recipes erfc fit), operation for operation."""
+    z = abs(x)
+    t = 1.0 / (1.0 + 0.5 * z)
+    poly = -z * z - 1.26551223 + t * (1.00002368 + t * (0.37409196 + t * (0.09678418 + t * (
+        -0.18628806 + t * (0.27886807 + t * (-1.13520398 + t * (1.48851587 + t * (
+            -0.82215223 + t * 0.17087277))))))))
+    erfc = t * math.exp(poly)
+    return 1.0 - erfc if x >= 0 else erfc - 1.0
+
+
+def _smith_g1_py(cos_theta, sigma):
+    """pbrdf.smith_g1 on one cos θ and one (floored) σ, operation for operation."""
+    c = min(max(cos_theta, -1.0), 1.0)
+    if not c > 0:
+        return 0.0
+    sin = math.sqrt(max(1.0 - c * c, 0.0))
+    if not sin > 0:
+        return 1.0  # a = inf: Λ = 0
+    a = c / (_SQRT2 * sigma * sin)
+    if not (math.isfinite(a) and a > 0):
+        if not math.isfinite(a):
+            return 1.0
+        a_safe = 1.0
+    else:
+        a_safe = a
+    lam = 0.5 * (_erf(a_safe) - 1.0) + math.exp(-a_safe * a_safe) / (2.0 * a_safe * _SQRT_PI)
+    return 1.0 / (1.0 + max(lam, 0.0))
+
+
+def _table_rows_py(new, normals, row_mat, sigma_m, rho_m, half, p, smith, diffuse, cosi,
+                   table, known):
+    """The renderer's per-face table rows ``new``: the pBRDF Stokes vector of each row's
+    normal and material at one k_s, one k_v (pbrdf._stokes_one_beta's per-row steps in the
+    same order, with its one-row terms: ``p`` = (k_s, k_v, hnorm, c_out, s_out, E), ``half``
+    (2, M)), times cos θi · E (``cosi`` per row), rounded to float32 into ``table``; each row
+    then marked ``known``."""
+    ks0, ks1, ks2, kv0, kv1, kv2 = p[0], p[1], p[2], p[3], p[4], p[5]
+    hnorm, c_out, s_out, e = p[6], p[7], p[8], p[9]
+    for j in range(new.shape[0]):
+        r = new[j]
+        n0 = normals[r, 0]
+        n1 = normals[r, 1]
+        n2 = normals[r, 2]
+        ci = ks0 * n0
+        ci += ks1 * n1
+        ci += ks2 * n2
+        cr = kv0 * n0
+        cr += kv1 * n1
+        cr += kv2 * n2
+        m = row_mat[r]
+        valid = ci > _HORIZON_COS and cr > _HORIZON_COS
+        scale = 0.0
+        if valid:
+            ca = ci + cr
+            ca /= hnorm
+            ca = min(ca, 1.0)
+            c2 = ca * ca
+            sg = max(sigma_m[m], _SIGMA_FLOOR)
+            s2 = sg * sg
+            d = max(1.0 - c2, 0.0)
+            d /= c2
+            d = -d
+            d /= 2.0 * s2
+            d = math.exp(d)
+            den = _TWO_PI * s2
+            den *= c2
+            den *= c2
+            d /= den
+            den = 4.0 * max(ci, _COS_FLOOR)
+            den *= max(cr, _COS_FLOOR)
+            d /= den
+            if smith:
+                d *= _smith_g1(ci, sg)
+                d *= _smith_g1(cr, sg)
+            scale = d
+        a = half[0, m] * scale
+        b = half[1, m] * scale
+        s2_ = b * -s_out
+        b *= c_out
+        if diffuse:
+            a += rho_m[m] / math.pi if valid else 0.0
+        f = cosi[r] * e
+        table[r, 0] = np.float32(a * f)
+        table[r, 1] = np.float32(b * f)
+        table[r, 2] = np.float32(s2_ * f)
+        table[r, 3] = np.float32(0.0 * f)
+        known[r] = True
+
+
+def _project_bounds_py(pts, a, off_u, off_v, box):
+    """The orthographic coverage test's projection and bounds in one pass: for each point set
+    k of ``pts`` (K, P, 3), u = x a00 + y a10 + z a20 + off_u and v likewise (a's columns 0
+    and 1; summed in that order, as the renderer's numpy path), their box into ``box``
+    (4, K): u min, u max, v min, v max; returns the least x a02 + y a12 + z a22 (depth)."""
+    a00, a10, a20 = a[0, 0], a[1, 0], a[2, 0]
+    a01, a11, a21 = a[0, 1], a[1, 1], a[2, 1]
+    a02, a12, a22 = a[0, 2], a[1, 2], a[2, 2]
+    dmin = np.inf
+    for k in range(pts.shape[0]):
+        for p in range(pts.shape[1]):
+            x = pts[k, p, 0]
+            y = pts[k, p, 1]
+            z = pts[k, p, 2]
+            u = x * a00
+            u += y * a10
+            u += z * a20
+            u += off_u
+            v = x * a01
+            v += y * a11
+            v += z * a21
+            v += off_v
+            d = x * a02
+            d += y * a12
+            d += z * a22
+            dmin = min(dmin, d)
+            if p == 0:
+                ulo = uhi = u
+                vlo = vhi = v
+            else:
+                ulo = min(ulo, u)
+                uhi = max(uhi, u)
+                vlo = min(vlo, v)
+                vhi = max(vhi, v)
+        box[0, k] = ulo
+        box[1, k] = uhi
+        box[2, k] = vlo
+        box[3, k] = vhi
+    return dmin
+
+
 def _box_bounds_py(u, v, box):
     """Rows u min, u max, v min, v max (into ``box`` (4, K)) of the K point sets (K, P)."""
     for k in range(u.shape[0]):
@@ -221,18 +368,23 @@ def _paint_tiles_py(box, c0, c1, r0, r1, th, tw, slack, tile, count):
             count[y, x] += count[y, x - 1]
 
 
-# Helpers called from inside kernels: the Python one until the kernels are compiled (so that
-# the sources run as plain Python in the tests), then the compiled one (_get).
+# Helpers called from inside kernels: the Python ones until the kernels are compiled (so that
+# the sources run as plain Python in the tests), then the compiled ones (_get), in this order
+# (a helper may call those before it).
+_HELPERS = ("erf", "smith_g1", "tile_index")
+_erf = _erf_py
+_smith_g1 = _smith_g1_py
 _tile_index = _tile_index_py
 
 
 def _get(name: str):
-    global _tile_index
     fn = _compiled.get(name)
     if fn is None:
-        if _tile_index is _tile_index_py:
-            _tile_index = _jit(_tile_index_py)
-        fn = _compiled[name] = _jit(globals()[f"_{name}_py"])
+        g = globals()
+        for helper in _HELPERS:
+            if g[f"_{helper}"] is g[f"_{helper}_py"]:
+                g[f"_{helper}"] = _jit(g[f"_{helper}_py"])
+        fn = _compiled[name] = _jit(g[f"_{name}_py"])
     return fn
 
 
@@ -261,6 +413,28 @@ def write_values(tr: NDArray, tc: NDArray, code: NDArray, table: NDArray, fidx_e
     """Compiled :func:`_write_tiles_py`: the Stokes values of whole tiles only."""
     _get("write_tiles")(tr, tc, code, code, table, fidx_ext, midx_ext, out["S"], out["mask"],
                         out["mat"], out["face"], r0, c0, tile, True, False)
+
+
+def table_rows(new: NDArray, normals: NDArray, row_mat: NDArray, sigma_m: NDArray,
+               rho_m: NDArray, terms: OneBetaTerms, smith: bool, diffuse: bool,
+               cosi: NDArray, e: float, table: NDArray, known: NDArray) -> None:
+    """Compiled :func:`_table_rows_py`: rows ``new`` (k,) int64 of ``table`` (G + 1, 4)
+    float32 from the (G, 3) float64 ``normals``, (G,) int64 materials ``row_mat``, per-material
+    σ and diffuse albedo ``sigma_m``, ``rho_m`` (M,) float64, the call's
+    :class:`~leopol_addon.optics.pbrdf.OneBetaTerms`, the options (Smith shadowing, diffuse
+    term), (G,) float64 cos θi ``cosi`` and the irradiance ``e``; ``known`` (G,) bool."""
+    p = np.array([*terms.k_s, *terms.k_v, terms.hnorm, terms.c_out, terms.s_out, e])
+    _get("table_rows")(new, normals, row_mat, sigma_m, rho_m, terms.half, p, smith, diffuse,
+                       cosi, table, known)
+
+
+def project_bounds(pts: NDArray, a: NDArray, off_u: float, off_v: float
+                   ) -> tuple[NDArray, float]:
+    """Compiled :func:`_project_bounds_py`: (box (4, K) float64, least depth term)."""
+    box = np.empty((4, pts.shape[0]))
+    dmin = _get("project_bounds")(pts, np.ascontiguousarray(a, dtype=np.float64),
+                                  float(off_u), float(off_v), box)
+    return box, float(dmin)
 
 
 def box_bounds(u: NDArray, v: NDArray) -> NDArray:

@@ -66,9 +66,11 @@ from .. import __version__
 from ..errors import LeopolError
 from ..optics.pbrdf import (
     PAPER_MODE,
+    OneBetaTerms,
     PBRDFOptions,
     _check_constants,
     _stokes_unpolarized_trusted,
+    one_beta_terms,
     pbrdf_stokes_unpolarized,
 )
 from . import kernels
@@ -439,7 +441,7 @@ def _unit_rows(v: NDArray, nonzero_only: bool = False) -> bool:
 def _unit_row(v: NDArray) -> bool:
     """:func:`_unit_rows` of one float64 3-vector, in Python floats (the same IEEE
     operations, in the same order)."""
-    x, y, z = (float(c) for c in v)
+    x, y, z = np.asarray(v, dtype=float).reshape(3).tolist()
     norm = math.sqrt(x * x + y * y + z * z)
     return math.isfinite(norm) and abs(norm - 1.0) < 1e-12
 
@@ -448,8 +450,8 @@ def _stokes_basis1(y_cam: NDArray, k_v: NDArray) -> tuple[NDArray, NDArray]:
     """:meth:`Camera.stokes_basis` of one float64 k_v row as (1, 3) arrays, in Python floats
     (the same IEEE operations in the same order as its np.cross / np.linalg.norm: bitwise
     the same values, without the array calls' fixed cost)."""
-    a0, a1, a2 = (float(c) for c in y_cam)
-    b0, b1, b2 = (float(c) for c in k_v)
+    a0, a1, a2 = np.asarray(y_cam, dtype=float).reshape(3).tolist()
+    b0, b1, b2 = np.asarray(k_v, dtype=float).reshape(3).tolist()
     x0, x1, x2 = a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
     norm = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
     x0, x1, x2 = x0 / norm, x1 / norm, x2 / norm
@@ -517,6 +519,7 @@ class _Renderer:
         self._tls = threading.local()
         self._tallies: list[_Tally] = []
         self._rows_lock = threading.Lock()
+        self.kernel_rows = False  # rows by kernels.table_rows (set when used)
         self._validate_inputs()
         start = time.perf_counter()
         built = caster is None
@@ -599,6 +602,7 @@ class _Renderer:
         cam = self.camera
         H, W = cam.height, cam.width
         pts = self.tab.bound_points  # (K, P, 3)
+        fast = kernels.enabled()
         if cam.is_orthographic:
             # Camera.project's affine map as one (N, 3) @ (3, 3) product: u, v in pixels,
             # minus the depth (exact to rounding; the tiles below keep 1e-6 px of slack).
@@ -606,10 +610,19 @@ class _Renderer:
             rot = cam.rotation
             a = rot * np.array([1.0 / pix, -1.0 / pix, 1.0])
             b = cam.position @ a
-            uvd = pts.reshape(-1, 3) @ a
-            u = (uvd[:, 0] + (0.5 * W - sx - b[0])).reshape(pts.shape[:2])
-            v = (uvd[:, 1] + (0.5 * H + sy - b[1])).reshape(pts.shape[:2])
-            if not uvd[:, 2].min() < b[2]:  # every point at depth >= 0 behind the camera
+            off_u, off_v = 0.5 * W - sx - b[0], 0.5 * H + sy - b[1]
+            if fast:  # projection and boxes in one compiled pass, the same sums
+                box, dmin = kernels.project_bounds(pts, a, off_u, off_v)
+            else:
+                # ((x a0j + y a1j) + z a2j) column by column (explicit sums, not a BLAS
+                # product, so that the kernel reproduces them).
+                x, y, z = pts[..., 0], pts[..., 1], pts[..., 2]
+                u, v, d = (x * a[0, j] + y * a[1, j] + z * a[2, j] for j in range(3))
+                u += off_u
+                v += off_v
+                dmin = float(d.min())
+                box = _box_bounds(u, v)
+            if not dmin < b[2]:  # every point at depth >= 0 behind the camera
                 raise LeopolError("the target is behind the camera")
         else:
             u, v, depth = (a.reshape(pts.shape[:2]) for a in cam.project(pts.reshape(-1, 3)))
@@ -617,9 +630,8 @@ class _Renderer:
                 raise LeopolError("the target is behind the camera")
             if depth.min() <= 1e-9 * self.radius:
                 return (0, H, 0, W), None  # part of it behind the camera: no projected box
-        # Each bound's box: rows u min, u max, v min, v max.
-        fast = kernels.enabled()
-        box = kernels.box_bounds(u, v) if fast else _box_bounds(u, v)
+            # Each bound's box: rows u min, u max, v min, v max.
+            box = kernels.box_bounds(u, v) if fast else _box_bounds(u, v)
         c0 = max(int(math.floor(box[0].min())) - 1, 0)
         c1 = min(int(math.ceil(box[1].max())) + 1, W)
         r0 = max(int(math.floor(box[2].min())) - 1, 0)
@@ -727,6 +739,7 @@ class _Renderer:
         self.defer = False  # single thread: rows of lit codes collected, evaluated once
         self._trusted: bool | None = None  # pBRDF inputs validated once (_inputs_trusted)
         self._basis1: tuple[NDArray, NDArray] | None = None  # the Stokes basis of one k_v
+        self._terms: OneBetaTerms | bool | None = None  # the pBRDF's one-row terms
         if cam.is_orthographic and self.light.is_distant:
             if self._group_tables():
                 return
@@ -1094,7 +1107,6 @@ class _Renderer:
         self.counts["faces_evaluated"] += len(new)
         if not len(new):
             return
-        mi = self.row_mat[new]
 
         def rows(a: NDArray) -> NDArray:
             # A direction common to all rows goes in as one (1, 3) row: the model then
@@ -1108,12 +1120,28 @@ class _Renderer:
             basis = self._basis1
         else:
             basis = self.camera.stokes_basis(kv)
+        trusted = self._inputs_trusted()
+        if trusted and self._terms is None:
+            # One k_s and one k_v (_inputs_trusted): the pBRDF's one-row terms once per render.
+            self._terms = one_beta_terms(self.row_ks, self.row_kv, basis[0], self.mat_n,
+                                         self.mat_k) or False
+        if trusted and self._terms:
+            if np.ndim(self.row_e) == 0 and kernels.enabled():
+                # The rows in one compiled pass (pbrdf._stokes_one_beta's steps).
+                self.kernel_rows = True
+                kernels.table_rows(new, self.row_normals, self.row_mat, self.mat_sigma,
+                                   self.mat_rho, self._terms,
+                                   self.opt.pbrdf.shadowing == "smith", self.opt.pbrdf.diffuse,
+                                   self.row_cosi, self.row_e, self.table32, self.known)
+                return
+        mi = self.row_mat[new]
         e = self.row_e if np.ndim(self.row_e) == 0 else self.row_e[new]
-        if self._inputs_trusted():
+        if trusted:
             # Validated once per render (_inputs_trusted): no per-call checks.
             s = _stokes_unpolarized_trusted(
                 rows(self.row_ks), kv, self.row_normals[new], self.mat_n, self.mat_k,
-                self.mat_sigma[mi], self.mat_rho[mi], self.opt.pbrdf, basis, nk_index=mi)
+                self.mat_sigma[mi], self.mat_rho[mi], self.opt.pbrdf, basis, nk_index=mi,
+                terms=self._terms or None)
         else:
             s = pbrdf_stokes_unpolarized(
                 rows(self.row_ks), kv, self.row_normals[new], self.mat_n[mi], self.mat_k[mi],
@@ -1452,7 +1480,7 @@ class _Renderer:
                        "window_rows_cols": list(self.window),
                        "n_triangles": self.scene.n_triangles,
                        "threads": 2 if self.stats.pipelined else 1,
-                       "compiled_kernels": bool(self.kernel_prep or self.kernel_write)},
+                       "compiled_kernels": kernels.enabled()},
             "target_bounds_m": [self.lo.tolist(), self.hi.tolist()],
         }
 

@@ -378,7 +378,8 @@ def pbrdf_stokes_unpolarized(
 def _stokes_unpolarized_trusted(k_s: NDArray, k_v: NDArray, normal: NDArray, n: NDArray,
                                 k: NDArray, sigma: NDArray, diffuse_albedo: NDArray,
                                 options: PBRDFOptions, out_basis: Basis,
-                                nk_index: NDArray | None = None) -> NDArray[np.float64]:
+                                nk_index: NDArray | None = None,
+                                terms: OneBetaTerms | None = None) -> NDArray[np.float64]:
     """:func:`pbrdf_stokes_unpolarized` without its input validation, for callers that
     validated their inputs once (the renderer: once per render, not once per call).
 
@@ -388,10 +389,12 @@ def _stokes_unpolarized_trusted(k_s: NDArray, k_v: NDArray, normal: NDArray, n: 
     ``diffuse_albedo`` float64 arrays that pass :func:`_check_constants` (σ is clamped here
     again, idempotently), ``options`` a :class:`PBRDFOptions` and ``out_basis`` an (x, y)
     pair right-handed with ``k_v`` (not checked). ``nk_index``: ``n`` and ``k`` per material,
-    row i using entry ``nk_index[i]`` (the same values as ``n[nk_index]``, ``k[nk_index]``)."""
+    row i using entry ``nk_index[i]`` (the same values as ``n[nk_index]``, ``k[nk_index]``);
+    ``terms``: :func:`one_beta_terms` of these k_s, k_v, out-basis and materials, kept by a
+    caller that makes several calls."""
     if nk_index is not None:
         out = _stokes_one_beta(k_s, k_v, normal, n, k, sigma, diffuse_albedo, options,
-                               out_basis, nk_index)
+                               out_basis, nk_index, terms)
         if out is not None:
             return out
     return _stokes_from_parts(*_parts_checked(
@@ -400,28 +403,27 @@ def _stokes_unpolarized_trusted(k_s: NDArray, k_v: NDArray, normal: NDArray, n: 
         nk_index=nk_index))
 
 
-def _stokes_one_beta(k_s: NDArray, k_v: NDArray, normal: NDArray, n: NDArray, k: NDArray,
-                     sigma: NDArray, rho: NDArray, options: PBRDFOptions, out_basis: Basis,
-                     nk_index: NDArray) -> NDArray[np.float64] | None:
-    """The trusted entry for its common case, with a small fixed cost: one k_s, one k_v and one
-    out-basis x (size-3 arrays), (R, 3) normals, per-material ``n``, ``k`` (M,) with
-    ``nk_index`` (R,), ``sigma`` and ``rho`` (R,) or scalars; else (or for a degenerate β or
-    facet basis) None, and the caller takes the general path.
+@dataclass(frozen=True)
+class OneBetaTerms:
+    """The one-row terms of the trusted entry's common case (one k_s, one k_v, one out-basis
+    x), shared by every row of a call: the rows then need only their normal and material.
+    ``k_s``, ``k_v``: the directions as Python floats; ``hnorm`` = |k_s + k_v|; ``c_out``,
+    ``s_out``: cos 2ψ, sin 2ψ of the rotation from the facet s/p basis into the out-basis;
+    ``half``: (2, M) 0.5 (Rs ± Rp) per material at β."""
 
-    Bitwise the same as :func:`_parts_checked` + :func:`_stokes_from_parts`: the same IEEE
-    operations in the same order on the same values, with the one-row terms (β, the facet
-    s/p basis, the out-beam rotation) in Python floats (double precision, correctly rounded
-    sqrt, as numpy's), cos θi and cos θr evaluated as one (2, R) array, and the per-material
-    Fresnel terms 0.5 (Rs ± Rp) gathered by row instead of Rs and Rp. Where the general path
-    masks (``n·k <= 0``) it also gives exactly 0; within the valid rows cos α > 0, so its
-    ``cos α > 0`` selection is the identity there."""
-    x_out = np.asarray(out_basis[0])
-    rows = normal.shape[0] if normal.ndim == 2 else -1
-    if (rows < 1 or normal.shape[1] != 3 or n.ndim != 1 or k.shape != n.shape
-            or nk_index.shape != (rows,)
-            or any(v.ndim > 2 or v.size != 3 or v.shape[-1] != 3 for v in (k_s, k_v, x_out))
-            or any(np.ndim(v) > 1 or np.size(v) not in (1, rows) for v in (sigma, rho))):
-        return None
+    k_s: tuple[float, float, float]
+    k_v: tuple[float, float, float]
+    hnorm: float
+    c_out: float
+    s_out: float
+    half: NDArray[np.float64]
+
+
+def one_beta_terms(k_s: NDArray, k_v: NDArray, x_out: NDArray, n: NDArray,
+                   k: NDArray) -> OneBetaTerms | None:
+    """:class:`OneBetaTerms` of one k_s, one k_v and one out-basis x (size-3 float64 arrays)
+    and the materials' ``n``, ``k`` (M,); None for a degenerate β or facet basis
+    (backscatter, forward scatter: the general path's fallbacks)."""
     ks0, ks1, ks2 = k_s.reshape(3).tolist()
     kv0, kv1, kv2 = k_v.reshape(3).tolist()
     x0, x1, x2 = x_out.reshape(3).tolist()
@@ -432,19 +434,49 @@ def _stokes_one_beta(k_s: NDArray, k_v: NDArray, normal: NDArray, n: NDArray, k:
     q0, q1, q2 = ks1 * kv2 - ks2 * kv1, ks2 * kv0 - ks0 * kv2, ks0 * kv1 - ks1 * kv0
     q_norm = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2)
     if not (hnorm > 0 and q_norm > _DEGENERATE):
-        return None  # backscatter or forward scatter: the general path's fallbacks
+        return None
     cos_beta = min(0.5 * hnorm, 1.0)
     inv = 1.0 / q_norm
     f0, f1, f2 = q0 * inv, q1 * inv, q2 * inv
     p0, p1, p2 = kv1 * f2 - kv2 * f1, kv2 * f0 - kv0 * f2, kv0 * f1 - kv1 * f0
     cx = x0 * f0 + x1 * f1 + x2 * f2
     sx = x0 * p0 + x1 * p1 + x2 * p2
-    c_out, s_out = cx * cx - sx * sx, 2.0 * cx * sx
-
     # Fresnel once per material (fresnel_amplitudes of the broadcast cos β), 0.5 (Rs ± Rp).
-    half = half_sum_diff_one_beta(cos_beta, n, k)
+    return OneBetaTerms((ks0, ks1, ks2), (kv0, kv1, kv2), hnorm, cx * cx - sx * sx,
+                        2.0 * cx * sx, half_sum_diff_one_beta(cos_beta, n, k))
 
-    k_rows = ((ks0, ks1, ks2), (kv0, kv1, kv2))
+
+def _stokes_one_beta(k_s: NDArray, k_v: NDArray, normal: NDArray, n: NDArray, k: NDArray,
+                     sigma: NDArray, rho: NDArray, options: PBRDFOptions, out_basis: Basis,
+                     nk_index: NDArray, terms: OneBetaTerms | None = None
+                     ) -> NDArray[np.float64] | None:
+    """The trusted entry for its common case, with a small fixed cost: one k_s, one k_v and one
+    out-basis x (size-3 arrays), (R, 3) normals, per-material ``n``, ``k`` (M,) with
+    ``nk_index`` (R,), ``sigma`` and ``rho`` (R,) or scalars; else (or for a degenerate β or
+    facet basis) None, and the caller takes the general path. ``terms``: their
+    :func:`one_beta_terms`, when the caller keeps them across calls.
+
+    Bitwise the same as :func:`_parts_checked` + :func:`_stokes_from_parts`: the same IEEE
+    operations in the same order on the same values, with the one-row terms (β, the facet
+    s/p basis, the out-beam rotation) in Python floats (double precision, correctly rounded
+    sqrt, as numpy's), cos θi and cos θr evaluated as one (2, R) array, and the per-material
+    Fresnel terms 0.5 (Rs ± Rp) gathered by row instead of Rs and Rp. Where the general path
+    masks (``n·k <= 0``) it also gives exactly 0; within the valid rows cos α > 0, so its
+    ``cos α > 0`` selection is the identity there. The per-row steps are mirrored, operation
+    for operation, by the compiled ``imaging.kernels.table_rows``."""
+    x_out = np.asarray(out_basis[0])
+    rows = normal.shape[0] if normal.ndim == 2 else -1
+    if (rows < 1 or normal.shape[1] != 3 or n.ndim != 1 or k.shape != n.shape
+            or nk_index.shape != (rows,)
+            or any(v.ndim > 2 or v.size != 3 or v.shape[-1] != 3 for v in (k_s, k_v, x_out))
+            or any(np.ndim(v) > 1 or np.size(v) not in (1, rows) for v in (sigma, rho))):
+        return None
+    if terms is None:
+        terms = one_beta_terms(k_s, k_v, x_out, n, k)
+        if terms is None:
+            return None
+    hnorm, c_out, s_out, half = terms.hnorm, terms.c_out, terms.s_out, terms.half
+    k_rows = (terms.k_s, terms.k_v)
     sig = np.broadcast_to(np.maximum(sigma, SIGMA_FLOOR), (rows,))
     smith = options.shadowing == "smith"
     rho_d = np.broadcast_to(np.divide(rho, np.pi), (rows,)) if options.diffuse else None

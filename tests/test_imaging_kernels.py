@@ -124,6 +124,7 @@ def test_shadow_prep_source_matches_the_numpy_formulas():
     light = DirectionalLight([-0.7, 0.5, 0.5])
     caster = make_caster(scene, "numpy")
     r = render_module._Renderer(scene, cam, light, RenderOptions(pipeline=False), caster)
+    r._prepare_tables()
     assert r.code_of is not None
     th, tw = r.cover.shape
     luts = r._tile_luts(np.array([[0.5, 0.5]]), th, tw)

@@ -82,6 +82,7 @@ def _warm_up() -> None:
                  i32, out, 0, 0, 1)
     paint_tiles(box_bounds(np.zeros((1, 3)), np.zeros((1, 3))), 0, 8, 0, 8, 1, 1, 1e-6, 8)
     project_bounds(np.zeros((1, 3, 3)), np.eye(3), 0.0, 0.0)
+    group_setup(np.zeros((1, 3)), np.zeros(3), np.zeros(3))
     terms = OneBetaTerms((0.0, 0.0, 1.0), (0.0, 0.6, 0.8), 1.0, 1.0, 0.0, np.zeros((2, 1)))
     table_rows(np.zeros(1, np.int64), np.array([[0.0, 0.0, 1.0]]), np.zeros(1, np.int64),
                np.ones(1), np.zeros(1), terms, True, True, np.ones(1), 1.0,
@@ -317,6 +318,27 @@ def _project_bounds_py(pts, a, off_u, off_v, box):
     return dmin
 
 
+def _group_setup_py(normals, z0, z1, z2, k0, k1, k2, cosi, ndot, cand_ext):
+    """Per-render columns of the exact-group tables (orthographic camera, distant light) in
+    one pass over the (G, 3) normals: cos θi = n·k_s into ``cosi`` (G,) float64, −n·z as
+    float32 into ``ndot`` (G,), and ``cand_ext`` (G + 1,): n·z > 0 and n·k_s > 0, then False.
+    Dot products summed ((n0 a0 + n1 a1) + n2 a2), as the renderer's numpy path."""
+    for r in range(normals.shape[0]):
+        n0 = normals[r, 0]
+        n1 = normals[r, 1]
+        n2 = normals[r, 2]
+        cv = n0 * z0
+        cv += n1 * z1
+        cv += n2 * z2
+        ci = n0 * k0
+        ci += n1 * k1
+        ci += n2 * k2
+        cosi[r] = ci
+        ndot[r] = np.float32(-cv)
+        cand_ext[r] = cv > 0 and ci > 0
+    cand_ext[normals.shape[0]] = False
+
+
 def _box_bounds_py(u, v, box):
     """Rows u min, u max, v min, v max (into ``box`` (4, K)) of the K point sets (K, P)."""
     for k in range(u.shape[0]):
@@ -426,6 +448,17 @@ def table_rows(new: NDArray, normals: NDArray, row_mat: NDArray, sigma_m: NDArra
     p = np.array([*terms.k_s, *terms.k_v, terms.hnorm, terms.c_out, terms.s_out, e])
     _get("table_rows")(new, normals, row_mat, sigma_m, rho_m, terms.half, p, smith, diffuse,
                        cosi, table, known)
+
+
+def group_setup(normals: NDArray, z: NDArray, ks: NDArray
+                ) -> tuple[NDArray, NDArray, NDArray]:
+    """Compiled :func:`_group_setup_py`: (cos θi (G,) float64, −n·z (G,) float32, candidates
+    (G + 1,) bool) of the (G, 3) float64 group normals, the camera axis ``z`` and k_s."""
+    g = normals.shape[0]
+    cosi, ndot, cand_ext = np.empty(g), np.empty(g, np.float32), np.empty(g + 1, bool)
+    _get("group_setup")(normals, *np.asarray(z, dtype=float).reshape(3).tolist(),
+                        *np.asarray(ks, dtype=float).reshape(3).tolist(), cosi, ndot, cand_ext)
+    return cosi, ndot, cand_ext
 
 
 def project_bounds(pts: NDArray, a: NDArray, off_u: float, off_v: float

@@ -446,6 +446,16 @@ def _unit_row(v: NDArray) -> bool:
     return math.isfinite(norm) and abs(norm - 1.0) < 1e-12
 
 
+def _dot3(v: NDArray, k: NDArray) -> NDArray:
+    """(N,) v·k of float64 rows (N, 3) and one 3-vector, summed ((v0 k0 + v1 k1) + v2 k2) —
+    as :func:`kernels.group_setup` does (a BLAS product may round differently)."""
+    k0, k1, k2 = np.asarray(k, dtype=float).reshape(3).tolist()
+    out = np.multiply(v[:, 0], k0)
+    out += v[:, 1] * k1
+    out += v[:, 2] * k2
+    return out
+
+
 def _stokes_basis1(y_cam: NDArray, k_v: NDArray) -> tuple[NDArray, NDArray]:
     """:meth:`Camera.stokes_basis` of one float64 k_v row as (1, 3) arrays, in Python floats
     (the same IEEE operations in the same order as its np.cross / np.linalg.norm: bitwise
@@ -543,9 +553,7 @@ class _Renderer:
         self.stats = RenderStats(caster.name, self.fidelity, self.reason,
                                  math.degrees(self.ks_spread), math.degrees(self.kv_spread),
                                  options.samples, options.adaptive, self.window)
-        t_a = time.perf_counter()
-        self._prepare_tables()
-        self.timings["shade"] += time.perf_counter() - t_a
+        self._prepare_rays()
 
     def _tally(self) -> _Tally:
         try:
@@ -701,14 +709,14 @@ class _Renderer:
         return "per_sample", (f"auto: {spread} > tolerance {opt.fidelity_tolerance_deg:g} deg"),\
             ks, kv
 
-    def _prepare_tables(self) -> None:
-        """Camera- and light-dependent setup: ray start, per-face candidate test and table."""
+    def _prepare_rays(self) -> None:
+        """Camera-dependent ray setup (the ray start) and the per-scene arrays in use."""
         cam, tab = self.camera, self.tab
         origin = self.caster.origin
         self.normals = tab.normals
         self.mat_n, self.mat_k = tab.mat_n, tab.mat_k
         self.mat_sigma, self.mat_rho = tab.mat_sigma, tab.mat_rho
-        self.T = T = self.scene.n_triangles
+        self.T = self.scene.n_triangles
         self.fidx_ext, self.midx_ext = tab.fidx_ext, tab.midx_ext
         self.x_cam, self.y_cam, self.z_cam = cam.axes
         if cam.is_orthographic:
@@ -727,6 +735,11 @@ class _Renderer:
             self.base = cam.position - origin
             self.dir32 = None
         self.base32 = self.base.astype(np.float32)
+
+    def _prepare_tables(self) -> None:
+        """Camera- and light-dependent shading setup (per face): candidate test and table.
+        With two threads this runs while the worker casts its first batch."""
+        cam, tab = self.camera, self.tab
         if self.fidelity != "per_face":
             return
         # Shading tables are indexed by a per-ray *code*: the triangle (per-triangle tables) or
@@ -764,16 +777,18 @@ class _Renderer:
         else:
             self.row_ks, self.row_e, _ = self.light.illumination(tab.centroids)
             self.row_cosi = np.einsum("ij,ij->i", self.normals, self.row_ks)
-        self._new_table(T, (cosv > 0) & (self.row_cosi > 0))
+        self._new_table(self.T, (cosv > 0) & (self.row_cosi > 0))
 
-    def _new_table(self, rows: int, cand: NDArray) -> None:
+    def _new_table(self, rows: int, cand: NDArray | None, cand_ext: NDArray | None = None
+                   ) -> None:
         """An all-zero table of ``rows`` + 1 rows (the last: miss / unlit), none evaluated;
-        ``cand``: rows whose normal faces both the camera and the light."""
+        ``cand``: rows whose normal faces both the camera and the light (or ``cand_ext``:
+        the same with a last False entry)."""
         self.table32 = np.zeros((rows + 1, 4), np.float32)
         # The same memory as one complex128 per row: 1-D gathers are much faster.
         self.table_c = self.table32.view(np.complex128).reshape(-1)
         self.known = np.zeros(rows, bool)
-        self.cand_ext = np.append(cand, False)
+        self.cand_ext = np.append(cand, False) if cand_ext is None else cand_ext
 
     def _exact_group_tables(self) -> None:
         """Distant Sun and orthographic camera, too few coplanar triangles for
@@ -782,14 +797,21 @@ class _Renderer:
         evaluation per group, tables of G + 1 rows."""
         gid, g_normals, g_mat = self.tab.exact_groups
         ks = self.light.direction_to_light
-        cosv = g_normals @ self.z_cam
         self.code_of = gid
         self.row_normals, self.row_mat = g_normals, g_mat
         self.row_kv, self.row_ks, self.row_e = self.z_cam, ks, self.light.irradiance
-        self.row_cosi = g_normals @ ks
-        self.ndot_code = (-cosv).astype(np.float32)
         self.ks32 = ks.astype(np.float32)
-        self._new_table(len(g_normals), (cosv > 0) & (self.row_cosi > 0))
+        g = len(g_normals)
+        if kernels.enabled():  # one compiled pass over the G normals, the same sums
+            self.row_cosi, self.ndot_code, cand_ext = kernels.group_setup(g_normals,
+                                                                          self.z_cam, ks)
+            self._new_table(g, None, cand_ext)
+            return
+        # n·k as ((n0 k0 + n1 k1) + n2 k2), column by column (as the kernel sums them).
+        cosv = _dot3(g_normals, self.z_cam)
+        self.row_cosi = _dot3(g_normals, ks)
+        self.ndot_code = (-cosv).astype(np.float32)
+        self._new_table(g, (cosv > 0) & (self.row_cosi > 0))
 
     def _evaluate_candidates(self, batches: int) -> None:
         """Evaluate every candidate row now when that costs less than the lazy evaluation's
@@ -936,12 +958,12 @@ class _Renderer:
         """Generate, cast and shade the batch of each argument tuple and hand it to
         ``consume(args, (tri, values, lit))`` — in two threads when :meth:`_pipelines`
         (``consume`` must then write disjoint outputs). ``before()`` runs once before the
-        first batch is consumed (in two threads: while the worker casts its first batch)."""
+        first batch is shaded (in two threads: while the worker casts its first batch)."""
 
         def step(args, wait) -> None:
-            shaded = self._shade(self._cast(make_rays, *args))
+            cast = self._cast(make_rays, *args)
             if wait():
-                consume(args, shaded)
+                consume(args, self._shade(cast))
 
         self._in_threads(arg_list, step, before)
 
@@ -1239,10 +1261,10 @@ class _Renderer:
         # shadow origins in one pass (orthographic camera, distant light, grouped tables,
         # shadows, no adaptive keys), and the planes of whole tiles in one pass.
         per_face = self.fidelity == "per_face"
+        # (Orthographic camera and distant light: rows per group, _prepare_tables.)
         self.kernel_prep = bool(
             kernels.enabled() and per_face and self.camera.is_orthographic
-            and self.light.is_distant and self.code_of is not None and opt.shadows
-            and not self.need_lit)
+            and self.light.is_distant and opt.shadows and not self.need_lit)
         self.kernel_write = bool(kernels.enabled() and per_face and s == 1 and not partial
                                  and keys is None)
         if self.kernel_prep:
@@ -1264,17 +1286,24 @@ class _Renderer:
             per = -(-len(tr_all) // (nb + nb % 2))
         jobs = [(tr_all[a:a + per], tc_all[a:a + per], luts) for a in range(0, len(tr_all), per)]
         self.timings["raygen"] += time.perf_counter() - t_a
-        t_a = time.perf_counter()
-        self._evaluate_candidates(len(jobs))
-        # Per-face rows still to evaluate, one sample per pixel: collect the codes of lit hits
-        # over all batches (threads only ever set flags) and evaluate their rows in one pBRDF
-        # call (one call's fixed cost instead of one per batch); the batches are written
-        # afterwards.
         deferred: list[tuple] | None = None
-        if self.fidelity == "per_face" and not self.table_complete and s == 1 and len(jobs) > 1:
-            self.defer, deferred = True, []
-            self.wanted = np.zeros(len(self.known), bool)
-        self.timings["shade"] += time.perf_counter() - t_a
+
+        def setup() -> None:
+            """Shading tables, candidate rows and outputs: before any batch is shaded (with
+            two threads, while the worker casts its first batch)."""
+            nonlocal deferred
+            t_a = time.perf_counter()
+            self._prepare_tables()
+            self._evaluate_candidates(len(jobs))
+            # Per-face rows still to evaluate, one sample per pixel: collect the codes of lit
+            # hits over all batches (threads only ever set flags) and evaluate their rows in
+            # one pBRDF call (one call's fixed cost instead of one per batch); the batches are
+            # written afterwards.
+            if per_face and not self.table_complete and s == 1 and len(jobs) > 1:
+                self.defer, deferred = True, []
+                self.wanted = np.zeros(len(self.known), bool)
+            self.timings["shade"] += time.perf_counter() - t_a
+            allocate()
 
         def write(tr, tc, tri, values, lit) -> None:
             """The batch's planes; its Stokes values later (write_values) when None."""
@@ -1330,7 +1359,7 @@ class _Renderer:
                 write(args[0], args[1], *shaded)
             self.timings["shade"] += time.perf_counter() - t_a
 
-        self._process(self._tile_rays, jobs, consume, allocate)
+        self._process(self._tile_rays, jobs, consume, setup)
         if deferred is not None:
             t_a = time.perf_counter()
             self.defer = False
@@ -1358,8 +1387,8 @@ class _Renderer:
                 self.timings["shade"] += time.perf_counter() - t_b
 
             self._in_threads(deferred, write_deferred)
-        if not out:
-            allocate()
+        if not out:  # no batch (nothing covered)
+            setup()
         s_flat, m_flat = out["s_c"].reshape(-1), out["mask"].reshape(-1)
         if keys is not None:
             self._refine_edges(keys.reshape(h, w), s_flat, m_flat, uniform_off)

@@ -345,3 +345,24 @@ def test_project_bounds_source_matches_the_numpy_path():
     if kernels.AVAILABLE:
         got, got_min = kernels.project_bounds(pts, a, off_u, off_v)
         assert got_min == dmin and np.array_equal(got, box)
+
+
+def test_tile_origins_source_matches_the_tile_rays():
+    """The orthographic ray-origin kernel (Python source, and compiled with numba) against
+    the renderer's numpy tile rays, bit for bit, on the tiles of a real window."""
+    scene = meshes.satellite(subdivisions=6)
+    cam = _ortho([0.9, -0.6, 0.5], (256, 192), 11.0)
+    light = DirectionalLight([-0.7, 0.5, 0.5])
+    r = render_module._Renderer(scene, cam, light, RenderOptions(pipeline=False),
+                                make_caster(scene, "numpy"))
+    th, tw = r.cover.shape
+    off = np.array([[0.5, 0.5]])
+    tr, tc = np.nonzero(r.cover)
+    ref, _ = r._tile_rays(tr, tc, r._tile_luts(off, th, tw))
+    xl, yl, _ = r._luts(off, (th * TILE, tw * TILE))
+    xl, yl = xl.reshape(-1, 3), yl.reshape(-1, 3)
+    got = np.empty_like(ref)
+    kernels._tile_origins_py(tr, tc, xl, yl, TILE, got)
+    assert len(tr) > 50 and np.array_equal(got, ref)
+    if kernels.AVAILABLE:
+        assert np.array_equal(kernels.tile_origins(tr, tc, xl, yl, TILE), ref)

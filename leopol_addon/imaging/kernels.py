@@ -83,6 +83,7 @@ def _warm_up() -> None:
     paint_tiles(box_bounds(np.zeros((1, 3)), np.zeros((1, 3))), 0, 8, 0, 8, 1, 1, 1e-6, 8)
     project_bounds(np.zeros((1, 3, 3)), np.eye(3), 0.0, 0.0)
     group_setup(np.zeros((1, 3)), np.zeros(3), np.zeros(3))
+    tile_origins(tiles, tiles, np.zeros((1, 3), np.float32), np.zeros((1, 3), np.float32), 1)
     terms = OneBetaTerms((0.0, 0.0, 1.0), (0.0, 0.6, 0.8), 1.0, 1.0, 0.0, np.zeros((2, 1)))
     table_rows(np.zeros(1, np.int64), np.array([[0.0, 0.0, 1.0]]), np.zeros(1, np.int64),
                np.ones(1), np.zeros(1), terms, True, True, np.ones(1), 1.0,
@@ -339,6 +340,25 @@ def _group_setup_py(normals, z0, z1, z2, k0, k1, k2, cosi, ndot, cand_ext):
     cand_ext[normals.shape[0]] = False
 
 
+def _tile_origins_py(tr, tc, xl, yl, tile, o):
+    """Orthographic ray origins of whole tiles into ``o`` (Nt·tile², 3) float32, tile-major,
+    row-major inside a tile: the row part ``yl`` (th·tile, 3) plus the column part ``xl``
+    (tw·tile, 3) of each pixel (one float32 sum, as the renderer's numpy path)."""
+    for b in range(tr.shape[0]):
+        rb = tr[b] * tile
+        cb = tc[b] * tile
+        base = b * tile * tile
+        for dy in range(tile):
+            y0 = yl[rb + dy, 0]
+            y1 = yl[rb + dy, 1]
+            y2 = yl[rb + dy, 2]
+            for dx in range(tile):
+                i = base + dy * tile + dx
+                o[i, 0] = y0 + xl[cb + dx, 0]
+                o[i, 1] = y1 + xl[cb + dx, 1]
+                o[i, 2] = y2 + xl[cb + dx, 2]
+
+
 def _box_bounds_py(u, v, box):
     """Rows u min, u max, v min, v max (into ``box`` (4, K)) of the K point sets (K, P)."""
     for k in range(u.shape[0]):
@@ -448,6 +468,13 @@ def table_rows(new: NDArray, normals: NDArray, row_mat: NDArray, sigma_m: NDArra
     p = np.array([*terms.k_s, *terms.k_v, terms.hnorm, terms.c_out, terms.s_out, e])
     _get("table_rows")(new, normals, row_mat, sigma_m, rho_m, terms.half, p, smith, diffuse,
                        cosi, table, known)
+
+
+def tile_origins(tr: NDArray, tc: NDArray, xl: NDArray, yl: NDArray, tile: int) -> NDArray:
+    """Compiled :func:`_tile_origins_py`: (Nt·tile², 3) float32 origins."""
+    o = np.empty((len(tr) * tile * tile, 3), np.float32)
+    _get("tile_origins")(tr, tc, xl, yl, tile, o)
+    return o
 
 
 def group_setup(normals: NDArray, z: NDArray, ks: NDArray

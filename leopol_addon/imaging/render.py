@@ -926,6 +926,13 @@ class _Renderer:
         d = self._directions(xs.reshape(n), ys.reshape(n))
         return self._origins(d), d
 
+    def _tile_rays_compiled(self, tr: NDArray, tc: NDArray, luts) -> tuple[NDArray, NDArray]:
+        """:meth:`_tile_rays` for an orthographic camera at one sample per pixel, by
+        :func:`kernels.tile_origins` from the window's per-column and per-row origin parts
+        (``luts``: X (tw·TILE, 3), Y (th·TILE, 3))."""
+        o = kernels.tile_origins(tr, tc, luts[0], luts[1], TILE)
+        return o, np.broadcast_to(self.dir32, o.shape)
+
     def _cast(self, make_rays, *args):
         """Generate rays (``make_rays(*args)``) and cast them: (o, d, tri, t, seconds
         generating, seconds casting). Touches no shared state, so it can run in a worker
@@ -1253,8 +1260,15 @@ class _Renderer:
             np.ones((-(-h // TILE), -(-w // TILE)), bool)
         th, tw = tiles.shape
         tr_all, tc_all = np.nonzero(tiles)
-        luts = self._tile_luts(first_off, th, tw)
         partial = th * TILE != h or tw * TILE != w
+        # Orthographic, one sample per pixel: a tile's origins by a compiled pass from the
+        # per-column and per-row parts (the same float32 sums as _tile_rays).
+        kernel_rays = kernels.enabled() and self.camera.is_orthographic and s == 1
+        if kernel_rays:
+            xl, yl, _ = self._luts(first_off, (th * TILE, tw * TILE))
+            luts = (xl.reshape(-1, 3), yl.reshape(-1, 3), s)
+        else:
+            luts = self._tile_luts(first_off, th, tw)
         out: dict[str, NDArray] = {}
         views: list[NDArray] = []
         # Compiled kernels (numba, when installed) for the per-face LEO case: codes and
@@ -1359,7 +1373,8 @@ class _Renderer:
                 write(args[0], args[1], *shaded)
             self.timings["shade"] += time.perf_counter() - t_a
 
-        self._process(self._tile_rays, jobs, consume, setup)
+        self._process(self._tile_rays_compiled if kernel_rays else self._tile_rays, jobs,
+                      consume, setup)
         if deferred is not None:
             t_a = time.perf_counter()
             self.defer = False

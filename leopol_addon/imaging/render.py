@@ -51,6 +51,7 @@ build the caster once (:func:`~leopol_addon.imaging.raycast.make_caster`) and pa
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import threading
@@ -117,6 +118,15 @@ def _worker_pool() -> ThreadPoolExecutor:
         return _POOL
 
 
+@functools.cache
+def _offsets(n: int) -> NDArray[np.float64]:
+    """:func:`stratified_offsets` of ``n``, read-only, made once per n."""
+    off = stratified_offsets(n)
+    off.setflags(write=False)
+    return off
+
+
+@functools.cache
 def default_memory_limit_mb() -> float:
     """min(8 GiB, half the physical memory) in MiB (8 GiB where it cannot be read)."""
     try:
@@ -282,6 +292,7 @@ class SceneTables:
 
     def __init__(self, scene: SceneGeometry, origin: NDArray) -> None:
         self.lo, self.hi = scene_bounds(scene)
+        self.lo_list, self.hi_list = self.lo.tolist(), self.hi.tolist()
         self.center = 0.5 * (self.lo + self.hi)
         self.radius = max(0.5 * float(np.linalg.norm(self.hi - self.lo)), 1e-12)
         self.normals = scene.face_normals
@@ -593,7 +604,8 @@ class _Renderer:
         cam, lo, hi = self.camera, self.tab.lo, self.tab.hi
         if not self.tab.nondegenerate:
             raise LeopolError("the scene is empty: all its triangles are degenerate (zero area)")
-        if np.all(cam.position >= lo) and np.all(cam.position <= hi):
+        if all(a <= p <= b for a, p, b in zip(self.tab.lo_list, cam.position.tolist(),
+                                              self.tab.hi_list, strict=True)):
             raise LeopolError(
                 f"the camera at {np.round(cam.position, 4).tolist()} m is inside the target's "
                 f"bounding box {np.round(lo, 4).tolist()}..{np.round(hi, 4).tolist()} m: leopol "
@@ -1251,8 +1263,8 @@ class _Renderer:
         n = opt.samples
         adaptive = opt.adaptive and n > 1
         self.need_lit = adaptive
-        uniform_off = stratified_offsets(n)
-        first_off = stratified_offsets(1) if adaptive else uniform_off
+        uniform_off = _offsets(n)
+        first_off = _offsets(1) if adaptive else uniform_off
         s = len(first_off)
         centre = 0 if adaptive else (n // 2) * n + n // 2
         keys = np.zeros(h * w, np.int32) if adaptive else None

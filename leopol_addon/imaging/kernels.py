@@ -1,17 +1,31 @@
-"""Optional compiled per-ray kernels for the renderer's per-face hot path (numba).
+"""Optional compiled kernels for the renderer's per-face hot path (numba).
 
 The per-face renderer (:mod:`.render`) does a handful of gathers and float32 operations per
-ray between the caster's calls: the ray's table code, whether its face can be lit, the
-shadow-ray origin, then the four output planes. In numpy each of those is a pass of its own
-over the batch (~15 passes); with the batched embree caster they cost ~25 % of the casting
-time. When the PyPI ``numba`` package is installed these kernels do the same work in one
-compiled pass each (``nogil``, so the renderer's two threads run them side by side), with
-the same float32 operations in the same order — the results are bitwise those of the numpy
-path (tests/test_imaging_kernels.py compares both). Without numba (inside Blender, by
-default) nothing changes: :data:`AVAILABLE` is False and the renderer uses numpy.
+ray between the caster's calls: the ray origins, the ray's table code, whether its face can
+be lit, the shadow-ray origin, then the four output planes; and per render a few passes over
+the scene's groups and bounds. In numpy each of those is a pass of its own (~15 per batch);
+with the batched embree caster they cost ~25 % of the casting time. When the PyPI ``numba``
+package is installed these kernels do the same work in one compiled pass each (``nogil``, so
+the renderer's two threads run them side by side):
+
+- coverage: the bounds' projection and boxes (:func:`project_bounds`, orthographic;
+  :func:`box_bounds`, perspective) and the tile painting (:func:`paint_tiles`);
+- per render: the exact-group columns cos θi, −n·z and the candidate flags
+  (:func:`group_setup`) and the per-face table rows — the pBRDF's per-row steps at one k_s and
+  one k_v (:func:`table_rows`, mirroring ``optics.pbrdf._stokes_one_beta``);
+- per batch: orthographic ray origins (:func:`tile_origins`), codes and shadow-ray origins
+  (:func:`shadow_prep`), the output planes of whole tiles (:func:`write_tiles`,
+  :func:`write_values`).
+
+Each uses the same float operations in the same order as the numpy path, so the results are
+bitwise those of numpy; the one place where they may differ is ``exp`` in the table rows
+(libm's against numpy's own, both within an ulp), which tests/test_imaging_kernels.py bounds
+to 1 float32 ulp per row (its render comparisons, bit for bit, have not seen a difference).
+Without numba (inside Blender, by default) nothing changes: :data:`AVAILABLE` is False and
+the renderer uses numpy.
 
 Set the environment variable ``LEOPOL_NUMBA=0`` to turn the kernels off. The first use in a
-process compiles them (~1.5 s; or loads them from numba's on-disk cache in ~0.4 s where the
+process compiles them (~2.5 s; or loads them from numba's on-disk cache in ~0.4 s where the
 package directory is writable and the module has its own name, :data:`_CACHE`).
 """
 

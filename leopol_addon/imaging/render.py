@@ -977,7 +977,8 @@ class _Renderer:
         """Generate, cast and shade the batch of each argument tuple and hand it to
         ``consume(args, (tri, values, lit))`` — in two threads when :meth:`_pipelines`
         (``consume`` must then write disjoint outputs). ``before()`` runs once before the
-        first batch is shaded (in two threads: while the worker casts its first batch)."""
+        first batch is shaded (in two threads: while the worker casts its first batch,
+        :meth:`_in_threads`)."""
 
         def step(args, wait) -> None:
             cast = self._cast(make_rays, *args)
@@ -990,7 +991,9 @@ class _Renderer:
         """``step(item, wait)`` for each item; ``wait()`` blocks until ``before()`` has run
         and returns False once the render has failed. With a GIL-releasing caster (embree;
         numpy's array operations release the GIL too) two threads — this one and a worker —
-        take the items in turn, each running the whole step on its own."""
+        take the items in turn, each running the whole step on its own; this thread then
+        runs ``before()`` at its first ``wait()`` (after the cast of its first batch, so that
+        the worker, woken meanwhile, is not kept waiting for the GIL)."""
         if not self._pipelines(len(items)):
             if before is not None:
                 before()
@@ -1002,8 +1005,18 @@ class _Renderer:
         take = threading.Lock()
         ready = threading.Event()  # set once before() has run
         failed = threading.Event()
+        caller = threading.get_ident()
+        if before is None:
+            ready.set()
+
+        def run_before() -> None:  # in this (the calling) thread only
+            if not ready.is_set():
+                before()
+                ready.set()
 
         def wait() -> bool:
+            if threading.get_ident() == caller:
+                run_before()
             ready.wait()
             return not failed.is_set()
 
@@ -1021,10 +1034,8 @@ class _Renderer:
 
         other = _worker_pool().submit(work)
         try:
-            if before is not None:
-                before()
-            ready.set()
             work()
+            run_before()  # when this thread took no item
         except BaseException:
             failed.set()
             ready.set()

@@ -508,6 +508,42 @@ def test_an_error_in_either_thread_ends_the_render_with_that_error():
         assert result.get("error") == f"caster failed on batch {fail_at}"
 
 
+def test_an_error_in_the_shading_setup_ends_a_two_thread_render(monkeypatch):
+    """With two threads the calling thread sets up the shading tables after casting its first
+    batch, while the worker waits to shade its own: an error there (here the table setup
+    raising) ends the render with that error, without hanging, and the next render works."""
+    require("embreex")
+    import threading
+
+    from leopol_addon.imaging import render as render_module
+
+    scene = meshes.satellite(subdivisions=4)
+    cam = _ortho_camera(_unit([0.9, -0.6, 0.5]), (256, 192), 11.0)
+    light = DirectionalLight([-0.7, 0.5, 0.5])
+    good = render_module._Renderer._prepare_tables
+
+    def broken(self):
+        raise LeopolError("table setup failed")
+
+    monkeypatch.setattr(render_module._Renderer, "_prepare_tables", broken)
+    result = {}
+
+    def run():
+        try:
+            render_stokes(scene, cam, light, RenderOptions(backend="embree", chunk_rays=1024))
+        except LeopolError as err:
+            result["error"] = str(err)
+
+    t = threading.Thread(target=run, daemon=True)
+    t.start()
+    t.join(60)
+    assert not t.is_alive(), "the render hung after a failing setup"
+    assert result.get("error") == "table setup failed"
+    monkeypatch.setattr(render_module._Renderer, "_prepare_tables", good)
+    img = render_stokes(scene, cam, light, RenderOptions(backend="embree", chunk_rays=1024))
+    assert img.stats.pipelined and img.S[..., 0].max() > 0
+
+
 def test_deferred_values_equal_a_single_batch_with_border_tiles():
     """Per-triangle rows deferred over many batches (planes written per batch, the Stokes
     values once the rows are evaluated) give the one-batch image bit for bit, also where the

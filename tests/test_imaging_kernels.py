@@ -165,7 +165,8 @@ def test_write_sources_match_the_tile_views():
                 "mat": np.full((H, W), -1, np.int32), "face": np.full((H, W), -1, np.int32)}
 
     got = blank()
-    kernels._write_tiles_py(tr, tc, tri, code, table, fidx, midx, got["S"], got["mask"],
+    kernels._write_tiles_py(tr, tc, tri, code, kernels._rows_c(table), fidx, midx,
+                            kernels._plane_c(got), got["mask"],
                             got["mat"], got["face"], r0, c0, TILE, True, True)
     ref = blank()
     window = (r0, r0 + th * TILE, c0, c0 + tw * TILE)
@@ -181,10 +182,12 @@ def test_write_sources_match_the_tile_views():
     for k in ref:
         assert np.array_equal(got[k], ref[k]), k
     later = blank()
-    kernels._write_tiles_py(tr, tc, tri, code, table, fidx, midx, later["S"], later["mask"],
+    kernels._write_tiles_py(tr, tc, tri, code, kernels._rows_c(table), fidx, midx,
+                            kernels._plane_c(later), later["mask"],
                             later["mat"], later["face"], r0, c0, TILE, False, True)
     assert not later["S"].any() and np.array_equal(later["face"], ref["face"])
-    kernels._write_tiles_py(tr, tc, code, code, table, fidx, midx, later["S"], later["mask"],
+    kernels._write_tiles_py(tr, tc, code, code, kernels._rows_c(table), fidx, midx,
+                            kernels._plane_c(later), later["mask"],
                             later["mat"], later["face"], r0, c0, TILE, True, False)
     for k in ref:
         assert np.array_equal(later[k], ref[k]), k

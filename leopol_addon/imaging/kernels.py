@@ -169,34 +169,38 @@ def _shadow_prep_py(tri, code_of, cand_ext, o, geo, ndot_code, d0, d1, d2):
     return code, idx, so
 
 
-def _write_tiles_py(tr, tc, tri, code, table, fidx_ext, midx_ext, s_img, mask, mat, face,
+def _write_tiles_py(tr, tc, tri, code, table_c, fidx_ext, midx_ext, s_c, mask, mat, face,
                     r0, c0, tile, values, planes):
     """The batch's pixels (whole tiles, tile-major, row-major inside a tile) into the
     output planes at window offset (r0, c0): the Stokes row of the code (``values``; code −1:
     the table's last row), and (``planes``) hit fraction, material and face of the triangle
-    (−1: a miss, the tables' last entries)."""
+    (−1: a miss, the tables' last entries). ``table_c`` (G + 1,) and ``s_c`` (H, W) are the
+    float32 table and Stokes plane seen as complex128, one element per Stokes quadruple (a
+    row is copied as one 16-byte element, its bits unchanged)."""
     nt = tr.shape[0]
     last = fidx_ext.shape[0] - 1
-    t_last = table.shape[0] - 1
+    t_last = table_c.shape[0] - 1
+    n = tile * tile
     for b in range(nt):
         rb = r0 + tr[b] * tile
         cb = c0 + tc[b] * tile
-        base = b * tile * tile
-        for dy in range(tile):
-            r = rb + dy
-            for dx in range(tile):
-                i = base + dy * tile + dx
-                c = cb + dx
-                if values:
-                    row = code[i]
-                    if row < 0:
-                        row = t_last
-                    for q in range(4):
-                        s_img[r, c, q] = table[row, q]
-                if planes:
-                    t = tri[i]
+        base = b * n
+        if values:
+            for dy in range(tile):
+                row = s_c[rb + dy]
+                i = base + dy * tile
+                for dx in range(tile):
+                    k = code[i + dx]
+                    row[cb + dx] = table_c[k if k >= 0 else t_last]
+        if planes:
+            for dy in range(tile):
+                r = rb + dy
+                i = base + dy * tile
+                for dx in range(tile):
+                    t = tri[i + dx]
                     if t < 0:
                         t = last
+                    c = cb + dx
                     mask[r, c] = 1.0 if t != last else 0.0
                     mat[r, c] = midx_ext[t]
                     face[r, c] = fidx_ext[t]
@@ -454,21 +458,31 @@ def shadow_prep(tri: NDArray, code_of: NDArray, cand_ext: NDArray, o: NDArray, g
                                d[0], d[1], d[2])
 
 
+def _rows_c(table: NDArray) -> NDArray:
+    """A (G + 1, 4) float32 table as (G + 1,) complex128 (the same memory)."""
+    return table.view(np.complex128).reshape(-1)
+
+
+def _plane_c(out: dict[str, NDArray]) -> NDArray:
+    """The (H, W, 4) float32 Stokes plane as (H, W) complex128 (the same memory)."""
+    return out["S"].view(np.complex128).reshape(out["S"].shape[:2])
+
+
 def write_tiles(tr: NDArray, tc: NDArray, tri: NDArray, code: NDArray, table: NDArray,
                 fidx_ext: NDArray, midx_ext: NDArray, out: dict[str, NDArray], r0: int, c0: int,
                 tile: int, with_values: bool) -> None:
     """Compiled :func:`_write_tiles_py` into ``out`` (``S``, ``mask``, ``mat``, ``face``):
     every plane, the Stokes values only ``with_values``."""
-    _get("write_tiles")(tr, tc, tri, code, table, fidx_ext, midx_ext, out["S"], out["mask"],
-                        out["mat"], out["face"], r0, c0, tile, with_values, True)
+    _get("write_tiles")(tr, tc, tri, code, _rows_c(table), fidx_ext, midx_ext, _plane_c(out),
+                        out["mask"], out["mat"], out["face"], r0, c0, tile, with_values, True)
 
 
 def write_values(tr: NDArray, tc: NDArray, code: NDArray, table: NDArray, fidx_ext: NDArray,
                  midx_ext: NDArray, out: dict[str, NDArray], r0: int, c0: int,
                  tile: int) -> None:
     """Compiled :func:`_write_tiles_py`: the Stokes values of whole tiles only."""
-    _get("write_tiles")(tr, tc, code, code, table, fidx_ext, midx_ext, out["S"], out["mask"],
-                        out["mat"], out["face"], r0, c0, tile, True, False)
+    _get("write_tiles")(tr, tc, code, code, _rows_c(table), fidx_ext, midx_ext, _plane_c(out),
+                        out["mask"], out["mat"], out["face"], r0, c0, tile, True, False)
 
 
 def table_rows(new: NDArray, normals: NDArray, row_mat: NDArray, sigma_m: NDArray,

@@ -624,7 +624,7 @@ class _Renderer:
         pts = self.tab.bound_points  # (K, P, 3)
         fast = kernels.enabled()
         if cam.is_orthographic:
-            # Camera.project's affine map as one (N, 3) @ (3, 3) product: u, v in pixels,
+            # Camera.project's affine map as a (3, 3) matrix a and offsets: u, v in pixels,
             # minus the depth (exact to rounding; the tiles below keep 1e-6 px of slack).
             pix, sx, sy = cam._plane
             rot = cam.rotation
@@ -750,7 +750,8 @@ class _Renderer:
 
     def _prepare_tables(self) -> None:
         """Camera- and light-dependent shading setup (per face): candidate test and table.
-        With two threads this runs while the worker casts its first batch."""
+        With two threads this runs once the calling thread has cast its first batch, while
+        the worker casts its own (:meth:`_in_threads`)."""
         cam, tab = self.camera, self.tab
         if self.fidelity != "per_face":
             return

@@ -974,51 +974,60 @@ class _Renderer:
         return bool(self.opt.pipeline and getattr(self.caster, "releases_gil", False)
                     and batches > 1)
 
-    def _process(self, make_rays, arg_list: list[tuple], consume, before=None) -> None:
+    def _process(self, make_rays, arg_list: list[tuple], consume, before=None,
+                 then=None) -> None:
         """Generate, cast and shade the batch of each argument tuple and hand it to
         ``consume(args, (tri, values, lit))`` — in two threads when :meth:`_pipelines`
         (``consume`` must then write disjoint outputs). ``before()`` runs once before the
-        first batch is shaded (in two threads: while the worker casts its first batch,
-        :meth:`_in_threads`)."""
+        first batch is shaded, ``then()`` after it, before the first batch is consumed (in two
+        threads: while the worker casts or shades its first batch, :meth:`_in_threads`)."""
 
         def step(args, wait) -> None:
             cast = self._cast(make_rays, *args)
             if wait():
-                consume(args, self._shade(cast))
+                shaded = self._shade(cast)
+                if wait(True):
+                    consume(args, shaded)
 
-        self._in_threads(arg_list, step, before)
+        self._in_threads(arg_list, step, before, then)
 
-    def _in_threads(self, items: list, step, before=None) -> None:
-        """``step(item, wait)`` for each item; ``wait()`` blocks until ``before()`` has run
-        and returns False once the render has failed. With a GIL-releasing caster (embree;
-        numpy's array operations release the GIL too) two threads — this one and a worker —
-        take the items in turn, each running the whole step on its own; this thread then
-        runs ``before()`` at its first ``wait()`` (after the cast of its first batch, so that
-        the worker, woken meanwhile, is not kept waiting for the GIL)."""
+    def _in_threads(self, items: list, step, before=None, then=None) -> None:
+        """``step(item, wait)`` for each item; ``wait()`` blocks until ``before()`` has run,
+        ``wait(True)`` until ``then()`` has run too; both return False once the render has
+        failed. With a GIL-releasing caster (embree; numpy's array operations release the GIL
+        too) two threads — this one and a worker — take the items in turn, each running the
+        whole step on its own; this thread runs ``before()`` and ``then()`` at its first
+        ``wait()`` (after the cast of its first batch, so that the worker, woken meanwhile, is
+        not kept waiting for the GIL), and the worker may go on once ``before()`` is done."""
         if not self._pipelines(len(items)):
-            if before is not None:
-                before()
+            for fn in (before, then):
+                if fn is not None:
+                    fn()
             for item in items:
-                step(item, lambda: True)
+                step(item, lambda full=False: True)
             return
         self.stats.pipelined = True
         queue = iter(items)
         take = threading.Lock()
         ready = threading.Event()  # set once before() has run
+        done = threading.Event()  # set once then() has run too
         failed = threading.Event()
         caller = threading.get_ident()
-        if before is None:
-            ready.set()
 
-        def run_before() -> None:  # in this (the calling) thread only
-            if not ready.is_set():
-                before()
-                ready.set()
+        def run_setup() -> None:  # in this (the calling) thread only
+            if not done.is_set():
+                if not ready.is_set():
+                    if before is not None:
+                        before()
+                    ready.set()
+                if then is not None:
+                    then()
+                done.set()
 
-        def wait() -> bool:
+        def wait(full: bool = False) -> bool:
             if threading.get_ident() == caller:
-                run_before()
-            ready.wait()
+                run_setup()
+            (done if full else ready).wait()
             return not failed.is_set()
 
         def work() -> None:
@@ -1036,10 +1045,11 @@ class _Renderer:
         other = _worker_pool().submit(work)
         try:
             work()
-            run_before()  # when this thread took no item
+            run_setup()  # when this thread took no item
         except BaseException:
             failed.set()
             ready.set()
+            done.set()
             other.exception()  # wait for the worker; this thread's error is reported
             raise
         other.result()
@@ -1327,8 +1337,8 @@ class _Renderer:
         deferred: list[tuple] | None = None
 
         def setup() -> None:
-            """Shading tables, candidate rows and outputs: before any batch is shaded (with
-            two threads, while the worker casts its first batch)."""
+            """Shading tables and candidate rows: before any batch is shaded (with two
+            threads, while the worker casts its first batch)."""
             nonlocal deferred
             t_a = time.perf_counter()
             self._prepare_tables()
@@ -1341,7 +1351,6 @@ class _Renderer:
                 self.defer, deferred = True, []
                 self.wanted = np.zeros(len(self.known), bool)
             self.timings["shade"] += time.perf_counter() - t_a
-            allocate()
 
         def write(tr, tc, tri, values, lit) -> None:
             """The batch's planes; its Stokes values later (write_values) when None."""
@@ -1397,8 +1406,10 @@ class _Renderer:
                 write(args[0], args[1], *shaded)
             self.timings["shade"] += time.perf_counter() - t_a
 
+        # The outputs are allocated after the setup: the worker shades its first batch
+        # meanwhile.
         self._process(self._tile_rays_compiled if kernel_rays else self._tile_rays, jobs,
-                      consume, setup)
+                      consume, setup, allocate)
         if deferred is not None:
             t_a = time.perf_counter()
             self.defer = False
@@ -1428,6 +1439,7 @@ class _Renderer:
             self._in_threads(deferred, write_deferred)
         if not out:  # no batch (nothing covered)
             setup()
+            allocate()
         s_flat, m_flat = out["s_c"].reshape(-1), out["mask"].reshape(-1)
         if keys is not None:
             self._refine_edges(keys.reshape(h, w), s_flat, m_flat, uniform_off)

@@ -508,10 +508,12 @@ def test_an_error_in_either_thread_ends_the_render_with_that_error():
         assert result.get("error") == f"caster failed on batch {fail_at}"
 
 
-def test_an_error_in_the_shading_setup_ends_a_two_thread_render(monkeypatch):
+@pytest.mark.parametrize("step", ["_prepare_tables", "_allocate_outputs"])
+def test_an_error_in_the_setup_ends_a_two_thread_render(monkeypatch, step):
     """With two threads the calling thread sets up the shading tables after casting its first
-    batch, while the worker waits to shade its own: an error there (here the table setup
-    raising) ends the render with that error, without hanging, and the next render works."""
+    batch (the worker waits to shade its own), then allocates the outputs (the worker waits
+    to write): an error in either step ends the render with that error, without hanging, and
+    the next render works."""
     require("embreex")
     import threading
 
@@ -520,12 +522,12 @@ def test_an_error_in_the_shading_setup_ends_a_two_thread_render(monkeypatch):
     scene = meshes.satellite(subdivisions=4)
     cam = _ortho_camera(_unit([0.9, -0.6, 0.5]), (256, 192), 11.0)
     light = DirectionalLight([-0.7, 0.5, 0.5])
-    good = render_module._Renderer._prepare_tables
+    good = getattr(render_module._Renderer, step)
 
-    def broken(self):
-        raise LeopolError("table setup failed")
+    def broken(self, *args):
+        raise LeopolError(f"{step} failed")
 
-    monkeypatch.setattr(render_module._Renderer, "_prepare_tables", broken)
+    monkeypatch.setattr(render_module._Renderer, step, broken)
     result = {}
 
     def run():
@@ -538,8 +540,8 @@ def test_an_error_in_the_shading_setup_ends_a_two_thread_render(monkeypatch):
     t.start()
     t.join(60)
     assert not t.is_alive(), "the render hung after a failing setup"
-    assert result.get("error") == "table setup failed"
-    monkeypatch.setattr(render_module._Renderer, "_prepare_tables", good)
+    assert result.get("error") == f"{step} failed"
+    monkeypatch.setattr(render_module._Renderer, step, good)
     img = render_stokes(scene, cam, light, RenderOptions(backend="embree", chunk_rays=1024))
     assert img.stats.pipelined and img.S[..., 0].max() > 0
 

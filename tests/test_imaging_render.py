@@ -546,6 +546,62 @@ def test_an_error_in_the_setup_ends_a_two_thread_render(monkeypatch, step):
     assert img.stats.pipelined and img.S[..., 0].max() > 0
 
 
+def test_two_thread_steps_wait_for_the_setup_only_when_there_is_one():
+    """The two-thread protocol (_Renderer._in_threads): without a setup the worker's steps
+    never wait for the calling thread (a caller blocked in its step does not hold the worker
+    back); with one, the worker's ``wait()`` returns only after ``before()`` and its
+    ``wait(True)`` only after ``then()``, both run by the calling thread."""
+    require("embreex")
+    import threading
+
+    from leopol_addon.imaging import render as render_module
+
+    scene = meshes.satellite(subdivisions=2)
+    cam = _ortho_camera(_unit([0.9, -0.6, 0.5]), (64, 48), 11.0)
+    r = render_module._Renderer(scene, cam, DirectionalLight([-0.7, 0.5, 0.5]),
+                                RenderOptions(backend="embree"), None)
+    caller = threading.get_ident()
+    log, worker_done = [], threading.Event()
+    both = threading.Barrier(2, timeout=10)  # each thread holds one of the two items
+
+    def step(item, wait):
+        both.wait()
+        if threading.get_ident() == caller:
+            # The caller waits (without calling wait()) for the worker to finish its step.
+            log.append(("caller saw the worker finish", worker_done.wait(10)))
+            wait()
+            wait(True)
+        else:
+            assert wait() and wait(True)
+            log.append(("worker shaded after", list(events)))
+            worker_done.set()
+
+    events: list[str] = []
+    r._in_threads([1, 2], step)
+    assert ("caller saw the worker finish", True) in log
+    log.clear()
+    both.reset()
+
+    def step2(item, wait):
+        both.wait()
+        if threading.get_ident() != caller:
+            assert wait()
+            log.append(("worker shaded after", list(events)))
+            assert wait(True)
+            log.append(("worker wrote after", list(events)))
+        else:
+            wait()
+            wait(True)
+
+    r._in_threads([1, 2], step2, lambda: events.append("before"),
+                  lambda: events.append("then"))
+    assert events == ["before", "then"]
+    shaded = [e for e in log if e[0] == "worker shaded after"]
+    wrote = [e for e in log if e[0] == "worker wrote after"]
+    assert shaded and "before" in shaded[0][1]
+    assert wrote and wrote[0][1] == ["before", "then"]
+
+
 def test_deferred_values_equal_a_single_batch_with_border_tiles():
     """Per-triangle rows deferred over many batches (planes written per batch, the Stokes
     values once the rows are evaluated) give the one-batch image bit for bit, also where the

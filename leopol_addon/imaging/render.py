@@ -1013,6 +1013,9 @@ class _Renderer:
         done = threading.Event()  # set once then() has run too
         failed = threading.Event()
         caller = threading.get_ident()
+        if before is None and then is None:
+            ready.set()
+            done.set()
 
         def run_setup() -> None:  # in this (the calling) thread only
             if not done.is_set():

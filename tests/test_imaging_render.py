@@ -493,19 +493,29 @@ def test_an_error_in_either_thread_ends_the_render_with_that_error():
 
     for fail_at in (1, 2, 5):
         caster = Failing(fail_at)
-        result = {}
+        error = _error_in_thread(lambda c=caster: render_stokes(
+            scene, cam, light, RenderOptions(chunk_rays=1024), caster=c))
+        assert error == f"caster failed on batch {fail_at}"
 
-        def run(caster=caster, result=result):
-            try:
-                render_stokes(scene, cam, light, RenderOptions(chunk_rays=1024), caster=caster)
-            except LeopolError as err:
-                result["error"] = str(err)
 
-        t = threading.Thread(target=run, daemon=True)
-        t.start()
-        t.join(60)
-        assert not t.is_alive(), "the render hung after a failing batch"
-        assert result.get("error") == f"caster failed on batch {fail_at}"
+def _error_in_thread(render, timeout: float = 60.0) -> str | None:
+    """The LeopolError message of ``render()`` run in a thread (None if it returned); fails
+    the test if it has not ended within ``timeout`` seconds (a hang)."""
+    import threading
+
+    result = {}
+
+    def run():
+        try:
+            render()
+        except LeopolError as err:
+            result["error"] = str(err)
+
+    t = threading.Thread(target=run, daemon=True)
+    t.start()
+    t.join(timeout)
+    assert not t.is_alive(), "the render hung"
+    return result.get("error")
 
 
 @pytest.mark.parametrize("step", ["_prepare_tables", "_allocate_outputs"])
@@ -515,7 +525,6 @@ def test_an_error_in_the_setup_ends_a_two_thread_render(monkeypatch, step):
     to write): an error in either step ends the render with that error, without hanging, and
     the next render works."""
     require("embreex")
-    import threading
 
     from leopol_addon.imaging import render as render_module
 
@@ -528,19 +537,9 @@ def test_an_error_in_the_setup_ends_a_two_thread_render(monkeypatch, step):
         raise LeopolError(f"{step} failed")
 
     monkeypatch.setattr(render_module._Renderer, step, broken)
-    result = {}
-
-    def run():
-        try:
-            render_stokes(scene, cam, light, RenderOptions(backend="embree", chunk_rays=1024))
-        except LeopolError as err:
-            result["error"] = str(err)
-
-    t = threading.Thread(target=run, daemon=True)
-    t.start()
-    t.join(60)
-    assert not t.is_alive(), "the render hung after a failing setup"
-    assert result.get("error") == f"{step} failed"
+    error = _error_in_thread(lambda: render_stokes(
+        scene, cam, light, RenderOptions(backend="embree", chunk_rays=1024)))
+    assert error == f"{step} failed"
     monkeypatch.setattr(render_module._Renderer, step, good)
     img = render_stokes(scene, cam, light, RenderOptions(backend="embree", chunk_rays=1024))
     assert img.stats.pipelined and img.S[..., 0].max() > 0

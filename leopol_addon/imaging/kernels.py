@@ -206,6 +206,15 @@ def _write_tiles_py(tr, tc, tri, code, table_c, fidx_ext, midx_ext, s_c, mask, m
                     face[r, c] = fidx_ext[t]
 
 
+def _ndot_py(normals, r, a0, a1, a2):
+    """normals[r]·a summed ((n0 a0 + n1 a1) + n2 a2), as numpy's column-by-column sums
+    (render._dot3, pbrdf._stokes_one_beta)."""
+    d = normals[r, 0] * a0
+    d += normals[r, 1] * a1
+    d += normals[r, 2] * a2
+    return d
+
+
 def _erf_py(x):
     """pbrdf._erf on one float (the Numerical Recipes erfc fit), operation for operation."""
     z = abs(x)
@@ -247,15 +256,8 @@ def _table_rows_py(new, normals, row_mat, sigma_m, rho_m, half, p, smith, diffus
     hnorm, c_out, s_out, e = p[6], p[7], p[8], p[9]
     for j in range(new.shape[0]):
         r = new[j]
-        n0 = normals[r, 0]
-        n1 = normals[r, 1]
-        n2 = normals[r, 2]
-        ci = ks0 * n0
-        ci += ks1 * n1
-        ci += ks2 * n2
-        cr = kv0 * n0
-        cr += kv1 * n1
-        cr += kv2 * n2
+        ci = _ndot(normals, r, ks0, ks1, ks2)
+        cr = _ndot(normals, r, kv0, kv1, kv2)
         m = row_mat[r]
         valid = ci > _HORIZON_COS and cr > _HORIZON_COS
         scale = 0.0
@@ -343,15 +345,8 @@ def _group_setup_py(normals, z0, z1, z2, k0, k1, k2, cosi, ndot, cand_ext):
     float32 into ``ndot`` (G,), and ``cand_ext`` (G + 1,): n·z > 0 and n·k_s > 0, then False.
     Dot products summed ((n0 a0 + n1 a1) + n2 a2), as the renderer's numpy path."""
     for r in range(normals.shape[0]):
-        n0 = normals[r, 0]
-        n1 = normals[r, 1]
-        n2 = normals[r, 2]
-        cv = n0 * z0
-        cv += n1 * z1
-        cv += n2 * z2
-        ci = n0 * k0
-        ci += n1 * k1
-        ci += n2 * k2
+        cv = _ndot(normals, r, z0, z1, z2)
+        ci = _ndot(normals, r, k0, k1, k2)
         cosi[r] = ci
         ndot[r] = np.float32(-cv)
         cand_ext[r] = cv > 0 and ci > 0
@@ -431,7 +426,8 @@ def _paint_tiles_py(box, c0, c1, r0, r1, th, tw, slack, tile, count):
 # Helpers called from inside kernels: the Python ones until the kernels are compiled (so that
 # the sources run as plain Python in the tests), then the compiled ones (_get), in this order
 # (a helper may call those before it).
-_HELPERS = ("erf", "smith_g1", "tile_index")
+_HELPERS = ("erf", "smith_g1", "tile_index", "ndot")
+_ndot = _ndot_py
 _erf = _erf_py
 _smith_g1 = _smith_g1_py
 _tile_index = _tile_index_py

@@ -9,9 +9,12 @@ over the pixel's samples (misses and unlit samples contribute 0). Rays go in bat
 ``chunk_rays``; with embree (which releases the GIL, as numpy's array operations do) two
 threads — the caller's and a worker — take batches in turn and each generates, casts, shades
 and writes its own (``pipeline``; batches cover disjoint tiles, table rows are evaluated under
-a lock), and the full-size outputs are allocated while the worker casts its first batch.
-With the optional ``numba`` package the per-face work between the caster's calls (codes,
-shadow-ray origins, output planes) runs as compiled kernels (:mod:`.kernels`), bitwise the same.
+a lock). The caller casts its first batch, then sets up the shading tables (the worker waits
+for them before shading) and allocates the full-size outputs (the worker waits for them before
+writing). With the optional ``numba`` package the per-face work between the caster's calls
+(ray origins, codes, shadow-ray origins, output planes), the per-face table rows and the
+coverage test run as compiled kernels (:mod:`.kernels`), the numpy path's operations in the
+same order.
 
 Sampling: ``samples = n`` gives an n×n stratified pattern per pixel (n = 1: the pixel centre).
 ``adaptive=True`` casts the pixel centre first and the n×n pattern only in *edge* pixels —

@@ -185,6 +185,10 @@ def run_case(label: str, scene, cam: Camera, light: DirectionalLight, backend: s
         kernels.AVAILABLE = had_kernels
 
 
+#: Most repeats of one row (the 256² rows; a 2048² row takes its minimum).
+MAX_REPEATS = 41
+
+
 def _run_case(label, scene, cam, light, backend, repeats, tmp, pipeline, numpy_only):
     size = cam.width
     options = RenderOptions(pipeline=pipeline)
@@ -195,8 +199,9 @@ def _run_case(label, scene, cam, light, backend, repeats, tmp, pipeline, numpy_o
     rec = RecordingCaster(caster)
     t0 = time.perf_counter()
     img = render_stokes(scene, cam, light, options, caster=rec)  # warm-up + record
-    # Enough repeats for ~1 s per case (the machine is shared: medians of interleaved runs).
-    n = int(min(15, max(repeats, np.ceil(1.0 / max(time.perf_counter() - t0, 1e-3)))))
+    # Enough repeats for ~1 s per case, at most MAX_REPEATS (the machine is shared: medians
+    # of interleaved runs; the small images, whose ratios move most, get the most).
+    n = int(min(MAX_REPEATS, max(repeats, np.ceil(1.0 / max(time.perf_counter() - t0, 1e-3)))))
     walls, splits, floors, floors2, bare = [], [], [], [], []
     two = img.stats.pipelined
     with ThreadPoolExecutor(max_workers=2) as pool:
@@ -267,7 +272,8 @@ def write_results(rows: list[dict], repeats: int, load: str = "", source: str = 
         f"Machine: {platform.machine()}, CPython {platform.python_version()}, numpy "
         f"{np.__version__}; {kernels.describe()}; 2 cores shared with other work. Times in ms, "
         "medians of "
-        f"{repeats}–15 interleaved repeats (render, then floor) in one run. Scene: {source}. "
+        f"{min(r['repeats'] for r in rows)}–{max(r['repeats'] for r in rows)} interleaved "
+        f"repeats (render, then floor) in one run. Scene: {source}. "
         "Orthographic camera along the scene camera's direction framing the satellite, "
         "distant Sun from the scene's Sun light, 1 sample per pixel, shadow rays "
         "on, fidelity auto (per_face)." + (f" Load average (1 min) {load}." if load else ""),

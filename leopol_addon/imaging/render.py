@@ -793,18 +793,17 @@ class _Renderer:
         else:
             self.row_ks, self.row_e, _ = self.light.illumination(tab.centroids)
             self.row_cosi = np.einsum("ij,ij->i", self.normals, self.row_ks)
-        self._new_table(self.T, (cosv > 0) & (self.row_cosi > 0))
+        self._new_table(self.T, np.append((cosv > 0) & (self.row_cosi > 0), False))
 
-    def _new_table(self, rows: int, cand: NDArray | None, cand_ext: NDArray | None = None
-                   ) -> None:
+    def _new_table(self, rows: int, cand_ext: NDArray) -> None:
         """An all-zero table of ``rows`` + 1 rows (the last: miss / unlit), none evaluated;
-        ``cand``: rows whose normal faces both the camera and the light (or ``cand_ext``:
-        the same with a last False entry)."""
+        ``cand_ext`` (rows + 1,): rows whose normal faces both the camera and the light,
+        then False."""
         self.table32 = np.zeros((rows + 1, 4), np.float32)
         # The same memory as one complex128 per row: 1-D gathers are much faster.
         self.table_c = self.table32.view(np.complex128).reshape(-1)
         self.known = np.zeros(rows, bool)
-        self.cand_ext = np.append(cand, False) if cand_ext is None else cand_ext
+        self.cand_ext = cand_ext
 
     def _exact_group_tables(self) -> None:
         """Distant Sun and orthographic camera, too few coplanar triangles for
@@ -821,13 +820,13 @@ class _Renderer:
         if kernels.enabled():  # one compiled pass over the G normals, the same sums
             self.row_cosi, self.ndot_code, cand_ext = kernels.group_setup(g_normals,
                                                                           self.z_cam, ks)
-            self._new_table(g, None, cand_ext)
+            self._new_table(g, cand_ext)
             return
         # n·k as ((n0 k0 + n1 k1) + n2 k2), column by column (as the kernel sums them).
         cosv = _dot3(g_normals, self.z_cam)
         self.row_cosi = _dot3(g_normals, ks)
         self.ndot_code = (-cosv).astype(np.float32)
-        self._new_table(g, (cosv > 0) & (self.row_cosi > 0))
+        self._new_table(g, np.append((cosv > 0) & (self.row_cosi > 0), False))
 
     def _evaluate_candidates(self, batches: int) -> None:
         """Evaluate every candidate row now when that costs less than the lazy evaluation's
@@ -1443,9 +1442,6 @@ class _Renderer:
                 self.timings["shade"] += time.perf_counter() - t_b
 
             self._in_threads(deferred, write_deferred)
-        if not out:  # no batch (nothing covered)
-            setup()
-            allocate()
         s_flat, m_flat = out["s_c"].reshape(-1), out["mask"].reshape(-1)
         if keys is not None:
             self._refine_edges(keys.reshape(h, w), s_flat, m_flat, uniform_off)

@@ -98,6 +98,11 @@ class RecordingCaster:
         self.shadow.append((_keep(o), _keep(d), t_max))
         return self._c.occluded_raw(o, d, t_max)
 
+    def record(self, kind: str, o, d, t) -> None:
+        """The rays of a batch the renderer cast in its compiled kernels (not through
+        cast_raw / occluded_raw): kind "primary" (t: need_t) or "shadow" (t: t_max)."""
+        (self.primary if kind == "primary" else self.shadow).append((_keep(o), _keep(d), t))
+
 
 def _keep(a: np.ndarray) -> np.ndarray:
     """A copy with the same layout (stride-0 broadcasts of one row stay broadcasts)."""

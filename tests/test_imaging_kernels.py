@@ -46,7 +46,8 @@ def _render_both(monkeypatch, scene, cam, light, **opts):
     def spy(self):
         image = run(self)
         if not flags:  # the first render (with kernels)
-            flags.update(prep=self.kernel_prep, write=self.kernel_write, rows=self.kernel_rows)
+            flags.update(prep=self.kernel_prep, write=self.kernel_write, rows=self.kernel_rows,
+                         fused=self.kernel_fused)
         return image
 
     monkeypatch.setattr(render_module._Renderer, "run", spy)
@@ -72,22 +73,28 @@ def _jittered(subdivisions, seed=2):
 SMITH_DIFFUSE = PBRDFOptions(shadowing="smith", diffuse=True)
 CASES = [
     # (mesh subdivisions (negative: jittered), camera, options, kernel passes expected
-    # (prep, write, rows))
-    ("group tables, 1 thread", 6, "ortho", {"pipeline": False}, (True, True, False)),
-    ("group tables, 2 threads", 6, "ortho", {"chunk_rays": 2048}, (True, True, False)),
-    ("tiles over the border", 6, "ortho_odd", {"pipeline": False}, (True, False, False)),
-    ("adaptive 3x3", 6, "ortho", {"samples": 3, "adaptive": True}, (False, False, False)),
-    ("uniform 2x2", 6, "ortho", {"samples": 2, "chunk_rays": 4096}, (True, False, False)),
-    ("no shadows", 6, "ortho", {"shadows": False}, (False, True, False)),
+    # (prep, write, rows, fused: Embree called from the kernels, a batch in two calls))
+    ("group tables, 1 thread", 6, "ortho", {"pipeline": False}, (True, True, False, True)),
+    ("group tables, 2 threads", 6, "ortho", {"chunk_rays": 2048}, (True, True, False, True)),
+    ("tiles over the border", 6, "ortho_odd", {"pipeline": False}, (True, False, False, False)),
+    ("adaptive 3x3", 6, "ortho", {"samples": 3, "adaptive": True},
+     (False, False, False, False)),
+    ("uniform 2x2", 6, "ortho", {"samples": 2, "chunk_rays": 4096}, (True, False, False, False)),
+    ("no shadows", 6, "ortho", {"shadows": False}, (False, True, False, False)),
     ("per-triangle rows, deferred", 40, "far", {"fidelity": "per_face", "chunk_rays": 8192},
-     (False, True, False)),
-    ("per-sample", 6, "ortho", {"fidelity": "per_sample"}, (False, False, False)),
-    ("exact groups, rows at once", -6, "ortho", {"pipeline": False}, (True, True, True)),
-    ("exact groups, deferred rows, 2 threads", -24, "ortho", {}, (True, True, True)),
+     (False, True, False, False)),
+    ("per-sample", 6, "ortho", {"fidelity": "per_sample"}, (False, False, False, False)),
+    ("exact groups, rows at once", -6, "ortho", {"pipeline": False}, (True, True, True, True)),
+    ("exact groups, deferred rows, 2 threads", -24, "ortho", {}, (True, True, True, True)),
+    # One batch: the numpy path evaluates the rows as the batch needs them, the fused one
+    # collects them and writes the values afterwards.
+    ("exact groups, rows after one batch", -24, "ortho", {"pipeline": False,
+                                                         "chunk_rays": 1 << 20},
+     (True, True, True, True)),
     ("exact groups, lazy rows, Smith + diffuse, 2x2", -24, "ortho",
-     {"samples": 2, "chunk_rays": 1 << 16, "pbrdf": SMITH_DIFFUSE}, (True, False, True)),
+     {"samples": 2, "chunk_rays": 1 << 16, "pbrdf": SMITH_DIFFUSE}, (True, False, True, False)),
     ("exact groups, adaptive, Smith + diffuse", -24, "ortho",
-     {"samples": 2, "adaptive": True, "pbrdf": SMITH_DIFFUSE}, (False, False, True)),
+     {"samples": 2, "adaptive": True, "pbrdf": SMITH_DIFFUSE}, (False, False, True, False)),
 ]
 
 
@@ -108,7 +115,8 @@ def test_kernels_give_the_numpy_image_bit_for_bit(monkeypatch, label, subdiv, ca
         cam = _ortho(kv, (301, 203), 6.0) if camera == "ortho_odd" else \
             _ortho(kv, (320, 256), 11.0)
     fast, slow, flags = _render_both(monkeypatch, scene, cam, light, backend="embree", **opts)
-    assert (flags["prep"], flags["write"], flags["rows"]) == expect
+    fused = expect[3] and kernels.embree_enabled()  # (no library: the wrapper, unfused)
+    assert (flags["prep"], flags["write"], flags["rows"], flags["fused"]) == expect[:3] + (fused,)
     assert fast.S[..., 0].max() > 0
     for a, b in zip(_planes(fast), _planes(slow), strict=True):
         assert a.dtype == b.dtype and np.array_equal(a, b)
@@ -369,3 +377,58 @@ def test_tile_origins_source_matches_the_tile_rays():
     assert len(tr) > 50 and np.array_equal(got, ref)
     if kernels.AVAILABLE:
         assert np.array_equal(kernels.tile_origins(tr, tc, xl, yl, TILE), ref)
+
+
+def test_fused_batches_show_the_rays_they_cast(monkeypatch):
+    """With Embree called from the kernels the renderer hands each batch's rays to a
+    caster wrapper's ``record`` hook (the benchmark's floor casts them again): they are the
+    rays the unfused kernel path casts through ``cast_raw`` / ``occluded_raw``, in the same
+    order, and replayed they give the image's hits and shadows."""
+    require("numba")
+    require("embreex")
+    if not kernels.embree_enabled():
+        pytest.skip(f"Embree not callable from the kernels: {kernels.EMBREE_FAILURE}")
+    scene = meshes.satellite(subdivisions=6)
+    cam = _ortho([0.9, -0.6, 0.5], (320, 256), 11.0)
+    light = DirectionalLight([-0.7, 0.5, 0.5])
+    caster = make_caster(scene, "embree")
+
+    class Watch:
+        def __init__(self, hide_direct):
+            self.rays = {"primary": [], "shadow": []}
+            if hide_direct:
+                self.direct = None
+
+        def __getattr__(self, name):
+            return getattr(caster, name)
+
+        def cast_raw(self, o, d, need_t=True):
+            self.rays["primary"].append((o.copy(), d[:1].copy()))
+            return caster.cast_raw(o, d, need_t)
+
+        def occluded_raw(self, o, d, t_max=np.inf):
+            self.rays["shadow"].append((o.copy(), d[:1].copy()))
+            return caster.occluded_raw(o, d, t_max)
+
+        def record(self, kind, o, d, t):
+            assert d.strides[0] == 0  # one direction, as the renderer passes it
+            self.rays[kind].append((o.copy(), d[:1].copy()))
+
+    opts = RenderOptions(pipeline=False, chunk_rays=4096)
+    fused, unfused = Watch(False), Watch(True)
+    img = render_stokes(scene, cam, light, opts, caster=fused)
+    ref = render_stokes(scene, cam, light, opts, caster=unfused)
+    for a, b in zip(_planes(img), _planes(ref), strict=True):
+        assert np.array_equal(a, b)
+    for kind in ("primary", "shadow"):
+        assert len(fused.rays[kind]) == len(unfused.rays[kind]) > 1
+        for (o1, d1), (o2, d2) in zip(fused.rays[kind], unfused.rays[kind], strict=True):
+            assert np.array_equal(o1, o2) and np.array_equal(d1, d2)
+    primary = np.concatenate([caster.cast_raw(o, np.broadcast_to(d, o.shape), False)[0]
+                              for o, d in fused.rays["primary"]])
+    assert (primary >= 0).sum() == int(img.mask.sum())
+    blocked = np.concatenate([caster.occluded_raw(o, np.broadcast_to(d, o.shape))
+                              for o, d in fused.rays["shadow"]])
+    assert len(blocked) == img.stats.rays_shadow and blocked.sum() > 0
+    lit = int(((img.mask > 0) & (img.S[..., 0] > 0)).sum())
+    assert 0 < lit <= len(blocked) - blocked.sum()

@@ -172,3 +172,85 @@ def test_make_caster_errors():
 def test_auto_prefers_embree():
     require("embreex")
     assert make_caster(_box_scene(1)).name == "embree"
+
+
+def _wrapper_and_direct(scene, monkeypatch):
+    """The embree caster through embreex's wrapper (kernels off while it is built) and with
+    Embree called from the compiled kernels."""
+    require("embreex")
+    require("numba")
+    from leopol_addon.imaging import kernels
+
+    assert kernels.embree_enabled(), kernels.EMBREE_FAILURE
+    direct = EmbreeCaster(scene)
+    monkeypatch.setattr(kernels, "AVAILABLE", False)
+    wrapper = EmbreeCaster(scene)
+    monkeypatch.setattr(kernels, "AVAILABLE", True)
+    assert direct.direct is not None and wrapper.direct is None
+    assert (direct.via, wrapper.via) == ("Embree direct (numba)", "embreex")
+    return wrapper, direct
+
+
+def test_embree_called_directly_gives_embreex_hits_bit_for_bit(monkeypatch):
+    """Embree called from the kernels (its own robust scene, rays set up as embreex sets
+    them) against embreex's EmbreeScene.run: the same triangles and the same float32 t for
+    random rays, a perspective fan (one origin, stride 0) and an orthographic grid (one
+    direction), with no t_max, a finite one and one per ray; shadow queries likewise."""
+    scene = meshes.satellite(subdivisions=3)
+    wrapper, direct = _wrapper_and_direct(scene, monkeypatch)
+    o, d = _random_rays(4000, 11)
+    kv = np.array([0.8, -0.5, 0.45])
+    cam = Camera(12 * kv, rotation_from_view(kv), 96, 64, projection="orthographic",
+                 ortho_scale=10.5)
+    u, v = cam.pixel_centers()
+    og, dg = cam.generate_rays(u.ravel(), v.ravel())
+    fan = np.random.default_rng(3).normal(size=(3000, 3))
+    fan /= np.linalg.norm(fan, axis=1, keepdims=True)
+    rel = lambda a: (a - wrapper.origin).astype(np.float32)  # noqa: E731
+    sets = [
+        (rel(o), d.astype(np.float32)),
+        (np.broadcast_to(rel(np.array([[0.5, 9.0, 0.2]])), fan.shape), fan.astype(np.float32)),
+        (rel(og), np.broadcast_to(dg[:1].astype(np.float32), og.shape)),
+    ]
+    t_rand = np.random.default_rng(4).uniform(0.0, 8.0, max(len(a) for a, _ in sets))
+    hits = 0
+    for oo, dd in sets:
+        for need_t in (True, False):
+            a, b = wrapper.cast_raw(oo, dd, need_t), direct.cast_raw(oo, dd, need_t)
+            assert np.array_equal(a[0], b[0]) and a[0].dtype == b[0].dtype == np.int32
+            if need_t:
+                assert np.array_equal(a[1], b[1]) and b[1].dtype == np.float32
+            else:
+                assert b[1] is None
+        hits += int((b[0] >= 0).sum())
+        for t_max in (np.inf, 4.5, t_rand[:len(oo)]):
+            ha = wrapper.cast(oo, dd, t_max, relative=True)
+            hb = direct.cast(oo, dd, t_max, relative=True)
+            assert all(np.array_equal(x, y) for x, y in zip(
+                (ha.mask, ha.t, ha.triangle), (hb.mask, hb.t, hb.triangle), strict=True))
+            assert np.array_equal(wrapper.any_hit(oo, dd, t_max, relative=True),
+                                  direct.any_hit(oo, dd, t_max, relative=True))
+            assert np.array_equal(wrapper.occluded_raw(oo, dd, t_max),
+                                  direct.occluded_raw(oo, dd, t_max))
+    assert hits > 3000  # the sets do hit the satellite
+
+
+def test_embree_falls_back_to_embreex_without_the_library(monkeypatch):
+    """No Embree library next to embreex: the kernels say why and the caster uses the
+    wrapper (the same hits as the numpy reference on the box)."""
+    require("embreex")
+    require("numba")
+    from leopol_addon.imaging import embree_direct, kernels
+
+    monkeypatch.setattr(kernels, "_embree_state", None)
+    monkeypatch.setattr(embree_direct, "library_path", lambda: None)
+    assert not kernels.embree_enabled()
+    assert "no Embree library" in kernels.EMBREE_FAILURE
+    scene = _box_scene(2)
+    caster = EmbreeCaster(scene)
+    assert caster.direct is None and caster.via == "embreex"
+    o, d = _random_rays(500, 8)
+    ref = NumpyCaster(scene).cast(o, d)
+    res = caster.cast(o, d)
+    assert np.array_equal(res.mask, ref.mask)
+    assert np.allclose(res.t[ref.mask], ref.t[ref.mask], atol=1e-5)

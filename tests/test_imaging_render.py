@@ -474,28 +474,43 @@ def test_an_error_in_either_thread_ends_the_render_with_that_error():
     light = DirectionalLight([-0.7, 0.5, 0.5])
 
     class Failing:
-        """The embree caster, raising on the ``fail_at``-th primary batch."""
+        """The embree caster, raising on the ``fail_at``-th primary batch: in ``cast_raw``
+        (its direct Embree scene hidden, so that the renderer casts through it) or, when the
+        renderer casts in its compiled kernels (``fused``), in the hook that sees their rays."""
 
-        def __init__(self, fail_at):
+        def __init__(self, fail_at, fused):
             self._c, self.calls, self.fail_at = make_caster(scene, "embree"), 0, fail_at
             self._lock = threading.Lock()
+            if not fused:
+                self.direct = None
+            elif self._c.direct is None:
+                pytest.skip("Embree is not called from the kernels here (no numba)")
 
         def __getattr__(self, name):
             return getattr(self._c, name)
 
-        def cast_raw(self, o, d, need_t=True):
+        def _count(self):
             with self._lock:
                 self.calls += 1
                 n = self.calls
             if n == self.fail_at:
                 raise LeopolError(f"caster failed on batch {n}")
+
+        def cast_raw(self, o, d, need_t=True):
+            self._count()
             return self._c.cast_raw(o, d, need_t)
 
-    for fail_at in (1, 2, 5):
-        caster = Failing(fail_at)
-        error = _error_in_thread(lambda c=caster: render_stokes(
-            scene, cam, light, RenderOptions(chunk_rays=1024), caster=c))
-        assert error == f"caster failed on batch {fail_at}"
+        def record(self, kind, o, d, t):
+            if kind == "primary":
+                self._count()
+
+    for fused in (False, True):
+        for fail_at in (1, 2, 5):
+            caster = Failing(fail_at, fused)
+            error = _error_in_thread(lambda c=caster: render_stokes(
+                scene, cam, light, RenderOptions(chunk_rays=1024), caster=c))
+            assert error == f"caster failed on batch {fail_at}"
+            assert caster.calls >= fail_at
 
 
 def _error_in_thread(render, timeout: float = 60.0) -> str | None:

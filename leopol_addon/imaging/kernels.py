@@ -44,6 +44,13 @@ from ..optics.pbrdf import COS_FLOOR as _COS_FLOOR
 from ..optics.pbrdf import HORIZON_COS as _HORIZON_COS
 from ..optics.pbrdf import OneBetaTerms
 from ..optics.spec import SIGMA_FLOOR as _SIGMA_FLOOR
+from .embree_direct import GEOM_ID as _GEOM_ID
+from .embree_direct import INVALID_ID as _INVALID
+from .embree_direct import PRIM_ID as _PRIM_ID
+from .embree_direct import RAY_WORDS as _RAY_WORDS
+from .embree_direct import TFAR as _TFAR
+
+_MASK_ALL = 0xFFFFFFFF
 
 # Constants as numpy's path computes them (np.sqrt(2.0), 2.0 * np.pi, np.sqrt(np.pi)).
 _SQRT2 = math.sqrt(2.0)
@@ -423,14 +430,270 @@ def _paint_tiles_py(box, c0, c1, r0, r1, th, tw, slack, tile, count):
             count[y, x] += count[y, x - 1]
 
 
+# --------------------------------------------------------------------------- Embree
+# Kernels that call Embree (embree_direct): compiled only, never plain Python. The ray buffer
+# is set up as embreex sets it: t in [0, 1e37], mask all ones, time 0, no flags.
+_TFAR0 = np.float32(1e37)
+
+
+def _ray_buffer_py():
+    """A RAY_WORDS-word float32 buffer, 16-byte aligned, and its uint32 view."""
+    raw = np.zeros(_RAY_WORDS + 4, np.float32)
+    k = ((16 - raw.ctypes.data % 16) % 16) // 4
+    rh = raw[k:k + _RAY_WORDS]
+    return rh, rh.view(np.uint32)
+
+
+def _set_ray_py(rh, ri, o, i, d, j, tfar):
+    """Ray i of origins ``o`` and j of directions ``d`` into the buffer (``ri``: uint32)."""
+    rh[0] = o[i, 0]
+    rh[1] = o[i, 1]
+    rh[2] = o[i, 2]
+    rh[3] = 0.0
+    rh[4] = d[j, 0]
+    rh[5] = d[j, 1]
+    rh[6] = d[j, 2]
+    rh[7] = 0.0
+    rh[8] = tfar
+    ri[9] = _MASK_ALL
+    ri[10] = 0
+    ri[11] = 0
+
+
+def _nearest_py(scene, o, ostep, d, dstep, tm, tstep, tri, tfar, need_t):
+    """Nearest hits of rays ``o[i·ostep]``, ``d[i·dstep]`` with t up to ``tm[i·tstep]``
+    (float32; 1e37: none): triangle (−1: none) into ``tri`` (R,) int32, t into ``tfar`` (R,)
+    float32 when ``need_t`` (1e37 on a miss, as embreex)."""
+    rh, ri = _ray_buffer()
+    addr = rh.ctypes.data
+    for i in range(tri.shape[0]):
+        _set_ray(rh, ri, o, i * ostep, d, i * dstep, tm[i * tstep])
+        ri[_PRIM_ID] = _INVALID
+        ri[_GEOM_ID] = _INVALID
+        ri[_GEOM_ID + 1] = _INVALID
+        _rtc_intersect1(scene, addr, 0)
+        tri[i] = np.int32(ri[_PRIM_ID]) if ri[_GEOM_ID] != _INVALID else -1
+        if need_t:
+            tfar[i] = rh[_TFAR]
+
+
+def _occluded_py(scene, o, ostep, d, dstep, tm, tstep, out):
+    """Whether anything lies on rays ``o[i·ostep]``, ``d[i·dstep]`` up to ``tm[i·tstep]``
+    (Embree sets t_far to −inf then) into ``out`` (R,) bool."""
+    rh, ri = _ray_buffer()
+    addr = rh.ctypes.data
+    for i in range(out.shape[0]):
+        _set_ray(rh, ri, o, i * ostep, d, i * dstep, tm[i * tstep])
+        _rtc_occluded1(scene, addr, 0)
+        out[i] = rh[_TFAR] < 0
+
+
+def _now_py():
+    """CLOCK_MONOTONIC in seconds (time.perf_counter's clock)."""
+    ts = np.zeros(2, np.int64)
+    _clock_gettime(1, ts.ctypes.data)
+    return ts[0] + 1e-9 * ts[1]
+
+
+def _cast_tiles_py(scene, tr, tc, xl, yl, tile, d, times):
+    """Stage 1 of a per-face batch: the origins of whole tiles (:func:`_tile_origins_py`) and
+    their nearest hits along ``d`` (1, 3); returns (origins, triangles). Seconds spent are
+    added to ``times`` [0] (ray generation) and [1] (casting)."""
+    t0 = _now()
+    n = tr.shape[0] * tile * tile
+    o = np.empty((n, 3), np.float32)
+    _tile_origins(tr, tc, xl, yl, tile, o)
+    t1 = _now()
+    tri = np.empty(n, np.int32)
+    tm = np.full(1, _TFAR0, np.float32)
+    _nearest(scene, o, 1, d, 0, tm, 0, tri, tm, False)
+    times[0] += t1 - t0
+    times[1] += _now() - t1
+    return o, tri
+
+
+def _shade_tiles_py(scene, tri, o, code_of, cand_ext, geo, ndot_code, d, ks, defer, wanted,
+                    table_c, fidx_ext, midx_ext, s_c, mask, mat, face, r0, c0, tr, tc, tile,
+                    with_values, times):
+    """Stage 2 of a per-face batch (orthographic camera ``d``, distant light ``ks``, both
+    (1, 3) float32): the codes and shadow-ray origins (:func:`_shadow_prep_py`), the shadow
+    rays, code −1 for the blocked ones (``defer``: the lit codes marked in ``wanted``), then
+    the tiles' planes (:func:`_write_tiles_py`, the Stokes values ``with_values``). Returns
+    (codes, shadow origins); seconds added to ``times`` [2] (shading) and [3] (casting)."""
+    t0 = _now()
+    code, idx, so = _shadow_prep(tri, code_of, cand_ext, o, geo, ndot_code, d[0, 0], d[0, 1],
+                                 d[0, 2])
+    t1 = _now()
+    k = idx.shape[0]
+    blocked = np.empty(k, np.bool_)
+    tm = np.full(1, _TFAR0, np.float32)
+    _occluded(scene, so, 1, ks, 0, tm, 0, blocked)
+    t2 = _now()
+    for j in range(k):
+        i = idx[j]
+        if blocked[j]:
+            code[i] = -1
+        elif defer:
+            wanted[code[i]] = True
+    _write_tiles(tr, tc, tri, code, table_c, fidx_ext, midx_ext, s_c, mask, mat, face, r0, c0,
+                 tile, with_values, True)
+    times[2] += (t1 - t0) + (_now() - t2)
+    times[3] += t2 - t1
+    return code, so
+
+
+_EMBREE_KERNELS = ("nearest", "occluded", "cast_tiles", "shade_tiles")
+_rtc_intersect1: Any = None
+_rtc_occluded1: Any = None
+_clock_gettime: Any = None
+#: Whether the Embree kernels may be used (set by :func:`embree_enabled`), and why not.
+_embree_state: bool | None = None
+EMBREE_FAILURE = ""
+
+
+def _bind_embree() -> None:
+    """Load the Embree library for numba's linker and declare its two query functions and
+    libc's clock_gettime as external functions (called by symbol name: the compiled kernels
+    can be cached)."""
+    global _rtc_intersect1, _rtc_occluded1, _clock_gettime
+    from llvmlite import binding
+    from numba import types
+
+    from .embree_direct import library_path
+
+    path = library_path()
+    if path is None:
+        raise RuntimeError("no Embree library next to embreex")
+    binding.load_library_permanently(path)
+    query = types.void(types.uintp, types.uintp, types.uintp)
+    _rtc_intersect1 = types.ExternalFunction("rtcIntersect1", query)
+    _rtc_occluded1 = types.ExternalFunction("rtcOccluded1", query)
+    _clock_gettime = types.ExternalFunction("clock_gettime",
+                                            types.int32(types.int32, types.uintp))
+
+
+def embree_enabled() -> bool:
+    """Whether casters may call Embree from the kernels: the kernels :func:`enabled`, the
+    library found and bound, and the Embree kernels compiled (or loaded from the cache) and
+    checked on a one-triangle scene at the first call; else False (:data:`EMBREE_FAILURE`
+    says why) and the embree caster uses embreex's wrapper."""
+    global _embree_state, EMBREE_FAILURE
+    if not enabled():
+        return False
+    if _embree_state is None:
+        try:
+            from .embree_direct import DirectScene
+
+            _bind_embree()
+            one = DirectScene(np.array([[-1.0, -1.0, 0.0], [1.0, -1.0, 0.0], [0.0, 1.0, 0.0]]),
+                              np.array([[0, 1, 2]]))
+            o = np.array([[0.0, 0.0, 1.0], [5.0, 5.0, 1.0]], np.float32)
+            d = np.array([[0.0, 0.0, -1.0]], np.float32)
+            tri, t = nearest(one.handle, o, d, True)
+            hit = occluded(one.handle, o, d, np.inf)
+            if tri.tolist() != [0, -1] or abs(float(t[0]) - 1.0) > 1e-6 or \
+                    hit.tolist() != [True, False]:
+                raise RuntimeError(f"wrong hits from the one-triangle check ({tri}, {t}, "
+                                   f"{hit})")
+            _warm_up_embree(one.handle)
+            _embree_state = True
+        except Exception as err:  # no library, a broken build: embreex's wrapper instead
+            _embree_state, EMBREE_FAILURE = False, f"{type(err).__name__}: {err}"
+    return _embree_state
+
+
+def _warm_up_embree(scene: int) -> None:
+    """The two stage kernels once on tiny inputs of the renderer's types."""
+    i32 = np.zeros(1, np.int32)
+    tiles = np.zeros(1, np.int64)
+    xyz = np.zeros((1, 3), np.float32)
+    times = np.zeros(4)
+    o, tri = cast_tiles(scene, tiles, tiles, xyz, xyz, 1, xyz, times)
+    out = {"S": np.zeros((1, 1, 4), np.float32), "mask": np.zeros((1, 1), np.float32),
+           "mat": np.zeros((1, 1), np.int32), "face": np.zeros((1, 1), np.int32)}
+    shade_tiles(scene, tri, o, np.zeros(2, np.int32), np.zeros(2, bool),
+                np.zeros((1, 8), np.float32), np.ones(1, np.float32), xyz, xyz, False,
+                np.zeros(1, bool), np.zeros((2, 4), np.float32), i32, i32, out, 0, 0, tiles,
+                tiles, 1, True, times)
+
+
+def _row_step(a: NDArray) -> tuple[NDArray, int]:
+    """An (R, 3) float32 ray array as (rows, step): one row and step 0 for a stride-0
+    broadcast of one row, else the contiguous rows and step 1."""
+    if len(a) and a.strides[0] == 0:
+        return np.ascontiguousarray(a[:1], dtype=np.float32), 0
+    return np.ascontiguousarray(a, dtype=np.float32), 1
+
+
+def _tmax32(t_max: NDArray | float, n: int) -> tuple[NDArray, int]:
+    """t_max as embreex passes it: float32, at most 1e30 (1e37 for none), one value (step 0)
+    or one per ray."""
+    if isinstance(t_max, np.ndarray) and t_max.ndim:
+        return np.ascontiguousarray(np.minimum(t_max, 1e30), dtype=np.float32), 1
+    t = float(t_max)
+    return np.full(1, 1e37 if not math.isfinite(t) else t, np.float32), 0
+
+
+def nearest(scene: int, o: NDArray, d: NDArray, need_t: bool,
+            t_max: NDArray | float = math.inf) -> tuple[NDArray, NDArray | None]:
+    """Compiled :func:`_nearest_py` on scene handle ``scene``: (triangle (R,) int32, −1 on a
+    miss; t (R,) float32 or None)."""
+    oo, ostep = _row_step(o)
+    dd, dstep = _row_step(d)
+    tm, tstep = _tmax32(t_max, len(o))
+    tri = np.empty(len(o), np.int32)
+    tfar = np.empty(len(o) if need_t else 0, np.float32)
+    _get("nearest")(scene, oo, ostep, dd, dstep, tm, tstep, tri, tfar, need_t)
+    return tri, (tfar if need_t else None)
+
+
+def occluded(scene: int, o: NDArray, d: NDArray, t_max: NDArray | float = math.inf
+             ) -> NDArray[np.bool_]:
+    """Compiled :func:`_occluded_py`: (R,) bool."""
+    oo, ostep = _row_step(o)
+    dd, dstep = _row_step(d)
+    tm, tstep = _tmax32(t_max, len(o))
+    out = np.empty(len(o), bool)
+    _get("occluded")(scene, oo, ostep, dd, dstep, tm, tstep, out)
+    return out
+
+
+def cast_tiles(scene: int, tr: NDArray, tc: NDArray, xl: NDArray, yl: NDArray, tile: int,
+               d: NDArray, times: NDArray) -> tuple[NDArray, NDArray]:
+    """Compiled :func:`_cast_tiles_py`: (origins (Nt·tile², 3) float32, triangles int32)."""
+    return _get("cast_tiles")(scene, tr, tc, xl, yl, tile, d.reshape(1, 3), times)
+
+
+def shade_tiles(scene: int, tri: NDArray, o: NDArray, code_of: NDArray, cand_ext: NDArray,
+                geo: NDArray, ndot_code: NDArray, d: NDArray, ks: NDArray, defer: bool,
+                wanted: NDArray, table: NDArray, fidx_ext: NDArray, midx_ext: NDArray,
+                out: dict[str, NDArray], r0: int, c0: int, tr: NDArray, tc: NDArray,
+                tile: int, with_values: bool, times: NDArray) -> tuple[NDArray, NDArray]:
+    """Compiled :func:`_shade_tiles_py` into ``out``: (codes (R,) int32, shadow origins)."""
+    return _get("shade_tiles")(scene, tri, o, code_of, cand_ext, geo, ndot_code,
+                               d.reshape(1, 3), ks.reshape(1, 3), defer, wanted,
+                               _rows_c(table), fidx_ext, midx_ext, _plane_c(out), out["mask"],
+                               out["mat"], out["face"], r0, c0, tr, tc, tile, with_values,
+                               times)
+
+
 # Helpers called from inside kernels: the Python ones until the kernels are compiled (so that
 # the sources run as plain Python in the tests), then the compiled ones (_get), in this order
 # (a helper may call those before it).
-_HELPERS = ("erf", "smith_g1", "tile_index", "ndot")
+_HELPERS = ("erf", "smith_g1", "tile_index", "ndot", "tile_origins", "shadow_prep",
+            "write_tiles", "ray_buffer", "set_ray", "now", "nearest", "occluded")
 _ndot = _ndot_py
 _erf = _erf_py
 _smith_g1 = _smith_g1_py
 _tile_index = _tile_index_py
+_tile_origins = _tile_origins_py
+_shadow_prep = _shadow_prep_py
+_write_tiles = _write_tiles_py
+_ray_buffer = _ray_buffer_py
+_set_ray = _set_ray_py
+_now = _now_py
+_nearest = _nearest_py
+_occluded = _occluded_py
 
 
 def _get(name: str):
@@ -440,7 +703,8 @@ def _get(name: str):
         for helper in _HELPERS:
             if g[f"_{helper}"] is g[f"_{helper}_py"]:
                 g[f"_{helper}"] = _jit(g[f"_{helper}_py"])
-        fn = _compiled[name] = _jit(g[f"_{name}_py"])
+        # A kernel that is also a helper: the one compiled function.
+        fn = _compiled[name] = g[f"_{name}"] if name in _HELPERS else _jit(g[f"_{name}_py"])
     return fn
 
 

@@ -32,6 +32,7 @@ from __future__ import annotations
 import itertools
 import operator
 import time
+import warnings
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
@@ -39,6 +40,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import LeopolError
+from . import kernels
 from .scene import SceneGeometry
 
 #: Distance passed for "no limit" to backends that want a finite float.
@@ -153,8 +155,12 @@ class RayCaster(ABC):
 
 # --------------------------------------------------------------------------- Embree
 class EmbreeCaster(RayCaster):
-    """Embree 4 through PyPI ``embreex`` (``EmbreeScene.run``: batched, float32; queries
-    release the GIL and are thread-safe, so the renderer overlaps them with shading)."""
+    """Embree 4 from PyPI ``embreex``: batched, float32; queries release the GIL and are
+    thread-safe, so the renderer runs two threads. With numba installed (the renderer's
+    kernels on) the queries go to Embree directly — a scene of its own built from the library
+    embreex ships, cast ray by ray from compiled loops (:mod:`.embree_direct`; ~30 % faster
+    than the wrapper, the same hits) — else through ``EmbreeScene.run``. ``direct`` is that
+    scene (None: the wrapper), ``via`` says which."""
 
     name = "embree"
     releases_gil = True
@@ -164,6 +170,18 @@ class EmbreeCaster(RayCaster):
             from embreex import mesh_construction, rtcore_scene
         except ImportError as err:
             raise LeopolError(f"the embree backend needs the embreex package: {err}") from None
+        self.direct = None
+        self.via = "embreex"
+        if kernels.embree_enabled():
+            from .embree_direct import DirectScene
+
+            try:
+                self.direct = DirectScene(self._local_vertices, scene.triangles)
+                self.via = "Embree direct (numba)"
+                return
+            except LeopolError as err:  # e.g. out of memory: the wrapper may still work
+                warnings.warn(f"leopol: Embree called through embreex ({err})", RuntimeWarning,
+                              stacklevel=2)
         self._scene = rtcore_scene.EmbreeScene()
         self._mesh = mesh_construction.TriangleMesh(
             self._scene, np.ascontiguousarray(self._local_vertices, dtype=np.float32),
@@ -184,17 +202,24 @@ class EmbreeCaster(RayCaster):
         return np.ascontiguousarray(np.minimum(t_max, _FAR), dtype=np.float32)
 
     def _cast(self, o, d, t_max):
+        if self.direct is not None:
+            tri, t = kernels.nearest(self.direct.handle, o, d, True, t_max)
+            return tri, t.astype(np.float64)
         dists = self._dists(t_max, len(o))
         res = self._scene.run(self._f32(o), self._f32(d), dists=dists, output=1)
         return res["primID"], res["tfar"].astype(np.float64)
 
     def cast_raw(self, o, d, need_t=True):
+        if self.direct is not None:
+            return kernels.nearest(self.direct.handle, o, d, need_t)
         if need_t:
             res = self._scene.run(self._f32(o), self._f32(d), output=1)
             return res["primID"], res["tfar"]
         return self._scene.run(self._f32(o), self._f32(d)), None
 
     def _occluded(self, o, d, t_max):
+        if self.direct is not None:
+            return kernels.occluded(self.direct.handle, o, d, t_max)
         dists = self._dists(t_max, len(o))
         res = self._scene.run(self._f32(o), self._f32(d), dists=dists, query="OCCLUDED")
         return np.asarray(res) != -1

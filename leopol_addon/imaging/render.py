@@ -520,6 +520,8 @@ def _rows_cols(mask: NDArray[np.bool_]) -> tuple[NDArray, NDArray]:
     return rows, np.flatnonzero(mask) - rows * w
 
 
+#: The (empty) row flags passed to a kernel that is not collecting rows.
+_NO_ROWS = np.zeros(1, bool)
 _TIMING_KEYS = ("build", "raygen", "cast_primary", "cast_shadow", "shade", "output")
 _COUNT_KEYS = ("rays_primary", "rays_shadow", "pixels_cast", "faces_evaluated")
 
@@ -1322,6 +1324,11 @@ class _Renderer:
                                  and keys is None)
         if self.kernel_prep:
             self.geo32 = self.tab.geo_rows.view(np.float32).reshape(-1, 8)
+        # ... and with Embree called from the kernels (caster.direct), a batch in two compiled
+        # calls: its origins and primary hits; then codes, shadow rays and planes.
+        direct = getattr(self.caster, "direct", None)
+        fused = self.kernel_fused = bool(self.kernel_prep and self.kernel_write and kernel_rays
+                                         and direct is not None)
 
         def allocate() -> None:
             self._allocate_outputs(out)
@@ -1352,7 +1359,7 @@ class _Renderer:
             # hits over all batches (threads only ever set flags) and evaluate their rows in
             # one pBRDF call (one call's fixed cost instead of one per batch); the batches are
             # written afterwards.
-            if per_face and not self.table_complete and s == 1 and len(jobs) > 1:
+            if per_face and not self.table_complete and s == 1 and (len(jobs) > 1 or fused):
                 self.defer, deferred = True, []
                 self.wanted = np.zeros(len(self.known), bool)
             self.timings["shade"] += time.perf_counter() - t_a
@@ -1411,10 +1418,43 @@ class _Renderer:
                 write(args[0], args[1], *shaded)
             self.timings["shade"] += time.perf_counter() - t_a
 
+        def fused_step(args, wait) -> None:
+            """One batch by the two Embree kernels (the outputs ready before the second)."""
+            tr, tc, _ = args
+            times = np.zeros(4)
+            o, tri = kernels.cast_tiles(direct.handle, tr, tc, luts[0], luts[1], TILE,
+                                        self.dir32, times)
+            if record is not None:
+                record("primary", o, np.broadcast_to(self.dir32, o.shape), False)
+            if not wait(True):
+                return
+            code, so = kernels.shade_tiles(
+                direct.handle, tri, o, self.code_of, self.cand_ext, self.geo32,
+                self.ndot_code, self.dir32, self.ks32, self.defer,
+                self.wanted if self.defer else _NO_ROWS, self.table32, self.fidx_ext,
+                self.midx_ext, out, r0, c0, tr, tc, TILE, deferred is None, times)
+            if record is not None:
+                record("shadow", so, np.broadcast_to(self.ks32, so.shape), np.inf)
+            if deferred is not None:
+                deferred.append((tr, tc, code))
+            timings, counts = self.timings, self.counts
+            timings["raygen"] += times[0]
+            timings["cast_primary"] += times[1]
+            timings["shade"] += times[2]
+            timings["cast_shadow"] += times[3]
+            counts["rays_primary"] += len(tri)
+            counts["rays_shadow"] += len(so)
+            counts["pixels_cast"] += len(tri)
+
         # The outputs are allocated after the setup: the worker shades its first batch
         # meanwhile.
-        self._process(self._tile_rays_compiled if kernel_rays else self._tile_rays, jobs,
-                      consume, setup, allocate)
+        if fused:
+            # A wrapper that watches the rays (the benchmark's floor) sees them here.
+            record = getattr(self.caster, "record", None)
+            self._in_threads(jobs, fused_step, setup, allocate)
+        else:
+            self._process(self._tile_rays_compiled if kernel_rays else self._tile_rays, jobs,
+                          consume, setup, allocate)
         if deferred is not None:
             t_a = time.perf_counter()
             self.defer = False

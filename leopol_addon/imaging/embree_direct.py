@@ -1,12 +1,14 @@
 """Embree 4 called directly, for the compiled kernels (:mod:`.kernels`).
 
-``embreex`` (PyPI) ships the Embree 4 shared library next to its Cython wrapper. Its
-``EmbreeScene.run`` converts and copies each batch and fills a dictionary of output arrays;
-for the renderer's rays that wrapper costs ~30 % of the casting time. When numba is installed
-leopol builds its own Embree scene from that same library (this module, through ``ctypes``:
-device, scene, one triangle geometry with the caster's float32 vertices) and the kernels call
-``rtcIntersect1`` / ``rtcOccluded1`` on it ray by ray, with the rays set up as ``embreex``
-sets them (robust scene, t from 0 to 1e37, mask all ones, no flags): the same hits.
+``embreex`` (PyPI) ships the Embree 4 shared library next to its Cython wrapper, whose
+``EmbreeScene.run`` takes numpy arrays of rays and returns arrays of hits: each batch is a
+round trip through Python. When numba is installed leopol builds its own Embree scene from
+that same library (this module, through ``ctypes``: device, robust scene, one triangle
+geometry with the caster's float32 vertices) and the kernels call ``rtcIntersect1`` /
+``rtcOccluded1`` on it ray by ray, with the rays set up as ``embreex`` sets them (robust scene,
+t from 0 to 1e37, mask all ones, no flags): the same hits and the same t, bit for bit, at the
+wrapper's speed per ray — but the renderer's per-face batches then run compiled from ray
+origins to output planes, without numpy arrays between the steps.
 
 Nothing here is needed: without the library (no ``embreex``, or a wheel laid out otherwise)
 :func:`library_path` is None and the caster uses ``embreex``'s wrapper.

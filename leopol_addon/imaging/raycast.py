@@ -8,7 +8,8 @@ two-sided (no back-face culling): the renderer decides what a back-face hit mean
 Backends
 --------
 * :class:`EmbreeCaster` — PyPI ``embreex`` (Embree 4), batched in C: several million rays per
-  second per core. Chosen automatically when importable.
+  second per core. Chosen automatically when importable. With numba it calls the Embree
+  library directly from compiled loops (:mod:`.embree_direct`), with the same hits.
 * :class:`BVHTreeCaster` — Blender's ``mathutils.bvhtree.BVHTree`` (always present inside
   Blender; outside it, importing the ``bpy`` module registers ``mathutils``). One Python
   call per ray.
@@ -141,6 +142,8 @@ class RayCaster(ABC):
         return self._occluded(o, d, tm)
 
     # Lean paths for the renderer: relative float32 origins, no validation or conversion.
+    # (A caster wrapper may also define ``record(kind, o, d, t)``: the renderer then shows it
+    # the rays it casts inside its compiled kernels, which bypass these — see render.py.)
     def cast_raw(self, o: NDArray, d: NDArray, need_t: bool = True
                  ) -> tuple[NDArray, NDArray | None]:
         """(triangle (R,) int32/int64 with −1 for misses, t (R,) or None) for relative
@@ -158,9 +161,9 @@ class EmbreeCaster(RayCaster):
     """Embree 4 from PyPI ``embreex``: batched, float32; queries release the GIL and are
     thread-safe, so the renderer runs two threads. With numba installed (the renderer's
     kernels on) the queries go to Embree directly — a scene of its own built from the library
-    embreex ships, cast ray by ray from compiled loops (:mod:`.embree_direct`; ~30 % faster
-    than the wrapper, the same hits) — else through ``EmbreeScene.run``. ``direct`` is that
-    scene (None: the wrapper), ``via`` says which."""
+    embreex ships, cast ray by ray from compiled loops (:mod:`.embree_direct`: the same hits
+    and t, and the renderer's kernels may cast as well as shade) — else through
+    ``EmbreeScene.run``. ``direct`` is that scene (None: the wrapper), ``via`` says which."""
 
     name = "embree"
     releases_gil = True

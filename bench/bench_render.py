@@ -227,8 +227,10 @@ def _run_case(label, scene, cam, light, backend, repeats, tmp, pipeline, numpy_o
     st = img.stats
     row = {
         "scene": label, "triangles": scene.n_triangles, "size": f"{size}x{size}",
-        "backend": backend + ("" if backend != "embree" else ", 2 threads" if pipeline else
-                              ", 1 thread") + (", numpy path" if numpy_only else ""),
+        "backend": backend + ("" if backend != "embree" else
+                              (" (direct)" if caster.direct is not None else " (embreex)")
+                              + (", 2 threads" if pipeline else ", 1 thread"))
+        + (", numpy path" if numpy_only else ""),
         "rays_primary": st.rays_primary, "rays_shadow": st.rays_shadow,
         "build_ms": 1e3 * build, "raygen_ms": 1e3 * med["raygen"],
         "cast_ms": 1e3 * (med["cast_primary"] + med["cast_shadow"]),
@@ -291,7 +293,10 @@ def write_results(rows: list[dict], repeats: int, load: str = "", source: str = 
         "with *floor, 2 threads* (the same calls cast by the caster alone in two threads "
         "taking them from one queue); *1 thread*: everything in the calling thread, the "
         "like-for-like comparison with the 1-thread floor; *numpy path*: the same with the "
-        "optional numba kernels switched off. Stage columns are per-stage sums "
+        "optional numba kernels switched off. *(direct)*: Embree called from the compiled "
+        "kernels (leopol_addon/imaging/embree_direct.py; with numba), each batch cast and "
+        "shaded in two compiled calls; *(embreex)*: through embreex's EmbreeScene.run (the "
+        "same hits; without numba). Stage columns are per-stage sums "
         "over the threads (more than the wall time with two); "
         "*output* is mostly allocating and initialising the full-size planes (28 bytes per "
         "pixel).",

@@ -379,6 +379,36 @@ def test_tile_origins_source_matches_the_tile_rays():
         assert np.array_equal(kernels.tile_origins(tr, tc, xl, yl, TILE), ref)
 
 
+def test_ortho_luts_source_matches_the_numpy_luts():
+    """The per-column and per-row origin parts (Python source, and compiled) against the
+    renderer's numpy ``_luts`` bit for bit, for cameras with a sensor shift and an odd
+    window (the window offsets, the half-size and the shifts all enter the sums)."""
+    scene = meshes.satellite(subdivisions=6)
+    light = DirectionalLight([-0.7, 0.5, 0.5])
+    off = np.array([[0.5, 0.5]])
+    for kv, size, scale, shift in (([0.9, -0.6, 0.5], (256, 192), 11.0, (0.0, 0.0)),
+                                   ([0.2, 0.7, -0.4], (301, 203), 6.0, (0.13, -0.27))):
+        rot = rotation_from_view(_unit(kv))
+        cam = Camera(30.0 * rot[:, 2], rot, size[0], size[1], projection="orthographic",
+                     ortho_scale=scale, shift_x=shift[0], shift_y=shift[1])
+        r = render_module._Renderer(scene, cam, light, RenderOptions(pipeline=False),
+                                    make_caster(scene, "numpy"))
+        r0, _, c0, _ = r.window
+        th, tw = r.cover.shape
+        xl, yl, _ = r._luts(off, (th * TILE, tw * TILE))
+        xl, yl = xl.reshape(-1, 3), yl.reshape(-1, 3)
+        got_x, got_y = np.empty_like(xl), np.empty_like(yl)
+        pix, sx, sy = cam._plane
+        kernels._ortho_luts_py(c0, r0, tw * TILE, th * TILE, 0.5 * cam.width,
+                               0.5 * cam.height, sx, sy, pix, 0.5, 0.5, r.x_cam, r.y_cam,
+                               r.base, got_x, got_y)
+        assert (c0, r0) != (0, 0) and np.array_equal(got_x, xl) and np.array_equal(got_y, yl)
+        if kernels.AVAILABLE:
+            kx, ky = kernels.ortho_luts(c0, r0, tw * TILE, th * TILE, cam.width, cam.height,
+                                        cam._plane, (0.5, 0.5), r.x_cam, r.y_cam, r.base)
+            assert np.array_equal(kx, xl) and np.array_equal(ky, yl)
+
+
 def test_fused_batches_show_the_rays_they_cast(monkeypatch):
     """With Embree called from the kernels the renderer hands each batch's rays to a
     caster wrapper's ``record`` hook (the benchmark's floor casts them again): they are the

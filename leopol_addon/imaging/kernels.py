@@ -103,6 +103,8 @@ def _warm_up() -> None:
                  i32, out, 0, 0, 1)
     paint_tiles(box_bounds(np.zeros((1, 3)), np.zeros((1, 3))), 0, 8, 0, 8, 1, 1, 1e-6, 8)
     project_bounds(np.zeros((1, 3, 3)), np.eye(3), 0.0, 0.0)
+    ortho_luts(0, 0, 1, 1, 1, 1, (1.0, 0.0, 0.0), (0.5, 0.5), np.zeros(3), np.zeros(3),
+               np.zeros(3))
     group_setup(np.zeros((1, 3)), np.zeros(3), np.zeros(3))
     tile_origins(tiles, tiles, np.zeros((1, 3), np.float32), np.zeros((1, 3), np.float32), 1)
     terms = OneBetaTerms((0.0, 0.0, 1.0), (0.0, 0.6, 0.8), 1.0, 1.0, 0.0, np.zeros((2, 1)))
@@ -430,6 +432,28 @@ def _paint_tiles_py(box, c0, c1, r0, r1, th, tw, slack, tile, count):
             count[y, x] += count[y, x - 1]
 
 
+def _ortho_luts_py(c0, r0, w, h, half_w, half_h, sx, sy, pix, off_x, off_y, x_cam, y_cam,
+                   base, xl, yl):
+    """The orthographic rays' per-column and per-row origin parts (the renderer's ``_luts``
+    at one sample per pixel, the same float operations): column c's x = ((c0 + c + off_x −
+    W/2) + sx)·pix, xl[c] = float32(x·x_cam); row r's y = ((H/2 − (r0 + r + off_y)) + sy)·pix,
+    yl[r] = float32(base + y·y_cam) (``camera.plane_coordinates``)."""
+    for c in range(w):
+        u = float(c0 + c) + off_x
+        x = u - half_w
+        x += sx
+        x *= pix
+        for j in range(3):
+            xl[c, j] = np.float32(x * x_cam[j])
+    for r in range(h):
+        v = float(r0 + r) + off_y
+        y = half_h - v
+        y += sy
+        y *= pix
+        for j in range(3):
+            yl[r, j] = np.float32(base[j] + y * y_cam[j])
+
+
 # --------------------------------------------------------------------------- Embree
 # Kernels that call Embree (embree_direct): compiled only, never plain Python. The ray buffer
 # is set up as embreex sets it: t in [0, 1e37], mask all ones, time 0, no flags.
@@ -743,6 +767,20 @@ def write_values(tr: NDArray, tc: NDArray, code: NDArray, table: NDArray, fidx_e
     """Compiled :func:`_write_tiles_py`: the Stokes values of whole tiles only."""
     _get("write_tiles")(tr, tc, code, code, _rows_c(table), fidx_ext, midx_ext, _plane_c(out),
                         out["mask"], out["mat"], out["face"], r0, c0, tile, True, False)
+
+
+def ortho_luts(c0: int, r0: int, w: int, h: int, width: int, height: int, plane: tuple,
+               off: tuple[float, float], x_cam: NDArray, y_cam: NDArray, base: NDArray
+               ) -> tuple[NDArray, NDArray]:
+    """Compiled :func:`_ortho_luts_py`: (xl (w, 3), yl (h, 3)) float32; ``plane`` the
+    camera's (pixel size, shift x, shift y)."""
+    xl, yl = np.empty((w, 3), np.float32), np.empty((h, 3), np.float32)
+    pix, sx, sy = plane
+    c = np.ascontiguousarray
+    _get("ortho_luts")(c0, r0, w, h, 0.5 * width, 0.5 * height, float(sx), float(sy),
+                       float(pix), float(off[0]), float(off[1]), c(x_cam, dtype=np.float64),
+                       c(y_cam, dtype=np.float64), c(base, dtype=np.float64), xl, yl)
+    return xl, yl
 
 
 def table_rows(new: NDArray, normals: NDArray, row_mat: NDArray, sigma_m: NDArray,

@@ -1305,9 +1305,11 @@ class _Renderer:
         # Orthographic, one sample per pixel: a tile's origins by a compiled pass from the
         # per-column and per-row parts (the same float32 sums as _tile_rays).
         kernel_rays = kernels.enabled() and self.camera.is_orthographic and s == 1
-        if kernel_rays:
-            xl, yl, _ = self._luts(first_off, (th * TILE, tw * TILE))
-            luts = (xl.reshape(-1, 3), yl.reshape(-1, 3), s)
+        if kernel_rays:  # (the per-column and per-row parts in one compiled pass)
+            xl, yl = kernels.ortho_luts(c0, r0, tw * TILE, th * TILE, self.camera.width,
+                                        self.camera.height, self.camera._plane,
+                                        first_off[0], self.x_cam, self.y_cam, self.base)
+            luts = (xl, yl, s)
         else:
             luts = self._tile_luts(first_off, th, tw)
         out: dict[str, NDArray] = {}

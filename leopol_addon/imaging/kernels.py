@@ -13,9 +13,14 @@ the renderer's two threads run them side by side):
 - per render: the exact-group columns cos θi, −n·z and the candidate flags
   (:func:`group_setup`) and the per-face table rows — the pBRDF's per-row steps at one k_s and
   one k_v (:func:`table_rows`, mirroring ``optics.pbrdf._stokes_one_beta``);
-- per batch: orthographic ray origins (:func:`tile_origins`), codes and shadow-ray origins
-  (:func:`shadow_prep`), the output planes of whole tiles (:func:`write_tiles`,
-  :func:`write_values`).
+- per batch: orthographic ray origins (:func:`ortho_luts`, :func:`tile_origins`), codes and
+  shadow-ray origins (:func:`shadow_prep`), the output planes of whole tiles
+  (:func:`write_tiles`, :func:`write_values`);
+- casting, where the Embree library embreex ships can be called (:func:`embree_enabled`,
+  :mod:`.embree_direct`): nearest and any hits ray by ray (:func:`nearest`,
+  :func:`occluded`, the embree caster's queries) and a per-face batch in two calls
+  (:func:`cast_tiles`: origins and primary hits; :func:`shade_tiles`: codes, shadow rays,
+  planes), each stage timed inside (CLOCK_MONOTONIC, perf_counter's clock).
 
 Each uses the same float operations in the same order as the numpy path, so the results are
 bitwise those of numpy; the one place where they may differ is ``exp`` in the table rows
@@ -25,8 +30,9 @@ Without numba (inside Blender, by default) nothing changes: :data:`AVAILABLE` is
 the renderer uses numpy.
 
 Set the environment variable ``LEOPOL_NUMBA=0`` to turn the kernels off. The first use in a
-process compiles them (~2.5 s; or loads them from numba's on-disk cache in ~0.4 s where the
-package directory is writable and the module has its own name, :data:`_CACHE`).
+process compiles them (~2.5 s, and ~2.2 s more for the Embree ones; or loads them from numba's
+on-disk cache in ~0.3 s where the package directory is writable and the module has its own
+name, :data:`_CACHE`; the Embree calls go by symbol name, so they cache too).
 """
 
 from __future__ import annotations
@@ -119,7 +125,9 @@ def describe() -> str:
         return "numba kernels off (numpy path)"
     import numba
 
-    return f"numba {numba.__version__} kernels on"
+    how = "; Embree called from them" if embree_enabled() else \
+        f"; Embree through embreex ({EMBREE_FAILURE})" if EMBREE_FAILURE else ""
+    return f"numba {numba.__version__} kernels on{how}"
 
 
 #: numba's on-disk cache refers to this module by name: only where it is imported as

@@ -14,7 +14,11 @@ for them before shading) and allocates the full-size outputs (the worker waits f
 writing). With the optional ``numba`` package the per-face work between the caster's calls
 (ray origins, codes, shadow-ray origins, output planes), the per-face table rows and the
 coverage test run as compiled kernels (:mod:`.kernels`), the numpy path's operations in the
-same order.
+same order; and where the embree caster calls Embree from those kernels (``caster.direct``,
+:mod:`.embree_direct`) a per-face batch of the LEO case (orthographic camera, distant Sun,
+shadows, one sample per pixel, whole tiles) runs as two compiled calls — origins and primary
+hits before the worker waits for the setup, then codes, shadow rays and output planes — with
+the same rays and the same results, bit for bit.
 
 Sampling: ``samples = n`` gives an n×n stratified pattern per pixel (n = 1: the pixel centre).
 ``adaptive=True`` casts the pixel centre first and the n×n pattern only in *edge* pixels —

@@ -379,8 +379,7 @@ def main() -> None:
             print("mitsuba not importable: Mitsuba column skipped")
             mitsuba = False
     # Compile (or load) the kernels now, not inside the first row's build time.
-    if kernels.enabled():
-        kernels.embree_enabled()
+    kernels.embree_batches_enabled()
     rows = []
     load0 = os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as tmp:

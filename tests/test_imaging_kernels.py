@@ -115,7 +115,7 @@ def test_kernels_give_the_numpy_image_bit_for_bit(monkeypatch, label, subdiv, ca
         cam = _ortho(kv, (301, 203), 6.0) if camera == "ortho_odd" else \
             _ortho(kv, (320, 256), 11.0)
     fast, slow, flags = _render_both(monkeypatch, scene, cam, light, backend="embree", **opts)
-    fused = expect[3] and kernels.embree_enabled()  # (no library: the wrapper, unfused)
+    fused = expect[3] and kernels.embree_batches_enabled()  # (no library: unfused)
     assert (flags["prep"], flags["write"], flags["rows"], flags["fused"]) == expect[:3] + (fused,)
     assert fast.S[..., 0].max() > 0
     for a, b in zip(_planes(fast), _planes(slow), strict=True):
@@ -416,7 +416,7 @@ def test_fused_batches_show_the_rays_they_cast(monkeypatch):
     order, and replayed they give the image's hits and shadows."""
     require("numba")
     require("embreex")
-    if not kernels.embree_enabled():
+    if not kernels.embree_batches_enabled():
         pytest.skip(f"Embree not callable from the kernels: {kernels.EMBREE_FAILURE}")
     scene = meshes.satellite(subdivisions=6)
     cam = _ortho([0.9, -0.6, 0.5], (320, 256), 11.0)

@@ -125,7 +125,7 @@ def describe() -> str:
         return "numba kernels off (numpy path)"
     import numba
 
-    how = "; Embree called from them" if embree_enabled() else \
+    how = "; Embree called from them" if embree_batches_enabled() else \
         f"; Embree through embreex ({EMBREE_FAILURE})" if EMBREE_FAILURE else ""
     return f"numba {numba.__version__} kernels on{how}"
 
@@ -574,7 +574,6 @@ def _shade_tiles_py(scene, tri, o, code_of, cand_ext, geo, ndot_code, d, ks, def
     return code, so
 
 
-_EMBREE_KERNELS = ("nearest", "occluded", "cast_tiles", "shade_tiles")
 _rtc_intersect1: Any = None
 _rtc_occluded1: Any = None
 _clock_gettime: Any = None
@@ -605,33 +604,60 @@ def _bind_embree() -> None:
 
 
 def embree_enabled() -> bool:
-    """Whether casters may call Embree from the kernels: the kernels :func:`enabled`, the
-    library found and bound, and the Embree kernels compiled (or loaded from the cache) and
-    checked on a one-triangle scene at the first call; else False (:data:`EMBREE_FAILURE`
-    says why) and the embree caster uses embreex's wrapper."""
+    """Whether casters may call Embree from compiled loops: numba importable and not switched
+    off (:data:`AVAILABLE`), the library found and bound, and the two query kernels compiled
+    (or loaded from the cache) and checked on a one-triangle scene at the first call; else
+    False (:data:`EMBREE_FAILURE` says why) and the embree caster uses embreex's wrapper.
+    (The renderer's batch kernels are compiled only when a render needs them:
+    :func:`embree_batches_enabled`.)"""
     global _embree_state, EMBREE_FAILURE
-    if not enabled():
+    if not AVAILABLE:
         return False
     if _embree_state is None:
         try:
-            from .embree_direct import DirectScene
-
             _bind_embree()
-            one = DirectScene(np.array([[-1.0, -1.0, 0.0], [1.0, -1.0, 0.0], [0.0, 1.0, 0.0]]),
-                              np.array([[0, 1, 2]]))
+            one = _one_triangle()
             o = np.array([[0.0, 0.0, 1.0], [5.0, 5.0, 1.0]], np.float32)
             d = np.array([[0.0, 0.0, -1.0]], np.float32)
             tri, t = nearest(one.handle, o, d, True)
+            nearest(one.handle, o, d, False)
             hit = occluded(one.handle, o, d, np.inf)
             if tri.tolist() != [0, -1] or abs(float(t[0]) - 1.0) > 1e-6 or \
                     hit.tolist() != [True, False]:
                 raise RuntimeError(f"wrong hits from the one-triangle check ({tri}, {t}, "
                                    f"{hit})")
-            _warm_up_embree(one.handle)
             _embree_state = True
         except Exception as err:  # no library, a broken build: embreex's wrapper instead
             _embree_state, EMBREE_FAILURE = False, f"{type(err).__name__}: {err}"
     return _embree_state
+
+
+_batches_state: bool | None = None
+
+
+def embree_batches_enabled() -> bool:
+    """Whether the renderer may run per-face batches through :func:`cast_tiles` and
+    :func:`shade_tiles`: :func:`enabled`, :func:`embree_enabled`, and the two compiled
+    (or loaded from the cache) on tiny inputs at the first call; else False (the renderer
+    then casts through the caster's queries)."""
+    global _batches_state, EMBREE_FAILURE
+    if not (enabled() and embree_enabled()):
+        return False
+    if _batches_state is None:
+        try:
+            one = _one_triangle()  # (kept alive while the kernels use its handle)
+            _warm_up_embree(one.handle)
+            _batches_state = True
+        except Exception as err:
+            _batches_state, EMBREE_FAILURE = False, f"{type(err).__name__}: {err}"
+    return _batches_state
+
+
+def _one_triangle():
+    from .embree_direct import DirectScene
+
+    return DirectScene(np.array([[-1.0, -1.0, 0.0], [1.0, -1.0, 0.0], [0.0, 1.0, 0.0]]),
+                       np.array([[0, 1, 2]]))
 
 
 def _warm_up_embree(scene: int) -> None:

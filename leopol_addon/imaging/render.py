@@ -1334,7 +1334,8 @@ class _Renderer:
         # calls: its origins and primary hits; then codes, shadow rays and planes.
         direct = getattr(self.caster, "direct", None)
         fused = self.kernel_fused = bool(self.kernel_prep and self.kernel_write and kernel_rays
-                                         and direct is not None)
+                                         and direct is not None
+                                         and kernels.embree_batches_enabled())
 
         def allocate() -> None:
             self._allocate_outputs(out)

@@ -254,3 +254,17 @@ def test_embree_falls_back_to_embreex_without_the_library(monkeypatch):
     res = caster.cast(o, d)
     assert np.array_equal(res.mask, ref.mask)
     assert np.allclose(res.t[ref.mask], ref.t[ref.mask], atol=1e-5)
+
+
+def test_embree_refuses_a_name_that_leads_to_another_library(monkeypatch):
+    """The kernels call Embree by symbol name; where that name would reach functions other
+    than the bundled library's (another Embree in the process), they are not used."""
+    require("embreex")
+    require("numba")
+    from leopol_addon.imaging import embree_direct, kernels
+
+    monkeypatch.setattr(kernels, "_embree_state", None)
+    monkeypatch.setattr(embree_direct, "function_address", lambda name: 1)
+    assert not kernels.embree_enabled()
+    assert "another Embree library" in kernels.EMBREE_FAILURE
+    assert EmbreeCaster(_box_scene(1)).via == "embreex"

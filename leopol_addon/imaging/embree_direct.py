@@ -85,10 +85,17 @@ def _lib() -> ctypes.CDLL:
                                               ctypes.c_size_t, ctypes.c_size_t]),
             ("rtcCommitGeometry", None, [ptr]),
             ("rtcAttachGeometry", ctypes.c_uint, [ptr, ptr]),
-            ("rtcReleaseGeometry", None, [ptr])):
+            ("rtcReleaseGeometry", None, [ptr]),
+            ("rtcIntersect1", None, [ptr, ptr, ptr]),
+            ("rtcOccluded1", None, [ptr, ptr, ptr])):
         fn = getattr(lib, name)
         fn.restype, fn.argtypes = res, args
     return lib
+
+
+def function_address(name: str) -> int:
+    """The address of ``name`` in the bundled library (:func:`library_path`)."""
+    return ctypes.cast(getattr(_lib(), name), ctypes.c_void_p).value or 0
 
 
 def _release(device: int, scene: int) -> None:

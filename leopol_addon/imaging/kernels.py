@@ -596,6 +596,13 @@ def _bind_embree() -> None:
     if path is None:
         raise RuntimeError("no Embree library next to embreex")
     binding.load_library_permanently(path)
+    # The kernels call these by name: the name must lead to this library's functions (another
+    # Embree in the process — the bpy module ships one — must not answer for it).
+    from .embree_direct import function_address
+
+    for name in ("rtcIntersect1", "rtcOccluded1"):
+        if binding.address_of_symbol(name) != function_address(name):
+            raise RuntimeError(f"{name} resolves to another Embree library in this process")
     query = types.void(types.uintp, types.uintp, types.uintp)
     _rtc_intersect1 = types.ExternalFunction("rtcIntersect1", query)
     _rtc_occluded1 = types.ExternalFunction("rtcOccluded1", query)

@@ -1,7 +1,8 @@
 """The optional compiled kernels (leopol_addon/imaging/kernels.py) against the numpy path.
 
 The kernels must change speed only: every render below is compared bit for bit (S, mask,
-material and face planes, rays, rows evaluated) with the same render through numpy. Their
+material and face planes, rays, rows evaluated) with the same render through numpy (and,
+where the kernels call Embree themselves, through embreex's wrapper). Their
 Python sources are also checked directly against the numpy formulas, so the logic is tested
 even where numba is missing (locally; CI requires it)."""
 
@@ -409,7 +410,7 @@ def test_ortho_luts_source_matches_the_numpy_luts():
             assert np.array_equal(kx, xl) and np.array_equal(ky, yl)
 
 
-def test_fused_batches_show_the_rays_they_cast(monkeypatch):
+def test_fused_batches_show_the_rays_they_cast():
     """With Embree called from the kernels the renderer hands each batch's rays to a
     caster wrapper's ``record`` hook (the benchmark's floor casts them again): they are the
     rays the unfused kernel path casts through ``cast_raw`` / ``occluded_raw``, in the same

@@ -30,9 +30,10 @@ Without numba (inside Blender, by default) nothing changes: :data:`AVAILABLE` is
 the renderer uses numpy.
 
 Set the environment variable ``LEOPOL_NUMBA=0`` to turn the kernels off. The first use in a
-process compiles them (~2.5 s, and ~2.2 s more for the Embree ones; or loads them from numba's
-on-disk cache in ~0.3 s where the package directory is writable and the module has its own
-name, :data:`_CACHE`; the Embree calls go by symbol name, so they cache too).
+process compiles them (~2.5 s; the Embree ones ~1.2 s for the caster's queries, at its first
+build, and ~2 s for the renderer's batches, at the first render using them) or loads them from
+numba's on-disk cache (~0.3 s in all) where the package directory is writable and the module
+has its own name (:data:`_CACHE`; the Embree calls go by symbol name, so they cache too).
 """
 
 from __future__ import annotations
@@ -502,7 +503,7 @@ def _nearest_py(scene, o, ostep, d, dstep, tm, tstep, tri, tfar, need_t):
         _set_ray(rh, ri, o, i * ostep, d, i * dstep, tm[i * tstep])
         ri[_PRIM_ID] = _INVALID
         ri[_GEOM_ID] = _INVALID
-        ri[_GEOM_ID + 1] = _INVALID
+        ri[_GEOM_ID + 1] = _INVALID  # instID
         _rtc_intersect1(scene, addr, 0)
         tri[i] = np.int32(ri[_PRIM_ID]) if ri[_GEOM_ID] != _INVALID else -1
         if need_t:
@@ -590,7 +591,7 @@ def _bind_embree() -> None:
     from llvmlite import binding
     from numba import types
 
-    from .embree_direct import library_path
+    from .embree_direct import function_address, library_path
 
     path = library_path()
     if path is None:
@@ -598,8 +599,6 @@ def _bind_embree() -> None:
     binding.load_library_permanently(path)
     # The kernels call these by name: the name must lead to this library's functions (another
     # Embree in the process — the bpy module ships one — must not answer for it).
-    from .embree_direct import function_address
-
     for name in ("rtcIntersect1", "rtcOccluded1"):
         if binding.address_of_symbol(name) != function_address(name):
             raise RuntimeError(f"{name} resolves to another Embree library in this process")
@@ -690,7 +689,7 @@ def _row_step(a: NDArray) -> tuple[NDArray, int]:
     return np.ascontiguousarray(a, dtype=np.float32), 1
 
 
-def _tmax32(t_max: NDArray | float, n: int) -> tuple[NDArray, int]:
+def _tmax32(t_max: NDArray | float) -> tuple[NDArray, int]:
     """t_max as embreex passes it: float32, at most 1e30 (1e37 for none), one value (step 0)
     or one per ray."""
     if isinstance(t_max, np.ndarray) and t_max.ndim:
@@ -705,7 +704,7 @@ def nearest(scene: int, o: NDArray, d: NDArray, need_t: bool,
     miss; t (R,) float32 or None)."""
     oo, ostep = _row_step(o)
     dd, dstep = _row_step(d)
-    tm, tstep = _tmax32(t_max, len(o))
+    tm, tstep = _tmax32(t_max)
     tri = np.empty(len(o), np.int32)
     tfar = np.empty(len(o) if need_t else 0, np.float32)
     _get("nearest")(scene, oo, ostep, dd, dstep, tm, tstep, tri, tfar, need_t)
@@ -717,7 +716,7 @@ def occluded(scene: int, o: NDArray, d: NDArray, t_max: NDArray | float = math.i
     """Compiled :func:`_occluded_py`: (R,) bool."""
     oo, ostep = _row_step(o)
     dd, dstep = _row_step(d)
-    tm, tstep = _tmax32(t_max, len(o))
+    tm, tstep = _tmax32(t_max)
     out = np.empty(len(o), bool)
     _get("occluded")(scene, oo, ostep, dd, dstep, tm, tstep, out)
     return out

@@ -1425,6 +1425,9 @@ class _Renderer:
                 write(args[0], args[1], *shaded)
             self.timings["shade"] += time.perf_counter() - t_a
 
+        # A caster wrapper that watches the rays (the benchmark's floor) sees a fused batch's.
+        record = getattr(self.caster, "record", None) if fused else None
+
         def fused_step(args, wait) -> None:
             """One batch by the two Embree kernels (the outputs ready before the second)."""
             tr, tc, _ = args
@@ -1456,8 +1459,6 @@ class _Renderer:
         # The outputs are allocated after the setup: the worker shades its first batch
         # meanwhile.
         if fused:
-            # A wrapper that watches the rays (the benchmark's floor) sees them here.
-            record = getattr(self.caster, "record", None)
             self._in_threads(jobs, fused_step, setup, allocate)
         else:
             self._process(self._tile_rays_compiled if kernel_rays else self._tile_rays, jobs,

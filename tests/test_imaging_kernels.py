@@ -417,8 +417,7 @@ def test_fused_batches_show_the_rays_they_cast():
     order, and replayed they give the image's hits and shadows."""
     require("numba")
     require("embreex")
-    if not kernels.embree_batches_enabled():
-        pytest.skip(f"Embree not callable from the kernels: {kernels.EMBREE_FAILURE}")
+    assert kernels.embree_batches_enabled(), kernels.EMBREE_FAILURE
     scene = meshes.satellite(subdivisions=6)
     cam = _ortho([0.9, -0.6, 0.5], (320, 256), 11.0)
     light = DirectionalLight([-0.7, 0.5, 0.5])

@@ -483,8 +483,9 @@ def test_an_error_in_either_thread_ends_the_render_with_that_error():
             self._lock = threading.Lock()
             if not fused:
                 self.direct = None
-            elif self._c.direct is None:
-                pytest.skip("Embree is not called from the kernels here (no numba)")
+            else:
+                require("numba")
+                assert self._c.direct is not None, "Embree not called from the kernels"
 
         def __getattr__(self, name):
             return getattr(self._c, name)

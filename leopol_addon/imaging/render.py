@@ -99,7 +99,9 @@ TILE = 8
 #: Above this many triangles the coverage test bounds clusters of triangles, not each one.
 MAX_CLUSTERS = 4096
 #: With two threads, images of at least this many covered tiles go in two or more batches
-#: (so that both threads have work); smaller ones in one.
+#: (so that both threads have work); smaller ones in one. From twice as many on, in at least
+#: four: the calling thread sets up the tables and outputs after its first batch, and smaller
+#: batches let the worker take a larger share meanwhile (256²: ~0.1 ms of ~2.7 ms).
 MIN_TILES_TO_SPLIT = 64
 #: Bytes per ray in flight (origins, directions, hits, shading temporaries).
 BYTES_PER_RAY = 200
@@ -1347,9 +1349,10 @@ class _Renderer:
 
         per = max(1, opt.chunk_rays // (TILE * TILE * s))
         if len(tr_all) >= MIN_TILES_TO_SPLIT and self._pipelines(2):
-            # Two threads: an even number of batches (at least two), so that neither thread
-            # is left with the last batch alone.
-            nb = -(-len(tr_all) // per)
+            # Two threads: an even number of batches (at least two; four from 2 ×
+            # MIN_TILES_TO_SPLIT tiles on), so that neither thread is left with the last batch
+            # alone.
+            nb = max(-(-len(tr_all) // per), 4 if len(tr_all) >= 2 * MIN_TILES_TO_SPLIT else 2)
             per = -(-len(tr_all) // (nb + nb % 2))
         jobs = [(tr_all[a:a + per], tc_all[a:a + per], luts) for a in range(0, len(tr_all), per)]
         self.timings["raygen"] += time.perf_counter() - t_a

@@ -295,7 +295,7 @@ def write_results(rows: list[dict], repeats: int, load: str = "", source: str = 
         "like-for-like comparison with the 1-thread floor; *numpy path*: the same with the "
         "optional numba kernels switched off. *(direct)*: Embree called from the compiled "
         "kernels (leopol_addon/imaging/embree_direct.py; with numba), each batch cast and "
-        "shaded in two compiled calls; *(embreex)*: through embreex's EmbreeScene.run (the "
+        "shaded in three compiled calls; *(embreex)*: through embreex's EmbreeScene.run (the "
         "same hits; without numba). Stage columns are per-stage sums "
         "over the threads (more than the wall time with two); "
         "*output* is mostly allocating and initialising the full-size planes (28 bytes per "

@@ -74,7 +74,7 @@ def _jittered(subdivisions, seed=2):
 SMITH_DIFFUSE = PBRDFOptions(shadowing="smith", diffuse=True)
 CASES = [
     # (mesh subdivisions (negative: jittered), camera, options, kernel passes expected
-    # (prep, write, rows, fused: Embree called from the kernels, a batch in two calls))
+    # (prep, write, rows, fused: Embree called from the kernels, a batch in three calls))
     ("group tables, 1 thread", 6, "ortho", {"pipeline": False}, (True, True, False, True)),
     ("group tables, 2 threads", 6, "ortho", {"chunk_rays": 2048}, (True, True, False, True)),
     ("tiles over the border", 6, "ortho_odd", {"pipeline": False}, (True, False, False, False)),

@@ -18,9 +18,10 @@ the renderer's two threads run them side by side):
   (:func:`write_tiles`, :func:`write_values`);
 - casting, where the Embree library embreex ships can be called (:func:`embree_enabled`,
   :mod:`.embree_direct`): nearest and any hits ray by ray (:func:`nearest`,
-  :func:`occluded`, the embree caster's queries) and a per-face batch in two calls
-  (:func:`cast_tiles`: origins and primary hits; :func:`shade_tiles`: codes, shadow rays,
-  planes), each stage timed inside (CLOCK_MONOTONIC, perf_counter's clock).
+  :func:`occluded`, the embree caster's queries) and a per-face batch in three calls
+  (:func:`cast_tiles`: origins and primary hits; :func:`shade_tiles`: codes and shadow
+  rays; :func:`finish_tiles`: the rows wanted, the planes), each stage timed inside
+  (CLOCK_MONOTONIC, perf_counter's clock).
 
 Each uses the same float operations in the same order as the numpy path, so the results are
 bitwise those of numpy; the one place where they may differ is ``exp`` in the table rows
@@ -545,14 +546,12 @@ def _cast_tiles_py(scene, tr, tc, xl, yl, tile, d, times):
     return o, tri
 
 
-def _shade_tiles_py(scene, tri, o, code_of, cand_ext, geo, ndot_code, d, ks, defer, wanted,
-                    table_c, fidx_ext, midx_ext, s_c, mask, mat, face, r0, c0, tr, tc, tile,
-                    with_values, times):
+def _shade_tiles_py(scene, tri, o, code_of, cand_ext, geo, ndot_code, d, ks, times):
     """Stage 2 of a per-face batch (orthographic camera ``d``, distant light ``ks``, both
-    (1, 3) float32): the codes and shadow-ray origins (:func:`_shadow_prep_py`), the shadow
-    rays, code −1 for the blocked ones (``defer``: the lit codes marked in ``wanted``), then
-    the tiles' planes (:func:`_write_tiles_py`, the Stokes values ``with_values``). Returns
-    (codes, shadow origins); seconds added to ``times`` [2] (shading) and [3] (casting)."""
+    (1, 3) float32; it needs the codes and candidate flags only): the codes and shadow-ray
+    origins (:func:`_shadow_prep_py`), the shadow rays, code −1 for the blocked ones.
+    Returns (codes, shadow origins); seconds added to ``times`` [2] (shading) and [3]
+    (casting)."""
     t0 = _now()
     code, idx, so = _shadow_prep(tri, code_of, cand_ext, o, geo, ndot_code, d[0, 0], d[0, 1],
                                  d[0, 2])
@@ -563,16 +562,28 @@ def _shade_tiles_py(scene, tri, o, code_of, cand_ext, geo, ndot_code, d, ks, def
     _occluded(scene, so, 1, ks, 0, tm, 0, blocked)
     t2 = _now()
     for j in range(k):
-        i = idx[j]
         if blocked[j]:
-            code[i] = -1
-        elif defer:
-            wanted[code[i]] = True
-    _write_tiles(tr, tc, tri, code, table_c, fidx_ext, midx_ext, s_c, mask, mat, face, r0, c0,
-                 tile, with_values, True)
-    times[2] += (t1 - t0) + (_now() - t2)
+            code[idx[j]] = -1
+    times[2] += (_now() - t2) + (t1 - t0)
     times[3] += t2 - t1
     return code, so
+
+
+def _finish_tiles_py(tri, code, cand_ext, defer, wanted, table_c, fidx_ext, midx_ext, s_c,
+                     mask, mat, face, r0, c0, tr, tc, tile, with_values, times):
+    """Stage 3 of a per-face batch (once the table and the outputs exist): ``defer``: the
+    codes of lit candidate hits (code >= 0 and a candidate) marked in ``wanted``; then the
+    tiles' planes (:func:`_write_tiles_py`, the Stokes values ``with_values``). Seconds added
+    to ``times`` [2] (shading)."""
+    t0 = _now()
+    if defer:
+        for i in range(code.shape[0]):
+            c = code[i]
+            if c >= 0 and cand_ext[c]:
+                wanted[c] = True
+    _write_tiles(tr, tc, tri, code, table_c, fidx_ext, midx_ext, s_c, mask, mat, face, r0, c0,
+                 tile, with_values, True)
+    times[2] += _now() - t0
 
 
 _rtc_intersect1: Any = None
@@ -642,8 +653,9 @@ _batches_state: bool | None = None
 
 
 def embree_batches_enabled() -> bool:
-    """Whether the renderer may run per-face batches through :func:`cast_tiles` and
-    :func:`shade_tiles`: :func:`enabled`, :func:`embree_enabled`, and the two compiled
+    """Whether the renderer may run per-face batches through :func:`cast_tiles`,
+    :func:`shade_tiles` and :func:`finish_tiles`: :func:`enabled`, :func:`embree_enabled`, and
+    the three compiled
     (or loaded from the cache) on tiny inputs at the first call; else False (the renderer
     then casts through the caster's queries)."""
     global _batches_state, EMBREE_FAILURE
@@ -667,7 +679,7 @@ def _one_triangle():
 
 
 def _warm_up_embree(scene: int) -> None:
-    """The two stage kernels once on tiny inputs of the renderer's types."""
+    """The batch kernels once on tiny inputs of the renderer's types."""
     i32 = np.zeros(1, np.int32)
     tiles = np.zeros(1, np.int64)
     xyz = np.zeros((1, 3), np.float32)
@@ -675,10 +687,11 @@ def _warm_up_embree(scene: int) -> None:
     o, tri = cast_tiles(scene, tiles, tiles, xyz, xyz, 1, xyz, times)
     out = {"S": np.zeros((1, 1, 4), np.float32), "mask": np.zeros((1, 1), np.float32),
            "mat": np.zeros((1, 1), np.int32), "face": np.zeros((1, 1), np.int32)}
-    shade_tiles(scene, tri, o, np.zeros(2, np.int32), np.zeros(2, bool),
-                np.zeros((1, 8), np.float32), np.ones(1, np.float32), xyz, xyz, False,
-                np.zeros(1, bool), np.zeros((2, 4), np.float32), i32, i32, out, 0, 0, tiles,
-                tiles, 1, True, times)
+    code, _ = shade_tiles(scene, tri, o, np.zeros(2, np.int32), np.zeros(2, bool),
+                          np.zeros((1, 8), np.float32), np.ones(1, np.float32), xyz, xyz,
+                          times)
+    finish_tiles(tri, code, np.zeros(2, bool), False, np.zeros(1, bool),
+                 np.zeros((2, 4), np.float32), i32, i32, out, 0, 0, tiles, tiles, 1, True, times)
 
 
 def _row_step(a: NDArray) -> tuple[NDArray, int]:
@@ -729,16 +742,21 @@ def cast_tiles(scene: int, tr: NDArray, tc: NDArray, xl: NDArray, yl: NDArray, t
 
 
 def shade_tiles(scene: int, tri: NDArray, o: NDArray, code_of: NDArray, cand_ext: NDArray,
-                geo: NDArray, ndot_code: NDArray, d: NDArray, ks: NDArray, defer: bool,
-                wanted: NDArray, table: NDArray, fidx_ext: NDArray, midx_ext: NDArray,
-                out: dict[str, NDArray], r0: int, c0: int, tr: NDArray, tc: NDArray,
-                tile: int, with_values: bool, times: NDArray) -> tuple[NDArray, NDArray]:
-    """Compiled :func:`_shade_tiles_py` into ``out``: (codes (R,) int32, shadow origins)."""
+                geo: NDArray, ndot_code: NDArray, d: NDArray, ks: NDArray, times: NDArray
+                ) -> tuple[NDArray, NDArray]:
+    """Compiled :func:`_shade_tiles_py`: (codes (R,) int32, shadow origins (k, 3))."""
     return _get("shade_tiles")(scene, tri, o, code_of, cand_ext, geo, ndot_code,
-                               d.reshape(1, 3), ks.reshape(1, 3), defer, wanted,
-                               _rows_c(table), fidx_ext, midx_ext, _plane_c(out), out["mask"],
-                               out["mat"], out["face"], r0, c0, tr, tc, tile, with_values,
-                               times)
+                               d.reshape(1, 3), ks.reshape(1, 3), times)
+
+
+def finish_tiles(tri: NDArray, code: NDArray, cand_ext: NDArray, defer: bool,
+                 wanted: NDArray, table: NDArray, fidx_ext: NDArray, midx_ext: NDArray,
+                 out: dict[str, NDArray], r0: int, c0: int, tr: NDArray, tc: NDArray,
+                 tile: int, with_values: bool, times: NDArray) -> None:
+    """Compiled :func:`_finish_tiles_py` into ``out``."""
+    _get("finish_tiles")(tri, code, cand_ext, defer, wanted, _rows_c(table), fidx_ext,
+                         midx_ext, _plane_c(out), out["mask"], out["mat"], out["face"], r0, c0,
+                         tr, tc, tile, with_values, times)
 
 
 # Helpers called from inside kernels: the Python ones until the kernels are compiled (so that

@@ -16,9 +16,10 @@ writing). With the optional ``numba`` package the per-face work between the cast
 coverage test run as compiled kernels (:mod:`.kernels`), the numpy path's operations in the
 same order; and where the embree caster calls Embree from those kernels (``caster.direct``,
 :mod:`.embree_direct`) a per-face batch of the LEO case (orthographic camera, distant Sun,
-shadows, one sample per pixel, whole tiles) runs as two compiled calls — origins and primary
-hits before the worker waits for the setup, then codes, shadow rays and output planes — with
-the same rays and the same results, bit for bit.
+shadows, one sample per pixel, whole tiles) runs as three compiled calls — origins and primary
+hits; once the codes exist, shadow rays; once the rows and the outputs exist, the planes (so
+the worker casts its shadow rays while the caller evaluates rows and allocates) — with the
+same rays and the same results, bit for bit.
 
 Sampling: ``samples = n`` gives an n×n stratified pattern per pixel (n = 1: the pixel centre).
 ``adaptive=True`` casts the pixel centre first and the n×n pattern only in *edge* pixels —
@@ -1358,12 +1359,16 @@ class _Renderer:
         self.timings["raygen"] += time.perf_counter() - t_a
         deferred: list[tuple] | None = None
 
-        def setup() -> None:
-            """Shading tables and candidate rows: before any batch is shaded (with two
-            threads, while the worker casts its first batch)."""
-            nonlocal deferred
+        def tables() -> None:
+            """The per-face codes and candidate flags (all a batch's shadow rays need)."""
             t_a = time.perf_counter()
             self._prepare_tables()
+            self.timings["shade"] += time.perf_counter() - t_a
+
+        def rows() -> None:
+            """The candidate rows now, or how the others will be evaluated."""
+            nonlocal deferred
+            t_a = time.perf_counter()
             self._evaluate_candidates(len(jobs))
             # Per-face rows still to evaluate, one sample per pixel: collect the codes of lit
             # hits over all batches (threads only ever set flags) and evaluate their rows in
@@ -1373,6 +1378,16 @@ class _Renderer:
                 self.defer, deferred = True, []
                 self.wanted = np.zeros(len(self.known), bool)
             self.timings["shade"] += time.perf_counter() - t_a
+
+        def setup() -> None:
+            """Shading tables and candidate rows: before any batch is shaded (with two
+            threads, while the worker casts its first batch)."""
+            tables()
+            rows()
+
+        def rows_and_outputs() -> None:
+            rows()
+            allocate()
 
         def write(tr, tc, tri, values, lit) -> None:
             """The batch's planes; its Stokes values later (write_values) when None."""
@@ -1432,22 +1447,28 @@ class _Renderer:
         record = getattr(self.caster, "record", None) if fused else None
 
         def fused_step(args, wait) -> None:
-            """One batch by the two Embree kernels (the outputs ready before the second)."""
+            """One batch by the Embree kernels: origins and primary hits; once the codes
+            exist (wait()) its shadow rays; once the rows and outputs do (wait(True)) the
+            planes."""
             tr, tc, _ = args
             times = np.zeros(4)
             o, tri = kernels.cast_tiles(direct.handle, tr, tc, luts[0], luts[1], TILE,
                                         self.dir32, times)
             if record is not None:
                 record("primary", o, np.broadcast_to(self.dir32, o.shape), False)
-            if not wait(True):
+            if not wait():
                 return
-            code, so = kernels.shade_tiles(
-                direct.handle, tri, o, self.code_of, self.cand_ext, self.geo32,
-                self.ndot_code, self.dir32, self.ks32, self.defer,
-                self.wanted if self.defer else _NO_ROWS, self.table32, self.fidx_ext,
-                self.midx_ext, out, r0, c0, tr, tc, TILE, deferred is None, times)
+            code, so = kernels.shade_tiles(direct.handle, tri, o, self.code_of, self.cand_ext,
+                                           self.geo32, self.ndot_code, self.dir32, self.ks32,
+                                           times)
             if record is not None:
                 record("shadow", so, np.broadcast_to(self.ks32, so.shape), np.inf)
+            if not wait(True):
+                return
+            kernels.finish_tiles(tri, code, self.cand_ext, self.defer,
+                                 self.wanted if self.defer else _NO_ROWS, self.table32,
+                                 self.fidx_ext, self.midx_ext, out, r0, c0, tr, tc, TILE,
+                                 deferred is None, times)
             if deferred is not None:
                 deferred.append((tr, tc, code))
             timings, counts = self.timings, self.counts
@@ -1462,7 +1483,9 @@ class _Renderer:
         # The outputs are allocated after the setup: the worker shades its first batch
         # meanwhile.
         if fused:
-            self._in_threads(jobs, fused_step, setup, allocate)
+            # The worker's shadow rays need the codes only: the rows and the outputs come
+            # meanwhile (262k triangles at 1024²: 28 MB of outputs, ~3 ms).
+            self._in_threads(jobs, fused_step, tables, rows_and_outputs)
         else:
             self._process(self._tile_rays_compiled if kernel_rays else self._tile_rays, jobs,
                           consume, setup, allocate)

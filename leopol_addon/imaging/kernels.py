@@ -637,7 +637,6 @@ def embree_enabled() -> bool:
             o = np.array([[0.0, 0.0, 1.0], [5.0, 5.0, 1.0]], np.float32)
             d = np.array([[0.0, 0.0, -1.0]], np.float32)
             tri, t = nearest(one.handle, o, d, True)
-            nearest(one.handle, o, d, False)
             hit = occluded(one.handle, o, d, np.inf)
             if tri.tolist() != [0, -1] or abs(float(t[0]) - 1.0) > 1e-6 or \
                     hit.tolist() != [True, False]:
@@ -655,9 +654,8 @@ _batches_state: bool | None = None
 def embree_batches_enabled() -> bool:
     """Whether the renderer may run per-face batches through :func:`cast_tiles`,
     :func:`shade_tiles` and :func:`finish_tiles`: :func:`enabled`, :func:`embree_enabled`, and
-    the three compiled
-    (or loaded from the cache) on tiny inputs at the first call; else False (the renderer
-    then casts through the caster's queries)."""
+    the three compiled (or loaded from the cache) on tiny inputs at the first call; else False
+    (the renderer then casts through the caster's queries)."""
     global _batches_state, EMBREE_FAILURE
     if not (enabled() and embree_enabled()):
         return False

@@ -696,7 +696,8 @@ def _row_step(a: NDArray) -> tuple[NDArray, int]:
     """An (R, 3) float32 ray array as (rows, step): one row and step 0 for a stride-0
     broadcast of one row, else the contiguous rows and step 1."""
     if len(a) and a.strides[0] == 0:
-        return np.ascontiguousarray(a[:1], dtype=np.float32), 0
+        # (A copy: the row of a read-only broadcast would compile a second signature.)
+        return np.array(a[:1], dtype=np.float32), 0
     return np.ascontiguousarray(a, dtype=np.float32), 1
 
 

@@ -3,7 +3,8 @@
 Each sub-system contributes its commands through a module with ``register(subparsers)``;
 that function adds sub-parsers whose ``func`` default takes the parsed ``argparse.Namespace``
 and returns an exit status. :class:`~leopol_addon.errors.LeopolError` becomes a one-line
-message on stderr and exit status 2 (the same status argparse uses for bad flags).
+message on stderr (one line, at most :data:`~leopol_addon.validate.MESSAGE_LIMIT` characters)
+and exit status 2 (the same status argparse uses for bad flags).
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from collections.abc import Sequence
 
 from . import __version__
 from .errors import LeopolError
+from .validate import bounded_message
 
 # Modules (relative to this package) that provide ``register(subparsers)``.
 COMMAND_MODULES: tuple[str, ...] = (
@@ -42,5 +44,5 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(args.func(args) or 0)
     except LeopolError as err:
-        print(f"leopol: error: {err}", file=sys.stderr)
+        print(f"leopol: error: {bounded_message(str(err))}", file=sys.stderr)
         return 2

@@ -21,6 +21,7 @@ import json
 import sys
 
 from ..errors import LeopolError
+from ..validate import bounded_text, finite, in_range, positive
 from .attitude import AttitudeSpec
 from .passes import Observatory, find_passes, get_observatory, pass_geometry, time_grid
 from .tle import DEFAULT_MAX_EPOCH_AGE_DAYS, load_tle_file, select_tle
@@ -30,9 +31,9 @@ def _quaternion(text: str) -> tuple[float, float, float, float]:
     try:
         parts = tuple(float(p) for p in text.replace(" ", "").split(","))
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected W,X,Y,Z numbers (got {text!r})") from None
+        raise argparse.ArgumentTypeError(f"expected W,X,Y,Z numbers (got {bounded_text(text)})") from None
     if len(parts) != 4:
-        raise argparse.ArgumentTypeError(f"expected 4 numbers W,X,Y,Z (got {text!r})")
+        raise argparse.ArgumentTypeError(f"expected 4 numbers W,X,Y,Z (got {bounded_text(text)})")
     return parts  # type: ignore[return-value]
 
 
@@ -85,8 +86,36 @@ def _site(args: argparse.Namespace) -> Observatory:
     return Observatory("custom", args.lat, args.lon, args.height_m or 0.0)
 
 
+#: Time step limits of ``--step-s`` (seconds): the grid has millisecond resolution, and a step
+#: beyond ~31.7 years is larger than any TLE's validity.
+MIN_STEP_S, MAX_STEP_S = 1e-3, 1e9
+#: Largest ``--max-epoch-age-days`` (days): SGP4 element sets are fitted over days, not
+#: centuries.
+MAX_EPOCH_AGE_LIMIT_DAYS = 36525.0
+
+
+def check_args(args: argparse.Namespace) -> None:
+    """Validate the numeric flags of ``pass`` (LeopolError naming the flag; nothing clamped)."""
+    in_range("--step-s", args.step_s, MIN_STEP_S, MAX_STEP_S, "s")
+    in_range("--min-el", args.min_el, -90.0, 90.0, "deg")
+    in_range("--max-sun-el", args.max_sun_el, -90.0, 90.0, "deg")
+    positive("--max-epoch-age-days", args.max_epoch_age_days, "days",
+             maximum=MAX_EPOCH_AGE_LIMIT_DAYS)
+    finite("--dut1", args.dut1, "s")
+    if args.lat is not None:
+        in_range("--lat", args.lat, -90.0, 90.0, "deg")
+    if args.lon is not None:
+        in_range("--lon", args.lon, -180.0, 360.0, "deg")
+    if args.height_m is not None:
+        finite("--height-m", args.height_m, "m")
+    if args.quaternion is not None:
+        for c in args.quaternion:
+            finite("--quaternion", c)
+
+
 def run(args: argparse.Namespace) -> int:
     """Execute ``pass``; returns the exit status."""
+    check_args(args)
     tle = select_tle(load_tle_file(args.tle), args.name)
     site = _site(args)
     if args.attitude == "inertial" and args.quaternion is None:

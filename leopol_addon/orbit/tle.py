@@ -29,6 +29,7 @@ import numpy as np
 from sgp4.api import WGS72, Satrec
 
 from ..errors import LeopolError
+from ..validate import bounded_text
 from .timescales import as_utc_array, format_utc, jd_parts
 
 __all__ = [
@@ -73,7 +74,7 @@ def tle_checksum(line: str) -> int:
 
 def _label(name: str | None, satnum: str | None) -> str:
     num = f"#{satnum}" if satnum else "#?"
-    return f"'{name}' ({num})" if name else num
+    return f"{bounded_text(name, 40)} ({num})" if name else num
 
 
 @dataclass(frozen=True)
@@ -262,7 +263,7 @@ def parse_tle_text(text: str, source: str | None = None) -> list[TLE]:
 
     def err(msg: str, k: int) -> LeopolError:
         where = f" ({source}:{k})" if source else f" (text line {k})"
-        who = f"TLE '{name}'" if name else "TLE"
+        who = f"TLE {bounded_text(name, 40)}" if name else "TLE"
         return LeopolError(f"{who}{where}: {msg}")
 
     while i < len(lines):
@@ -285,12 +286,13 @@ def parse_tle_text(text: str, source: str | None = None) -> list[TLE]:
             raise err(f"line 2 of #{raw[2:7].strip()} without a preceding line 1", i)
         else:
             if name is not None:
-                raise err(f"name line {name!r} (line {name_at}) is followed by {raw.strip()!r} "
+                raise err(f"name line {bounded_text(name)} (line {name_at}) is followed by "
+                          f"{bounded_text(raw.strip())} "
                           "instead of TLE line 1", i)
             name = raw[2:].strip() if raw.startswith("0 ") else raw.strip()
             name_at = i
     if name is not None:
-        raise err(f"name line {name!r} is not followed by TLE lines", name_at)
+        raise err(f"name line {bounded_text(name)} is not followed by TLE lines", name_at)
     if not out:
         raise LeopolError(f"no TLE found in {source or 'the text'}")
     return out
@@ -329,9 +331,10 @@ def select_tle(tles: Iterable[TLE], name: str | None = None) -> TLE:
     if len(hits) == 1:
         return hits[0]
     if not hits:
-        raise LeopolError(f"name: no satellite {name!r} in the TLE text (it holds {names})")
-    raise LeopolError(f"name: {name!r} matches {len(hits)} satellites "
-                      f"({', '.join(t.label for t in hits)}); be more specific")
+        raise LeopolError(f"name: no satellite {bounded_text(name)} in the TLE text (it holds {names})")
+    shown = ", ".join(t.label for t in hits[:12]) + (" ..." if len(hits) > 12 else "")
+    raise LeopolError(f"name: {bounded_text(name)} matches {len(hits)} satellites "
+                      f"({shown}); be more specific")
 
 
 def propagate_teme(tle: TLE, times: object,

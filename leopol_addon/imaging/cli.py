@@ -24,10 +24,19 @@ import numpy as np
 from ..errors import LeopolError
 from ..io.atomic import atomic_write_text
 from ..optics.stokes import stokes_from_polarizers
+from ..validate import bounded_text, in_range, integer_in, non_negative, positive
 from .image import StokesImage
 from .measured import SensorModel, analyse_frames, simulate_frames
 
 _EXR_GREY_CHANNELS = ("Y", "V", "R")
+#: Largest ``--photons`` (electrons in the brightest pixel): beyond it the Poisson sampler
+#: loses integer precision (numpy refuses λ near 1e19) long before any detector saturates.
+MAX_PHOTONS_E = 1e12
+#: Largest ``--gain`` (e-/ADU) and ``--read-noise`` (e) accepted.
+MAX_GAIN_E_PER_ADU = 1e9
+MAX_READ_NOISE_E = 1e9
+#: Largest ``--snr-min`` (a threshold above it masks every pixel of any real image).
+MAX_SNR_MIN = 1e9
 
 
 def load_frame(path: Path) -> np.ndarray:
@@ -51,8 +60,11 @@ def load_frame(path: Path) -> np.ndarray:
             import matplotlib.image as mpimg
 
             img = mpimg.imread(path)
-    except (OSError, ValueError) as err:
-        raise LeopolError(f"cannot read the image {str(path)!r}: {err}") from None
+    except LeopolError:
+        raise
+    except Exception as err:  # noqa: BLE001 - any reader failure (PIL raises SyntaxError too)
+        raise LeopolError(f"cannot read the image {bounded_text(str(path))}: "
+                          f"{bounded_text(str(err))}") from None
     img = np.asarray(img, dtype=float)
     if img.ndim == 3:  # RGB(A): grey = mean of the colour channels
         img = img[..., :3].mean(axis=-1)
@@ -72,18 +84,42 @@ def _frames_from_exr(path: Path) -> list[np.ndarray]:
     return [np.asarray(channels[n], dtype=float) for n in names]
 
 
-def cmd_polarimetry(args: argparse.Namespace) -> int:
+def _finite_or_none(value: float) -> float | None:
+    """A JSON-able number: ``float(value)``, or None where it is NaN or infinite."""
+    x = float(value)
+    return x if np.isfinite(x) else None
+
+
+def check_args(args: argparse.Namespace) -> SensorModel | None:
+    """Validate the flags of ``polarimetry`` before anything is read or written; returns the
+    sensor model (None without any sensor flag). Any of ``--photons``, ``--gain``,
+    ``--read-noise``, ``--full-well`` defines a sensor (gain 1 e-/ADU unless given), so none of
+    them is ignored."""
     if (args.frames is None) == (args.from_exr is None):
         raise LeopolError("give either --frames I0 I45 I90 I135 or --from-exr FILE")
+    if args.photons is not None:
+        positive("--photons", args.photons, "electrons", maximum=MAX_PHOTONS_E)
+    gain = 1.0 if args.gain is None else positive("--gain", args.gain, "e-/ADU",
+                                                  maximum=MAX_GAIN_E_PER_ADU)
+    read_noise = 0.0 if args.read_noise is None else non_negative(
+        "--read-noise", args.read_noise, "electrons rms", maximum=MAX_READ_NOISE_E)
+    full_well = None if args.full_well is None else positive("--full-well", args.full_well,
+                                                             "ADU")
+    non_negative("--snr-min", args.snr_min, maximum=MAX_SNR_MIN)
+    integer_in("--seed", args.seed, 0, 2**64 - 1)
+    if all(v is None for v in (args.photons, args.gain, args.read_noise, args.full_well)):
+        return None
+    return SensorModel(gain=gain, read_noise_e=read_noise, full_well_adu=full_well)
+
+
+def cmd_polarimetry(args: argparse.Namespace) -> int:
+    sensor = check_args(args)
     frames = (_frames_from_exr(args.from_exr) if args.from_exr is not None
               else [load_frame(Path(p)) for p in args.frames])
-    sensor = None
-    if args.photons is not None or args.gain is not None:
-        sensor = SensorModel(gain=1.0 if args.gain is None else args.gain,
-                             read_noise_e=args.read_noise, full_well_adu=args.full_well)
+    for name, frame in zip(("I0", "I45", "I90", "I135"), frames, strict=True):
+        if not np.all(np.isfinite(frame)):
+            raise LeopolError(f"the polarizer image {name} contains NaN or infinite values")
     if args.photons is not None:
-        if not args.photons > 0:
-            raise LeopolError(f"--photons must be > 0 (got {args.photons})")
         s_true = stokes_from_polarizers(*frames)
         peak = float(s_true[..., 0].max())
         if peak <= 0:
@@ -119,12 +155,13 @@ def cmd_polarimetry(args: argparse.Namespace) -> int:
         **meta,
         "pixels": int(valid.size), "valid": int(valid.sum()),
         "saturated": int(res.saturated.sum()),
-        "mean_dop_raw": float(res.dop_raw[valid].mean()) if valid.any() else None,
-        "mean_dop_corrected": float(res.dop[valid].mean()) if valid.any() else None,
-        "median_snr": float(np.median(res.snr[valid])) if valid.any() else None,
+        "mean_dop_raw": _finite_or_none(res.dop_raw[valid].mean()) if valid.any() else None,
+        "mean_dop_corrected": _finite_or_none(res.dop[valid].mean()) if valid.any() else None,
+        # noise-free frames have an infinite SNR: JSON has no Infinity, so null
+        "median_snr": _finite_or_none(np.median(res.snr[valid])) if valid.any() else None,
     }
     summary_path = out / f"{args.stem}.json"
-    atomic_write_text(summary_path, json.dumps(summary, indent=2))
+    atomic_write_text(summary_path, json.dumps(summary, indent=2, allow_nan=False))
     written.append(summary_path)
     for path in written:
         print(f"wrote {path}")
@@ -145,10 +182,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     s = p.add_argument_group("sensor (optional; without it the frames are taken as noise-free)")
     s.add_argument("--photons", type=float, metavar="N",
                    help="simulate a detector: the brightest S0 becomes N electrons")
-    s.add_argument("--gain", type=float, metavar="E_PER_ADU", help="electrons per ADU")
-    s.add_argument("--read-noise", type=float, default=0.0, metavar="E",
-                   help="rms read noise in electrons (default 0)")
-    s.add_argument("--full-well", type=float, metavar="ADU", help="saturation level in ADU")
+    s.add_argument("--gain", type=float, metavar="E_PER_ADU",
+                   help="electrons per ADU (default 1 when a sensor is defined)")
+    s.add_argument("--read-noise", type=float, default=None, metavar="E",
+                   help="rms read noise in electrons (default 0); defines a sensor")
+    s.add_argument("--full-well", type=float, metavar="ADU",
+                   help="saturation level in ADU; defines a sensor")
     s.add_argument("--snr-min", type=float, default=3.0,
                    help="mask pixels whose S0 SNR is below this (default 3)")
     s.add_argument("--seed", type=int, default=0, help="noise seed for --photons (default 0)")

@@ -80,7 +80,20 @@ def test_inertial_needs_a_quaternion(capsys: pytest.CaptureFixture[str]) -> None
 
 @pytest.mark.parametrize("extra, needle", [
     (["--start", "2024-10-07T19:00:00Z"], "is before start"),
-    (["--step-s", "-5"], "step_s must be > 0"),
+    (["--step-s", "-5"], "--step-s must be in [0.001, 1e+09] s (got -5.0)"),
+    (["--step-s", "0"], "--step-s must be in [0.001, 1e+09] s"),
+    (["--step-s", "1e308"], "--step-s must be in [0.001, 1e+09] s (got 1e+308)"),  # was OverflowError
+    (["--step-s", "nan"], "--step-s must be in"),
+    (["--min-el", "nan"], "--min-el must be in [-90, 90] deg (got nan)"),
+    (["--min-el", "inf"], "--min-el must be in [-90, 90] deg (got inf)"),
+    (["--min-el", "-91"], "--min-el must be in [-90, 90] deg"),
+    (["--min-el", "100"], "--min-el must be in [-90, 90] deg"),
+    (["--max-sun-el", "nan"], "--max-sun-el must be in [-90, 90] deg"),
+    (["--max-sun-el", "100"], "--max-sun-el must be in [-90, 90] deg"),
+    # NaN compared false against every age and so disabled the epoch check
+    (["--max-epoch-age-days", "nan"], "--max-epoch-age-days must be in (0, 36525] days"),
+    (["--max-epoch-age-days", "0"], "--max-epoch-age-days must be in (0, 36525] days"),
+    (["--dut1", "nan"], "--dut1 must be a finite number in s"),
     (["--site", "Atlantis"], "unknown observatory 'Atlantis'"),
     (["--lat", "10"], "either --site NAME or --lat"),
     (["--dut1", "3"], "dut1"),
@@ -101,6 +114,33 @@ def test_bad_input_exit_2_one_line(capsys: pytest.CaptureFixture[str], extra: li
     assert out == ""
     assert err.startswith("leopol: error: ") and needle in err
     assert err.count("\n") == 1
+
+
+def test_min_el_and_max_sun_el_bounds_are_inclusive(capsys: pytest.CaptureFixture[str]) -> None:
+    """The ends of the stated ranges are accepted and act: nothing is visible above 90 deg of
+    elevation, and everything sunlit above the horizon is 'visible' with the Sun below 90 deg."""
+    rc, out, err = run(capsys, *BASE, "--min-el", "90", "--json")
+    assert rc == 0, err
+    assert not any(r["visible"] for r in json.loads(out))
+    rc, out, err = run(capsys, *BASE, "--max-sun-el", "90", "--json")
+    assert rc == 0, err
+    rows = json.loads(out)
+    assert all(r["visible"] == (r["el_deg"] > 0 and r["sunlit_fraction"] > 0) for r in rows)
+
+
+def test_huge_one_line_tle_gives_a_bounded_message(capsys: pytest.CaptureFixture[str],
+                                                   tmp_path: Path) -> None:
+    """A 5 MB one-line 'TLE' (taken as a name line without element lines) is refused with a
+    message of bounded length (it echoed the whole line twice)."""
+    big = tmp_path / "big.tle"
+    big.write_text("X" * 5_000_000 + "\n")
+    argv = list(BASE)
+    argv[argv.index("--tle") + 1] = str(big)
+    rc, out, err = run(capsys, *argv)
+    assert rc == 2 and out == ""
+    assert err.startswith("leopol: error: ") and err.count("\n") == 1
+    assert "not followed by TLE lines" in err and "5000000 characters" in err
+    assert len(err) < 400
 
 
 def test_bad_tle_file_exit_2(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:

@@ -24,12 +24,22 @@ from typing import Any
 import numpy as np
 
 from ..errors import LeopolError
+from ..validate import check_allocation, finite, integer_in, positive
 from .materials import get_material, load_material_file
 from .pbrdf import PBRDFOptions
-from .spec import SurfaceOptics
+from .spec import SIGMA_FLOOR, SurfaceOptics
 
 DEFAULT_WAVELENGTH_NM = 550.0
 CONTRAST_DEFAULT_MATERIALS = ("Al", "Mg", "Ti")
+#: Working memory of one hemisphere grid point (bytes): the transient pBRDF evaluation
+#: (~284 B measured with tracemalloc) plus, per map kept until the report is written, DOP,
+#: BRDF, AoP and lit (~25 B), with margin.
+HEMISPHERE_BYTES_PER_POINT = 320
+HEMISPHERE_BYTES_PER_POINT_PER_MAP = 32
+#: Working memory of one θi sample of ``contrast`` (bytes): ~315 B measured for three materials,
+#: with margin.
+CONTRAST_BYTES_PER_SAMPLE = 128
+CONTRAST_BYTES_PER_SAMPLE_PER_MATERIAL = 96
 
 
 # --------------------------------------------------------------------------- argument helpers
@@ -97,8 +107,10 @@ def _resolve_surfaces(args: argparse.Namespace, *, many: bool) -> list[SurfaceOp
     has_nk = args.n is not None or args.k is not None
     if has_nk and (names or files):
         raise LeopolError("give either --material/--material-file or --n/--k, not both")
-    if args.sigma is not None and not args.sigma > 0:
-        raise LeopolError(f"sigma must be > 0 (got {args.sigma:g})")
+    if args.sigma is not None:
+        positive("--sigma", args.sigma, "(rms facet slope)")
+    if args.diffuse not in (None, "material"):
+        finite("--diffuse", args.diffuse)
     surfaces: list[SurfaceOptics] = []
     if has_nk:
         if args.n is None or args.k is None:
@@ -131,6 +143,18 @@ def _wavelength_label(args: argparse.Namespace) -> float | None:
     return _check_wavelength(args.wavelength)
 
 
+def effective_sigma(sigma: float) -> float:
+    """The rms slope the model evaluates: σ, or :data:`~.spec.SIGMA_FLOOR` below it."""
+    return max(float(sigma), SIGMA_FLOOR)
+
+
+def sigma_notes(surfaces: list[SurfaceOptics]) -> list[str]:
+    """One line per surface whose σ is below the model's floor (the σ actually used)."""
+    return [f"note: {o.name}: sigma = {o.sigma:g} is below the model's floor; evaluated with "
+            f"sigma = {SIGMA_FLOOR:g} (the Sun's angular radius, spec.SIGMA_FLOOR)"
+            for o in surfaces if o.sigma < SIGMA_FLOOR]
+
+
 def _json_value(value: Any) -> Any:
     if isinstance(value, float) and not math.isfinite(value):
         return None
@@ -153,6 +177,7 @@ def cmd_brdf(args: argparse.Namespace) -> int:
     if args.json:
         out = {
             "material": optics.name, "n": optics.n, "k": optics.k, "sigma": optics.sigma,
+            "sigma_effective": effective_sigma(optics.sigma),
             "diffuse_albedo": optics.diffuse_albedo if options.diffuse else 0.0,
             "wavelength_nm": wl,
             "options": {"shadowing": options.shadowing, "diffuse": options.diffuse},
@@ -178,6 +203,8 @@ def cmd_brdf(args: argparse.Namespace) -> int:
     lines = [
         f"surface  {optics.name}: n = {optics.n:.6g}, k = {optics.k:.6g}{wl_text}, "
         f"sigma = {optics.sigma:g}"
+        + (f" (evaluated with the model's floor {SIGMA_FLOOR:g})"
+           if optics.sigma < SIGMA_FLOOR else "")
         + (f", diffuse albedo {optics.diffuse_albedo:g}" if options.diffuse else "")
         + f" ({mode})",
         f"geometry theta_i = {r.theta_i_deg:g}, phi_i = {r.phi_i_deg:g}, "
@@ -196,7 +223,15 @@ def cmd_brdf(args: argparse.Namespace) -> int:
 def cmd_hemisphere(args: argparse.Namespace) -> int:
     from ..io.reports import write_hemisphere_report
 
+    n_theta = integer_in("--n-theta", args.n_theta, 2, None, "samples")
+    n_phi = integer_in("--n-phi", args.n_phi, 3, None, "samples")
     surfaces = _resolve_surfaces(args, many=True)
+    n_maps = len(surfaces) * len(args.theta_i)
+    check_allocation(f"hemisphere maps (--n-theta {n_theta} x --n-phi {n_phi}, {n_maps} maps)",
+                     n_theta * n_phi,
+                     HEMISPHERE_BYTES_PER_POINT + HEMISPHERE_BYTES_PER_POINT_PER_MAP * n_maps)
+    for line in sigma_notes(surfaces):
+        print(line)
     paths = write_hemisphere_report(
         surfaces, args.theta_i, args.out, options=_options(args), prefix=args.prefix,
         phi_i_deg=args.phi_i, wavelength_nm=_wavelength_label(args),
@@ -218,8 +253,14 @@ def cmd_contrast(args: argparse.Namespace) -> int:
     names = [o.name for o in surfaces]
     reference = names[0] if args.reference is None else _match_name(args.reference, names)
     tmax = float(check_zenith("theta_i_max", args.theta_i_max))
-    if not (math.isfinite(args.theta_i_step) and args.theta_i_step > 0):
-        raise LeopolError(f"theta_i_step must be > 0 (got {args.theta_i_step:g})")
+    step = positive("--theta-i-step", args.theta_i_step, "deg")
+    n_samples = tmax / step + 1.0  # float: a subnormal step must not overflow an int
+    check_allocation(f"contrast curves (--theta-i-max {tmax:g} / --theta-i-step {step:g} deg, "
+                     f"{len(surfaces)} materials)", n_samples,
+                     CONTRAST_BYTES_PER_SAMPLE
+                     + CONTRAST_BYTES_PER_SAMPLE_PER_MATERIAL * len(surfaces))
+    for line in sigma_notes(surfaces):
+        print(line)
     theta_i = np.arange(0.0, tmax + 0.5 * args.theta_i_step, args.theta_i_step)
     theta_i = theta_i[theta_i <= tmax + 1e-9]
     paths = write_contrast_report(

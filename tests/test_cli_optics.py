@@ -151,6 +151,17 @@ def test_exit_status_2_through_python_m(tmp_path):
     (["contrast", "--theta-r", "-3"], "theta_r"),
     (["contrast", "--materials", "Al", "Mg", "--wavelength", "100"], "wavelength"),
     (["paper", "--wavelength", "3000"], "wavelength"),
+    # sizes refused before allocating, stating the memory needed and the limit
+    (["hemisphere", "--material", "Al", "--n-theta", "100000", "--n-phi", "100000"],
+     "would need ~"),
+    (["hemisphere", "--material", "Al", "--n-theta", "1"], "--n-theta must be an integer in"),
+    (["hemisphere", "--material", "Al", "--n-phi", "2"], "--n-phi must be an integer in"),
+    (["contrast", "--theta-i-step", "1e-9"], "8.5e+10 elements would need ~"),
+    (["contrast", "--theta-i-step", "5e-324"], "would need more than 1e30 bytes"),
+    (["contrast", "--theta-i-step", "0"], "--theta-i-step must be in (0, inf) deg"),
+    (["contrast", "--theta-i-step", "nan"], "--theta-i-step must be in (0, inf) deg"),
+    (["hemisphere", "--n", "1.5", "--k", "0", "--sigma", "nan"], "--sigma must be in (0, inf)"),
+    (["hemisphere", "--material", "Al", "--diffuse", "inf"], "--diffuse must be a finite"),
 ])
 def test_report_commands_bad_input_exit_2_and_write_nothing(capsys, tmp_path, argv, word):
     out_dir = tmp_path / "out"
@@ -158,6 +169,43 @@ def test_report_commands_bad_input_exit_2_and_write_nothing(capsys, tmp_path, ar
     lines = err.strip().splitlines()
     assert rc == 2 and len(lines) == 1 and word in lines[0]
     assert not out_dir.exists()
+
+
+def test_allocation_message_names_the_limit(capsys, tmp_path):
+    from leopol_addon.validate import default_memory_limit_bytes, format_bytes
+
+    rc, _, err = run(capsys, "hemisphere", "--material", "Al", "--n-theta", "100000",
+                     "--n-phi", "100000", "--out", str(tmp_path / "o"))
+    assert rc == 2
+    assert f"more than the limit of {format_bytes(default_memory_limit_bytes())}" in err
+    assert "TiB" in err  # 1e10 points x 4 maps: terabytes, not the silent MemoryError
+
+
+def test_brdf_reports_the_sigma_the_model_evaluates(capsys):
+    """A sigma below the floor is evaluated at the floor: the output says so, and its numbers
+    are those of sigma = SIGMA_FLOOR (the floor is physics, not a silent clamp)."""
+    from leopol_addon.optics.spec import SIGMA_FLOOR
+
+    tiny = brdf_json(capsys, "--n", "1.5", "--k", "0", "--sigma", "1e-12", *ORACLE)
+    floor = brdf_json(capsys, "--n", "1.5", "--k", "0", "--sigma", f"{SIGMA_FLOOR!r}", *ORACLE)
+    assert tiny["sigma"] == 1e-12 and tiny["sigma_effective"] == SIGMA_FLOOR
+    assert floor["sigma_effective"] == SIGMA_FLOOR
+    assert tiny["mueller"] == floor["mueller"]
+    rc, out, _ = run(capsys, "brdf", "--n", "1.5", "--k", "0", "--sigma", "1e-12", *ORACLE)
+    assert rc == 0 and f"sigma = 1e-12 (evaluated with the model's floor {SIGMA_FLOOR:g})" in out
+    rc, out, _ = run(capsys, "brdf", "--n", "1.5", "--k", "0", "--sigma", "0.2", *ORACLE)
+    assert rc == 0 and "floor" not in out
+    assert brdf_json(capsys, "--n", "1.5", "--k", "0", "--sigma", "0.2",
+                     *ORACLE)["sigma_effective"] == 0.2
+
+
+def test_hemisphere_notes_a_sigma_below_the_floor(capsys, tmp_path):
+    rc, out, err = run(capsys, "hemisphere", "--n", "1.5", "--k", "0", "--sigma", "1e-6",
+                       "--theta-i", "30", "--n-theta", "4", "--n-phi", "5",
+                       "--out", str(tmp_path / "h"))
+    assert rc == 0, err
+    assert "note: custom: sigma = 1e-06 is below the model's floor; evaluated with sigma = " \
+           "0.005" in out
 
 
 # --------------------------------------------------------------------------- report files

@@ -73,3 +73,86 @@ def test_shape_mismatch(tmp_path, capsys):
         paths.append(str(p))
     assert main(["polarimetry", "--frames", *paths, "--out", str(tmp_path / "o")]) == 2
     assert "differ in shape" in capsys.readouterr().err
+
+
+def _npy_frames(tmp_path, s=None):
+    s = _field() if s is None else s
+    imgs = polarizer_images(s)
+    paths = []
+    for angle in (0.0, 45.0, 90.0, 135.0):
+        p = tmp_path / f"I{int(angle)}.npy"
+        np.save(p, imgs[angle])
+        paths.append(str(p))
+    return paths
+
+
+@pytest.mark.parametrize(("extra", "message"), [
+    (["--photons", "inf"], "--photons must be in (0, 1e+12] electrons (got inf)"),
+    (["--photons", "1e30"], "--photons must be in (0, 1e+12] electrons (got 1e+30)"),
+    (["--photons", "nan"], "--photons must be in"),
+    (["--photons", "100", "--gain", "inf"], "--gain must be in (0, 1e+09] e-/ADU (got inf)"),
+    (["--photons", "100", "--seed", "-1"], "--seed must be an integer in [0, "),
+    (["--snr-min", "inf"], "--snr-min must be in [0, 1e+09] (got inf)"),
+    (["--snr-min", "-1"], "--snr-min must be in [0, 1e+09]"),
+    # without --photons/--gain these were silently ignored
+    (["--read-noise", "-1"], "--read-noise must be in [0, 1e+09] electrons rms (got -1.0)"),
+    (["--read-noise", "nan"], "--read-noise must be in"),
+    (["--full-well", "-5"], "--full-well must be in (0, inf) ADU (got -5.0)"),
+    (["--full-well", "inf"], "--full-well must be in (0, inf) ADU (got inf)"),
+])
+def test_bad_flags_one_line_exit_2_nothing_written(tmp_path, capsys, extra, message):
+    paths = _npy_frames(tmp_path)
+    out = tmp_path / "o"
+    assert main(["polarimetry", "--frames", *paths, *extra, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("leopol: error: ") and err.count("\n") == 1 and message in err
+    assert not out.exists()
+
+
+def test_non_image_file_named_png_is_one_line(tmp_path, capsys):
+    fake = tmp_path / "frame.png"
+    fake.write_text("not an image")
+    out = tmp_path / "o"
+    assert main(["polarimetry", "--frames", *[str(fake)] * 4, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "cannot read the image" in err and "frame.png" in err
+    assert not out.exists()
+
+
+def test_non_finite_frame_is_refused_before_simulating(tmp_path, capsys):
+    s = _field()
+    s[0, 0, 0] = np.nan
+    paths = _npy_frames(tmp_path, s)
+    out = tmp_path / "o"
+    assert main(["polarimetry", "--frames", *paths, "--photons", "100", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "NaN or infinite" in err
+    assert not out.exists()
+
+
+def _strict_json(path):
+    def refuse(name):
+        raise AssertionError(f"{name} is not JSON")
+    return json.loads(path.read_text(), parse_constant=refuse)
+
+
+def test_summary_is_strict_json_for_noise_free_frames(tmp_path):
+    """Noise-free frames have an infinite SNR; the summary says null (it wrote Infinity)."""
+    out = tmp_path / "o"
+    assert main(["polarimetry", "--frames", *_npy_frames(tmp_path), "--out", str(out)]) == 0
+    summary = _strict_json(out / "polarimetry.json")
+    assert summary["sensor"] is None and summary["median_snr"] is None
+    assert summary["mean_dop_raw"] == pytest.approx(0.3, abs=1e-9)  # half at 0.6, half at 0
+
+
+def test_read_noise_alone_defines_a_sensor(tmp_path):
+    """--read-noise without --photons/--gain is used (a sensor of gain 1), not ignored: S0 is
+    1 e-, its variance with 10 e- read noise ~100 e-², so SNR ~0.1 < --snr-min 3 masks every
+    pixel (without the sensor every pixel is valid, as the test above shows)."""
+    out = tmp_path / "o"
+    assert main(["polarimetry", "--frames", *_npy_frames(tmp_path), "--read-noise", "10",
+                 "--out", str(out)]) == 0
+    summary = _strict_json(out / "polarimetry.json")
+    assert summary["sensor"] == {"gain_e_per_adu": 1.0, "read_noise_e": 10.0,
+                                 "full_well_adu": None}
+    assert summary["valid"] == 0

@@ -19,6 +19,12 @@ from pathlib import Path
 import bpy
 
 from ..leopol_addon.errors import LeopolError
+from ..leopol_addon.validate import bounded_message, bounded_text, in_range, integer_in
+
+#: First bytes of a .blend file: uncompressed (``BLENDER``), gzip (Blender < 3.0) or zstd.
+BLEND_MAGIC = (b"BLENDER", b"\x1f\x8b", b"\x28\xb5\x2f\xfd")
+#: A float property's hard limit at or beyond this is Blender's "unbounded" (FLT_MAX).
+_UNBOUNDED = 1e37
 
 COMMAND_ID = "leopol"
 #: Modules (relative to this package) that provide ``add_cli_command(subparsers)``.
@@ -48,17 +54,54 @@ def execute(argv: Sequence[str]) -> int:
     try:
         return int(args.run(args))
     except LeopolError as err:
-        print(f"leopol: error: {err}", file=sys.stderr, flush=True)
+        print(f"leopol: error: {bounded_message(str(err))}", file=sys.stderr, flush=True)
         return 2
 
 
 def open_blend(path: str) -> bpy.types.Scene:
-    """Open a .blend file (error if it does not exist); returns its active scene."""
+    """Open a .blend file; returns its active scene. LeopolError (one line) if it does not
+    exist, is not a file Blender can read (checked from its first bytes, :data:`BLEND_MAGIC`,
+    before Blender tries) or Blender fails to read it."""
     file = Path(path).expanduser().resolve()
+    shown = bounded_text(str(file))
     if not file.is_file():
-        raise LeopolError(f"blend file {str(file)!r} does not exist")
-    bpy.ops.wm.open_mainfile(filepath=str(file))
+        raise LeopolError(f"blend file {shown} does not exist")
+    try:
+        with open(file, "rb") as fh:
+            head = fh.read(8)
+    except OSError as err:
+        raise LeopolError(f"blend file {shown} cannot be read: {err.strerror}") from None
+    if not head.startswith(BLEND_MAGIC):
+        raise LeopolError(f"blend file {shown} is not a .blend file (it does not start with "
+                          "'BLENDER' nor a gzip/zstd header)")
+    try:
+        bpy.ops.wm.open_mainfile(filepath=str(file))
+    except RuntimeError as err:  # e.g. a truncated or corrupt file
+        raise LeopolError(f"blend file {shown} cannot be opened: "
+                          f"{bounded_text(str(err).strip().removeprefix('Error: '), 200)}"
+                          ) from None
     return bpy.context.scene
+
+
+def check_setting(flag: str, owner: type, prop: str, value: object, unit: str = "", *,
+                  lo: float | None = None, hi: float | None = None) -> float | int:
+    """Refuse a flag value Blender would clamp silently when stored in ``owner.prop`` (a
+    registered PropertyGroup or Operator class): finite and inside the property's hard range
+    (``lo``/``hi`` narrow it further), else LeopolError naming ``flag``, the range and the
+    unit. Returns the value as the property's type."""
+    rna = owner.bl_rna.properties[prop]
+    pmin, pmax = rna.hard_min, rna.hard_max
+    if rna.type == 'INT':
+        low = pmin if lo is None else max(pmin, int(lo))
+        high = pmax if hi is None else min(pmax, int(hi))
+        return integer_in(flag, value, low, high, unit)
+    low = None if pmin <= -_UNBOUNDED else float(pmin)
+    high = None if pmax >= _UNBOUNDED else float(pmax)
+    if lo is not None:
+        low = lo if low is None else max(low, lo)
+    if hi is not None:
+        high = hi if high is None else min(high, hi)
+    return in_range(flag, value, low, high, unit)
 
 
 def select_only(objects: Sequence[bpy.types.Object]) -> None:
@@ -77,7 +120,9 @@ def run_operator(operator: Callable[..., set[str]], **kwargs: object) -> int:
     try:
         result = operator(**kwargs)
     except RuntimeError as err:  # bpy.ops raises this when the operator reported an ERROR
-        print(f"leopol: error: {str(err).strip()}", file=sys.stderr, flush=True)
+        text = str(err).strip().removeprefix("Error: ")
+        print(f"leopol: error: {bounded_message(text).removeprefix('leopol: ')}",
+              file=sys.stderr, flush=True)
         return 2
     return 0 if 'FINISHED' in result else 1
 

@@ -109,19 +109,28 @@ def _write_attributes(mesh: bpy.types.Mesh, dop: NDArray, brdf: NDArray) -> None
 
 def compute(context: bpy.types.Context, objects: list[bpy.types.Object]
             ) -> tuple[list[tuple[bpy.types.Object, NDArray, NDArray]], list[str], list[str]]:
-    """Validate and evaluate: ([(object, dop, brdf)], warnings, material names) or LeopolError."""
+    """Validate and evaluate: ([(object, dop, brdf)], warnings, material names) or LeopolError.
+    Selected objects that are not meshes (camera, lights, empties, curves: no polygons to
+    write attributes on) are skipped, with a warning that counts them."""
     scene = context.scene
     if not objects:
         raise LeopolError("no object selected: select the mesh object(s) to evaluate")
-    for obj in objects:
-        if obj.type != 'MESH':
-            raise LeopolError(f"object {obj.name!r} is a {obj.type}, not a mesh")
+    skipped = [o for o in objects if o.type != 'MESH']
+    objects = [o for o in objects if o.type == 'MESH']
+    if not objects:
+        raise LeopolError(f"none of the {len(skipped)} selected object(s) is a mesh ("
+                          + ", ".join(f"{o.name} ({o.type})" for o in skipped[:5])
+                          + (" ..." if len(skipped) > 5 else "") + "): select mesh objects")
     sun = common.sun_light(scene)
     camera = common.observer_camera(scene)
     depsgraph = context.evaluated_depsgraph_get()
     wavelength = scene.leopol.wavelength_nm
     options = scene.leopol.options()
     results, warnings, defaulted, materials = [], [], [], set()
+    if skipped:  # e.g. Select All also selects the camera and the Sun
+        warnings.append(f"skipped {len(skipped)} selected object(s) that are not meshes: "
+                        + ", ".join(f"{o.name} ({o.type})" for o in skipped[:5])
+                        + (" ..." if len(skipped) > 5 else ""))
     for obj in objects:
         adapted = scene_adapter.adapt_objects(depsgraph, [obj], wavelength, evaluated=True)
         if adapted.polygon_counts[0] != len(obj.data.polygons):
@@ -175,9 +184,10 @@ class LEOPOL_OT_face_polarization(bpy.types.Operator):
         def body() -> set[str]:
             objects = sorted(context.selected_objects, key=lambda o: o.name)
             out = common.output_dir(context.scene, self.output_dir) if self.write_csv else None
-            with common.Progress(context, "faces", len(objects) + 1) as progress:
+            n_mesh = sum(o.type == 'MESH' for o in objects)
+            with common.Progress(context, "faces", n_mesh + 1) as progress:
                 results, warnings, materials = compute(context, objects)
-                progress.step(f"evaluated {len(objects)} object(s)")
+                progress.step(f"evaluated {len(results)} object(s)")
                 for obj, dop, brdf in results:  # validation passed: now change the meshes
                     _write_attributes(obj.data, dop, brdf)
                     obj.data.update()
@@ -223,7 +233,7 @@ def _run_cli(args) -> int:
         if name not in scene.objects:
             raise LeopolError(f"--objects: no object {name!r} in scene {scene.name!r}")
     objects = ([scene.objects[n] for n in names] if names
-               else scene_adapter.scene_mesh_objects(scene))
+               else scene_adapter.scene_mesh_objects(scene, types=('MESH',)))
     cli.select_only(objects)
     status = cli.run_operator(bpy.ops.leopol.face_polarization, write_csv=args.csv is not None,
                               output_dir=args.csv or "")

@@ -29,7 +29,7 @@ import bpy
 import numpy as np
 from bpy.props import StringProperty
 
-from ..leopol_addon.errors import LeopolError
+from ..leopol_addon.validate import integer_in
 from . import common, orbit_ops, scene_adapter
 from .orbit_ops import settings
 
@@ -222,16 +222,17 @@ def add_cli_command(subparsers) -> None:
 def _run_cli(args) -> int:
     from . import cli
 
+    orbit_ops.check_orbit_arguments(args)
+    if args.pixels is not None:
+        integer_in("--pixels", args.pixels, 4, 4096, "pixels across the satellite")
+    if args.samples is not None:
+        integer_in("--samples", args.samples, 1, 16, "(n for n x n samples per grid pixel)")
     scene = cli.open_blend(args.blend)
     orbit_ops.apply_orbit_arguments(scene, args)
     s = settings(scene)
     if args.pixels is not None:
-        if not 4 <= args.pixels <= 4096:
-            raise LeopolError(f"--pixels must be in [4, 4096] (got {args.pixels})")
         s.lc_pixels_across = args.pixels
     if args.samples is not None:
-        if not 1 <= args.samples <= 16:
-            raise LeopolError(f"--samples must be in [1, 16] (got {args.samples})")
         s.lc_samples = args.samples
     if args.method:
         s.lc_method = args.method.upper()

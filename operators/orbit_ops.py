@@ -64,7 +64,7 @@ from mathutils import Matrix
 from numpy.typing import NDArray
 
 from ..leopol_addon.errors import LeopolError
-from . import attitude_ops, common, orbit_props
+from . import attitude_ops, common, orbit_props, scene_adapter
 from .panels import CATEGORY, PANEL_ORDER
 
 WING_KEY = "leopol_wing"
@@ -153,9 +153,10 @@ def satellite_object(scene: bpy.types.Scene) -> bpy.types.Object:
 
 
 def target_meshes(sat: bpy.types.Object) -> list[bpy.types.Object]:
-    """The satellite's renderable meshes (itself if a mesh, and its descendants)."""
+    """The satellite's renderable objects: itself and its descendants that are meshes, or
+    curves, texts, ... (:data:`.scene_adapter.GEOMETRY_TYPES`)."""
     objs = [sat] + list(sat.children_recursive)
-    meshes = [o for o in objs if o.type == 'MESH' and not o.hide_render]
+    meshes = [o for o in objs if o.type in scene_adapter.GEOMETRY_TYPES and not o.hide_render]
     if not meshes:
         raise LeopolError(f"satellite object {sat.name!r} has no mesh (itself or children)")
     return sorted(meshes, key=lambda o: o.name)
@@ -572,12 +573,15 @@ def write_keys(id_data: bpy.types.ID, data_path: str, frames: NDArray, values: N
 
 def pass_times(scene: bpy.types.Scene, start: str = "", end: str = "", step_s: float = 0.0
                ) -> NDArray:
+    from ..leopol_addon.orbit.cli import MAX_STEP_S, MIN_STEP_S
     from ..leopol_addon.orbit.timescales import time_grid
+    from ..leopol_addon.validate import in_range
 
     s = settings(scene)
+    step = in_range("step_s", step_s if step_s > 0 else s.pass_step_s, MIN_STEP_S, MAX_STEP_S,
+                    "s")
     return time_grid(parse_time(start or s.pass_start, "pass start"),
-                     parse_time(end or s.pass_end, "pass end"),
-                     step_s if step_s > 0 else s.pass_step_s, max_epochs=100_000)
+                     parse_time(end or s.pass_end, "pass end"), step, max_epochs=100_000)
 
 
 def pass_geometry_for_frames(inputs: Inputs, times: NDArray, visible_only: bool,
@@ -995,8 +999,32 @@ def add_orbit_arguments(p) -> None:
     p.add_argument("--save", metavar="OUT.blend", help="save the result (default: not saved)")
 
 
+def check_orbit_arguments(args) -> None:
+    """Refuse numeric orbit flags before any file is opened: non-finite values, and values the
+    orbit settings would clamp silently (``--step-s`` below 0.001 s became 0.001 s, a negative
+    ``--working-distance-m`` became 0 = automatic). Ranges are the settings' own (LeopolError
+    naming the flag, the range and the unit)."""
+    from ..leopol_addon.orbit.cli import MAX_STEP_S, MIN_STEP_S
+    from .cli import check_setting
+
+    props = orbit_props.LeopolOrbitSettings
+    if args.step_s is not None:
+        check_setting("--step-s", props, "pass_step_s", args.step_s, "s",
+                      lo=MIN_STEP_S, hi=MAX_STEP_S)
+    for flag, prop, value, unit in (("--lat", "site_lat_deg", args.lat, "deg"),
+                                    ("--lon", "site_lon_deg", args.lon, "deg"),
+                                    ("--height-m", "site_height_m", args.height_m, "m"),
+                                    ("--dut1", "dut1_s", args.dut1, "s"),
+                                    ("--working-distance-m", "working_distance_m",
+                                     args.working_distance_m, "m (0: automatic)")):
+        if value is not None:
+            check_setting(flag, props, prop, value, unit)
+
+
 def apply_orbit_arguments(scene: bpy.types.Scene, args) -> None:
-    """Write the given flags into ``scene.leopol.orbit`` (LeopolError for unknown names)."""
+    """Write the given flags into ``scene.leopol.orbit`` (LeopolError for unknown names and
+    for the values :func:`check_orbit_arguments` refuses)."""
+    check_orbit_arguments(args)
     s = settings(scene)
     if args.tle:
         s.tle_source, s.tle_file = 'FILE', str(Path(args.tle).expanduser().resolve())
@@ -1082,6 +1110,7 @@ def _save(args) -> None:
 def _run_place(args) -> int:
     from . import cli
 
+    check_orbit_arguments(args)
     scene = cli.open_blend(args.blend)
     apply_orbit_arguments(scene, args)
     status = cli.run_operator(bpy.ops.leopol.place_from_orbit, time_utc=args.time or "")
@@ -1093,6 +1122,7 @@ def _run_place(args) -> int:
 def _run_pass(args) -> int:
     from . import cli
 
+    check_orbit_arguments(args)
     scene = cli.open_blend(args.blend)
     apply_orbit_arguments(scene, args)
     status = cli.run_operator(bpy.ops.leopol.keyframe_pass)

@@ -628,10 +628,27 @@ def attitude_names(scene: bpy.types.Scene, requested: list[str] | None) -> list[
     return list(dict.fromkeys(names))
 
 
+def check_cli_arguments(args) -> None:
+    """Refuse ``--spp``, ``--tolerance``, ``--scale`` values the render settings would clamp
+    (their own hard limits; LeopolError naming the flag, the range and the unit)."""
+    from .cli import check_setting
+
+    if args.spp is not None:
+        check_setting("--spp", LeopolRenderSettings, "samples", args.spp,
+                      "(n for n x n samples per pixel)")
+    if args.tolerance is not None:
+        check_setting("--tolerance", LeopolRenderSettings, "fidelity_tolerance_deg",
+                      args.tolerance, "deg", hi=180.0)
+    if args.scale is not None:
+        check_setting("--scale", LeopolRenderSettings, "resolution_scale", args.scale,
+                      "% (0: the scene's Resolution %)")
+
+
 def run_cli(args) -> int:
     """Open the file, then per attitude: set it and run the operator into its folder."""
     from . import cli
 
+    check_cli_arguments(args)
     scene = cli.open_blend(args.blend)
     names = attitude_names(scene, args.attitude)
     kwargs: dict[str, object] = {}

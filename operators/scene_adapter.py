@@ -31,6 +31,9 @@ from ..leopol_addon.optics.spec import SurfaceOptics
 from . import properties
 
 DEFAULT_OPTICS_NAME = "leopol default (Al, sigma 0.2)"
+#: Object types whose evaluated geometry is a mesh (``Object.to_mesh``) that renders: meshes,
+#: and curves, NURBS surfaces, text and metaballs, which Blender tessellates.
+GEOMETRY_TYPES = ('MESH', 'CURVE', 'SURFACE', 'FONT', 'META')
 
 
 def default_optics(wavelength_nm: float) -> SurfaceOptics:
@@ -95,17 +98,24 @@ def _read(collection: bpy.types.bpy_prop_collection, attr: str, width: int,
 def adapt_objects(depsgraph: bpy.types.Depsgraph, objects: list[bpy.types.Object],
                   wavelength_nm: float, *, evaluated: bool = True,
                   shading_normals: bool = False) -> AdaptedScene:
-    """Arrays of ``objects`` (mesh objects) as the depsgraph evaluates them, world space.
+    """Arrays of ``objects`` as the depsgraph evaluates them, world space: meshes, and the
+    curves, surfaces, texts and metaballs of :data:`GEOMETRY_TYPES` through the mesh Blender
+    evaluates for them (what its renderers draw; a curve without bevel or extrusion has no
+    faces and adds nothing).
 
     evaluated=False reads the original mesh data (no modifiers) with the evaluated world
     matrix, for writing attributes onto the original polygons. shading_normals=True also
     fills ``geometry.smooth_normals`` (T, 3, 3): each triangle corner's shading normal as
     Blender shades it (Shade Smooth/Flat, auto smooth, custom normals), world space, unit.
-    Raises :class:`LeopolError` for a non-mesh object or a material with invalid optics.
+    Raises :class:`LeopolError` for an object of another type (a non-mesh with
+    evaluated=False) or a material with invalid optics.
     """
+    allowed = GEOMETRY_TYPES if evaluated else ('MESH',)
     for obj in objects:
-        if obj.type != 'MESH':
-            raise LeopolError(f"object {obj.name!r} is a {obj.type}, not a mesh")
+        if obj.type not in allowed:
+            raise LeopolError(f"object {obj.name!r} is a {obj.type}, not "
+                              + ("an object with surface geometry (mesh, curve, surface, text "
+                                 "or metaball)" if evaluated else "a mesh"))
     optics: list[SurfaceOptics] = []
     names: list[str | None] = []
     defaulted: list[str] = []
@@ -211,9 +221,11 @@ def adapt_objects(depsgraph: bpy.types.Depsgraph, objects: list[bpy.types.Object
         polygon_material=cat(p_mat, (0,), np.int64), polygon_counts=tuple(p_counts))
 
 
-def scene_mesh_objects(scene: bpy.types.Scene, view_layer: bpy.types.ViewLayer | None = None
-                       ) -> list[bpy.types.Object]:
-    """Visible mesh objects of the scene (the renderable target), in a stable (name) order."""
-    objs = [o for o in scene.objects if o.type == 'MESH' and not o.hide_render
+def scene_mesh_objects(scene: bpy.types.Scene, view_layer: bpy.types.ViewLayer | None = None,
+                       *, types: tuple[str, ...] = GEOMETRY_TYPES) -> list[bpy.types.Object]:
+    """Visible objects of the scene with surface geometry (the renderable target: meshes,
+    curves, surfaces, texts, metaballs; ``types=('MESH',)`` for meshes only), in a stable
+    (name) order."""
+    objs = [o for o in scene.objects if o.type in types and not o.hide_render
             and (view_layer is None or o.visible_get(view_layer=view_layer))]
     return sorted(objs, key=lambda o: o.name)

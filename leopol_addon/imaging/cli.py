@@ -24,7 +24,7 @@ import numpy as np
 from ..errors import LeopolError
 from ..io.atomic import atomic_write_text
 from ..optics.stokes import stokes_from_polarizers
-from ..validate import bounded_text, in_range, integer_in, non_negative, positive
+from ..validate import bounded_text, integer_in, non_negative, positive
 from .image import StokesImage
 from .measured import SensorModel, analyse_frames, simulate_frames
 

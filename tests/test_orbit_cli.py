@@ -82,7 +82,8 @@ def test_inertial_needs_a_quaternion(capsys: pytest.CaptureFixture[str]) -> None
     (["--start", "2024-10-07T19:00:00Z"], "is before start"),
     (["--step-s", "-5"], "--step-s must be in [0.001, 1e+09] s (got -5.0)"),
     (["--step-s", "0"], "--step-s must be in [0.001, 1e+09] s"),
-    (["--step-s", "1e308"], "--step-s must be in [0.001, 1e+09] s (got 1e+308)"),  # was OverflowError
+    # 1e308 was an OverflowError traceback
+    (["--step-s", "1e308"], "--step-s must be in [0.001, 1e+09] s (got 1e+308)"),
     (["--step-s", "nan"], "--step-s must be in"),
     (["--min-el", "nan"], "--min-el must be in [-90, 90] deg (got nan)"),
     (["--min-el", "inf"], "--min-el must be in [-90, 90] deg (got inf)"),

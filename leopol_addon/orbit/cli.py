@@ -31,9 +31,11 @@ def _quaternion(text: str) -> tuple[float, float, float, float]:
     try:
         parts = tuple(float(p) for p in text.replace(" ", "").split(","))
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected W,X,Y,Z numbers (got {bounded_text(text)})") from None
+        raise argparse.ArgumentTypeError(
+            f"expected W,X,Y,Z numbers (got {bounded_text(text)})") from None
     if len(parts) != 4:
-        raise argparse.ArgumentTypeError(f"expected 4 numbers W,X,Y,Z (got {bounded_text(text)})")
+        raise argparse.ArgumentTypeError(
+            f"expected 4 numbers W,X,Y,Z (got {bounded_text(text)})")
     return parts  # type: ignore[return-value]
 
 

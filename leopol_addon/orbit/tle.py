@@ -331,7 +331,8 @@ def select_tle(tles: Iterable[TLE], name: str | None = None) -> TLE:
     if len(hits) == 1:
         return hits[0]
     if not hits:
-        raise LeopolError(f"name: no satellite {bounded_text(name)} in the TLE text (it holds {names})")
+        raise LeopolError(f"name: no satellite {bounded_text(name)} in the TLE text "
+                          f"(it holds {names})")
     shown = ", ".join(t.label for t in hits[:12]) + (" ..." if len(hits) > 12 else "")
     raise LeopolError(f"name: {bounded_text(name)} matches {len(hits)} satellites "
                       f"({shown}); be more specific")

@@ -113,9 +113,9 @@ def adapt_objects(depsgraph: bpy.types.Depsgraph, objects: list[bpy.types.Object
     allowed = GEOMETRY_TYPES if evaluated else ('MESH',)
     for obj in objects:
         if obj.type not in allowed:
-            raise LeopolError(f"object {obj.name!r} is a {obj.type}, not "
-                              + ("an object with surface geometry (mesh, curve, surface, text "
-                                 "or metaball)" if evaluated else "a mesh"))
+            raise LeopolError(f"object {obj.name!r} is a {obj.type}, not a mesh"
+                              + (" (nor a curve, surface, text or metaball)" if evaluated
+                                 else ""))
     optics: list[SurfaceOptics] = []
     names: list[str | None] = []
     defaulted: list[str] = []

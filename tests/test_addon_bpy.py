@@ -315,7 +315,8 @@ def _no_camera(sc):
     bpy.data.objects.remove(cam)
 
 
-def _non_mesh(sc):
+def _non_mesh(sc):  # only non-mesh objects selected (beside a mesh they are skipped)
+    sc.objects["Box"].select_set(False)
     sc.objects["Sun"].select_set(True)
 
 
@@ -332,7 +333,7 @@ def _unwritable(sc, tmp_path):
 
 
 BAD_FACES = [(_no_sun, "no Sun"), (_no_camera, "no observer camera"),
-             (_non_mesh, "not a mesh"), (_negative_k, "k for Panel_Si must be >= 0")]
+             (_non_mesh, "none of the 1 selected object"), (_negative_k, "k for Panel_Si must be >= 0")]
 
 
 @pytest.mark.parametrize(("spoil", "message"), BAD_FACES, ids=[b[1] for b in BAD_FACES])

@@ -333,7 +333,8 @@ def _unwritable(sc, tmp_path):
 
 
 BAD_FACES = [(_no_sun, "no Sun"), (_no_camera, "no observer camera"),
-             (_non_mesh, "none of the 1 selected object"), (_negative_k, "k for Panel_Si must be >= 0")]
+             (_non_mesh, "none of the 1 selected object"),
+             (_negative_k, "k for Panel_Si must be >= 0")]
 
 
 @pytest.mark.parametrize(("spoil", "message"), BAD_FACES, ids=[b[1] for b in BAD_FACES])

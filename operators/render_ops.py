@@ -312,6 +312,23 @@ def _options(op: bpy.types.Operator | None, scene: bpy.types.Scene, overrides: d
     return out
 
 
+#: The numeric render options: (unit in messages, upper limit beyond the property's own or
+#: None); an angular spread beyond 180 degrees is not an angle between directions.
+_OPTION_CHECKS = {"samples": ("(n for n x n samples per pixel)", None),
+                  "fidelity_tolerance_deg": ("deg", 180.0),
+                  "resolution_scale": ("% (0: the scene's Resolution %)", None)}
+
+
+def check_options(options: dict) -> None:
+    """The numeric options inside their properties' hard ranges and finite: a NaN or a value
+    stored through an ID property bypasses Blender's clamp (a NaN scale silently rendered at the
+    scene's percentage). LeopolError naming the option, the range and the unit."""
+    from .cli import check_setting
+
+    for name, (unit, hi) in _OPTION_CHECKS.items():
+        check_setting(name, LeopolRenderSettings, name, options[name], unit, hi=hi)
+
+
 def render(context: bpy.types.Context, options: dict, output_dir: str = "",
            progress: common.Progress | None = None) -> dict:
     """Validate, render, write and load (module docstring); returns the summary dict.
@@ -327,6 +344,7 @@ def render(context: bpy.types.Context, options: dict, output_dir: str = "",
             progress.step(message)
 
     t_start = time.perf_counter()
+    check_options(options)
     scene = context.scene
     settings = scene.leopol
     cam_obj = common.observer_camera(scene)
@@ -633,15 +651,12 @@ def check_cli_arguments(args) -> None:
     (their own hard limits; LeopolError naming the flag, the range and the unit)."""
     from .cli import check_setting
 
-    if args.spp is not None:
-        check_setting("--spp", LeopolRenderSettings, "samples", args.spp,
-                      "(n for n x n samples per pixel)")
-    if args.tolerance is not None:
-        check_setting("--tolerance", LeopolRenderSettings, "fidelity_tolerance_deg",
-                      args.tolerance, "deg", hi=180.0)
-    if args.scale is not None:
-        check_setting("--scale", LeopolRenderSettings, "resolution_scale", args.scale,
-                      "% (0: the scene's Resolution %)")
+    for flag, name in (("--spp", "samples"), ("--tolerance", "fidelity_tolerance_deg"),
+                       ("--scale", "resolution_scale")):
+        value = getattr(args, flag[2:])
+        if value is not None:
+            unit, hi = _OPTION_CHECKS[name]
+            check_setting(flag, LeopolRenderSettings, name, value, unit, hi=hi)
 
 
 def run_cli(args) -> int:

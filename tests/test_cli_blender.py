@@ -7,6 +7,7 @@ them and says how many."""
 
 from __future__ import annotations
 
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -231,3 +232,36 @@ def test_face_polarization_skips_non_mesh_selection(addon, tmp_path):
         obj.select_set(obj.type != 'MESH')
     with pytest.raises(RuntimeError, match="none of the 2 selected object"):
         bpy.ops.leopol.face_polarization()
+
+
+# --------------------------------------------------------------------------- operator inputs
+def test_render_operator_refuses_a_nan_scale(addon, tmp_path):
+    """Blender stores NaN in a float property unclamped; the render refused nothing and used
+    the scene's percentage. Now: one ERROR, nothing written."""
+    sc = build_scene()
+    sc.leopol_render.resolution_scale = float("nan")
+    out = tmp_path / "out"
+    with pytest.raises(RuntimeError, match=r"resolution_scale must be in \[0, 400\] %"):
+        bpy.ops.leopol.render_polarization(output_dir=str(out))
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("step", [float("nan"), 1e-4])
+def test_pass_operators_refuse_a_step_outside_the_stated_range(addon, tmp_path, step):
+    """A pass step below 0.001 s (the operator's own step_s, which only has min 0) or NaN in
+    the scene settings is refused, naming the range."""
+    bpy.ops.wm.open_mainfile(filepath=str(SAMPLE))
+    sc = bpy.context.scene
+    o = sc.leopol.orbit
+    o.tle_source, o.tle_file = 'FILE', str(ROOT / "sample_scenes" / "tles" / "leo_2024-10.tle")
+    o.satellite_name, o.site_preset = "ISS (ZARYA)", "Siding Spring"
+    o.pass_start, o.pass_end = "2024-10-07T18:43:00Z", "2024-10-07T18:44:00Z"
+    if math.isnan(step):
+        sc.leopol.orbit.pass_step_s = step
+        kwargs = {}
+    else:
+        kwargs = {"step_s": step}
+    out = tmp_path / "out"
+    with pytest.raises(RuntimeError, match=r"step_s must be in \[0.001, 1e\+09\] s"):
+        bpy.ops.leopol.render_light_curve(output_dir=str(out), **kwargs)
+    assert not out.exists()

@@ -5,7 +5,10 @@ commands as upper bounds of the memory the work really takes (tracemalloc)."""
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
 import tracemalloc
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -151,3 +154,29 @@ def test_contrast_estimate_bounds_the_memory_used():
     bound = cli.CONTRAST_BYTES_PER_SAMPLE + cli.CONTRAST_BYTES_PER_SAMPLE_PER_MATERIAL * 3
     assert per_sample <= bound
     assert per_sample > 0.5 * bound
+
+
+# --------------------------------------------------------------------------- the real entry point
+ROOT = Path(__file__).resolve().parents[1]
+TLE = str(ROOT / "sample_scenes" / "tles" / "leo_2024-10.tle")
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["pass", "--tle", TLE, "--name", "ISS", "--site", "Greenwich", "--start",
+      "2024-10-07T13:06:00Z", "--end", "2024-10-07T13:19:00Z", "--step-s", "1e308"],
+     "--step-s must be in [0.001, 1e+09] s (got 1e+308)"),
+    (["contrast", "--theta-i-step", "1e-9", "--out", "{out}"],
+     "TiB of memory, more than the limit of"),
+    (["polarimetry", "--frames", "a.npy", "b.npy", "c.npy", "d.npy", "--photons", "inf",
+      "--out", "{out}"], "--photons must be in (0, 1e+12] electrons (got inf)"),
+])
+def test_python_m_leopol_addon_one_line_exit_2(tmp_path, argv, message):
+    """``python -m leopol_addon``: exit 2, one line on stderr, no traceback, no output folder."""
+    out = tmp_path / "out"
+    proc = subprocess.run([sys.executable, "-m", "leopol_addon",
+                           *[a.replace("{out}", str(out)) for a in argv]],
+                          cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and proc.stdout == ""
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("leopol: error: ") and message in lines[0]
+    assert not out.exists()

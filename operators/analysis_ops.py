@@ -14,6 +14,7 @@ from bpy.props import StringProperty
 
 from ..leopol_addon.errors import LeopolError
 from ..leopol_addon.optics.spec import SurfaceOptics
+from ..leopol_addon.validate import bounded_text
 from . import common, scene_adapter
 
 
@@ -21,12 +22,13 @@ def parse_angles_deg(text: str, name: str = "incidence angles") -> list[float]:
     """'15, 30, 45' → [15.0, 30.0, 45.0]; each in [0, 90) degrees."""
     parts = [p for p in re.split(r"[,\s;]+", text.strip()) if p]
     if not parts:
-        raise LeopolError(f"{name} must list at least one angle in degrees (got {text!r})")
+        raise LeopolError(f"{name} must list at least one angle in degrees "
+                          f"(got {bounded_text(text)})")
     try:
         values = [float(p) for p in parts]
     except ValueError:
         raise LeopolError(f"{name} must be numbers in degrees separated by commas "
-                          f"(got {text!r})") from None
+                          f"(got {bounded_text(text)})") from None
     for v in values:
         if not 0.0 <= v < 90.0:
             raise LeopolError(f"{name} must be in [0, 90) degrees (got {v:g})")

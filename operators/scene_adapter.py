@@ -1,7 +1,9 @@
 """Blender → core adapter: evaluated mesh objects as numpy arrays (:class:`AdaptedScene`).
 
 This is the one place where Blender geometry crosses into the core. It reads each object's
-evaluated mesh (depsgraph: modifiers, shape keys and constraints applied) with ``foreach_get``
+evaluated mesh (depsgraph: modifiers, shape keys and constraints applied; for curves, surfaces,
+texts and metaballs the mesh Blender tessellates them into, :data:`GEOMETRY_TYPES`, so they
+render as Blender renders them instead of being left out) with ``foreach_get``
 and ``loop_triangles``, transforms it to world space (metres), and returns
 
 * ``geometry``: the core's :class:`~..leopol_addon.imaging.scene.SceneGeometry` — shared vertex

@@ -164,10 +164,3 @@ def check_allocation(name: str, n_elements: float, bytes_per: float,
                           f"the limit of {format_bytes(limit)}{why}: ask for fewer")
     return int(need)
 
-
-def one_of(name: str, value: str, choices: tuple[str, ...]) -> str:
-    """``value`` if it is one of ``choices`` (exact), else LeopolError listing them."""
-    if value not in choices:
-        raise LeopolError(f"{name} must be one of {', '.join(choices)} "
-                          f"(got {bounded_text(value)})")
-    return value

@@ -157,3 +157,21 @@ def test_bad_tle_file_exit_2(capsys: pytest.CaptureFixture[str], tmp_path: Path)
     argv[argv.index("--tle") + 1] = str(tmp_path / "missing.tle")
     rc, out, err = run(capsys, *argv)
     assert rc == 2 and "does not exist" in err
+
+
+@pytest.mark.parametrize("kwargs", [{"min_el_deg": float("nan")}, {"max_sun_el_deg": 100.0},
+                                    {"max_epoch_age_days": float("nan")},
+                                    {"max_epoch_age_days": -1.0}])
+def test_core_pass_geometry_refuses_non_finite_or_out_of_range_thresholds(kwargs):
+    """The core checks its own thresholds (not only the CLI): NaN must not switch off the
+    epoch check or the visibility test."""
+    from leopol_addon.errors import LeopolError
+
+    tle = select_tle(load_tle_file(TLE_FILE), "ISS (ZARYA)")
+    site = get_observatory("Siding Spring")
+    name = next(iter(kwargs))
+    with pytest.raises(LeopolError, match=name):
+        pass_geometry(tle, site, ["2024-10-07T18:50:00Z"], **kwargs)
+    # Far from the epoch: a NaN age limit used to let this through as "visible".
+    with pytest.raises(LeopolError):
+        pass_geometry(tle, site, ["1990-01-01T00:00:00Z"], max_epoch_age_days=float("nan"))

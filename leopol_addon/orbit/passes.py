@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import LeopolError
+from ..validate import in_range
 from .attitude import AttitudeSpec, attitude_state, to_body
 from .frames import (
     ecef_to_teme,
@@ -241,6 +242,8 @@ def pass_geometry(tle: TLE, site: Observatory, times: object, *, dut1_s: float =
     Returns a :class:`PassGeometry`. Raises LeopolError for bad input (TLE too old, SGP4
     error, bad ΔUT1, bad attitude).
     """
+    in_range("min_el_deg", min_el_deg, -90.0, 90.0, "deg")
+    in_range("max_sun_el_deg", max_sun_el_deg, -90.0, 90.0, "deg")
     spec = AttitudeSpec(attitude) if isinstance(attitude, str) else attitude
     epochs = Epochs(as_utc_array(times), dut1_s)
     if len(epochs) == 0:
@@ -331,6 +334,7 @@ def find_passes(tle: TLE, site: Observatory, start: object, end: object, *,
     ``min_el_deg`` can be missed), crossings are refined by bisection and the culmination by
     golden-section search (both to < 1 ms).
     """
+    in_range("min_el_deg", min_el_deg, -90.0, 90.0, "deg")
     t0, t1 = parse_utc(start, "start"), parse_utc(end, "end")
     grid = time_grid(t0, t1, step_s)
     sec = (grid - t0).astype(np.int64) / 1e9

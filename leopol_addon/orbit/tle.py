@@ -29,7 +29,7 @@ import numpy as np
 from sgp4.api import WGS72, Satrec
 
 from ..errors import LeopolError
-from ..validate import bounded_text
+from ..validate import bounded_text, positive
 from .timescales import as_utc_array, format_utc, jd_parts
 
 __all__ = [
@@ -344,6 +344,8 @@ def propagate_teme(tle: TLE, times: object,
     """SGP4 TEME position (N, 3) km and velocity (N, 3) km/s at UTC ``times`` (ISO strings,
     datetimes or datetime64). Raises LeopolError for a time farther than
     ``max_epoch_age_days`` (None: no limit) from the epoch, or an SGP4 error."""
+    if max_epoch_age_days is not None:
+        positive("max_epoch_age_days", max_epoch_age_days, "days")
     utc = as_utc_array(times)
     if max_epoch_age_days is not None and len(utc):
         age = (utc - tle.epoch).astype(np.int64) / 86400e9

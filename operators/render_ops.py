@@ -62,6 +62,7 @@ from ..leopol_addon import __version__
 from ..leopol_addon.errors import LeopolError
 from ..leopol_addon.imaging.camera import Camera
 from ..leopol_addon.imaging.lights import DirectionalLight, PointLight
+from ..leopol_addon.imaging.options import MAX_SAMPLES, option_default
 from . import common, panels, scene_adapter
 
 #: Image custom property with the render summary (JSON string).
@@ -87,35 +88,40 @@ BACKEND_ITEMS = [
 
 # --------------------------------------------------------------------------- settings
 def _settings_props(owner_is_operator: bool) -> dict:
-    """The render options, shared by the scene settings and the operator (same names)."""
+    """The render options, shared by the scene settings and the operator (same names); the
+    defaults are :class:`~..leopol_addon.imaging.options.RenderOptions`' own."""
     skip = {'SKIP_SAVE'} if owner_is_operator else set()
     return {
         "samples": IntProperty(
-            name="Samples", default=2, min=1, max=16, options=skip,
+            name="Samples", default=option_default("samples"), min=1, max=MAX_SAMPLES,
+            soft_max=16, options=skip,
             description="n for an n x n stratified pattern of samples per pixel (count; 1 = "
                         "the pixel centre)"),
         "adaptive": BoolProperty(
-            name="Adaptive", default=True, options=skip,
-            description="Cast the n x n pattern only in edge pixels (whose centre sample "
-                        "differs from a neighbour's in face, lit state or hit), one ray "
-                        "elsewhere"),
+            name="Adaptive", default=option_default("adaptive"), options=skip,
+            description="Cast the n x n pattern only in pixels crossed by a projected "
+                        "silhouette, crease or material border (thin parts included) or at a "
+                        "shadow boundary, one ray elsewhere"),
         "fidelity": EnumProperty(
-            name="Fidelity", items=FIDELITY_ITEMS, default='AUTO', options=skip,
+            name="Fidelity", items=FIDELITY_ITEMS,
+            default=option_default("fidelity").upper(), options=skip,
             description="Where the pBRDF is evaluated: per face, per sample, or chosen from "
                         "the angular spread of k_s and k_v across the target"),
         "fidelity_tolerance_deg": FloatProperty(
-            name="Tolerance", default=0.005, min=0.0, soft_max=1.0, precision=4, options=skip,
+            name="Tolerance", default=option_default("fidelity_tolerance_deg"), min=0.0,
+            soft_max=1.0, precision=4, options=skip,
             description="Largest angular spread of k_s and k_v across the target (degrees) "
                         "for which Auto evaluates per face"),
         "shadows": BoolProperty(
-            name="Shadows", default=True, options=skip,
+            name="Shadows", default=option_default("shadows"), options=skip,
             description="Cast a shadow ray toward the light from every hit (self-shadowing: "
                         "wings shadow the bus)"),
         "backend": EnumProperty(
-            name="Ray caster", items=BACKEND_ITEMS, default='AUTO', options=skip,
+            name="Ray caster", items=BACKEND_ITEMS, default=option_default("backend").upper(),
+            options=skip,
             description="Ray-casting backend"),
         "smooth_shading": BoolProperty(
-            name="Smooth shading", default=False, options=skip,
+            name="Smooth shading", default=option_default("smooth_shading"), options=skip,
             description="Shade with the meshes' own shading normals (Shade Smooth, auto "
                         "smooth, custom normals) interpolated across each triangle; needs "
                         "per-sample fidelity (Auto picks it). Off: flat, geometric normals"),

@@ -16,7 +16,12 @@ from leopol_addon.imaging import meshes
 from leopol_addon.imaging.camera import Camera, look_at_rotation, rotation_from_view
 from leopol_addon.imaging.lights import DirectionalLight, PointLight
 from leopol_addon.imaging.raycast import NumpyCaster
-from leopol_addon.imaging.render import RenderOptions, estimate_memory_bytes, render_stokes
+from leopol_addon.imaging.render import (
+    STAGES,
+    RenderOptions,
+    estimate_memory_bytes,
+    render_stokes,
+)
 from leopol_addon.imaging.scene import SceneGeometry
 from leopol_addon.optics.pbrdf import PBRDFOptions
 from leopol_addon.optics.spec import SurfaceOptics
@@ -76,7 +81,8 @@ def test_pure_priest_meier_image_matches_closed_forms(backend):
         require("embreex")
     scene = _box_and_plate()
     cam = _ortho_camera(KV)
-    img = render_stokes(scene, cam, DirectionalLight(KS, 1.0), RenderOptions(backend=backend))
+    img = render_stokes(scene, cam, DirectionalLight(KS, 1.0),
+                        RenderOptions(samples=1, backend=backend))
     assert img.stats.fidelity == "per_face"
     normals = _polygon_normals()
     lit = img.S[..., 0] > 0
@@ -118,19 +124,20 @@ def test_dielectric_plate_dop_and_smith_and_diffuse_options():
     ks = _unit([np.sin(np.radians(50)), 0, np.cos(np.radians(50))])
     kv = _unit([-np.sin(np.radians(62)), 0.1, np.cos(np.radians(62))])
     cam = _ortho_camera(kv, (64, 64), 3.0)
-    base = render_stokes(scene, cam, DirectionalLight(ks), RenderOptions(backend="numpy"))
+    one = {"samples": 1, "backend": "numpy"}
+    base = render_stokes(scene, cam, DirectionalLight(ks), RenderOptions(**one))
     lit = base.S[..., 0] > 0
     assert lit.sum() > 500
     dop0 = closed_form_dop(ks, kv, 1.5, 0.0)
     assert dop0 > 0.7
     assert np.allclose(base.dop()[lit], dop0, atol=1e-6)
     smith = render_stokes(scene, cam, DirectionalLight(ks),
-                          RenderOptions(backend="numpy", pbrdf=PBRDFOptions(shadowing="smith")))
+                          RenderOptions(**one, pbrdf=PBRDFOptions(shadowing="smith")))
     assert np.allclose(smith.dop()[lit], dop0, atol=1e-6)
     ratio = smith.S[lit, 0] / base.S[lit, 0]
     assert np.all((ratio > 0.5) & (ratio < 1.0)) and np.ptp(ratio) < 1e-5
     diff = render_stokes(scene, cam, DirectionalLight(ks),
-                         RenderOptions(backend="numpy", pbrdf=PBRDFOptions(diffuse=True)))
+                         RenderOptions(**one, pbrdf=PBRDFOptions(diffuse=True)))
     cos_i = ks[2]
     s0_spec = base.S[lit, 0]
     expected = dop0 * s0_spec / (s0_spec + 0.2 / np.pi * cos_i)
@@ -204,7 +211,7 @@ def test_near_field_point_light_per_sample_matches_closed_forms():
     cam_pos = np.array([2.0, -0.5, 2.2])
     cam = Camera(cam_pos, look_at_rotation(cam_pos, [0, 0, 0]), 96, 80,
                  focal_length_mm=60.0)
-    img = render_stokes(scene, cam, lamp, RenderOptions())
+    img = render_stokes(scene, cam, lamp, RenderOptions(samples=1))
     assert img.stats.fidelity == "per_sample" and img.stats.fidelity_reason.startswith("auto")
     u, v = cam.pixel_centers()
     o, d = cam.generate_rays(u, v)
@@ -260,43 +267,30 @@ def test_auto_fidelity_for_a_distant_perspective_camera():
 
 
 # --------------------------------------------------------------------------- sampling
-def _edge_pixels(face_index, lit):
-    key = np.where(face_index >= 0, (face_index + 1) * 2 + lit, 0)
-    k = np.pad(key, 1, constant_values=0)
-    h, w = key.shape
-    edge = np.zeros((h, w), bool)
-    for dr in (-1, 0, 1):
-        for dc in (-1, 0, 1):
-            edge |= k[1 + dr:1 + dr + h, 1 + dc:1 + dc + w] != key
-    return edge
-
-
-def test_adaptive_supersampling_refines_only_edge_pixels():
+def test_adaptive_refines_edges_and_copies_the_uniform_image_there():
+    """Adaptive n×n: a refined pixel holds exactly the uniform n×n value, any other the
+    one-sample value; every pixel the uniform image shows partly covered (an edge) is refined;
+    interiors are not."""
     scene = meshes.satellite(subdivisions=2)
     kv = _unit([0.9, -0.6, 0.5])
     ks = _unit([-0.7, 0.5, 0.5])
     cam = _ortho_camera(kv, (256, 192), 11.0)
     light = DirectionalLight(ks)
     one = render_stokes(scene, cam, light, RenderOptions(samples=1))
-    three = render_stokes(scene, cam, light, RenderOptions(samples=3))
+    three = render_stokes(scene, cam, light, RenderOptions(samples=3, adaptive=False))
     adapt = render_stokes(scene, cam, light, RenderOptions(samples=3, adaptive=True))
-    edge = _edge_pixels(one.face_index, one.S[..., 0] > 0)
     cast = one.stats.pixels_cast  # pixels of the covered tiles of the window
     r0, r1, c0, c1 = adapt.stats.window
     assert (one.mask > 0).sum() < cast <= (r1 - r0) * (c1 - c0)
-    assert adapt.stats.edge_pixels == edge.sum()
-    assert 0 < edge.sum() < 0.5 * (one.mask > 0).sum()
+    refined = ~np.all(adapt.S == one.S, axis=-1) | (adapt.mask != one.mask)
+    assert np.allclose(adapt.S[refined], three.S[refined], rtol=1e-6, atol=0)
+    assert np.array_equal(adapt.mask, np.where(refined, three.mask, one.mask))
+    partial = (three.mask > 0) & (three.mask < 1)
+    assert partial.sum() > 100 and np.all(refined[partial])
+    assert refined.sum() <= adapt.stats.refined_pixels < 0.5 * (one.mask > 0).sum()
     assert adapt.stats.pixels_cast == cast and three.stats.pixels_cast == cast
-    assert adapt.stats.rays_primary == cast + 9 * edge.sum()
+    assert adapt.stats.rays_primary == cast + 9 * adapt.stats.refined_pixels
     assert one.stats.rays_primary == cast and three.stats.rays_primary == 9 * cast
-    # Interior pixels are exactly the 1-sample image, edge pixels the 3x3 image.
-    assert np.array_equal(adapt.S[~edge], one.S[~edge])
-    assert np.array_equal(adapt.mask[~edge], one.mask[~edge])
-    assert np.allclose(adapt.S[edge], three.S[edge], rtol=1e-6, atol=0)
-    assert np.array_equal(adapt.mask[edge], three.mask[edge])
-    # Antialiased edges: fractional coverage appears only where refined.
-    frac = (adapt.mask > 0) & (adapt.mask < 1)
-    assert frac.any() and np.all(edge[frac])
     assert np.array_equal(adapt.face_index, one.face_index)
     assert adapt.stats.rays_shadow < three.stats.rays_shadow
 
@@ -361,15 +355,16 @@ def test_prebuilt_caster_is_reused_and_checked():
     scene = _box_and_plate(1)
     caster = NumpyCaster(scene)
     cam = _ortho_camera(KV, (40, 32))
-    first = render_stokes(scene, cam, DirectionalLight(KS), caster=caster)
-    again = render_stokes(scene, cam, DirectionalLight(KS), caster=caster)
+    one = RenderOptions(samples=1)
+    first = render_stokes(scene, cam, DirectionalLight(KS), one, caster=caster)
+    again = render_stokes(scene, cam, DirectionalLight(KS), one, caster=caster)
     assert first.stats.backend == "numpy" and first.stats.timings["build"] > 0  # tables
     assert again.stats.timings["build"] == 0.0  # caster and tables reused
     assert np.array_equal(first.S, again.S)
     with pytest.raises(LeopolError, match="another scene"):
         render_stokes(_bus_and_wing(), cam, DirectionalLight(KS), caster=caster)
     t = again.stats.timings
-    assert set(t) == {"build", "raygen", "cast_primary", "cast_shadow", "shade", "output"}
+    assert tuple(t) == STAGES
     assert again.metadata["render"]["fidelity"] == "per_face"
     assert again.stats.rays_primary == again.stats.pixels_cast
 
@@ -377,13 +372,11 @@ def test_prebuilt_caster_is_reused_and_checked():
 @pytest.mark.parametrize("subdivisions,projection", [(1, "orthographic"), (9, "orthographic"),
                                                      (9, "perspective")])
 def test_coverage_culling_is_conservative(subdivisions, projection):
-    """Rays are cast only in tiles touched by the projected bounds of triangles (or, above
-    MAX_CLUSTERS triangles, of clusters): the hit mask equals casting every pixel centre."""
+    """Rays are cast only in tiles touched by the projected bounds of triangles: the hit mask
+    equals casting every pixel centre (one sample per pixel)."""
     require("embreex")
     from leopol_addon.imaging.raycast import EmbreeCaster
-    from leopol_addon.imaging.render import MAX_CLUSTERS
     scene = meshes.satellite(subdivisions)
-    assert (scene.n_triangles > MAX_CLUSTERS) == (subdivisions == 9)
     kv = _unit([0.9, -0.6, 0.5])
     if projection == "orthographic":
         cam = _ortho_camera(kv, (200, 150), 11.0)
@@ -391,7 +384,7 @@ def test_coverage_culling_is_conservative(subdivisions, projection):
         pos = 14 * kv
         cam = Camera(pos, look_at_rotation(pos, [0, 0, 0]), 200, 150, focal_length_mm=40.0)
     img = render_stokes(scene, cam, DirectionalLight([-0.7, 0.5, 0.5]),
-                        RenderOptions(shadows=False))
+                        RenderOptions(samples=1, shadows=False))
     u, v = cam.pixel_centers()
     o, d = cam.generate_rays(u.ravel(), v.ravel())
     full = EmbreeCaster(scene).cast(o, d).mask.reshape(cam.height, cam.width)
@@ -409,56 +402,13 @@ def test_pipelined_and_single_thread_renders_are_identical():
     light = DirectionalLight([-0.7, 0.5, 0.5])
     for extra in ({}, {"samples": 3, "adaptive": True}):
         a = render_stokes(scene, cam, light, RenderOptions(chunk_rays=4096, **extra))
-        b = render_stokes(scene, cam, light, RenderOptions(chunk_rays=4096, pipeline=False,
+        b = render_stokes(scene, cam, light, RenderOptions(chunk_rays=4096, threads=1,
                                                            **extra))
         assert a.stats.pipelined and not b.stats.pipelined
         assert np.array_equal(a.S, b.S) and np.array_equal(a.mask, b.mask)
         assert np.array_equal(a.face_index, b.face_index)
         assert a.stats.rays_total == b.stats.rays_total
         assert a.stats.wall_seconds > 0 and a.stats.total_seconds == a.stats.wall_seconds
-
-
-def test_two_thread_table_rows_match_one_thread(monkeypatch):
-    """Per-triangle table rows (a distant perspective camera: k_v per centroid) in two
-    threads give the single thread's image bit for bit, with the same rows and rays: with one
-    sample per pixel the threads only flag the rows their lit hits need and one call
-    evaluates them all; with 2×2 samples each batch evaluates its new rows (under a lock,
-    marked known only once written)."""
-    require("embreex")
-    from leopol_addon.imaging import render as render_module
-
-    scene = meshes.satellite(subdivisions=40)
-    kv = _unit([0.9, -0.6, 0.5])
-    pos = 60e3 * kv
-    cam = Camera.from_detector(768, 768, 6.5, 25000.0, pos, look_at_rotation(pos, [0, 0, 0]))
-    light = DirectionalLight([-0.7, 0.5, 0.5])
-    calls = []
-    evaluate = render_module._Renderer._evaluate_rows
-
-    def counted(self, new):
-        calls.append(len(new))
-        return evaluate(self, new)
-
-    monkeypatch.setattr(render_module._Renderer, "_evaluate_rows", counted)
-    for samples, chunk in ((1, 8192), (2, 32768)):
-        opts = {"fidelity": "per_face", "chunk_rays": chunk, "backend": "embree",
-                "samples": samples}
-        calls.clear()
-        two = render_stokes(scene, cam, light, RenderOptions(**opts))
-        two_calls, two_rows = len(calls), sum(calls)
-        one = render_stokes(scene, cam, light, RenderOptions(pipeline=False, **opts))
-        assert two.stats.pipelined and not one.stats.pipelined
-        assert one.stats.rays_primary > 6 * chunk  # several batches for each thread
-        # After the flags: one evaluation (or its two halves, one per thread); lazily: one
-        # per batch with new rows. Each row once either way.
-        assert two_calls <= 2 if samples == 1 else two_calls > 2
-        assert two_rows == two.stats.faces_evaluated
-        for a, b in ((two.S, one.S), (two.mask, one.mask), (two.face_index, one.face_index),
-                     (two.material_index, one.material_index)):
-            assert np.array_equal(a, b)
-        assert two.stats.faces_evaluated == one.stats.faces_evaluated
-        assert (two.stats.rays_primary, two.stats.rays_shadow, two.stats.pixels_cast) == \
-            (one.stats.rays_primary, one.stats.rays_shadow, one.stats.pixels_cast)
 
 
 def test_an_error_in_either_thread_ends_the_render_with_that_error():
@@ -474,18 +424,12 @@ def test_an_error_in_either_thread_ends_the_render_with_that_error():
     light = DirectionalLight([-0.7, 0.5, 0.5])
 
     class Failing:
-        """The embree caster, raising on the ``fail_at``-th primary batch: in ``cast_raw``
-        (its direct Embree scene hidden, so that the renderer casts through it) or, when the
-        renderer casts in its compiled kernels (``fused``), in the hook that sees their rays."""
+        """The embree caster (through the RayCaster interface), raising on the
+        ``fail_at``-th primary batch."""
 
-        def __init__(self, fail_at, fused):
+        def __init__(self, fail_at):
             self._c, self.calls, self.fail_at = make_caster(scene, "embree"), 0, fail_at
             self._lock = threading.Lock()
-            if not fused:
-                self.direct = None
-            else:
-                require("numba")
-                assert self._c.direct is not None, "Embree not called from the kernels"
 
         def __getattr__(self, name):
             return getattr(self._c, name)
@@ -501,17 +445,12 @@ def test_an_error_in_either_thread_ends_the_render_with_that_error():
             self._count()
             return self._c.cast_raw(o, d, need_t)
 
-        def record(self, kind, o, d, t):
-            if kind == "primary":
-                self._count()
-
-    for fused in (False, True):
-        for fail_at in (1, 2, 5):
-            caster = Failing(fail_at, fused)
-            error = _error_in_thread(lambda c=caster: render_stokes(
-                scene, cam, light, RenderOptions(chunk_rays=1024), caster=c))
-            assert error == f"caster failed on batch {fail_at}"
-            assert caster.calls >= fail_at
+    for fail_at in (1, 2, 5):
+        caster = Failing(fail_at)
+        error = _error_in_thread(lambda c=caster: render_stokes(
+            scene, cam, light, RenderOptions(chunk_rays=1024), caster=c))
+        assert error == f"caster failed on batch {fail_at}"
+        assert caster.calls >= fail_at
 
 
 def _error_in_thread(render, timeout: float = 60.0) -> str | None:
@@ -534,89 +473,6 @@ def _error_in_thread(render, timeout: float = 60.0) -> str | None:
     return result.get("error")
 
 
-@pytest.mark.parametrize("step", ["_prepare_tables", "_allocate_outputs"])
-def test_an_error_in_the_setup_ends_a_two_thread_render(monkeypatch, step):
-    """With two threads the calling thread sets up the shading tables after casting its first
-    batch (the worker waits to shade its own), then allocates the outputs (the worker waits
-    to write): an error in either step ends the render with that error, without hanging, and
-    the next render works."""
-    require("embreex")
-
-    from leopol_addon.imaging import render as render_module
-
-    scene = meshes.satellite(subdivisions=4)
-    cam = _ortho_camera(_unit([0.9, -0.6, 0.5]), (256, 192), 11.0)
-    light = DirectionalLight([-0.7, 0.5, 0.5])
-    good = getattr(render_module._Renderer, step)
-
-    def broken(self, *args):
-        raise LeopolError(f"{step} failed")
-
-    monkeypatch.setattr(render_module._Renderer, step, broken)
-    error = _error_in_thread(lambda: render_stokes(
-        scene, cam, light, RenderOptions(backend="embree", chunk_rays=1024)))
-    assert error == f"{step} failed"
-    monkeypatch.setattr(render_module._Renderer, step, good)
-    img = render_stokes(scene, cam, light, RenderOptions(backend="embree", chunk_rays=1024))
-    assert img.stats.pipelined and img.S[..., 0].max() > 0
-
-
-def test_two_thread_steps_wait_for_the_setup_only_when_there_is_one():
-    """The two-thread protocol (_Renderer._in_threads): without a setup the worker's steps
-    never wait for the calling thread (a caller blocked in its step does not hold the worker
-    back); with one, the worker's ``wait()`` returns only after ``before()`` and its
-    ``wait(True)`` only after ``then()``, both run by the calling thread."""
-    require("embreex")
-    import threading
-
-    from leopol_addon.imaging import render as render_module
-
-    scene = meshes.satellite(subdivisions=2)
-    cam = _ortho_camera(_unit([0.9, -0.6, 0.5]), (64, 48), 11.0)
-    r = render_module._Renderer(scene, cam, DirectionalLight([-0.7, 0.5, 0.5]),
-                                RenderOptions(backend="embree"), None)
-    caller = threading.get_ident()
-    log, worker_done = [], threading.Event()
-    both = threading.Barrier(2, timeout=10)  # each thread holds one of the two items
-
-    def step(item, wait):
-        both.wait()
-        if threading.get_ident() == caller:
-            # The caller waits (without calling wait()) for the worker to finish its step.
-            log.append(("caller saw the worker finish", worker_done.wait(10)))
-            wait()
-            wait(True)
-        else:
-            assert wait() and wait(True)
-            log.append(("worker shaded after", list(events)))
-            worker_done.set()
-
-    events: list[str] = []
-    r._in_threads([1, 2], step)
-    assert ("caller saw the worker finish", True) in log
-    log.clear()
-    both.reset()
-
-    def step2(item, wait):
-        both.wait()
-        if threading.get_ident() != caller:
-            assert wait()
-            log.append(("worker shaded after", list(events)))
-            assert wait(True)
-            log.append(("worker wrote after", list(events)))
-        else:
-            wait()
-            wait(True)
-
-    r._in_threads([1, 2], step2, lambda: events.append("before"),
-                  lambda: events.append("then"))
-    assert events == ["before", "then"]
-    shaded = [e for e in log if e[0] == "worker shaded after"]
-    wrote = [e for e in log if e[0] == "worker wrote after"]
-    assert shaded and "before" in shaded[0][1]
-    assert wrote and wrote[0][1] == ["before", "then"]
-
-
 def test_deferred_values_equal_a_single_batch_with_border_tiles():
     """Per-triangle rows deferred over many batches (planes written per batch, the Stokes
     values once the rows are evaluated) give the one-batch image bit for bit, also where the
@@ -627,13 +483,13 @@ def test_deferred_values_equal_a_single_batch_with_border_tiles():
     cam = Camera.from_detector(333, 250, 6.5, 25000.0, pos, look_at_rotation(pos, [0, 0, 0]))
     light = DirectionalLight([-0.7, 0.5, 0.5])
     one = render_stokes(scene, cam, light, RenderOptions(fidelity="per_face",
-                                                         chunk_rays=1 << 20, pipeline=False))
+                                                         chunk_rays=1 << 20, threads=1))
     assert one.stats.rays_primary > 3 * 8192 and one.S[..., 0].max() > 0
     r0, r1, c0, c1 = one.stats.window
     assert (r1 - r0) % 8 or (c1 - c0) % 8  # tiles overhang the image border
-    for pipeline in (False, True):
+    for threads in (1, 2):
         many = render_stokes(scene, cam, light, RenderOptions(
-            fidelity="per_face", chunk_rays=8192, pipeline=pipeline))
+            fidelity="per_face", chunk_rays=8192, threads=threads))
         assert many.stats.faces_evaluated == one.stats.faces_evaluated
         for a, b in ((many.S, one.S), (many.mask, one.mask),
                      (many.face_index, one.face_index),
@@ -650,7 +506,7 @@ def test_concurrent_two_thread_renders_share_the_worker_pool():
     scene = meshes.satellite(subdivisions=4)
     cam = _ortho_camera(_unit([0.9, -0.6, 0.5]), (256, 192), 11.0)
     light = DirectionalLight([-0.7, 0.5, 0.5])
-    ref = render_stokes(scene, cam, light, RenderOptions(chunk_rays=2048, pipeline=False))
+    ref = render_stokes(scene, cam, light, RenderOptions(chunk_rays=2048, threads=1))
     images = [None] * 4
 
     def run(i):
@@ -716,13 +572,14 @@ def test_smooth_shading_uses_the_interpolated_normal():
     ks = _unit([0.3, 0.2, 1.0])
     kv = _unit([-0.5, 0.1, 1.0])
     cam = _ortho_camera(kv, (64, 64), 3.0)
-    img = render_stokes(smooth, cam, DirectionalLight(ks), RenderOptions(smooth_shading=True))
+    img = render_stokes(smooth, cam, DirectionalLight(ks), RenderOptions(samples=1,
+                                                                         smooth_shading=True))
     assert img.stats.fidelity == "per_sample" and "smooth" in img.stats.fidelity_reason
     lit = img.S[..., 0] > 0
     assert lit.sum() > 1000
     s0 = priest_meier_f00(ks, kv, tilt, AL.n, AL.k, AL.sigma) * (tilt @ ks)
     assert np.allclose(img.S[lit, 0], s0, rtol=1e-5)
-    flat = render_stokes(smooth, cam, DirectionalLight(ks))
+    flat = render_stokes(smooth, cam, DirectionalLight(ks), RenderOptions(samples=1))
     assert not np.allclose(flat.S[lit, 0], s0, rtol=1e-2)  # the option matters
     with pytest.raises(LeopolError, match="smooth_normals"):
         render_stokes(base, cam, DirectionalLight(ks), RenderOptions(smooth_shading=True))

@@ -8,8 +8,7 @@ two-sided (no back-face culling): the renderer decides what a back-face hit mean
 Backends
 --------
 * :class:`EmbreeCaster` — PyPI ``embreex`` (Embree 4), batched in C: several million rays per
-  second per core. Chosen automatically when importable. With numba it calls the Embree
-  library directly from compiled loops (:mod:`.embree_direct`), with the same hits.
+  second per core; queries release the GIL. Chosen automatically when importable.
 * :class:`BVHTreeCaster` — Blender's ``mathutils.bvhtree.BVHTree`` (always present inside
   Blender; outside it, importing the ``bpy`` module registers ``mathutils``). One Python
   call per ray.
@@ -33,7 +32,6 @@ from __future__ import annotations
 import itertools
 import operator
 import time
-import warnings
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
@@ -41,7 +39,6 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import LeopolError
-from . import kernels
 from .scene import SceneGeometry
 
 #: Distance passed for "no limit" to backends that want a finite float.
@@ -62,11 +59,12 @@ class RayCaster(ABC):
     """Nearest-hit and any-hit queries against one :class:`SceneGeometry` (module docstring).
 
     Attributes: ``name`` (backend), ``origin`` (3,) world offset of the caster's frame,
-    ``build_seconds`` (acceleration-structure build time), ``n_triangles``.
+    ``build_seconds`` (acceleration-structure build time), ``n_triangles``, and
+    ``releases_gil``: queries release the GIL and may run in several threads at once (the
+    renderer then casts batches in two threads).
     """
 
     name: str = "abstract"
-    #: True if queries release the GIL (another thread can run meanwhile).
     releases_gil: bool = False
 
     def __init__(self, scene: SceneGeometry) -> None:
@@ -76,9 +74,6 @@ class RayCaster(ABC):
         self.origin = 0.5 * (lo + hi)
         self.n_triangles = scene.n_triangles
         self.scene = scene
-        #: Per-scene data other code derives once and keeps with the caster (the renderer's
-        #: tables).
-        self.cache: dict = {}
         self._local_vertices = scene.vertices - self.origin
         start = time.perf_counter()
         self._build(scene)
@@ -142,8 +137,6 @@ class RayCaster(ABC):
         return self._occluded(o, d, tm)
 
     # Lean paths for the renderer: relative float32 origins, no validation or conversion.
-    # (A caster wrapper may also define ``record(kind, o, d, t)``: the renderer then shows it
-    # the rays it casts inside its compiled kernels, which bypass these — see render.py.)
     def cast_raw(self, o: NDArray, d: NDArray, need_t: bool = True
                  ) -> tuple[NDArray, NDArray | None]:
         """(triangle (R,) int32/int64 with −1 for misses, t (R,) or None) for relative
@@ -158,12 +151,8 @@ class RayCaster(ABC):
 
 # --------------------------------------------------------------------------- Embree
 class EmbreeCaster(RayCaster):
-    """Embree 4 from PyPI ``embreex``: batched, float32; queries release the GIL and are
-    thread-safe, so the renderer runs two threads. With numba installed (the renderer's
-    kernels on) the queries go to Embree directly — a scene of its own built from the library
-    embreex ships, cast ray by ray from compiled loops (:mod:`.embree_direct`: the same hits
-    and t, and the renderer's kernels may cast as well as shade) — else through
-    ``EmbreeScene.run``. ``direct`` is that scene (None: the wrapper), ``via`` says which."""
+    """Embree 4 from PyPI ``embreex`` (``EmbreeScene.run``): batched, float32; queries
+    release the GIL and are thread-safe."""
 
     name = "embree"
     releases_gil = True
@@ -173,18 +162,6 @@ class EmbreeCaster(RayCaster):
             from embreex import mesh_construction, rtcore_scene
         except ImportError as err:
             raise LeopolError(f"the embree backend needs the embreex package: {err}") from None
-        self.direct = None
-        self.via = "embreex"
-        if kernels.embree_enabled():
-            from .embree_direct import DirectScene
-
-            try:
-                self.direct = DirectScene(self._local_vertices, scene.triangles)
-                self.via = "Embree direct (numba)"
-                return
-            except LeopolError as err:  # e.g. out of memory: the wrapper may still work
-                warnings.warn(f"leopol: Embree called through embreex ({err})", RuntimeWarning,
-                              stacklevel=2)
         self._scene = rtcore_scene.EmbreeScene()
         self._mesh = mesh_construction.TriangleMesh(
             self._scene, np.ascontiguousarray(self._local_vertices, dtype=np.float32),
@@ -205,24 +182,17 @@ class EmbreeCaster(RayCaster):
         return np.ascontiguousarray(np.minimum(t_max, _FAR), dtype=np.float32)
 
     def _cast(self, o, d, t_max):
-        if self.direct is not None:
-            tri, t = kernels.nearest(self.direct.handle, o, d, True, t_max)
-            return tri, t.astype(np.float64)
         dists = self._dists(t_max, len(o))
         res = self._scene.run(self._f32(o), self._f32(d), dists=dists, output=1)
         return res["primID"], res["tfar"].astype(np.float64)
 
     def cast_raw(self, o, d, need_t=True):
-        if self.direct is not None:
-            return kernels.nearest(self.direct.handle, o, d, need_t)
         if need_t:
             res = self._scene.run(self._f32(o), self._f32(d), output=1)
             return res["primID"], res["tfar"]
         return self._scene.run(self._f32(o), self._f32(d)), None
 
     def _occluded(self, o, d, t_max):
-        if self.direct is not None:
-            return kernels.occluded(self.direct.handle, o, d, t_max)
         dists = self._dists(t_max, len(o))
         res = self._scene.run(self._f32(o), self._f32(d), dists=dists, query="OCCLUDED")
         return np.asarray(res) != -1

@@ -1,0 +1,115 @@
+"""The render settings: one :class:`RenderOptions`, one set of defaults.
+
+Every place that offers render settings — the Blender UI properties, the operator, the CLI and
+batch commands, the light-curve grid method, the core — takes its defaults from this class
+(:func:`option_default`), so they cannot drift apart.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+import os
+from dataclasses import dataclass
+from typing import Any, Literal
+
+from ..errors import LeopolError
+from ..optics.pbrdf import PAPER_MODE, PBRDFOptions
+from .raycast import BACKENDS
+
+Fidelity = Literal["auto", "per_face", "per_sample"]
+FIDELITIES: tuple[str, ...] = ("auto", "per_face", "per_sample")
+
+#: Largest n of the n×n pattern.
+MAX_SAMPLES = 64
+
+
+@dataclass(frozen=True)
+class RenderOptions:
+    """How to render (defaults: 2×2 adaptive samples, automatic fidelity, shadows on).
+
+    samples: n for an n×n stratified pattern per pixel (1: the pixel centre);
+    adaptive: cast the pixel centre everywhere and the n×n pattern only in pixels whose
+        footprint meets a projected shading edge or a shadow boundary (:mod:`.adaptive`);
+    fidelity: where the pBRDF is evaluated — "per_face" (once per face: exact for a distant
+        light and an orthographic camera), "per_sample", or "auto" (per_face when the angular
+        spreads of k_s and k_v over the target are <= ``fidelity_tolerance_deg``, degrees);
+    shadows: cast shadow rays toward the light (self-shadowing);
+    pbrdf: model options (Smith shadowing, diffuse term);
+    backend: ray caster built when none is passed ("auto" | "embree" | "bvh" | "numpy");
+    smooth_shading: shade with the scene's interpolated per-corner normals (forces per_sample;
+        the geometric normal still decides visibility);
+    memory_limit_mb: refuse requests estimated above this (MiB; None: min(8 GiB, half the RAM));
+    chunk_rays: rays per batch (bounds the memory in flight);
+    threads: batches run in this many threads (1 or 2) when the caster releases the GIL.
+    """
+
+    samples: int = 2
+    adaptive: bool = True
+    fidelity: Fidelity = "auto"
+    fidelity_tolerance_deg: float = 0.005
+    shadows: bool = True
+    pbrdf: PBRDFOptions = PAPER_MODE
+    backend: str = "auto"
+    smooth_shading: bool = False
+    memory_limit_mb: float | None = None
+    chunk_rays: int = 1 << 16
+    threads: int = 2
+
+    def __post_init__(self) -> None:
+        if int(self.samples) != self.samples or self.samples < 1:
+            raise LeopolError(f"samples (per pixel side) must be a whole number >= 1 "
+                              f"(got {self.samples})")
+        if self.samples > MAX_SAMPLES:
+            raise LeopolError(f"samples must be <= {MAX_SAMPLES} per pixel side "
+                              f"(got {self.samples})")
+        if self.fidelity not in FIDELITIES:
+            raise LeopolError("fidelity must be 'auto', 'per_face' or 'per_sample' "
+                              f"(got {self.fidelity!r})")
+        if not (math.isfinite(self.fidelity_tolerance_deg) and self.fidelity_tolerance_deg >= 0):
+            raise LeopolError(f"fidelity_tolerance_deg must be >= 0 (got "
+                              f"{self.fidelity_tolerance_deg})")
+        if self.backend not in BACKENDS:
+            raise LeopolError(f"backend must be one of {', '.join(BACKENDS)} "
+                              f"(got {self.backend!r})")
+        if not isinstance(self.pbrdf, PBRDFOptions):
+            raise LeopolError("pbrdf must be a PBRDFOptions")
+        if self.smooth_shading and self.fidelity == "per_face":
+            raise LeopolError("smooth_shading needs fidelity 'per_sample' or 'auto'")
+        if self.memory_limit_mb is not None and not self.memory_limit_mb > 0:
+            raise LeopolError(f"memory_limit_mb must be > 0 (got {self.memory_limit_mb})")
+        if int(self.chunk_rays) != self.chunk_rays or self.chunk_rays < 1024:
+            raise LeopolError(f"chunk_rays must be a whole number >= 1024 (got "
+                              f"{self.chunk_rays})")
+        if self.threads not in (1, 2):
+            raise LeopolError(f"threads must be 1 or 2 (got {self.threads})")
+
+    def to_dict(self) -> dict[str, Any]:
+        """Flat JSON-able form (the pBRDF options as ``shadowing`` and ``diffuse``)."""
+        d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "pbrdf"}
+        d["shadowing"] = self.pbrdf.shadowing
+        d["diffuse"] = self.pbrdf.diffuse
+        return d
+
+    @property
+    def memory_limit_bytes(self) -> float:
+        return (self.memory_limit_mb or default_memory_limit_mb()) * 2**20
+
+
+def option_default(name: str) -> Any:
+    """The default of the :class:`RenderOptions` field ``name`` (for the UI and the CLI)."""
+    for f in dataclasses.fields(RenderOptions):
+        if f.name == name:
+            return f.default
+    raise LeopolError(f"RenderOptions has no option {name!r}")
+
+
+@functools.cache
+def default_memory_limit_mb() -> float:
+    """min(8 GiB, half the physical memory) in MiB (8 GiB where it cannot be read)."""
+    try:
+        phys = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2**20
+    except (ValueError, OSError, AttributeError):
+        return 8192.0
+    return float(min(8192.0, 0.5 * phys))

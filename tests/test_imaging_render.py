@@ -287,12 +287,12 @@ def test_adaptive_refines_edges_and_copies_the_uniform_image_there():
     assert np.array_equal(adapt.mask, np.where(refined, three.mask, one.mask))
     partial = (three.mask > 0) & (three.mask < 1)
     assert partial.sum() > 100 and np.all(refined[partial])
-    assert refined.sum() <= adapt.stats.refined_pixels < 0.5 * (one.mask > 0).sum()
+    assert refined.sum() <= adapt.stats.refined_pixels < (one.mask > 0).sum()
     assert adapt.stats.pixels_cast == cast and three.stats.pixels_cast == cast
     assert adapt.stats.rays_primary == cast + 9 * adapt.stats.refined_pixels
     assert one.stats.rays_primary == cast and three.stats.rays_primary == 9 * cast
     assert np.array_equal(adapt.face_index, one.face_index)
-    assert adapt.stats.rays_shadow < three.stats.rays_shadow
+    assert adapt.stats.rays_total < 0.6 * three.stats.rays_total
 
 
 def test_stratified_mask_is_the_covered_fraction():

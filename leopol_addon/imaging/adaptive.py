@@ -7,22 +7,32 @@ A pixel is refined when its footprint (its box in the image) meets
   normals differ) or a material border, seen from the front on at least one side. The edges are
   rasterised conservatively (every pixel box a projected segment crosses), so parts thinner
   than a pixel, which no centre sample may hit, are refined all along;
-* or a *shadow boundary*: its centre sample and a neighbour's (8-neighbourhood) differ in
-  lit/unlit; those pixels and the pixels around them are refined.
+* or a *shadow boundary*, found two ways: (1) the shadows of the *light-silhouette* edges
+  (boundary edges and edges whose two faces face the light differently): points along each
+  edge, spaced half a pixel footprint, are traced away from the light onto the surface behind
+  (:func:`shadow_segments`), and the segments between consecutive shadow points on one
+  triangle (the exact image of the edge's shadow on a plane) are rasterised — so the shadow of
+  a part thinner than a pixel is refined too; (2) pixels whose centre sample and a
+  neighbour's (8-neighbourhood) differ in lit/unlit. The pixels around both are refined too.
 
 Everywhere else the shading is smooth across the pixel (per-face: constant), so its centre
-sample stands for its n×n mean. Not covered: a shadow thinner than a pixel spacing cast by a
-sub-pixel part across a surface, which no centre sample sees (its caster's own edges are
-refined); uniform sampling resolves those.
+sample stands for its n×n mean.
 """
 
 from __future__ import annotations
+
+from collections.abc import Callable
 
 import numpy as np
 from numpy.typing import NDArray
 
 from .camera import Camera
+from .lights import DirectionalLight, PointLight
 from .tables import SceneTables
+
+#: ``trace(origins (k, 3), directions (k, 3))`` (world m, unit) -> (triangle (k,) with −1 for
+#: a miss, hit points (k, 3) world m): the nearest hits, through the renderer's caster.
+Trace = Callable[[NDArray, NDArray], tuple[NDArray, NDArray]]
 
 #: Normals differing by more than this (any component) make an edge a crease.
 CREASE_TOLERANCE = 1e-9
@@ -49,6 +59,62 @@ def feature_edges(tables: SceneTables, camera: Camera) -> tuple[NDArray, NDArray
         | (mat[f0] != mat[f1]))
     keep = boundary | silhouette | crease
     return e.a[keep], e.b[keep]
+
+
+def light_silhouette_edges(tables: SceneTables, light: DirectionalLight | PointLight
+                           ) -> tuple[NDArray, NDArray]:
+    """(a, b) vertex indices of the edges whose shadows bound lit regions: boundary and
+    non-manifold edges, and edges whose two faces face the light differently (k_s at the
+    edge's midpoint)."""
+    e = tables.edges
+    v = tables.scene.vertices
+    k_s, _, _ = light.illumination(0.5 * (v[e.a] + v[e.b]))
+    normals = np.vstack([tables.normals, np.zeros(3)])  # index −1: no second face
+    lit0 = np.einsum("ij,ij->i", normals[e.face0], k_s) > 0
+    lit1 = np.einsum("ij,ij->i", normals[e.face1], k_s) > 0
+    keep = (e.count != 2) | (lit0 != lit1)
+    return e.a[keep], e.b[keep]
+
+
+def shadow_segments(tables: SceneTables, camera: Camera, light: DirectionalLight | PointLight,
+                    trace: Trace) -> tuple[NDArray, NDArray, NDArray, NDArray, NDArray]:
+    """Image segments (ua, va, ub, vb) of the shadows of the light-silhouette edges, and the
+    number of rays traced: points along each edge (spaced at most half a pixel footprint)
+    traced away from the light; consecutive shadow points on one triangle give a segment
+    (a point whose neighbour lands elsewhere gives a zero-length one)."""
+    a, b = light_silhouette_edges(tables, light)
+    empty = np.zeros(0)
+    if not len(a):
+        return empty, empty, empty, empty, np.zeros(1, np.int64)
+    v = tables.scene.vertices
+    pa, pb = v[a], v[b]
+    length = np.linalg.norm(pb - pa, axis=1)
+    if camera.is_orthographic:
+        footprint = np.full(len(a), camera.pixel_size)
+    else:
+        depth = (camera.position - 0.5 * (pa + pb)) @ camera.axes[2]
+        footprint = camera.pixel_size * np.maximum(depth, 1e-12 * tables.radius)
+    n = np.ceil(length / (0.5 * footprint)).astype(np.int64) + 1
+    seg = np.repeat(np.arange(len(a)), n)
+    start = np.cumsum(n) - n
+    f = (np.arange(len(seg)) - start[seg]) / np.maximum(n[seg] - 1, 1)
+    p = pa[seg] + f[:, None] * (pb - pa)[seg]
+    k_s, _, _ = light.illumination(p)
+    tri, q = trace(p - 2.0 * tables.eps * k_s, -k_s)
+    ok = tri >= 0
+    u, vv = np.full(len(p), np.nan), np.full(len(p), np.nan)
+    u[ok], vv[ok], _ = camera.project(q[ok])
+    # Pairs of consecutive points of one edge, both on one triangle: the segment between;
+    # every other hit: the point itself.
+    same = (seg[1:] == seg[:-1]) & ok[1:] & ok[:-1] & (tri[1:] == tri[:-1])
+    i = np.flatnonzero(same)
+    alone = np.flatnonzero(ok)
+    ua = np.concatenate([u[i], u[alone]])
+    va = np.concatenate([vv[i], vv[alone]])
+    ub = np.concatenate([u[i + 1], u[alone]])
+    vb = np.concatenate([vv[i + 1], vv[alone]])
+    fin = np.isfinite(ua) & np.isfinite(va) & np.isfinite(ub) & np.isfinite(vb)
+    return ua[fin], va[fin], ub[fin], vb[fin], np.array([len(p)])
 
 
 def rasterise(ua: NDArray, va: NDArray, ub: NDArray, vb: NDArray,
@@ -124,12 +190,20 @@ def dilate(m: NDArray[np.bool_]) -> NDArray[np.bool_]:
 
 def refine_mask(tables: SceneTables, camera: Camera, window: tuple[int, int, int, int],
                 u: NDArray | None, v: NDArray | None, lit: NDArray[np.bool_],
-                cast: NDArray[np.bool_]) -> NDArray[np.bool_]:
-    """(h, w) pixels of ``window`` to refine (module docstring): ``u``, ``v`` (V,) projected
-    vertices (None: no projection — every cast pixel is refined); ``lit`` (h, w): the first
-    pass's centre samples lit; ``cast`` (h, w): pixels the first pass cast."""
+                cast: NDArray[np.bool_], light: DirectionalLight | PointLight,
+                trace: Trace | None) -> tuple[NDArray[np.bool_], int]:
+    """((h, w) pixels of ``window`` to refine, rays traced for the shadow boundaries) (module
+    docstring): ``u``, ``v`` (V,) projected vertices (None: no projection — every cast pixel
+    is refined); ``lit`` (h, w): the first pass's centre samples lit; ``cast`` (h, w):
+    pixels the first pass cast; ``trace``: the caster's nearest hits (None: no shadows)."""
     if u is None or v is None:
-        return cast.copy()
+        return cast.copy(), 0
     a, b = feature_edges(tables, camera)
-    edges = rasterise(u[a], v[a], u[b], v[b], window)
-    return (edges | boundary_pixels(lit)) & cast
+    mask = rasterise(u[a], v[a], u[b], v[b], window)
+    shadow = boundary_pixels(lit)
+    rays = 0
+    if trace is not None:
+        ua, va, ub, vb, n = shadow_segments(tables, camera, light, trace)
+        shadow |= dilate(rasterise(ua, va, ub, vb, window))
+        rays = int(n[0])
+    return (mask | shadow) & cast, rays

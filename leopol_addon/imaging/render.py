@@ -171,6 +171,22 @@ class Stages:
         self.clock.count("rays_shadow", len(o))
         return blocked
 
+    def trace_world(self, origins: NDArray, directions: NDArray) -> tuple[NDArray, NDArray]:
+        """Nearest hits of world rays (k, 3): (triangle (k,), −1 on a miss; hit points
+        (k, 3) world m) — the adaptive pass's shadow-boundary rays."""
+        o = (origins - self.caster.origin).astype(np.float32)
+        d = np.ascontiguousarray(directions, dtype=np.float32)
+        tris, points = [np.zeros(0, np.int64)], [np.zeros((0, 3))]
+        for i in range(0, len(o), self.opt.chunk_rays):
+            oi, di = o[i:i + self.opt.chunk_rays], d[i:i + self.opt.chunk_rays]
+            with self.clock.stage("cast_shadow"):
+                tri, t = self.caster.cast_raw(oi, di, need_t=True)
+            tri = np.asarray(tri, np.int64)
+            t = np.where(tri >= 0, t, 0.0)  # misses: the origin, never used
+            tris.append(tri)
+            points.append(hit_points(oi, di, t, np.arange(len(oi))) + self.caster.origin)
+        return np.concatenate(tris), np.concatenate(points)
+
     def trace(self, rows: NDArray, cols: NDArray, off: NDArray) -> Traced:
         """Cast and shade the samples ``off`` (s, 2) of pixels (rows, cols)."""
         clock = self.clock
@@ -357,8 +373,11 @@ def _refine(stages: Stages, fb: Framebuffer, cov: Coverage, tables: SceneTables,
         for b in first:
             cast[b.rows - r0, b.cols - c0] = True
             lit[b.rows - r0, b.cols - c0] = b.lit
-        mask = refine_mask(tables, camera, cov.window, cov.u, cov.v, lit, cast)
+        mask, rays = refine_mask(tables, camera, cov.window, cov.u, cov.v, lit, cast,
+                                 stages.light, stages.trace_world if stages.opt.shadows
+                                 else None)
         pr, pc = np.nonzero(mask)
+    stages.clock.count("rays_shadow", rays)
     record.refined_pixels = len(pr)
     _pass(stages, fb, pr + r0, pc + c0, off, threads, indices=False)
 

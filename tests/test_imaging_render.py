@@ -401,7 +401,7 @@ def test_pipelined_and_single_thread_renders_are_identical():
     cam = _ortho_camera(kv, (256, 192), 11.0)
     light = DirectionalLight([-0.7, 0.5, 0.5])
     for extra in ({}, {"samples": 3, "adaptive": True}):
-        a = render_stokes(scene, cam, light, RenderOptions(chunk_rays=4096, **extra))
+        a = render_stokes(scene, cam, light, RenderOptions(chunk_rays=4096, threads=2, **extra))
         b = render_stokes(scene, cam, light, RenderOptions(chunk_rays=4096, threads=1,
                                                            **extra))
         assert a.stats.pipelined and not b.stats.pipelined
@@ -448,7 +448,7 @@ def test_an_error_in_either_thread_ends_the_render_with_that_error():
     for fail_at in (1, 2, 5):
         caster = Failing(fail_at)
         error = _error_in_thread(lambda c=caster: render_stokes(
-            scene, cam, light, RenderOptions(chunk_rays=1024), caster=c))
+            scene, cam, light, RenderOptions(chunk_rays=1024, threads=2), caster=c))
         assert error == f"caster failed on batch {fail_at}"
         assert caster.calls >= fail_at
 
@@ -510,7 +510,7 @@ def test_concurrent_two_thread_renders_share_the_worker_pool():
     images = [None] * 4
 
     def run(i):
-        images[i] = render_stokes(scene, cam, light, RenderOptions(chunk_rays=2048))
+        images[i] = render_stokes(scene, cam, light, RenderOptions(chunk_rays=2048, threads=2))
 
     threads = [threading.Thread(target=run, args=(i,), daemon=True) for i in range(4)]
     for t in threads:

@@ -35,15 +35,18 @@ class Framebuffer:
         ``hit`` (P·s,) bool, pixel-major."""
         p = len(rows)
         s = len(hit) // max(p, 1)
+        flat = rows * self.S.shape[1] + cols
         v = values.reshape(p, s, 4)
-        self.S[rows, cols] = v[:, 0] if s == 1 else v.mean(axis=1, dtype=np.float64)
-        self.mask[rows, cols] = hit.reshape(p, s).mean(axis=1)
+        self.S.reshape(-1, 4)[flat] = v[:, 0] if s == 1 else v.mean(axis=1, dtype=np.float64)
+        self.mask.reshape(-1)[flat] = hit if s == 1 else hit.reshape(p, s).mean(
+            axis=1, dtype=np.float32)
 
     def write_indices(self, rows: NDArray, cols: NDArray, material: NDArray,
                       face: NDArray) -> None:
         """Material and face index (P,) of pixels (rows, cols)."""
-        self.material_index[rows, cols] = material
-        self.face_index[rows, cols] = face
+        flat = rows * self.S.shape[1] + cols
+        self.material_index.reshape(-1)[flat] = material
+        self.face_index.reshape(-1)[flat] = face
 
     def image(self, metadata: dict, record: object) -> StokesImage:
         return StokesImage(self.S, self.mask, self.material_index, self.face_index, metadata,

@@ -38,8 +38,9 @@ class StokesImage:
     S: (H, W, 4) float32/float64 Stokes in the camera basis; mask: (H, W) float32, fraction of
     the pixel's samples that hit the target (lit or not); material_index, face_index: (H, W)
     int32 of the sample nearest the pixel centre (−1 for background); metadata: JSON-able dict
-    (camera, light, materials, model options, fidelity...); stats: the renderer's
-    :class:`~leopol_addon.imaging.render.RenderStats` (None for images not rendered here).
+    (camera, light, materials, model options; ``metadata["render"]`` = ``stats.to_dict()``);
+    stats: the renderer's :class:`~leopol_addon.imaging.record.RenderRecord` (None for images
+    not rendered here).
     """
 
     S: NDArray
@@ -69,6 +70,11 @@ class StokesImage:
                    np.full((h, w), -1, np.int32), dict(metadata or {}))
 
     # ------------------------------------------------------------------ basics
+    @property
+    def record(self) -> Any:
+        """The :class:`~leopol_addon.imaging.record.RenderRecord` (``stats``)."""
+        return self.stats
+
     @property
     def height(self) -> int:
         return self.S.shape[0]

@@ -42,7 +42,9 @@ class RenderOptions:
         the geometric normal still decides visibility);
     memory_limit_mb: refuse requests estimated above this (MiB; None: min(8 GiB, half the RAM));
     chunk_rays: rays per batch (bounds the memory in flight);
-    threads: batches run in this many threads (1 or 2) when the caster releases the GIL.
+    threads: batches run in this many threads (1 or 2) when the caster releases the GIL
+        (Embree); 1 by default: on the shared 2-core development machine a second thread did
+        not pay (bench/results).
     """
 
     samples: int = 2
@@ -55,7 +57,7 @@ class RenderOptions:
     smooth_shading: bool = False
     memory_limit_mb: float | None = None
     chunk_rays: int = 1 << 16
-    threads: int = 2
+    threads: int = 1
 
     def __post_init__(self) -> None:
         if int(self.samples) != self.samples or self.samples < 1:

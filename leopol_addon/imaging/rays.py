@@ -47,19 +47,33 @@ class RayGenerator:
             self.t0 = max(0.0, dist - 0.01 * radius) if dist > 100 * radius else 0.0
             self.base = camera.position - origin
         self.base32 = self.base.astype(np.float32)
+        self._luts: dict[int, tuple[NDArray, NDArray]] = {}
+
+    def _lut(self, off: NDArray) -> tuple[NDArray, NDArray]:
+        """Orthographic: float32 origin parts per image column (W, s, 3) and per image row
+        (H, s, 3), summed per ray (one float32 add each; made once per offset pattern)."""
+        key = id(off)
+        if key not in self._luts:
+            cam = self.camera
+            x, _ = cam.plane_coordinates(np.arange(cam.width)[:, None] + off[None, :, 0], 0.0)
+            _, y = cam.plane_coordinates(0.0, np.arange(cam.height)[:, None] + off[None, :, 1])
+            self._luts[key] = ((x[..., None] * self.x_cam).astype(np.float32),
+                               (self.base + y[..., None] * self.y_cam).astype(np.float32))
+        return self._luts[key]
 
     def rays(self, rows: NDArray, cols: NDArray, off: NDArray
              ) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
         """(origins, directions), each (P·s, 3) float32, for image pixels (rows, cols) (P,)
         and sub-pixel offsets ``off`` (s, 2). Directions may be a stride-0 broadcast."""
         cam = self.camera
+        n = len(rows) * len(off)
+        if cam.is_orthographic:
+            xl, yl = self._lut(off)
+            o = np.take(xl, cols, axis=0)
+            o += np.take(yl, rows, axis=0)
+            return o.reshape(n, 3), np.broadcast_to(self.dir32, (n, 3))
         x, _ = cam.plane_coordinates(cols[:, None] + off[None, :, 0], 0.0)
         _, y = cam.plane_coordinates(0.0, rows[:, None] + off[None, :, 1])
-        n = x.size
-        if cam.is_orthographic:
-            o = (x[..., None] * self.x_cam).astype(np.float32)
-            o += (self.base + y[..., None] * self.y_cam).astype(np.float32)
-            return o.reshape(n, 3), np.broadcast_to(self.dir32, (n, 3))
         xs, ys = x.astype(np.float32).reshape(n), y.astype(np.float32).reshape(n)
         inv = 1.0 / np.sqrt(xs * xs + ys * ys + np.float32(1.0))
         d = np.empty((n, 3), np.float32)

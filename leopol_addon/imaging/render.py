@@ -153,6 +153,7 @@ class Stages:
         self.raygen = RayGenerator(camera, tables, caster.origin)
         self.face: FaceShader | None = None
         self.sample: SampleShader | None = None
+        self._plane: NDArray | None = None
         if fidelity == "per_face":
             self.face = FaceShader(tables, camera, light, opt.pbrdf)
         else:
@@ -193,7 +194,7 @@ class Stages:
         with clock.stage("raygen"):
             o, d = self.raygen.rays(rows, cols, off)
         with clock.stage("cast_primary"):
-            tri, t = self.caster.cast_raw(o, d, need_t=True)
+            tri, t = self.caster.cast_raw(o, d, need_t=self.sample is not None)
         clock.count("rays_primary", len(o))
         hit = tri >= 0
         if self.sample is not None:
@@ -206,23 +207,38 @@ class Stages:
         if self.opt.shadows:
             with clock.stage("raygen"):
                 idx = np.flatnonzero(codes != face.dark)
-                p = hit_points(o, d, t, idx)
-                tab = self.tables
-                so = p + tab.eps * tab.normals[tri[idx]]
+                so = self._surface_points(o, d, idx, tri[idx])
                 if self.light.is_distant:
                     ks, t_max = self.light.direction_to_light, np.inf
                 else:
                     ks, _, dist = self.light.illumination(so + self.caster.origin)
-                    t_max = np.maximum(dist - 2.0 * tab.eps, 0.0)
+                    t_max = np.maximum(dist - 2.0 * self.tables.eps, 0.0)
             blocked = self.occluded(so, ks, t_max)
             codes[idx[blocked]] = face.dark
         return Traced(rows, cols, hit, codes != face.dark, tri, codes=codes)
 
+    def _surface_points(self, o: NDArray, d: NDArray, idx: NDArray, tri: NDArray) -> NDArray:
+        """(k, 3) float64 points ``eps`` off the hit triangles' planes (caster frame) of rays
+        ``idx``: t from each triangle's plane n·x = n·v0, so the primary cast need not
+        return t (the per-face path)."""
+        tab = self.tables
+        if self._plane is None:
+            v0 = tab.scene.vertices[tab.scene.triangles[:, 0]] - self.caster.origin
+            self._plane = np.einsum("ij,ij->i", tab.normals, v0)
+        n = tab.normals[tri]
+        oi = o[idx].astype(float) if o.strides[0] else np.broadcast_to(o[0], (len(idx), 3))
+        di = d[idx].astype(float) if d.strides[0] else np.broadcast_to(d[0].astype(float),
+                                                                        (len(idx), 3))
+        t = (self._plane[tri] - np.einsum("ij,ij->i", n, oi)) / np.einsum("ij,ij->i", n, di)
+        return oi + t[:, None] * di + tab.eps * n
+
     def values(self, traced: Traced) -> NDArray:
-        """(P·s, 4) float32 Stokes values of a traced batch (per face: its table rows)."""
+        """(P·s, 4) float32 Stokes values of a traced batch (per face: its table rows,
+        gathered as one 16-byte element each)."""
         if traced.values is not None:
             return traced.values
-        return np.take(self.face.table, traced.codes, axis=0)  # type: ignore[union-attr]
+        rows = self.face.table.view(np.complex128).reshape(-1)  # type: ignore[union-attr]
+        return np.take(rows, traced.codes).view(np.float32).reshape(-1, 4)
 
 
 # --------------------------------------------------------------------------- the render

@@ -75,15 +75,6 @@ def main() -> int:
                           options=LightCurveOptions(**kw))
         return out, time.perf_counter() - t
 
-    # The add-on's optional numba kernels compile in this process at their first use (its
-    # package name keeps numba's on-disk cache off, as inside Blender): the operator run above
-    # includes the caster's part; the rest now, so that the core runs time the integrators.
-    from leopol.leopol_addon.imaging import kernels
-
-    t_c = time.perf_counter()
-    kernels.embree_batches_enabled()
-    compile_s = time.perf_counter() - t_c
-
     # 2. the core alone: both integrators, both casters
     runs = {}
     for label, kw in (("faces, Embree", dict(backend="embree")),
@@ -146,10 +137,7 @@ def main() -> int:
         f"| reference: faces, 512 px, 2x2, every 10th epoch ({len(ref)}) | {t_ref:.2f} | "
         f"{ref.rays_total:,} | {ref.rays_total / max(int(np.count_nonzero(ref.rays)), 1):.0f} |",
         "",
-        f"Kernels: {kernels.describe()}; compiled in this process at their first use (the "
-        "add-on's package name keeps numba's cache off, as inside Blender): the operator run "
-        "includes the casting kernels' part, the renderer's took "
-        f"{compile_s:.1f} s more before the core runs (without numba nothing is compiled).",
+        "No compiled kernels: numpy between the caster's calls (nothing to compile).",
         "",
         "Target: 600 epochs in under 60 s — met by every run above. Embree and BVHTree give "
         + ("identical light curves (every visibility decision agrees)." if same == 0 else

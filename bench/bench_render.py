@@ -67,11 +67,12 @@ sys.path.insert(0, str(ROOT))
 
 from bench.mitsuba_ref import OrthoView, pick_variant, render_scene_geometry  # noqa: E402
 from bench.sample_geometry import CUTS_250K, load_sample, without_diffuse  # noqa: E402
-from leopol_addon.imaging import kernels, meshes  # noqa: E402
+from leopol_addon.imaging import meshes  # noqa: E402
 from leopol_addon.imaging.camera import Camera, rotation_from_view  # noqa: E402
 from leopol_addon.imaging.lights import DirectionalLight  # noqa: E402
 from leopol_addon.imaging.raycast import embree_available, make_caster  # noqa: E402
-from leopol_addon.imaging.render import RenderOptions, SceneTables, render_stokes  # noqa: E402
+from leopol_addon.imaging.render import RenderOptions, render_stokes  # noqa: E402
+from leopol_addon.imaging.tables import SceneTables  # noqa: E402
 from leopol_addon.io.exr import write_stokes_exr  # noqa: E402
 
 RESULTS = ROOT / "bench" / "results"
@@ -97,11 +98,6 @@ class RecordingCaster:
     def occluded_raw(self, o, d, t_max=np.inf):
         self.shadow.append((_keep(o), _keep(d), t_max))
         return self._c.occluded_raw(o, d, t_max)
-
-    def record(self, kind: str, o, d, t) -> None:
-        """The rays of a batch the renderer cast in its compiled kernels (not through
-        cast_raw / occluded_raw): kind "primary" (t: need_t) or "shadow" (t: t_max)."""
-        (self.primary if kind == "primary" else self.shadow).append((_keep(o), _keep(d), t))
 
 
 def _keep(a: np.ndarray) -> np.ndarray:
@@ -181,13 +177,8 @@ def mitsuba_case(scene, cam: Camera, light: DirectionalLight, repeats: int,
 def run_case(label: str, scene, cam: Camera, light: DirectionalLight, backend: str,
              repeats: int, tmp: Path, pipeline: bool = True,
              numpy_only: bool = False) -> tuple[dict, np.ndarray]:
-    """One row; ``numpy_only``: with the numba kernels switched off (the numpy path)."""
-    had_kernels = kernels.AVAILABLE
-    kernels.AVAILABLE = had_kernels and not numpy_only
-    try:
-        return _run_case(label, scene, cam, light, backend, repeats, tmp, pipeline, numpy_only)
-    finally:
-        kernels.AVAILABLE = had_kernels
+    """One row (``numpy_only`` is kept for the callers: the numpy path is the only one)."""
+    return _run_case(label, scene, cam, light, backend, repeats, tmp, pipeline, numpy_only)
 
 
 #: Most repeats of one row (the 256² rows; a 2048² row takes its minimum).
@@ -196,10 +187,10 @@ MAX_REPEATS = 41
 
 def _run_case(label, scene, cam, light, backend, repeats, tmp, pipeline, numpy_only):
     size = cam.width
-    options = RenderOptions(pipeline=pipeline)
+    options = RenderOptions(samples=1, threads=2 if pipeline else 1)
     t0 = time.perf_counter()
     caster = make_caster(scene, backend)
-    SceneTables.of(scene, caster)
+    SceneTables.of(scene)
     build = time.perf_counter() - t0
     rec = RecordingCaster(caster)
     t0 = time.perf_counter()
@@ -228,7 +219,7 @@ def _run_case(label, scene, cam, light, backend, repeats, tmp, pipeline, numpy_o
     row = {
         "scene": label, "triangles": scene.n_triangles, "size": f"{size}x{size}",
         "backend": backend + ("" if backend != "embree" else
-                              (" (direct)" if caster.direct is not None else " (embreex)")
+                              " (embreex)"
                               + (", 2 threads" if pipeline else ", 1 thread"))
         + (", numpy path" if numpy_only else ""),
         "rays_primary": st.rays_primary, "rays_shadow": st.rays_shadow,
@@ -277,7 +268,8 @@ def write_results(rows: list[dict], repeats: int, load: str = "", source: str = 
         "# leopol render timings (bench/bench_render.py)",
         "",
         f"Machine: {platform.machine()}, CPython {platform.python_version()}, numpy "
-        f"{np.__version__}; {kernels.describe()}; 2 cores shared with other work. Times in ms, "
+        f"{np.__version__}; numpy + embreex (no compiled kernels); 2 cores shared with "
+        "other work. Times in ms, "
         "medians of "
         f"{min(r['repeats'] for r in rows)}–{max(r['repeats'] for r in rows)} interleaved "
         f"repeats (render, then floor) in one run. Scene: {source}. "
@@ -292,11 +284,8 @@ def write_results(rows: list[dict], repeats: int, load: str = "", source: str = 
         "casting, shading and writing whole batches), compared with the 1-thread floor and "
         "with *floor, 2 threads* (the same calls cast by the caster alone in two threads "
         "taking them from one queue); *1 thread*: everything in the calling thread, the "
-        "like-for-like comparison with the 1-thread floor; *numpy path*: the same with the "
-        "optional numba kernels switched off. *(direct)*: Embree called from the compiled "
-        "kernels (leopol_addon/imaging/embree_direct.py; with numba), each batch cast and "
-        "shaded in three compiled calls; *(embreex)*: through embreex's EmbreeScene.run (the "
-        "same hits; without numba). Stage columns are per-stage sums "
+        "like-for-like comparison with the 1-thread floor; *(embreex)*: through embreex's "
+        "EmbreeScene.run. Stage columns are per-stage sums "
         "over the threads (more than the wall time with two); "
         "*output* is mostly allocating and initialising the full-size planes (28 bytes per "
         "pixel).",
@@ -378,8 +367,6 @@ def main() -> None:
         except ImportError:
             print("mitsuba not importable: Mitsuba column skipped")
             mitsuba = False
-    # Compile (or load) the kernels now, not inside the first row's build time.
-    kernels.embree_batches_enabled()
     rows = []
     load0 = os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as tmp:
@@ -387,11 +374,9 @@ def main() -> None:
             cam, light = camera(scene, k_v, size), DirectionalLight(k_s)
             case_rows, hit = [], None
             for b in backends:
-                # embree: the default (2 threads), 1 thread, and 1 thread without the numba
-                # kernels (when they are installed: the numpy path's cost in the same run).
+                # embree: 2 threads and 1 thread.
                 variants = [(False, False)] if b != "embree" else \
-                    [(True, False), (False, False)] + ([(False, True)] if kernels.AVAILABLE
-                                                       else [])
+                    [(True, False), (False, False)]
                 for pipeline, numpy_only in variants:
                     row, hit = run_case(label, scene, cam, light, b, repeats, Path(tmp),
                                         pipeline, numpy_only)

@@ -52,7 +52,6 @@ from bench.mitsuba_ref import (  # noqa: E402
     render_scene_geometry,
 )
 from bench.satellite import satellite_scene  # noqa: E402
-from leopol_addon.imaging import kernels  # noqa: E402
 from leopol_addon.imaging.camera import Camera, look_at_rotation  # noqa: E402
 from leopol_addon.imaging.lights import DirectionalLight, PointLight  # noqa: E402
 from leopol_addon.imaging.raycast import embree_available, make_caster  # noqa: E402
@@ -168,7 +167,7 @@ def chart_a(size: int, repeats: int, quick: bool) -> tuple[list[dict], dict]:
     print(f"[a] leopol reference: 16x16 samples per pixel at {size}^2 ...", flush=True)
     ref_n = 4 if quick else 16
     t_ref, ref_img = time_leopol(scene, cam, light,
-                                 RenderOptions(samples=ref_n, fidelity="per_face"),
+                                 RenderOptions(samples=ref_n, adaptive=False, fidelity="per_face"),
                                  casters[backends[0]], 1)
     ref = make_reference(ref_img, scene, K_S, K_V)
     print(f"    {t_ref:.2f} s; interior pixels {int(ref.interior.sum())}", flush=True)
@@ -411,7 +410,8 @@ def write_md(rows_a, meta_a, eq, rows_b, meta_b, path: Path) -> str:
     lines = ["# Speed and accuracy of leopol's Stokes renderer (bench/bench_speed_accuracy.py)",
              "",
              f"Machine: {platform.machine()}, {platform.python_implementation()} "
-             f"{platform.python_version()}; {kernels.describe()}; 2 cores shared; times are "
+             f"{platform.python_version()}; numpy + embreex (no compiled kernels); 2 cores "
+             "shared; times are "
              "medians of repeats in "
              "one run, renders only (caster / Mitsuba scene built beforehand).", "",
              f"## (a) Satellite at {meta_a['size']}², orthographic camera, distant Sun",

@@ -43,8 +43,8 @@ class RenderOptions:
     memory_limit_mb: refuse requests estimated above this (MiB; None: min(8 GiB, half the RAM));
     chunk_rays: rays per batch (bounds the memory in flight);
     threads: batches run in this many threads (1 or 2) when the caster releases the GIL
-        (Embree); 1 by default: on the shared 2-core development machine a second thread did
-        not pay (bench/results).
+        (Embree); 1 by default (a second thread did not pay end to end where it was
+        measured, a shared 2-core machine).
     """
 
     samples: int = 2

@@ -52,20 +52,23 @@ class FaceShader:
         self.cos_i = np.einsum("ij,ij->i", self.normals, self.k_s)
         cos_v = np.einsum("ij,ij->i", self.normals, self.k_v)
         self.candidate = np.append((cos_v > 0) & (self.cos_i > 0), False)
+        # Triangle → row, already ``dark`` where the row is no candidate: one gather per ray.
+        self._lit_code = np.where(self.candidate[self.code_of], self.code_of,
+                                  rows).astype(np.int32)
         self.table = np.zeros((rows + 1, 4), np.float32)
         self.evaluated = 0
 
     def codes(self, tri: NDArray) -> NDArray[np.int32]:
         """(R,) table rows of hits on triangles ``tri`` (−1: miss); ``dark`` where the face
         turns away from the camera or the light (before any shadow test)."""
-        code = np.take(self.code_of, tri)
-        code[~np.take(self.candidate, code)] = self.dark
-        return code
+        return np.take(self._lit_code, tri)
 
     def evaluate(self, codes: NDArray) -> None:
         """Fill the table rows of ``codes`` (all at once: one pBRDF call)."""
-        rows = np.unique(codes)
-        rows = rows[rows != self.dark]
+        wanted = np.zeros(len(self.table), bool)
+        wanted[codes] = True  # a scatter, not a sort: O(rays)
+        wanted[self.dark] = False
+        rows = np.flatnonzero(wanted)
         self.evaluated += len(rows)
         if not len(rows):
             return

@@ -161,3 +161,27 @@ def test_adaptive_error_equals_uniform_at_a_fraction_of_the_rays(n, fraction):
     assert rms(uni) < 0.7 * rms(one)  # the supersampling matters on this model
     assert rms(ada) <= 1.02 * rms(uni)
     assert ada.stats.rays_total <= fraction * uni.stats.rays_total
+
+
+def test_box_edges_are_welded_and_only_its_twelve_edges_are_features():
+    """meshes.box gives each side its own vertices: after welding by position the box has
+    12 + 6 edges (sides and diagonals), each shared by two triangles. Seen obliquely (three
+    sides facing the camera) the features are the 3 creases between visible sides and the 6
+    silhouette edges; the 3 edges between hidden sides and the 6 diagonals are not."""
+    from leopol_addon.imaging.adaptive import feature_edges
+    from leopol_addon.imaging.tables import SceneTables
+
+    scene = meshes.merge([meshes.box((0, 0, 0), (1.0, 2.0, 3.0))], [AL])
+    tables, _ = SceneTables.of(scene)
+    e = tables.edges
+    assert len(e.a) == 18 and np.all(e.count == 2)
+    cam = Camera(8.0 * _unit([1, 0.7, 0.4]), rotation_from_view(_unit([1, 0.7, 0.4])), 32, 32,
+                 projection="orthographic", ortho_scale=5.0)
+    a, b = feature_edges(tables, cam)
+    d = np.abs(scene.vertices[a] - scene.vertices[b])
+    assert len(a) == 9
+    assert np.all(np.count_nonzero(d > 1e-12, axis=1) == 1)  # each along one box axis
+    mid = 0.5 * (scene.vertices[a] + scene.vertices[b])
+    # On the hidden corner's three edges (x = -0.5, y = -1, z = -1.5 twice each) none lies.
+    hidden = (np.isclose(mid, [-0.5, -1.0, -1.5]).sum(axis=1) == 2)
+    assert not hidden.any()

@@ -30,16 +30,11 @@ class Framebuffer:
         self.material_index = np.full((height, width), -1, np.int32)
         self.face_index = np.full((height, width), -1, np.int32)
 
-    def write(self, rows: NDArray, cols: NDArray, values: NDArray, hit: NDArray) -> None:
-        """Pixels (rows, cols) (P,) from their s samples each: ``values`` (P·s, 4),
-        ``hit`` (P·s,) bool, pixel-major."""
-        p = len(rows)
-        s = len(hit) // max(p, 1)
+    def write(self, rows: NDArray, cols: NDArray, stokes: NDArray, coverage: NDArray) -> None:
+        """Pixels (rows, cols) (P,): Stokes (P, 4) and the hit fraction (P,)."""
         flat = rows * self.S.shape[1] + cols
-        v = values.reshape(p, s, 4)
-        self.S.reshape(-1, 4)[flat] = v[:, 0] if s == 1 else v.mean(axis=1, dtype=np.float64)
-        self.mask.reshape(-1)[flat] = hit if s == 1 else hit.reshape(p, s).mean(
-            axis=1, dtype=np.float32)
+        self.S.reshape(-1, 4)[flat] = stokes
+        self.mask.reshape(-1)[flat] = coverage
 
     def write_indices(self, rows: NDArray, cols: NDArray, material: NDArray,
                       face: NDArray) -> None:

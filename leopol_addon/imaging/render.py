@@ -63,8 +63,10 @@ __all__ = ["RenderOptions", "RenderRecord", "RenderStats", "STAGES", "TILE",
 BYTES_PER_PIXEL = 28 + 56
 #: Bytes per ray in flight (origins, directions, hits, shading temporaries).
 BYTES_PER_RAY = 200
-#: Bytes per ray kept until the per-face rows are evaluated (its table row).
+#: Bytes per ray kept until the per-face rows are evaluated (its int32 table row).
 BYTES_PER_CODE = 4
+#: Bytes per traced pixel kept until it is written (row, column, coverage, centre hit).
+BYTES_PER_TRACED_PIXEL = 32
 #: Bytes per triangle (tables, caster copy, acceleration structure).
 BYTES_PER_TRIANGLE = 300
 
@@ -80,8 +82,8 @@ def estimate_memory_bytes(camera: Camera, scene: SceneGeometry,
                           options: RenderOptions) -> int:
     """Peak memory (bytes) a render and its outputs need, estimated before allocation."""
     pixels = camera.width * camera.height
-    first = 1 if options.adaptive else options.samples ** 2
-    return int(pixels * (BYTES_PER_PIXEL + first * BYTES_PER_CODE)
+    per_pixel = BYTES_PER_PIXEL + BYTES_PER_TRACED_PIXEL + options.samples ** 2 * BYTES_PER_CODE
+    return int(pixels * per_pixel
                + options.threads * options.chunk_rays * BYTES_PER_RAY
                + scene.n_triangles * BYTES_PER_TRIANGLE)
 
@@ -128,18 +130,27 @@ def choose_fidelity(opt: RenderOptions, camera: Camera, light: DirectionalLight 
 # --------------------------------------------------------------------------- one batch
 @dataclass
 class Traced:
-    """One batch after casting and shading: pixels ``rows``, ``cols`` (P,) (image);
-    ``hit`` (P·s,) bool; ``lit`` (P·s,) bool; ``tri`` (P·s,) hit triangle (−1: miss);
-    ``values`` (P·s, 4) float32 (per sample) or ``codes`` (P·s,) table rows (per face, the
-    values once the rows are evaluated)."""
+    """One batch after casting and shading, reduced to what the framebuffer needs, so that
+    only the per-face rows (4 bytes per ray) wait for the row evaluation: pixels ``rows``,
+    ``cols`` (P,) (image); ``coverage`` (P,) float32 fraction of samples that hit;
+    ``centre`` (P,) triangle of the sample nearest the pixel centre (−1: miss); ``lit`` (P,)
+    that sample lit; ``S`` (P, 4) float32 pixel Stokes (per sample) or ``codes`` (P·s,)
+    table rows (per face: the values once the rows are evaluated)."""
 
     rows: NDArray
     cols: NDArray
-    hit: NDArray[np.bool_]
+    coverage: NDArray[np.float32]
+    centre: NDArray
     lit: NDArray[np.bool_]
-    tri: NDArray
-    values: NDArray | None = None
+    S: NDArray | None = None
     codes: NDArray | None = None
+
+
+def pixel_mean(values: NDArray, p: int) -> NDArray[np.float32]:
+    """(P, 4) float32 means of P pixels' samples ``values`` (P·s, 4), pixel-major, summed in
+    float64 (exact for a pixel whose samples are equal)."""
+    v = values.reshape(p, -1, 4)
+    return v[:, 0] if v.shape[1] == 1 else v.mean(axis=1, dtype=np.float64).astype(np.float32)
 
 
 class Stages:
@@ -196,11 +207,16 @@ class Stages:
         with clock.stage("cast_primary"):
             tri, t = self.caster.cast_raw(o, d, need_t=self.sample is not None)
         clock.count("rays_primary", len(o))
-        hit = tri >= 0
+        p, s = len(rows), len(off)
+        centre = 0 if s == 1 else centre_sample(int(round(math.sqrt(s))))
+        coverage = (tri >= 0).reshape(p, s).mean(axis=1, dtype=np.float32)
+        centre_tri = tri.reshape(p, s)[:, centre]
         if self.sample is not None:
             with clock.stage("shade"):
                 values, lit = self.sample.shade(o, d, tri, t)
-            return Traced(rows, cols, hit, lit, tri, values=values)
+                pixel_s = pixel_mean(values, p)
+            return Traced(rows, cols, coverage, centre_tri, lit.reshape(p, s)[:, centre],
+                          S=pixel_s)
         face = self.face
         with clock.stage("shade"):
             codes = face.codes(tri)
@@ -215,7 +231,8 @@ class Stages:
                     t_max = np.maximum(dist - 2.0 * self.tables.eps, 0.0)
             blocked = self.occluded(so, ks, t_max)
             codes[idx[blocked]] = face.dark
-        return Traced(rows, cols, hit, codes != face.dark, tri, codes=codes)
+        lit = codes.reshape(p, s)[:, centre] != face.dark
+        return Traced(rows, cols, coverage, centre_tri, lit, codes=codes)
 
     def _surface_points(self, o: NDArray, d: NDArray, idx: NDArray, tri: NDArray) -> NDArray:
         """(k, 3) float64 points ``eps`` off the hit triangles' planes (caster frame) of rays
@@ -232,13 +249,14 @@ class Stages:
         t = (self._plane[tri] - np.einsum("ij,ij->i", n, oi)) / np.einsum("ij,ij->i", n, di)
         return oi + t[:, None] * di + tab.eps * n
 
-    def values(self, traced: Traced) -> NDArray:
-        """(P·s, 4) float32 Stokes values of a traced batch (per face: its table rows,
-        gathered as one 16-byte element each)."""
-        if traced.values is not None:
-            return traced.values
+    def pixel_stokes(self, traced: Traced) -> NDArray[np.float32]:
+        """(P, 4) float32 pixel Stokes of a traced batch (per face: the mean of its samples'
+        table rows, each gathered as one 16-byte element)."""
+        if traced.S is not None:
+            return traced.S
         rows = self.face.table.view(np.complex128).reshape(-1)  # type: ignore[union-attr]
-        return np.take(rows, traced.codes).view(np.float32).reshape(-1, 4)
+        values = np.take(rows, traced.codes).view(np.float32).reshape(-1, 4)
+        return pixel_mean(values, len(traced.rows))
 
 
 # --------------------------------------------------------------------------- the render
@@ -361,16 +379,14 @@ def _pass(stages: Stages, fb: Framebuffer, rows: NDArray, cols: NDArray, off: ND
     if stages.face is not None and traced:
         with stages.clock.stage("shade"):
             stages.face.evaluate(np.concatenate([b.codes for b in traced]))
-    centre = 0 if s == 1 else centre_sample(int(round(math.sqrt(s))))
     tab = stages.tables
 
     def write(b: Traced) -> None:
         with stages.clock.stage("output"):
-            fb.write(b.rows, b.cols, stages.values(b), b.hit)
+            fb.write(b.rows, b.cols, stages.pixel_stokes(b), b.coverage)
             if indices:
-                ct = b.tri.reshape(len(b.rows), s)[:, centre]
-                fb.write_indices(b.rows, b.cols, np.take(tab.material_ext, ct),
-                                 np.take(tab.face_ext, ct))
+                fb.write_indices(b.rows, b.cols, np.take(tab.material_ext, b.centre),
+                                 np.take(tab.face_ext, b.centre))
 
     run_batches(write, traced, threads)
     return traced

@@ -59,6 +59,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..errors import LeopolError
 from ..optics.pbrdf import PAPER_MODE, PBRDFOptions, pbrdf_stokes_unpolarized
+from ..orbit.placement import camera_rotation
 from .camera import Camera
 from .image import StokesImage
 from .lights import DirectionalLight
@@ -244,17 +245,6 @@ def _as_vectors(name: str, a: ArrayLike, n: int | None) -> NDArray[np.float64]:
     return v / norm[:, None]
 
 
-def _camera_rotation(k_v: NDArray, up: NDArray) -> NDArray[np.float64]:
-    z = k_v
-    x = np.cross(up, z)
-    nx = np.linalg.norm(x)
-    if nx < 1e-9:
-        x = np.cross([1.0, 0.0, 0.0] if abs(z[0]) < 0.9 else [0.0, 1.0, 0.0], z)
-        nx = np.linalg.norm(x)
-    x = x / nx
-    return np.column_stack([x, np.cross(z, x), z])
-
-
 _STRATA: dict[int, NDArray[np.float64]] = {}
 
 
@@ -425,7 +415,7 @@ def light_curve(geometry: SceneGeometry | ArticulatedGeometry, k_s: ArrayLike, k
             if not radius > 0:
                 raise LeopolError("the target has zero size")
             backend = caster.name
-        rot = rots[i] if rots is not None else _camera_rotation(kv[i], ups[i])
+        rot = rots[i] if rots is not None else camera_rotation(kv[i], ups[i])[0]
         scale = 2.0 * radius * (1.0 + opt.margin)
         t0 = time.perf_counter()
         image = None

@@ -49,6 +49,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import LeopolError
+from ..orbit.placement import camera_rotation
 
 Projection = Literal["perspective", "orthographic"]
 SensorFit = Literal["AUTO", "HORIZONTAL", "VERTICAL"]
@@ -64,20 +65,15 @@ def look_at_rotation(position: ArrayLike, target: ArrayLike,
 
 
 def rotation_from_view(k_v: ArrayLike, up: ArrayLike = (0.0, 0.0, 1.0)) -> NDArray[np.float64]:
-    """World-from-camera rotation whose +Z axis is ``k_v`` (the direction from the target toward
-    the camera) and whose +Y is as close to ``up`` as possible."""
-    z = np.asarray(k_v, dtype=float)
+    """World-from-camera rotation (3, 3) whose +Z axis is ``k_v`` (the direction from the target
+    toward the camera) and whose +Y is as close to ``up`` as possible: the one definition,
+    :func:`~leopol_addon.orbit.placement.camera_rotation` (its fallback where ``up`` is
+    parallel to the view)."""
+    z = np.asarray(k_v, dtype=float).reshape(-1)
     norm = np.linalg.norm(z)
-    if not np.isfinite(norm) or norm == 0:
+    if z.shape != (3,) or not np.isfinite(norm) or norm == 0:
         raise LeopolError("the view direction must be a finite, non-zero vector")
-    z = z / norm
-    u = np.asarray(up, dtype=float)
-    x = np.cross(u, z)
-    if np.linalg.norm(x) < 1e-9:  # up parallel to the view: pick another up
-        x = np.cross([0.0, 1.0, 0.0] if abs(z[1]) < 0.9 else [1.0, 0.0, 0.0], z)
-    x /= np.linalg.norm(x)
-    y = np.cross(z, x)
-    return np.column_stack([x, y, z])
+    return camera_rotation(z / norm, np.asarray(up, dtype=float))[0]
 
 
 def stratified_offsets(n: int) -> NDArray[np.float64]:

@@ -54,7 +54,7 @@ def coverage(tables: SceneTables, camera: Camera) -> Coverage:
     H, W = camera.height, camera.width
     scene = tables.scene
     u, v, depth = camera.project(scene.vertices)
-    used = np.unique(scene.triangles)
+    used = tables.used
     if not np.any(depth[used] > 0):
         raise LeopolError("the target is behind the camera")
     if not camera.is_orthographic and depth[used].min() <= 1e-9 * tables.radius:

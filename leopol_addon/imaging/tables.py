@@ -50,7 +50,8 @@ class SceneTables:
     ``lo``, ``hi`` (3,) bounding box of the used vertices, world m; ``center``, ``radius`` of
     its bounding sphere; ``eps``: shadow-ray offset along the normal, 1e-5 × the diagonal (m);
     ``normals`` (T, 3) unit geometric normals; ``mat_n``, ``mat_k``, ``mat_sigma``,
-    ``mat_rho`` (M,) constants per material; ``face_ext``, ``material_ext`` (T + 1,) int32 face
+    ``mat_rho`` (M,) constants per material; ``used`` (V,) bool: vertices of some
+    triangle; ``face_ext``, ``material_ext`` (T + 1,) int32 face
     and material index per triangle, then −1 for a miss (index −1).
     """
 
@@ -70,6 +71,8 @@ class SceneTables:
         self.mat_k = np.array([m.k for m in mats], dtype=float)
         self.mat_sigma = np.array([m.sigma for m in mats], dtype=float)
         self.mat_rho = np.array([m.diffuse_albedo for m in mats], dtype=float)
+        self.used = np.zeros(len(scene.vertices), bool)  # vertices some triangle uses
+        self.used[scene.triangles.ravel()] = True
         self.face_ext = np.append(scene.face_index, -1).astype(np.int32)
         self.material_ext = np.append(scene.material_index, -1).astype(np.int32)
         self._centroids: NDArray | None = None

@@ -5,6 +5,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
 from ..errors import LeopolError
 
 #: Smallest rms slope the model evaluates. Below it the Gaussian lobe is narrower than the Sun's
@@ -46,3 +49,10 @@ def validate_optics(n: float, k: float, sigma: float, diffuse_albedo: float = 0.
         raise LeopolError(f"sigma{tag} must be > 0 (got {sigma})")
     if not 0.0 <= diffuse_albedo <= 1.0:
         raise LeopolError(f"diffuse_albedo{tag} must be in [0, 1] (got {diffuse_albedo})")
+
+
+def effective_sigma(sigma: ArrayLike) -> NDArray[np.float64]:
+    """The rms slope the model evaluates: ``max(σ, SIGMA_FLOOR)`` (element-wise). A σ below the
+    floor is physics, not an error (a lobe narrower than the Sun's disc); callers that report
+    the constants they used report this value."""
+    return np.maximum(np.asarray(sigma, dtype=float), SIGMA_FLOOR)

@@ -2,7 +2,8 @@
 
 Prints Mueller matrices per second (median of repeats) for the full 4×4 evaluation, the
 unpolarized-input Stokes column, and, for scale, the literal ``A (J⊗J*) A⁻¹`` construction;
-writes the figures to ``bench/results/pbrdf.md``.  Usage: ``python bench/bench_pbrdf.py [N]``.
+writes the figures to ``bench/results/pbrdf.md`` when run at the full size (N = 10⁶, the
+default; a smaller N only prints).  Usage: ``python bench/bench_pbrdf.py [N]``.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ from leopol_addon.optics.pbrdf import (  # noqa: E402
 )
 
 REPEATS = 7
+FULL_N = 1_000_000
 
 
 def _hemisphere(rng: np.random.Generator, n: int) -> np.ndarray:
@@ -46,7 +48,7 @@ def _median_time(fn, repeats: int = REPEATS) -> float:
     return float(np.median(times))
 
 
-def main(n: int = 1_000_000) -> list[tuple[str, float]]:
+def main(n: int = FULL_N) -> list[tuple[str, float]]:
     rng = np.random.default_rng(0)
     k_s, k_v, normal = _hemisphere(rng, n), _hemisphere(rng, n), _hemisphere(rng, n)
     nn = rng.uniform(0.2, 4.0, n)
@@ -82,11 +84,12 @@ def main(n: int = 1_000_000) -> list[tuple[str, float]]:
     lines += [f"| {label} | {rate / 1e6:.2f} M | {rate / base:.2f} |" for label, rate in rows]
     text = "\n".join(lines) + "\n"
     print(text)
-    out = Path(__file__).resolve().parent / "results" / "pbrdf.md"
-    out.parent.mkdir(exist_ok=True)
-    out.write_text(text, encoding="utf-8")
+    if n == FULL_N:
+        out = Path(__file__).resolve().parent / "results" / "pbrdf.md"
+        out.parent.mkdir(exist_ok=True)
+        out.write_text(text, encoding="utf-8")
     return rows
 
 
 if __name__ == "__main__":
-    main(int(sys.argv[1]) if len(sys.argv) > 1 else 1_000_000)
+    main(int(sys.argv[1]) if len(sys.argv) > 1 else FULL_N)

@@ -147,7 +147,7 @@ def test_full_mueller_equals_kron_of_jones_chain():
         scale = d / (4 * (k_s @ n_vec) * (k_v @ n_vec))
         if scale < 1e-200:  # far outside the lobe: denormal range, nothing to compare
             continue
-        np.testing.assert_allclose(m, scale * m_ref, rtol=1e-9, atol=1e-12 * scale)
+        np.testing.assert_allclose(m, scale * m_ref, rtol=1e-12, atol=1e-14 * scale)
         # Non-depolarizing: Σ Mij² = 4 M00².
         assert np.sum(m**2) == pytest.approx(4 * m[0, 0] ** 2, rel=1e-9)
         compared += 1
@@ -233,7 +233,7 @@ def smith_g1_ref(theta, sigma):
 @pytest.mark.parametrize("sigma", [0.05, 0.2, 0.6])
 def test_smith_against_erf_closed_form(sigma):
     for th in np.radians([1, 20, 45, 70, 85, 89]):
-        assert smith_g1(math.cos(th), sigma) == pytest.approx(smith_g1_ref(th, sigma), rel=2e-7)
+        assert smith_g1(math.cos(th), sigma) == pytest.approx(smith_g1_ref(th, sigma), rel=1e-14)
     assert smith_g1(1.0, sigma) == 1.0
     assert smith_g1(0.0, sigma) == 0.0
 
@@ -243,7 +243,7 @@ def test_smith_option_scales_by_both_g1():
     plain = pbrdf_angles(ti, 0.0, tr, R(170), *AL, 0.3)
     shadowed = pbrdf_angles(ti, 0.0, tr, R(170), *AL, 0.3, options=PBRDFOptions("smith"))
     g = smith_g1_ref(ti, 0.3) * smith_g1_ref(tr, 0.3)
-    np.testing.assert_allclose(shadowed, plain * g, rtol=1e-6)
+    np.testing.assert_allclose(shadowed, plain * g, rtol=1e-13)
 
 
 def test_diffuse_term_dilutes_dolp():

@@ -72,8 +72,16 @@ def _amplitudes_direct(c: NDArray, n: NDArray, k: NDArray):
     """physics.md §2 as written, for max(n, k) <= NK_LARGE (c already in [0, 1])."""
     eta = complex_index(n, k)
     eta2 = eta * eta
-    sin2 = 1.0 - c * c
-    w = branch_sqrt(eta2 - sin2)
+    # N² - sin²β, without cancelling the rounding of 1 - cos²β where cos β is small:
+    # (N² - 1) + cos²β there (with N² - 1 = (n - 1)(n + 1) - k² - 2ink), N² - (1 - cos²β) else.
+    c2 = c * c
+    grazing = c2 < 0.5
+    if np.any(grazing):
+        eta2m1 = complex_index((n - 1.0) * (n + 1.0) - k * k, 2.0 * n * k)
+        z = np.where(grazing, eta2m1 + c2, eta2 - (1.0 - c2))
+    else:
+        z = eta2 - (1.0 - c2)
+    w = branch_sqrt(z)
     den_s = c + w
     top_p = eta2 * c
     den_p = top_p + w
@@ -93,9 +101,10 @@ def _amplitudes_inverse(c: NDArray, n: NDArray, k: NDArray):
     """The amplitudes from u = 1/N for max(n, k) > NK_LARGE: a_s = (c - w)/(c + w) and
     a_p = (N² c - w)/(N² c + w) with w = N exactly (the neglected sin²β/N² <= 1e-200), divided
     through by N and by N² respectively. numpy's complex division is scaled (no overflow)."""
-    u = 1.0 / complex_index(n, k)
-    cu = c * u
+    scale = np.maximum(n, k)  # 1/N = (1/(N/scale))/scale: no overflow up to 1.8e308
     with np.errstate(under="ignore"):
+        u = 1.0 / complex_index(n / scale, k / scale) / scale
+        cu = c * u
         return (cu - 1.0) / (cu + 1.0), (c - u) / (c + u)
 
 

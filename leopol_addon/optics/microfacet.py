@@ -41,7 +41,7 @@ def slope_distribution(cos_alpha: ArrayLike, sigma: ArrayLike) -> NDArray[np.flo
     ok = c > 0
     cs = np.where(ok, c, 1.0)
     c2 = cs * cs
-    with np.errstate(over="ignore", under="ignore", divide="ignore"):
+    with np.errstate(over="ignore", under="ignore", divide="ignore", invalid="ignore"):
         sc = sigma * cs
         expo = (1.0 - c2) / (2.0 * (sc * sc))
         sc2 = sc * cs  # σ c²

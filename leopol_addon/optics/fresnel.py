@@ -36,9 +36,14 @@ def branch_sqrt(z: NDArray[np.complex128]) -> NDArray[np.complex128]:
     n < sin β), then the principal root has Re >= 0 and Im <= 0.
     """
     z = np.asarray(z, dtype=complex)
-    forced = np.empty_like(z)
-    forced.real = z.real
-    forced.imag = -np.abs(z.imag)  # -0.0 where Im z == 0
+    return _branch_sqrt_parts(z.real, -np.abs(z.imag))  # -0.0 where Im z == 0
+
+
+def _branch_sqrt_parts(re: NDArray, im_nonpositive: NDArray) -> NDArray[np.complex128]:
+    """:func:`branch_sqrt` of re + i·im given an imaginary part already <= 0 (incl. -0.0)."""
+    forced = np.empty(np.broadcast_shapes(np.shape(re), np.shape(im_nonpositive)), dtype=complex)
+    forced.real = re
+    forced.imag = im_nonpositive
     return np.sqrt(forced)
 
 
@@ -70,28 +75,24 @@ def fresnel_amplitudes(
 
 def _amplitudes_direct(c: NDArray, n: NDArray, k: NDArray):
     """physics.md §2 as written, for max(n, k) <= NK_LARGE (c already in [0, 1])."""
-    eta = complex_index(n, k)
-    eta2 = eta * eta
-    # N² - sin²β, without cancelling the rounding of 1 - cos²β where cos β is small:
-    # (N² - 1) + cos²β there (with N² - 1 = (n - 1)(n + 1) - k² - 2ink), N² - (1 - cos²β) else.
     c2 = c * c
-    grazing = c2 < 0.5
-    if np.any(grazing):
-        eta2m1 = complex_index((n - 1.0) * (n + 1.0) - k * k, 2.0 * n * k)
-        z = np.where(grazing, eta2m1 + c2, eta2 - (1.0 - c2))
-    else:
-        z = eta2 - (1.0 - c2)
-    w = branch_sqrt(z)
+    # w = branch_sqrt(N² - sin²β) with Im(N² - sin²β) = -2nk and the real part evaluated
+    # without cancelling the rounding of 1 - cos²β where cos β is small:
+    # ((n - 1)(n + 1) - k²) + cos²β there, (n² - k²) - (1 - cos²β) elsewhere.
+    re = np.where(c2 < 0.5, ((n - 1.0) * (n + 1.0) - k * k) + c2, (n * n - k * k) - (1.0 - c2))
+    im = -2.0 * n * k  # <= 0; -0.0 for k = 0 (n > 0)
+    w = _branch_sqrt_parts(re, im)
+    eta = complex_index(n, k)
+    top_p = (eta * eta) * c
+    zero_w = (re == 0) & (im == 0)
+    if not np.any(zero_w):
+        return (c - w) / (c + w), (top_p - w) / (top_p + w)
     den_s = c + w
-    top_p = eta2 * c
     den_p = top_p + w
     zero_s = den_s == 0
     zero_p = den_p == 0
-    if not (np.any(zero_s) or np.any(zero_p)):
-        return (c - w) / den_s, (top_p - w) / den_p
-    with np.errstate(invalid="ignore", divide="ignore"):
-        a_s = np.where(zero_s, 0.0, (c - w) / np.where(zero_s, 1.0, den_s))
-        a_p = (top_p - w) / np.where(zero_p, 1.0, den_p)
+    a_s = np.where(zero_s, 0.0, (c - w) / np.where(zero_s, 1.0, den_s))
+    a_p = (top_p - w) / np.where(zero_p, 1.0, den_p)
     # 0/0 limits: |N| -> 0 at normal incidence (a_p = (N - 1)/(N + 1) = -a_s); n = 1, k = 0 at
     # grazing incidence (c = w = 0: both amplitudes vanish for every c > 0).
     return a_s, np.where(zero_p, np.where(c > 0, -a_s, 0.0), a_p)

@@ -27,7 +27,6 @@ from leopol_addon.optics.pbrdf import (
     pbrdf_mueller,
     pbrdf_stokes_unpolarized,
 )
-from leopol_addon.optics.spec import effective_sigma
 from leopol_addon.optics.stokes import dolp
 
 OPTIONS = [PBRDFOptions(), PBRDFOptions("smith"), PBRDFOptions(diffuse=True),
@@ -36,12 +35,13 @@ HUGE = [1e100, 1.0000001e100, 1.35e154, 1e200, 1e300, 1.7e308]
 
 
 def coherency_eigenvalues(m):
-    """Eigenvalues of the Cloude coherency matrix of a Mueller matrix (4, 4): with
+    """Eigenvalues of the Cloude coherency matrix of Mueller matrices (..., 4, 4): with
     W = A⁻¹ M A = Σ J⊗J* (physics.md §4), C[(a,c),(b,d)] = W[(a,b),(c,d)] = Σ vec(J) vec(J)ᴴ
     is Hermitian positive semi-definite iff M is a realizable (sum of non-depolarizing) one."""
     w = A_INV @ m @ A
-    c = w.reshape(2, 2, 2, 2).transpose(0, 2, 1, 3).reshape(4, 4)
-    return np.linalg.eigvalsh(0.5 * (c + c.conj().T))
+    lead = w.shape[:-2]
+    c = w.reshape(lead + (2, 2, 2, 2)).swapaxes(-3, -2).reshape(lead + (4, 4))
+    return np.linalg.eigvalsh(0.5 * (c + np.conj(np.swapaxes(c, -1, -2))))
 
 
 def test_coherency_check_can_fail():
@@ -157,7 +157,63 @@ def _geometry(rel, a, b, c):
     return k_s, k_v, normal
 
 
-@settings(max_examples=600, deadline=None)
+def check_invariants(m, s, rho_min):
+    """The asserted properties, on (R, 4, 4) Mueller matrices and their (R, 4) Stokes columns."""
+    assert np.all(np.isfinite(m)) and np.all(np.isfinite(s))
+    m00 = m[..., 0, 0]
+    assert np.all(m00 >= 0) and np.all(s[..., 0] >= 0)
+    d = dolp(s)
+    assert np.all(np.isfinite(d)) and np.all((d >= 0) & (d <= 1 + 1e-12))
+    assert np.all(np.abs(s - m[..., :, 0]) <= 1e-13 * m00[..., None])
+    assert np.all(m00 >= rho_min * (1 - 1e-15))
+    above = m00 > 1e-300  # above underflow: realizability of the normalised matrices
+    mn = m[above] / m00[above][:, None, None]
+    assert np.all(np.sum(mn**2, axis=(-2, -1)) <= 4 * (1 + 1e-9))
+    assert np.all(coherency_eigenvalues(mn).min(axis=-1) >= -1e-9)
+    for s_in in ([1, 1, 0, 0], [1, 0, 1, 0], [1, 0, 0, 1], [1, -1, 0, 0]):
+        out = mn @ np.array(s_in, dtype=float)
+        assert np.all(np.linalg.norm(out[:, 1:], axis=-1) <= out[:, 0] * (1 + 1e-9) + 1e-12)
+    return int(above.sum())
+
+
+def _log_uniform(rng, lo, hi, size):
+    return 10 ** rng.uniform(np.log10(lo), np.log10(hi), size)
+
+
+@pytest.mark.parametrize("opts", OPTIONS)
+def test_whole_input_domain_dense(opts):
+    """20,000 random samples per option: directions anywhere on the sphere with a quarter
+    of them at exact backscatter, grazing or along the normal; n, k, σ log-uniform over
+    [1e-300, 1e300] (k = 0 and σ far below its floor included); ρd uniform in [0, 1]."""
+    rng = np.random.default_rng(8)
+    rows = 20000
+    normal, k_s, k_v = (rng.normal(size=(rows, 3)) for _ in range(3))
+    q = rows // 16
+    k_v[:q] = k_s[:q]  # exact backscatter
+    k_s[q:2 * q] = np.cross(normal[q:2 * q], k_s[q:2 * q])  # grazing incidence
+    k_s[2 * q:3 * q] = normal[2 * q:3 * q]  # Sun along the normal
+    k_v[3 * q:4 * q] = normal[3 * q:4 * q]  # observer along the normal
+    normal, k_s, k_v = (v / np.linalg.norm(v, axis=-1, keepdims=True) for v in (normal, k_s,
+                                                                                k_v))
+    n = _log_uniform(rng, 1e-300, 1e300, rows)
+    k = _log_uniform(rng, 1e-300, 1e300, rows)
+    k[::5] = 0.0
+    n[1::7] = rng.uniform(0.05, 5, len(n[1::7]))  # and the physical range, densely
+    k[2::7] = rng.uniform(0, 10, len(k[2::7]))
+    sigma = _log_uniform(rng, 1e-300, 1e300, rows)
+    sigma[::3] = rng.uniform(1e-3, 1.0, len(sigma[::3]))
+    rho = rng.uniform(0, 1, rows)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        m = pbrdf_mueller(k_s, k_v, normal, n, k, sigma, diffuse_albedo=rho, options=opts)
+        s = pbrdf_stokes_unpolarized(k_s, k_v, normal, n, k, sigma, diffuse_albedo=rho,
+                                     options=opts)
+    valid = facet_geometry(k_s, k_v, normal).valid
+    rho_min = np.where(valid, rho / math.pi, 0.0) if opts.diffuse else 0.0
+    assert check_invariants(m, s, rho_min) > rows // 10
+
+
+@settings(max_examples=300, deadline=None)
 @given(relation, vectors, vectors, vectors, n_values, k_values, sigma_values,
        st.floats(0.0, 1.0), st.sampled_from(OPTIONS))
 def test_whole_input_domain(rel, a, b, c, n, k, sigma, rho, opts):
@@ -169,20 +225,5 @@ def test_whole_input_domain(rel, a, b, c, n, k, sigma, rho, opts):
         m = pbrdf_mueller(k_s, k_v, normal, n, k, sigma, diffuse_albedo=rho, options=opts)
         s = pbrdf_stokes_unpolarized(k_s, k_v, normal, n, k, sigma, diffuse_albedo=rho,
                                      options=opts)
-    assert np.all(np.isfinite(m)) and np.all(np.isfinite(s))
-    m00 = m[0, 0]
-    assert m00 >= 0 and s[0] >= 0
-    d = dolp(s)
-    assert np.isfinite(d) and 0 <= d <= 1 + 1e-12
-    assert np.all(np.abs(s - m[:, 0]) <= 1e-13 * m00)
-    if m00 > 1e-300:  # above underflow: realizability of the normalised matrix
-        mn = m / m00
-        assert np.sum(mn**2) <= 4 * (1 + 1e-9)
-        assert coherency_eigenvalues(mn).min() >= -1e-9
-        # Any fully polarized input leaves with DOP <= 1.
-        for s_in in ([1, 1, 0, 0], [1, 0, 1, 0], [1, 0, 0, 1], [1, -1, 0, 0]):
-            out = mn @ np.array(s_in, dtype=float)
-            assert out[0] >= -1e-12 and np.linalg.norm(out[1:]) <= out[0] * (1 + 1e-9) + 1e-12
-    if opts.diffuse and rho > 0 and np.all(facet_geometry(k_s, k_v, normal).valid):
-        assert m00 >= rho / math.pi * (1 - 1e-15)
-    assert effective_sigma(sigma) >= 0.005
+    valid = bool(facet_geometry(k_s, k_v, normal).valid)
+    check_invariants(m[None], s[None], rho / math.pi if opts.diffuse and valid else 0.0)

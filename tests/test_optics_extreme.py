@@ -69,6 +69,9 @@ def test_fresnel_finite_and_bounded_for_any_finite_constants(n, k):
         np.testing.assert_allclose(a_s[2:], -1.0, atol=1e-7)
         np.testing.assert_allclose(a_p[2:], 1.0, atol=1e-7)
         assert r0 == pytest.approx(1.0, abs=1e-90)
+        mirror = fresnel_mueller_terms(c[2:], n, k).matrix()  # physics.md §2: R·diag(1,1,-1,-1)
+        np.testing.assert_allclose(mirror, np.broadcast_to(np.diag([1.0, 1, -1, -1]),
+                                                           mirror.shape), atol=1e-7)
 
 
 def test_inverse_form_agrees_with_direct_form(monkeypatch):

@@ -147,7 +147,7 @@ def erfc(x: ArrayLike) -> NDArray[np.float64]:
     x = np.asarray(x, dtype=float)
     flat = np.atleast_1d(x).ravel()
     out = _complement(flat, _erfc_large, lambda t: 1.0 - _erf_small(t))
-    negative = (flat < 0) & ~(np.abs(flat) <= _THRESH)
+    negative = flat < -_THRESH  # erfc(-y) = 2 - erfc(y) outside the small range
     if np.any(negative):
         out[negative] = 2.0 - out[negative]
     return out.reshape(x.shape)
@@ -162,7 +162,7 @@ def erfcx(x: ArrayLike) -> NDArray[np.float64]:
     with np.errstate(over="ignore"):
         out = _complement(flat, _erfcx_large,
                           lambda t: np.exp(t * t) * (1.0 - _erf_small(t)))
-        negative = (flat < 0) & ~(np.abs(flat) <= _THRESH)
+        negative = flat < -_THRESH
         if np.any(negative):
             t = flat[negative]
             out[negative] = 2.0 * np.exp(t * t) - out[negative]

@@ -302,7 +302,9 @@ def macro_bases(theta_i: ArrayLike, phi_i: ArrayLike, theta_r: ArrayLike, phi_r:
     """k_s, k_v and the paper's macro-surface s/p bases of both beams, from angles (radians).
 
     ``s_in = (sin φi, -cos φi, 0)`` (= k_s × z / |…| for θi > 0) and ``s_out = (-sin φr,
-    cos φr, 0)`` (= z × k_v / |…|); defined through φ, so also at θ = 0.
+    cos φr, 0)`` (= z × k_v / |…|): for θ > 0 the bases ``beam_basis(-k_s, z)`` and
+    ``beam_basis(k_v, z)`` (tested), but defined through φ, so also at θ = 0 (where
+    beam_basis would take its fallback axis).
     """
     k_s = direction(theta_i, phi_i)
     k_v = direction(theta_r, phi_r)

@@ -170,7 +170,7 @@ class EmbreeCaster(RayCaster):
 
     def _build(self, scene: SceneGeometry) -> None:
         try:
-            from embreex import mesh_construction, rtcore_scene
+            mesh_construction, rtcore_scene = _import_embreex()
         except ImportError as err:
             raise LeopolError(f"the embree backend needs the embreex package: {err}") from None
         self.direct = None
@@ -345,10 +345,40 @@ class NumpyCaster(RayCaster):
 BACKENDS = ("auto", "embree", "bvh", "numpy")
 
 
+def _import_embreex():
+    """``(embreex.mesh_construction, embreex.rtcore_scene)``; ImportError if absent.
+
+    Embree 3 and Embree 4 export the same unversioned symbols (``rtcIntersect1`` ...). Debian's
+    Blender 3.4 links ``libembree3``, which sits in the process's global symbol scope, so
+    embreex's modules would bind to Embree 3 and crash in the first query (measured: SIGSEGV
+    in ``EmbreeScene.run``). Where a ``libembree3`` is mapped, the modules are loaded with
+    ``RTLD_DEEPBIND`` so they resolve against their own ``libembree4`` first."""
+    import os
+    import sys
+
+    flags = sys.getdlopenflags() if hasattr(sys, "getdlopenflags") else None
+    deep = getattr(os, "RTLD_DEEPBIND", 0)
+    if flags is not None and deep and "embreex.rtcore_scene" not in sys.modules:
+        try:
+            with open("/proc/self/maps", encoding="utf-8", errors="replace") as fh:
+                embree3 = "libembree3" in fh.read()
+        except OSError:
+            embree3 = False
+        if embree3:
+            sys.setdlopenflags(flags | deep)
+            try:
+                from embreex import mesh_construction, rtcore_scene
+            finally:
+                sys.setdlopenflags(flags)
+            return mesh_construction, rtcore_scene
+    from embreex import mesh_construction, rtcore_scene
+    return mesh_construction, rtcore_scene
+
+
 def embree_available() -> bool:
     """True if ``embreex`` imports."""
     try:
-        import embreex.rtcore_scene  # noqa: F401
+        _import_embreex()
     except ImportError:
         return False
     return True

@@ -27,6 +27,7 @@ _DEPENDENCIES = {
     "sgp4": "orbit propagation (TLE passes)",
     "OpenEXR": "multilayer EXR output",
     "matplotlib": "PNG plots of the analyses",
+    "embreex": "the Embree ray caster (Blender's slower BVHTree is used instead)",
 }
 _added_paths: list[str] = []
 

@@ -42,6 +42,14 @@ site = os.path.join(os.path.dirname(repo.directory), ".local", "lib", "python3.1
                     "site-packages")
 listing = lambda: sorted(os.path.basename(p) for p in glob.glob(site + "/*.dist-info"))
 report["dist_info"] = listing()
+import importlib, numpy as np
+raycast = importlib.import_module("bl_ext.user_default.leopol.leopol_addon.imaging.raycast")
+mesh_construction, rtcore_scene = raycast._import_embreex()
+scene = rtcore_scene.EmbreeScene()
+mesh_construction.TriangleMesh(scene, np.array([[[0, 0, 0], [1, 0, 0], [0, 1, 0]]], np.float32))
+report["embree"] = [raycast.embree_available(), rtcore_scene.__file__, [int(h) for h in scene.run(
+    np.array([[0.2, 0.2, 1.0], [2.0, 2.0, 1.0]], np.float32),
+    np.array([[0, 0, -1.0], [0, 0, -1.0]], np.float32))]]
 addon_utils.disable("bl_ext.user_default.leopol", default_set=True)
 report["after_disable"] = [hasattr(bpy.types.Scene, "leopol"), len(cli._handles), listing()]
 json.dump(report, open(out + "/report.json", "w"))
@@ -67,6 +75,11 @@ def test_extension_zip_installs_with_its_wheels(tmp_path):
         wheels = tomllib.load(fh)["wheels"]
     expected = sorted(f"{'-'.join(Path(w).name.split('-')[:2])}.dist-info" for w in wheels)
     assert [d.lower() for d in report["dist_info"]] == [d.lower() for d in expected]
+    # embreex's wheel is among those installed (dist_info above); the add-on's caster imports
+    # embreex and it casts (which copy is found first depends on sys.path: here the test
+    # environment has one too; Debian's Blender 3.4 has none, tests/test_render_blender_binary)
+    available, _module_file, hits = report["embree"]
+    assert available and hits == [0, -1]
     assert report["cli_status"] == 0 and report["cli_handles"] == 1
     assert report["attributes"] == ["leopol_brdf", "leopol_dop", "leopol_dop_color"]
     rows = list(csv.DictReader(open(out / "face_polarization.csv", newline="")))

@@ -2,10 +2,16 @@
 
 from __future__ import annotations
 
+import ctypes.util
 import importlib.util
+import subprocess
 import sys
 import tomllib
+import zipfile
 from pathlib import Path
+
+import addon_env
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -42,7 +48,7 @@ def test_manifest_extension_fields():
     assert m["permissions"]["files"]  # with a reason
     assert m["platforms"] == ["linux-x64"]
     names = {Path(w).name.split("-")[0].lower() for w in m["wheels"]}
-    assert {"sgp4", "openexr", "matplotlib"} <= names
+    assert {"sgp4", "openexr", "matplotlib", "embreex"} <= names
     for wheel in m["wheels"]:
         tags = Path(wheel).name[:-4].split("-")[-3:]
         assert tags[0] in ("cp311", "py3", "py2.py3"), wheel  # Blender 4.2-5.0: Python 3.11
@@ -80,3 +86,52 @@ def test_missing_dependency_is_named(tmp_path, monkeypatch, capsys):
     assert root._ensure_dependencies() == ["leopol_absent_dep"]
     out = capsys.readouterr().out
     assert "'leopol_absent_dep' is missing (the absent feature will not work)" in out
+
+
+def test_zips_bundle_embree(tmp_path):
+    """Both zips carry Embree: the extension the embreex wheel (Blender installs it), the
+    legacy zip its modules and libraries unpacked in leopol/_vendor."""
+    if importlib.util.find_spec("bpy") is None:
+        pytest.skip("tools/build_dist.py needs blender_ext.py from the bpy wheel")
+    zips = addon_env.build_dist(tmp_path)
+    wheel = next(w for w in manifest()["wheels"] if Path(w).name.startswith("embreex-"))
+    with zipfile.ZipFile(zips["extension"]) as zf:
+        assert wheel.removeprefix("./") in zf.namelist()
+        with zipfile.ZipFile(zf.open(wheel.removeprefix("./"))) as wz:
+            inner = wz.namelist()
+    assert any(n.startswith("embreex.libs/libembree4") for n in inner)
+    with zipfile.ZipFile(zips["legacy"]) as zf:
+        names = zf.namelist()
+    vendor = "leopol/_vendor/"
+    for module in ("rtcore_scene", "mesh_construction"):
+        assert f"{vendor}embreex/{module}.cpython-311-x86_64-linux-gnu.so" in names
+    libs = [n for n in names if n.startswith(vendor + "embreex.libs/")]
+    assert any("libembree4" in n for n in libs) and any("libtbb" in n for n in libs), libs
+    assert not any(n.startswith("leopol/wheels/") for n in names)
+
+
+EMBREE3_BESIDE = """
+import ctypes, os, sys
+import numpy as np
+ctypes.CDLL(sys.argv[1], mode=os.RTLD_NOW | ctypes.RTLD_GLOBAL)  # as Blender 3.4 links it
+from leopol_addon.imaging.raycast import _import_embreex
+mesh_construction, rtcore_scene = _import_embreex()
+scene = rtcore_scene.EmbreeScene()
+mesh_construction.TriangleMesh(scene, np.array([[[0, 0, 0], [1, 0, 0], [0, 1, 0]]], np.float32))
+hits = scene.run(np.array([[0.2, 0.2, 1.0], [2.0, 2.0, 1.0]], np.float32),
+                 np.array([[0, 0, -1.0], [0, 0, -1.0]], np.float32))
+print(list(hits))
+"""
+
+
+def test_embreex_runs_beside_embree3():
+    """Debian's Blender 3.4 has libembree3 in its global symbol scope; Embree 3 and 4 export
+    the same unversioned rtc* names, and embreex bound to Embree 3 crashes in its first query.
+    raycast loads embreex so that it binds to its own Embree 4: the query runs."""
+    lib = ctypes.util.find_library("embree3")
+    if lib is None or importlib.util.find_spec("embreex") is None:
+        pytest.skip("needs libembree3 (Debian's Blender 3.4 package brings it) and embreex")
+    run = subprocess.run([sys.executable, "-c", EMBREE3_BESIDE, lib], cwd=ROOT,
+                         capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, (run.returncode, run.stderr[-2000:])
+    assert run.stdout.split() == ["[0,", "-1]"]

@@ -56,7 +56,7 @@ def test_batch_render_from_legacy_zip(blender, user_scripts, tmp_path):
     dump = json.loads((tmp_path / "dump.json").read_text())
     assert dump["result"] == ["FINISHED"] and dump["numpy"].startswith("1.")  # Debian's numpy
     summary = dump["summary"]
-    assert summary["resolution"] == [64, 64] and summary["backend"] == "bvh"  # no embreex here
+    assert summary["resolution"] == [64, 64] and summary["backend"] == "embree"  # the zip's embreex
     # the image Blender loaded is multilayer with every leopol layer visible
     assert dump["image_type"] == 'MULTILAYER'
     passes = summary["image_passes"]

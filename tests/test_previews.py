@@ -204,3 +204,24 @@ def test_text_mask_geometry():
     assert m.shape == (14, (4 * 6 - 1) * 2)
     assert m[:, :10].any() and not m[:, 10:12].any()  # a blank column between glyphs
     assert np.array_equal(previews.text_mask("dop"), previews.text_mask("DOP"))
+
+
+def test_previews_of_an_image_with_a_small_target():
+    """Only the target's bounding box is computed; the rest of the panel is background."""
+    S = np.zeros((300, 400, 4))
+    S[100:120, 200:260] = (2.0, 1.0, 0.0, 0.0)  # DOP 0.5, AoP 0°
+    S[250, 30] = (2.0, 0.0, 0.0, 0.0)  # a lone unpolarized pixel far from it
+    img = StokesImage.from_stokes(S)
+    dop = panel(previews.dop_pixels(img)[0], img)
+    assert np.all(dop[100:120, 200:260] == lut("viridis")[128])
+    assert tuple(dop[250, 30]) == tuple(lut("viridis")[0])
+    rest = np.ones((300, 400), bool)
+    rest[100:120, 200:260] = False
+    rest[250, 30] = False
+    assert np.all(dop[rest] == previews.BACKGROUND)
+    aop = panel(previews.aop_pixels(img)[0], img)
+    assert np.all(aop[100:120, 200:260] == lut("twilight")[128])
+    assert tuple(aop[250, 30]) == previews.UNPOLARIZED and np.all(aop[rest] == previews.BACKGROUND)
+    for maker in (previews.intensity_pixels, previews.fusion_pixels):
+        q = panel(maker(img)[0], img)
+        assert np.all(q[rest] == 0) and np.all(q[100:120, 200:260].max(axis=-1) == 255)

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 import os
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -189,9 +190,14 @@ class _Layout:
         height = self.top + self.h + self.pad + self.line + self.pad
         self.canvas = _Canvas(height, width, s)
 
-    def panel(self, rgb: NDArray[np.uint8], title: str, footer: str) -> None:
+    def panel(self, rgb: NDArray[np.uint8], title: str, footer: str,
+              window: tuple[int, int] = (0, 0), fill=None) -> None:
+        """The image panel: ``fill`` everywhere (if given), then ``rgb`` with its top-left
+        pixel at ``window`` (row, column) of the panel; title above, footer below."""
         c = self.canvas
-        c.blit(self.top, self.left, rgb)
+        if fill is not None:
+            c.fill(self.top, self.left, self.h, self.w, fill)
+        c.blit(self.top + window[0], self.left + window[1], rgb)
         c.text(self.pad // 2, self.left, title)
         c.text(self.top + self.h + self.pad, self.left, footer)
 
@@ -237,7 +243,9 @@ def _masked(rgb: NDArray[np.uint8], masks: list[tuple[NDArray[np.bool_], tuple]]
 # --------------------------------------------------------------------------- the four previews
 class Products:
     """The per-pixel quantities the previews share, computed once per image: S0 threshold,
-    signal mask, DOP, AoP (degrees, NaN where undefined) and the S0 that maps to full value."""
+    signal mask, DOP, AoP (degrees, NaN where undefined) and the S0 that maps to full value.
+    The arrays cover :attr:`window` onward: the bounding box of the pixels with signal when
+    the preview shows the image pixel for pixel, else the whole image."""
 
     def __init__(self, image: StokesImage, value_percentile: float = 99.5,
                  s0_threshold: float | None = None) -> None:
@@ -245,10 +253,23 @@ class Products:
             raise LeopolError(f"value_percentile must be in (0, 100] (got {value_percentile})")
         self.image = image
         self.threshold = image.threshold(s0_threshold)
-        self.s0 = np.asarray(image.s0)
-        self.signal = self.s0 > self.threshold
-        self.dop = image.dop(self.threshold)
-        self.aop = image.aop_deg(self.threshold)
+        s0 = np.asarray(image.s0)
+        signal = s0 > self.threshold
+        reduce, enlarge = _factors(image.height, image.width)
+        rows, cols = np.flatnonzero(signal.any(axis=1)), np.flatnonzero(signal.any(axis=0))
+        if reduce == 1 and enlarge == 1 and len(rows):
+            # only the signal's bounding box is computed; the rest is background
+            r0, r1, c0, c1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
+        else:
+            r0, r1, c0, c1 = 0, image.height, 0, image.width
+        #: (row, column) of the computed window's top-left pixel in the image
+        self.window = (int(r0), int(c0))
+        sub = StokesImage(image.S[r0:r1, c0:c1], image.mask[r0:r1, c0:c1],
+                          image.material_index[r0:r1, c0:c1], image.face_index[r0:r1, c0:c1])
+        self.s0 = s0[r0:r1, c0:c1]
+        self.signal = signal[r0:r1, c0:c1]
+        self.dop = sub.dop(self.threshold)
+        self.aop = sub.aop_deg(self.threshold)
         self.value_scale = (float(np.percentile(self.s0[self.signal], value_percentile))
                             if self.signal.any() else 0.0)
 
@@ -296,7 +317,7 @@ def intensity_pixels(image: StokesImage | Products, value_percentile: float = 99
     vmax = p.value_scale or 1.0
     s0 = _resize(np.asarray(p.s0, np.float64), lay.reduce, lay.enlarge, average=True)
     lay.panel(apply_linear(s0, "gray", 0.0, vmax), _title(p.image, "intensity S0"),
-              "S0 (sr-1 per unit irradiance)")
+              "S0 (sr-1 per unit irradiance)", p.window, fill=INK)
     ramp = apply_linear(np.linspace(0.0, 1.0, 256), "gray", 0.0, 1.0)
     lay.colour_bar(ramp, [(f, _fmt(f * vmax)) for f in (0.0, 0.25, 0.5, 0.75, 1.0)])
     return lay.canvas.px, f"S0 0..{vmax:.6g} (grey, saturating above)"
@@ -310,7 +331,8 @@ def dop_pixels(image: StokesImage | Products, s0_threshold: float | None = None,
     dop = _resize(p.dop, lay.reduce, lay.enlarge, average=False)
     sig = _resize(p.signal, lay.reduce, lay.enlarge, average=False)
     rgb = _masked(apply_linear(dop, "viridis", 0.0, vmax), [(~sig, BACKGROUND)])
-    lay.panel(rgb, _title(p.image, "DOP"), "DOP (degree of linear polarization)")
+    lay.panel(rgb, _title(p.image, "DOP"), "DOP (degree of linear polarization)", p.window,
+              fill=BACKGROUND)
     ramp = apply_linear(np.linspace(0.0, vmax, 256), "viridis", 0.0, vmax)
     below = lay.colour_bar(ramp, [(f, _fmt(f * vmax)) for f in (0.0, 0.25, 0.5, 0.75, 1.0)])
     lay.swatches(below, [(BACKGROUND, "no signal")])
@@ -327,7 +349,8 @@ def aop_pixels(image: StokesImage | Products,
     undefined = np.isnan(aop)
     rgb = _masked(apply_cyclic(aop, "twilight", -90.0, 90.0),
                   [(undefined & sig, UNPOLARIZED), (~sig, BACKGROUND)])
-    lay.panel(rgb, _title(p.image, "AoP"), "AoP (deg, counter-clockwise from image right)")
+    lay.panel(rgb, _title(p.image, "AoP"), "AoP (deg, counter-clockwise from image right)",
+              p.window, fill=BACKGROUND)
     ramp = apply_cyclic(np.linspace(-90.0, 90.0, 257)[:-1], "twilight", -90.0, 90.0)
     below = lay.colour_bar(ramp, [((a + 90.0) / 180.0, f"{a:d}°")
                                   for a in (-90, -45, 0, 45, 90)])
@@ -341,7 +364,8 @@ def fusion_pixels(image: StokesImage | Products, value_percentile: float = 99.5,
     p = _products(image, value_percentile, s0_threshold)
     lay = _Layout(p.image)
     rgb = _resize(p.fusion_rgb(), lay.reduce, lay.enlarge, average=False)
-    lay.panel(rgb, _title(p.image, "fusion"), "hue AoP, saturation DOP, value S0")
+    lay.panel(rgb, _title(p.image, "fusion"), "hue AoP, saturation DOP, value S0", p.window,
+              fill=INK)
     c, s = lay.canvas, lay.s
     kw, kh = 60 * s, 40 * s
     left, top = lay.margin_left + 4 * 6 * s, lay.top + lay.line
@@ -375,8 +399,8 @@ def write_previews(image: StokesImage, out_dir: str | os.PathLike[str], stem: st
               "fusion": fusion_pixels}
     titles = {"intensity": "intensity S0", "dop": "DOP", "aop": "AoP", "fusion": "fusion"}
     out = Path(out_dir)
-    paths: dict[str, Path] = {}
-    for name in which:
+
+    def one(name: str) -> Path:
         path = out / f"{stem}_{name}.png"
         px, scale = makers[name](products)
         data = encode_png(px, level=PNG_LEVEL, text={
@@ -387,5 +411,12 @@ def write_previews(image: StokesImage, out_dir: str | os.PathLike[str], stem: st
                 tmp.write_bytes(data)
         except OSError as err:
             raise LeopolError(f"cannot write the preview {str(path)!r}: {err}") from None
-        paths[name] = path
-    return paths
+        return path
+
+    # numpy's array loops and zlib release the GIL: the previews are drawn side by side
+    workers = max(1, min(len(which), os.cpu_count() or 1, 4))
+    if workers == 1:
+        return {name: one(name) for name in which}
+    with ThreadPoolExecutor(max_workers=workers, thread_name_prefix="leopol-preview") as pool:
+        futures = {name: pool.submit(one, name) for name in which}
+        return {name: f.result() for name, f in futures.items()}

@@ -148,6 +148,38 @@ def _export_scene(bpy, path: Path) -> None:
     path.with_suffix(".json").write_text(json.dumps(info))
 
 
+#: Functions the operator calls for its files, timed inside it by wrapping the module
+#: attribute (the operator imports them when it runs); absent ones are not timed.
+FILE_WRITERS = (("leopol_addon.io.previews", "write_previews", "previews"),
+                ("leopol_addon.io.exr_numpy", "write_stokes_exr_any", "exr"),
+                ("leopol_addon.io.render_report", "write_render_report", "report"))
+
+
+def _instrument(package: str) -> dict[str, float]:
+    """Wrap :data:`FILE_WRITERS` of the add-on ``package`` to add their wall seconds into the
+    returned dict (reset it between renders)."""
+    import functools
+    import importlib
+
+    spent: dict[str, float] = {}
+    for module, name, label in FILE_WRITERS:
+        try:
+            mod = importlib.import_module(f"{package}.{module}")
+            original = getattr(mod, name)
+        except (ImportError, AttributeError):
+            continue
+
+        def wrapped(*a, _original=original, _label=label, **kw):
+            t0 = time.perf_counter()
+            try:
+                return _original(*a, **kw)
+            finally:
+                spent[_label] = spent.get(_label, 0.0) + time.perf_counter() - t0
+
+        setattr(mod, name, functools.wraps(original)(wrapped))
+    return spent
+
+
 def worker(args: argparse.Namespace) -> int:
     """Inside a fresh Blender process: enable the add-on, run the plan, write the results."""
     t_process = time.perf_counter()
@@ -174,12 +206,14 @@ def worker(args: argparse.Namespace) -> int:
                "renders": [], "ignored_options": []}
     if plan.get("export"):
         _export_scene(bpy, out / "scene")
+    spent = _instrument("leopol")
     for item in plan["renders"]:
         opts = {k: v for k, v in item["options"].items() if k in known}
         results["ignored_options"] += sorted(set(item["options"]) - set(opts))
         for i in range(item["repeats"]):
             folder = out / item["key"] / str(i)
             t_unix = time.time()
+            spent.clear()
             t0 = time.perf_counter()
             status = op(output_dir=str(folder), **opts)
             wall = time.perf_counter() - t0
@@ -187,6 +221,7 @@ def worker(args: argparse.Namespace) -> int:
                 "label": item["label"], "key": item["key"], "index": i, "wall_s": wall,
                 "status": sorted(status), "summary": _summary_after(bpy, t_unix, folder),
                 "exr": str(next(iter(sorted(folder.glob("*.exr"))), "")),
+                "file_writers_s": dict(spent),
             })
             print(f"bench_e2e worker [{args.runner}] {item['label']} #{i}: {wall:.3f} s",
                   flush=True)
@@ -354,6 +389,10 @@ def summarise(res: dict, order: list[str]) -> dict:
             "warm_wall_s": _median([r["wall_s"] for r in warm]),
             "warm_walls_s": [r["wall_s"] for r in warm],
             "warm_stages": {k: _median([s[k] for s in stages]) for k in stages[0]},
+            "warm_file_writers": {k: _median([r["file_writers_s"].get(k, float("nan"))
+                                              for r in warm])
+                                  for k in sorted({k for r in warm
+                                                   for k in r.get("file_writers_s", {})})},
             "backend": rs[0]["summary"].get("backend"), "exr": rs[0]["exr"],
             "fidelity": rs[0]["summary"].get("fidelity"),
             "rays": rs[0]["summary"].get("rays_total"),
@@ -531,6 +570,13 @@ def write_md(report: dict, path: Path) -> str:
                     f"{st['bvh']:.3f} | {st['cast']:.3f} | {st['shade']:.3f} | "
                     f"{st['files']:.3f} | {st['load']:.3f} | "
                     f"{s.get('s0_rms_rel', float('nan')):.4f} |")
+        for runner, r in entry["runners"].items():
+            fw = r["samplings"][next(iter(SAMPLINGS))].get("warm_file_writers", {})
+            if fw:
+                lines.append(f"- {runner}: inside the operator's 'files' ("
+                             f"{next(iter(SAMPLINGS))}, warm): " + ", ".join(
+                                 f"{k} {v * 1e3:.0f} ms" for k, v in fw.items())
+                             + " (EXR: every EXR written, the Blender 3.4 companion included)")
         pc = entry["previews"]
         lines += ["", "Inside 'files', on this image in the bench's Python: four previews "
                       f"{pc['previews_s'] * 1e3:.0f} ms wall ({pc['previews_cpu_s'] * 1e3:.0f} ms "

@@ -33,8 +33,7 @@ Usage (from the checkout root; ``make dist``'s wheels are downloaded once into `
     .venv/bin/python bench/bench_e2e.py [--repeats 5] [--runners bpy,blender34]
         [--scenes sample,subpixel] [--quick]
 
-``--quick`` (a smoke test on a loaded machine): 2 repeats, a 4×4 leopol reference, a 128-spp
-Mitsuba reference. Writes ``bench/results/e2e.{md,json,png}`` (``--out`` to change the folder).
+``--quick`` (a smoke test on a loaded machine): at most 2 repeats, a 256-spp Mitsuba reference. Writes ``bench/results/e2e.{md,json,png}`` (``--out`` to change the folder).
 The same file is the worker run inside each Blender (``--worker``, internal).
 """
 
@@ -449,9 +448,8 @@ def orchestrate(args: argparse.Namespace) -> int:
         for label in list(SAMPLINGS):
             if label not in chosen:
                 del SAMPLINGS[label]
-    ref_label, ref_opts = ("reference 4x4", {"samples": 4, "adaptive": False}) if args.quick \
-        else REFERENCE
-    ref_spp = 128 if args.quick else args.mitsuba_ref_spp
+    ref_label, ref_opts = REFERENCE
+    ref_spp = 256 if args.quick else args.mitsuba_ref_spp
     order = list(SAMPLINGS)
     runners = [r for r in args.runners.split(",") if r]
     scenes = [s for s in args.scenes.split(",") if s]

@@ -100,22 +100,32 @@ def lut(name: str) -> NDArray[np.uint8]:
         raise KeyError(f"unknown colour map {name!r} (known: {sorted(LUTS)})") from None
 
 
-def apply_linear(values: ArrayLike, name: str, vmin: float, vmax: float) -> NDArray[np.uint8]:
-    """(..., 3) uint8 colours of ``values`` on a linear map: vmin → entry 0, vmax → entry 255,
-    clipped outside; NaN → entry 0 (mask it yourself)."""
+def linear_index(values: ArrayLike, vmin: float, vmax: float) -> NDArray[np.intp]:
+    """Table entries of ``values`` on a linear map: vmin → 0, vmax → 255 (rounded), clipped
+    outside; NaN → 0 (mask it yourself)."""
     v = np.asarray(values, dtype=np.float32)
     span = float(vmax) - float(vmin)
     scale = np.float32(255.0 / span if span > 0 else 0.0)
     idx = np.atleast_1d((v - np.float32(vmin)) * scale + np.float32(0.5))
     np.clip(idx, 0.0, 255.0, out=idx)  # NaN stays NaN ...
     idx[np.isnan(idx)] = 0.0  # ... and goes to entry 0
-    return lut(name)[idx.astype(np.uint8).reshape(v.shape)]
+    return idx.astype(np.intp).reshape(v.shape)
 
 
-def apply_cyclic(values: ArrayLike, name: str, vmin: float, vmax: float) -> NDArray[np.uint8]:
-    """(..., 3) uint8 colours of ``values`` on a cyclic map of period vmax − vmin: vmin and
-    vmax give entry 0, so one orientation has one colour; NaN → entry 0 (mask it yourself)."""
+def cyclic_index(values: ArrayLike, vmin: float, vmax: float) -> NDArray[np.intp]:
+    """Table entries of ``values`` on a cyclic map of period vmax − vmin (vmin and vmax give
+    entry 0, so one orientation has one colour); NaN → 0 (mask it yourself)."""
     v = np.asarray(values, dtype=np.float64)
     idx = np.atleast_1d(np.floor((v - float(vmin)) * (256.0 / (float(vmax) - float(vmin))) + 0.5))
     idx[np.isnan(idx)] = 0.0
-    return lut(name)[np.mod(idx, 256.0).astype(np.intp).reshape(v.shape)]
+    return np.mod(idx, 256.0).astype(np.intp).reshape(v.shape)
+
+
+def apply_linear(values: ArrayLike, name: str, vmin: float, vmax: float) -> NDArray[np.uint8]:
+    """(..., 3) uint8 colours of ``values`` on linear map ``name`` (:func:`linear_index`)."""
+    return lut(name)[linear_index(values, vmin, vmax)]
+
+
+def apply_cyclic(values: ArrayLike, name: str, vmin: float, vmax: float) -> NDArray[np.uint8]:
+    """(..., 3) uint8 colours of ``values`` on cyclic map ``name`` (:func:`cyclic_index`)."""
+    return lut(name)[cyclic_index(values, vmin, vmax)]

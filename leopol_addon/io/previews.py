@@ -34,7 +34,7 @@ from .. import __version__
 from ..errors import LeopolError
 from ..imaging.image import StokesImage
 from .atomic import atomic_write
-from .colormaps import apply_cyclic, apply_linear
+from .colormaps import apply_cyclic, apply_linear, cyclic_index, linear_index, lut
 from .png import encode_png
 
 MAX_PREVIEW_PX = 1024
@@ -97,8 +97,8 @@ class _Canvas:
 
     def __init__(self, height: int, width: int, scale: int) -> None:
         self.px = np.empty((height, width, 3), np.uint8)
-        self.px[...] = PAPER
         self.s = scale
+        self.fill(0, 0, height, width, PAPER)
 
     def blit(self, top: int, left: int, rgb: NDArray[np.uint8]) -> None:
         h, w = rgb.shape[:2]
@@ -108,7 +108,9 @@ class _Canvas:
             self.px[top:top + h2, left:left + w2] = rgb[:h2, :w2]
 
     def fill(self, top: int, left: int, h: int, w: int, colour) -> None:
-        self.px[max(top, 0):max(top + h, 0), max(left, 0):max(left + w, 0)] = colour
+        region = self.px[max(top, 0):max(top + h, 0), max(left, 0):max(left + w, 0)]
+        # a grey is one byte value: a scalar fill is a memset, a colour tuple a strided loop
+        region[...] = colour[0] if colour[0] == colour[1] == colour[2] else colour
 
     def text(self, top: int, left: int, text: str, colour=INK, anchor: str = "left") -> int:
         """Draw ``text`` with its top at ``top``; anchor 'left', 'centre' or 'right' of
@@ -233,11 +235,15 @@ def panel_box(image: StokesImage) -> tuple[int, int, int, int]:
     return lay.top, lay.left, lay.h, lay.w
 
 
-def _masked(rgb: NDArray[np.uint8], masks: list[tuple[NDArray[np.bool_], tuple]]) -> NDArray:
-    out = np.array(rgb, copy=True)
-    for m, colour in masks:
-        out[m] = colour
-    return out
+def _coloured(index: NDArray[np.intp], name: str,
+              masks: list[tuple[NDArray[np.bool_], tuple]]) -> NDArray[np.uint8]:
+    """Colours of table entries ``index`` of map ``name``; where a mask is True, its colour
+    instead (later masks win), in one gather from the table extended by the mask colours."""
+    table = np.concatenate([lut(name), np.array([c for _, c in masks], np.uint8)
+                            .reshape(-1, 3)])
+    for i, (m, _) in enumerate(masks):
+        index = np.where(m, 256 + i, index)
+    return table[index]
 
 
 # --------------------------------------------------------------------------- the four previews
@@ -330,7 +336,7 @@ def dop_pixels(image: StokesImage | Products, s0_threshold: float | None = None,
     lay = _Layout(p.image)
     dop = _resize(p.dop, lay.reduce, lay.enlarge, average=False)
     sig = _resize(p.signal, lay.reduce, lay.enlarge, average=False)
-    rgb = _masked(apply_linear(dop, "viridis", 0.0, vmax), [(~sig, BACKGROUND)])
+    rgb = _coloured(linear_index(dop, 0.0, vmax), "viridis", [(~sig, BACKGROUND)])
     lay.panel(rgb, _title(p.image, "DOP"), "DOP (degree of linear polarization)", p.window,
               fill=BACKGROUND)
     ramp = apply_linear(np.linspace(0.0, vmax, 256), "viridis", 0.0, vmax)
@@ -347,8 +353,8 @@ def aop_pixels(image: StokesImage | Products,
     aop = _resize(p.aop, lay.reduce, lay.enlarge, average=False)
     sig = _resize(p.signal, lay.reduce, lay.enlarge, average=False)
     undefined = np.isnan(aop)
-    rgb = _masked(apply_cyclic(aop, "twilight", -90.0, 90.0),
-                  [(undefined & sig, UNPOLARIZED), (~sig, BACKGROUND)])
+    rgb = _coloured(cyclic_index(aop, -90.0, 90.0), "twilight",
+                    [(undefined & sig, UNPOLARIZED), (~sig, BACKGROUND)])
     lay.panel(rgb, _title(p.image, "AoP"), "AoP (deg, counter-clockwise from image right)",
               p.window, fill=BACKGROUND)
     ramp = apply_cyclic(np.linspace(-90.0, 90.0, 257)[:-1], "twilight", -90.0, 90.0)

@@ -33,7 +33,8 @@ Usage (from the checkout root; ``make dist``'s wheels are downloaded once into `
     .venv/bin/python bench/bench_e2e.py [--repeats 5] [--runners bpy,blender34]
         [--scenes sample,subpixel] [--quick]
 
-``--quick`` (a smoke test on a loaded machine): at most 2 repeats, a 256-spp Mitsuba reference. Writes ``bench/results/e2e.{md,json,png}`` (``--out`` to change the folder).
+``--quick`` (a smoke test on a loaded machine): at most 2 repeats, a 256-spp Mitsuba
+reference. Writes ``bench/results/e2e.{md,json,png}`` (``--out`` to change the folder).
 The same file is the worker run inside each Blender (``--worker``, internal).
 """
 
@@ -453,8 +454,10 @@ def orchestrate(args: argparse.Namespace) -> int:
     order = list(SAMPLINGS)
     runners = [r for r in args.runners.split(",") if r]
     scenes = [s for s in args.scenes.split(",") if s]
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     report: dict = {"machine": f"{platform.machine()}, {os.cpu_count()} cores, "
-                               f"Python {platform.python_version()}",
+                               f"Python {platform.python_version()}, load average {load:.1f} "
+                               "at the start" + (" (--quick)" if args.quick else ""),
                     "repeats": repeats, "reference": ref_label, "scenes": {}}
     with tempfile.TemporaryDirectory(prefix="leopol_e2e_") as tmp_s:
         tmp = Path(tmp_s)
@@ -609,6 +612,8 @@ def write_md(report: dict, path: Path) -> str:
 
 
 def plot(report: dict, path: Path) -> None:
+    """Stacked warm stages per runner and sampling (linear seconds), the warm wall time, the
+    first render (▼, its value written where it leaves the chart) and Mitsuba's 16-spp time."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -616,34 +621,38 @@ def plot(report: dict, path: Path) -> None:
 
     stages = ("read", "bvh", "cast", "shade", "files", "load")
     scenes = list(report["scenes"])
-    fig, axes = plt.subplots(1, len(scenes), figsize=(6.5 * len(scenes), 4.8), squeeze=False)
+    fig, axes = plt.subplots(1, len(scenes), figsize=(6.5 * len(scenes), 5.2), squeeze=False)
     for ax, scene in zip(axes[0], scenes, strict=True):
         entry = report["scenes"][scene]
-        labels, x = [], 0
-        for runner, r in entry["runners"].items():
-            for label, s in r["samplings"].items():
-                if label not in SAMPLINGS:
-                    continue
-                bottom = 0.0
-                for i, st in enumerate(stages):
-                    v = s["warm_stages"][st]
-                    v = 0.0 if v != v else v
-                    ax.bar(x, v, bottom=bottom, color=f"C{i}",
-                           label=st if x == 0 else None)
-                    bottom += v
-                ax.plot([x], [s["warm_wall_s"]], "k_", ms=18)
-                ax.plot([x], [s["first_wall_s"]], "rv")
-                labels.append(f"{runner}\n{label}")
-                x += 1
-        for row in entry.get("mitsuba", {}).get("rows", []):
-            if row["spp"] == 16:
-                ax.axhline(row["time_s"], color="k", ls="--", lw=1,
-                           label="Mitsuba 16 spp render")
+        m16 = [r["time_s"] for r in entry.get("mitsuba", {}).get("rows", []) if r["spp"] == 16]
+        cells = [(runner, label, s) for runner, r in entry["runners"].items()
+                 for label, s in r["samplings"].items() if label in SAMPLINGS]
+        sums = [sum(v for v in s["warm_stages"].values() if v == v) - s["warm_stages"]["core"]
+                - s["warm_stages"]["operator"] for _, _, s in cells]
+        top = 1.15 * max([s["warm_wall_s"] for _, _, s in cells] + m16 + sums)
+        labels = []
+        for x, (runner, label, s) in enumerate(cells):
+            bottom = 0.0
+            for i, st in enumerate(stages):
+                v = s["warm_stages"][st]
+                v = 0.0 if v != v else v
+                ax.bar(x, v, bottom=bottom, color=f"C{i}", label=st if x == 0 else None)
+                bottom += v
+            ax.plot([x], [s["warm_wall_s"]], "k_", ms=18, label="warm wall" if x == 0 else None)
+            first = s["first_wall_s"]
+            ax.plot([x], [min(first, 0.97 * top)], "rv",
+                    label="first render" if x == 0 else None)
+            if first > 0.97 * top:
+                ax.annotate(f"{first:.1f} s", (x, 0.97 * top), textcoords="offset points",
+                            xytext=(6, -3), fontsize=7, color="r")
+            labels.append(f"{runner}\n{label}")
+        for t in m16:
+            ax.axhline(t, color="k", ls="--", lw=1, label="Mitsuba 16 spp render")
+        ax.set_ylim(0, top)
         ax.set_xticks(range(len(labels)), labels, fontsize=7, rotation=60)
-        ax.set_ylabel("seconds (bars: warm stages; —: warm wall; ▼: first render)")
-        ax.set_yscale("log")
-        ax.set_title(scene)
-        ax.legend(fontsize=7)
+        ax.set_ylabel("seconds (operator stages, warm medians)")
+        ax.set_title(f"{scene} (512², stages may overlap in time)")
+    axes[0][0].legend(fontsize=7, ncol=9, loc="upper left", bbox_to_anchor=(0.0, -0.32))
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)

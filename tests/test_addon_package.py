@@ -120,7 +120,7 @@ scene = rtcore_scene.EmbreeScene()
 mesh_construction.TriangleMesh(scene, np.array([[[0, 0, 0], [1, 0, 0], [0, 1, 0]]], np.float32))
 hits = scene.run(np.array([[0.2, 0.2, 1.0], [2.0, 2.0, 1.0]], np.float32),
                  np.array([[0, 0, -1.0], [0, 0, -1.0]], np.float32))
-print(list(hits))
+print([int(h) for h in hits])
 """
 
 

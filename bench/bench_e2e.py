@@ -558,6 +558,11 @@ def write_md(report: dict, path: Path) -> str:
              ""]
     for scene, entry in report["scenes"].items():
         lines += [f"## {scene}", ""]
+        for runner, r in entry["runners"].items():
+            if r.get("ignored_options"):
+                lines += [f"**Warning**: the {runner} operator has no option(s) "
+                          f"{r['ignored_options']}: those samplings used the scene's settings.",
+                          ""]
         m = entry.get("mitsuba")
         lines += ["| runner | sampling | caster | first wall (s) | warm wall (s) | read | BVH | "
                   "cast | shade | files | load | S0 RMS rel |",
@@ -571,6 +576,14 @@ def write_md(report: dict, path: Path) -> str:
                     f"{st['bvh']:.3f} | {st['cast']:.3f} | {st['shade']:.3f} | "
                     f"{st['files']:.3f} | {st['load']:.3f} | "
                     f"{s.get('s0_rms_rel', float('nan')):.4f} |")
+        lines.append("")
+        for runner, r in entry["runners"].items():
+            first = r["samplings"][next(iter(SAMPLINGS))]["first_stages"]
+            lines.append(f"- {runner}: add-on ready {r['addon_ready_s']:.2f} s after the process "
+                         f"started; its first render ({next(iter(SAMPLINGS))}) by stage: "
+                         + ", ".join(f"{k} {first[k]:.3f}" for k in
+                                     ("read", "bvh", "cast", "shade", "files", "load"))
+                         + " s")
         for runner, r in entry["runners"].items():
             fw = r["samplings"][next(iter(SAMPLINGS))].get("warm_file_writers", {})
             if fw:

@@ -432,11 +432,8 @@ def previews_cost(exr: str, repeats: int) -> dict:
 
 
 def orchestrate(args: argparse.Namespace) -> int:
-    import numpy as np
-
     from bench.bench_speed_accuracy import errors
 
-    sys.path.insert(0, str(ROOT))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     repeats = min(2, args.repeats) if args.quick else args.repeats
@@ -508,7 +505,6 @@ def orchestrate(args: argparse.Namespace) -> int:
         plot(report, out / "e2e.png")
     except ImportError:
         pass
-    del np
     return 0
 
 
@@ -599,7 +595,9 @@ def write_md(report: dict, path: Path) -> str:
                   + ".", ""]
         if m:
             lines += [f"Mitsuba 3 ({m['variant']}, {m['triangles']} triangles, {m['view']}; "
-                      f"reference {m['ref_spp']} spp):", "",
+                      f"reference {m['ref_spp']} spp; leopol's diffuse term "
+                      f"{'on: Mitsuba lacks it' if m['use_diffuse'] else 'off, as in Mitsuba'}):",
+                      "",
                       "| spp | render (ms) | scene build (ms) | S0 RMS rel |", "|---|---|---|---|"]
             for row in m["rows"]:
                 lines.append(f"| {row['spp']} | {row['time_s'] * 1e3:.1f} | "

@@ -525,15 +525,33 @@ def targets(report: dict) -> dict:
                       and v.get("s0_rms_rel", 1e9) <= m16["s0_rms_rel"]]
                 if ok:
                     lab, v = min(ok, key=lambda kv: kv[1]["warm_wall_s"])
+                    t_at = mitsuba_time_at(entry["mitsuba"]["rows"], v["s0_rms_rel"])
                     row.update(equal_label=lab, equal_warm_s=v["warm_wall_s"],
                                equal_s0=v["s0_rms_rel"],
-                               over_mitsuba16=v["warm_wall_s"] / m16["time_s"])
+                               over_mitsuba16=v["warm_wall_s"] / m16["time_s"],
+                               mitsuba_at_equal_s=t_at,
+                               over_mitsuba_at_equal=v["warm_wall_s"] / t_at)
                 else:
                     row.update(equal_label=None, over_mitsuba16=float("nan"))
                 row["mitsuba16_s"] = m16["time_s"]
                 row["mitsuba16_s0"] = m16["s0_rms_rel"]
             out[f"{scene}/{runner}"] = row
     return out
+
+
+def mitsuba_time_at(rows: list[dict], s0_error: float) -> float:
+    """Mitsuba's render time at S0 error ``s0_error``: log–log interpolation along its spp
+    rows (extended along the nearest segment beyond them), as bench_speed_accuracy does."""
+    import numpy as np
+
+    rs = sorted(rows, key=lambda r: r["s0_rms_rel"])
+    e = np.log([r["s0_rms_rel"] for r in rs])
+    t = np.log([r["time_s"] for r in rs])
+    x = np.log(s0_error)
+    i = 0 if x < e[0] else (len(e) - 2 if x > e[-1] else
+                            int(np.clip(np.searchsorted(e, x) - 1, 0, len(e) - 2)))
+    slope = (t[i + 1] - t[i]) / (e[i + 1] - e[i])
+    return float(np.exp(t[i] + slope * (x - e[i])))
 
 
 def _ok(value: float, limit: float) -> str:
@@ -605,8 +623,9 @@ def write_md(report: dict, path: Path) -> str:
             lines.append("")
     lines += ["## Targets", "",
               "| scene / runner | first / warm (≤ 1.5) | files / warm (≤ 15 %) | equal-accuracy "
-              "sampling | leopol warm (s) | Mitsuba 16 spp (s) | ratio (≤ 1, goal 0.5) |",
-              "|---|---|---|---|---|---|---|"]
+              "sampling | leopol warm (s) | Mitsuba 16 spp (s) | ratio (≤ 1, goal 0.5) | "
+              "Mitsuba at leopol's S0 error (s) | ratio to that |",
+              "|---|---|---|---|---|---|---|---|---|"]
     for key, t in report["targets"].items():
         ratio = t.get("over_mitsuba16", float("nan"))
         lines.append(
@@ -614,9 +633,14 @@ def write_md(report: dict, path: Path) -> str:
             f"{100 * t['files_fraction']:.0f} % ({_ok(t['files_fraction'], 0.15)}) | "
             f"{t.get('equal_label') or 'none reached Mitsuba 16 spp'} | "
             f"{t.get('equal_warm_s', float('nan')):.3f} | "
-            f"{t.get('mitsuba16_s', float('nan')):.3f} | {ratio:.2f} ({_ok(ratio, 1.0)}) |")
+            f"{t.get('mitsuba16_s', float('nan')):.3f} | {ratio:.2f} ({_ok(ratio, 1.0)}) | "
+            f"{t.get('mitsuba_at_equal_s', float('nan')):.3f} | "
+            f"{t.get('over_mitsuba_at_equal', float('nan')):.2f} |")
     lines += ["", f"first / warm and files / warm are for '{next(iter(SAMPLINGS))}' (the first "
-              "render of the process).", "", "![e2e](e2e.png)", ""]
+              "render of the process). Equal accuracy: the cheapest leopol sampling (warm) whose "
+              "S0 error is at most Mitsuba's at 16 spp; the last two columns compare it with "
+              "Mitsuba's time interpolated (log–log over 4/16/64 spp) to leopol's own error.",
+              "", "![e2e](e2e.png)", ""]
     text = "\n".join(lines)
     path.write_text(text, encoding="utf-8")
     return text

@@ -351,8 +351,9 @@ def _import_embreex():
     Embree 3 and Embree 4 export the same unversioned symbols (``rtcIntersect1`` ...). Debian's
     Blender 3.4 links ``libembree3``, which sits in the process's global symbol scope, so
     embreex's modules would bind to Embree 3 and crash in the first query (measured: SIGSEGV
-    in ``EmbreeScene.run``). Where a ``libembree3`` is mapped, the modules are loaded with
-    ``RTLD_DEEPBIND`` so they resolve against their own ``libembree4`` first."""
+    in ``EmbreeScene.run``). Where an Embree library other than embreex's own is mapped (a
+    distribution's Blender links it), the modules are loaded with ``RTLD_DEEPBIND`` so they
+    resolve against their own ``libembree4`` first."""
     import os
     import sys
 
@@ -361,10 +362,10 @@ def _import_embreex():
     if flags is not None and deep and "embreex.rtcore_scene" not in sys.modules:
         try:
             with open("/proc/self/maps", encoding="utf-8", errors="replace") as fh:
-                embree3 = "libembree3" in fh.read()
+                other = any("libembree" in line and "embreex.libs" not in line for line in fh)
         except OSError:
-            embree3 = False
-        if embree3:
+            other = False
+        if other:
             sys.setdlopenflags(flags | deep)
             try:
                 from embreex import mesh_construction, rtcore_scene

@@ -9,7 +9,9 @@
   ``leopol/_vendor/``, which the add-on's ``register()`` appends to ``sys.path`` for modules
   that Blender's Python does not have.
 
-The wheels are the exact files listed in ``blender_manifest.toml``; missing ones are fetched
+The wheels are the exact files listed in ``blender_manifest.toml`` (sgp4, OpenEXR, matplotlib
+and its dependencies, and embreex: Embree 4 with its own libembree4/libtbb in ``embreex.libs/``,
+so a Blender user gets the batched caster); missing ones are fetched
 into ``wheels/`` with ``pip download --only-binary=:all: --no-deps --python-version 3.11
 --platform manylinux... name==version`` (CPython 3.11, Linux x86-64, as Blender 4.2–5.0 and
 Debian's Blender 3.4 run). ``blender_ext.py`` ships inside the ``bpy`` wheel and runs with plain

@@ -8,8 +8,10 @@ multilayer image (layers Stokes, DOP, ...); Nuke reads the layer.channel names.
 
 Header: string attributes ``leopol.version``, ``leopol.fidelity``, ``leopol.wavelength_nm``
 ("unknown" when the caller gave none), ``leopol.camera``, ``leopol.light``, ``leopol.model``,
-``leopol.render``, ``leopol.stokes_basis`` (JSON or plain text), and ``leopol.metadata``: the
-image's whole metadata as one JSON string.
+``leopol.render``, ``leopol.stokes_basis``, one ``leopol.<key>`` per other metadata key (JSON
+or plain text), and ``leopol.metadata``: the whole record as one JSON string — all from
+:func:`.metadata.serialise_metadata`, the one serialiser of the JSON report and the Blender
+image's properties too.
 
 Writes are atomic (:func:`leopol_addon.io.atomic.atomic_write`): a failed write leaves no file.
 """
@@ -18,6 +20,7 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Mapping
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -29,6 +32,7 @@ from ..errors import LeopolError
 from ..imaging.image import StokesImage
 from ..optics import stokes as st
 from .atomic import atomic_write
+from .metadata import image_record, serialise_metadata
 
 #: The channel names, in this order.
 CHANNELS = (
@@ -44,18 +48,6 @@ def _openexr():
     except ImportError as err:
         raise LeopolError(f"writing EXR needs the OpenEXR package: {err}") from None
     return OpenEXR
-
-
-def _json(value: Any) -> str:
-    return json.dumps(value, default=_json_default, sort_keys=True)
-
-
-def _json_default(obj: Any) -> Any:
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, np.generic):
-        return obj.item()
-    return str(obj)
 
 
 def stokes_channels(image: StokesImage, s0_threshold: float | None = None
@@ -92,24 +84,11 @@ def stokes_channels(image: StokesImage, s0_threshold: float | None = None
 
 def header_attributes(image: StokesImage, s0_threshold: float | None = None
                       ) -> dict[str, str]:
-    """The leopol string attributes of the EXR header (module docstring)."""
+    """The leopol string attributes of the EXR header (module docstring): the serialised
+    :func:`~.metadata.image_record` of the image's metadata (:mod:`.metadata`)."""
     md = dict(image.metadata)
     md.setdefault("s0_threshold", image.threshold(s0_threshold))
-    render = md.get("render", {})
-    wl = md.get("wavelength_nm")
-    return {
-        "leopol.version": str(md.get("leopol_version", _version())),
-        "leopol.fidelity": str(render.get("fidelity", "unknown")),
-        "leopol.wavelength_nm": "unknown" if wl is None else str(wl),
-        "leopol.camera": _json(md.get("camera", {})),
-        "leopol.light": _json(md.get("light", {})),
-        "leopol.model": _json({"model": md.get("model", {}), "materials":
-                               md.get("materials", [])}),
-        "leopol.render": _json(render),
-        "leopol.stokes_basis": str(md.get("stokes_basis", "camera: x = image right, "
-                                          "y = image up")),
-        "leopol.metadata": _json(md),
-    }
+    return serialise_metadata(image_record(md, _version())).exr_header
 
 
 def _version() -> str:
@@ -149,13 +128,16 @@ def _compression_threads(OpenEXR, threads: int):
 
 def write_stokes_exr(image: StokesImage, path: str | os.PathLike[str],
                      s0_threshold: float | None = None, compression: str = "zip",
-                     threads: int | None = None) -> Path:
+                     threads: int | None = None,
+                     attributes: Mapping[str, str] | None = None) -> Path:
     """Write ``image`` as a multilayer EXR at ``path`` (atomically); return the path.
 
     ``compression``: "zip" (default: smallest files, and with threads the fastest of the
     compressed ones), "zips", "piz", "rle" or "none" (~56 bytes per pixel). ``threads``:
     OpenEXR compression threads (default: the cores this process may use; the library's
-    process-wide pool is widened for the write only). Raises :class:`LeopolError` if the file
+    process-wide pool is widened for the write only). ``attributes``: the leopol header
+    attributes (default :func:`header_attributes`; a job passes its serialised record's
+    ``exr_header``, :func:`.metadata.serialise_metadata`). Raises :class:`LeopolError` if the file
     cannot be written (no file is left behind)."""
     if compression not in COMPRESSIONS:
         raise LeopolError(f"compression must be one of {', '.join(COMPRESSIONS)} "
@@ -167,7 +149,8 @@ def write_stokes_exr(image: StokesImage, path: str | os.PathLike[str],
     channels = stokes_channels(image, s0_threshold)
     header = {"compression": getattr(OpenEXR, COMPRESSIONS[compression]),
               "type": OpenEXR.scanlineimage}
-    header.update(header_attributes(image, s0_threshold))
+    header.update(header_attributes(image, s0_threshold) if attributes is None
+                  else attributes)
     try:
         # The pool first: a File takes its thread count when it is constructed.
         with atomic_write(target) as tmp, \

@@ -23,6 +23,7 @@ import os
 import struct
 import tempfile
 import zlib
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
@@ -139,16 +140,31 @@ def openexr_writes() -> bool:
     return _openexr_writes
 
 
+#: The two EXR writers, by the name recorded in metadata (``exr_writer``).
+OPENEXR_WRITER = "OpenEXR"
+NUMPY_WRITER = "leopol numpy writer"
+
+
+def exr_writer() -> str:
+    """The EXR writer of this Python, chosen once: :data:`OPENEXR_WRITER` where the OpenEXR
+    package writes, else :data:`NUMPY_WRITER` (Debian's Blender 3.4: module docstring).
+    Renders and light curves both write through :func:`write_stokes_exr_any` with it."""
+    return OPENEXR_WRITER if openexr_writes() else NUMPY_WRITER
+
+
 def write_stokes_exr_any(image, path: str | os.PathLike[str],
-                         channel_names: dict[str, str] | None = None) -> tuple[Path, str]:
+                         channel_names: dict[str, str] | None = None,
+                         attributes: Mapping[str, str] | None = None) -> tuple[Path, str]:
     """A Stokes image as leopol's multilayer EXR (the channels and header of
-    :mod:`.exr`) with OpenEXR where it writes, else with :func:`write_exr`; returns
-    (path, writer). ``channel_names`` renames channels (e.g. for Blender's reader)."""
+    :mod:`.exr`) with :func:`exr_writer`'s writer; returns (path, writer name).
+    ``channel_names`` renames channels (e.g. for Blender's reader; always the numpy writer);
+    ``attributes``: the header's leopol attributes (default :func:`.exr.header_attributes`)."""
     from .exr import header_attributes, stokes_channels, write_stokes_exr
 
-    if channel_names is None and openexr_writes():
-        return write_stokes_exr(image, path), "OpenEXR"
+    if channel_names is None and exr_writer() == OPENEXR_WRITER:
+        return write_stokes_exr(image, path, attributes=attributes), OPENEXR_WRITER
     channels = stokes_channels(image)
     if channel_names:
         channels = {channel_names.get(k, k): v for k, v in channels.items()}
-    return write_exr(path, channels, header_attributes(image)), "leopol numpy writer"
+    attrs = header_attributes(image) if attributes is None else dict(attributes)
+    return write_exr(path, channels, attrs), NUMPY_WRITER

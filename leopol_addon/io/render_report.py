@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -21,6 +22,7 @@ import numpy as np
 from ..imaging.image import StokesImage
 from ..optics.stokes import aop_deg, dolp
 from .atomic import atomic_write_text
+from .metadata import jsonable
 
 
 def _stats(S: np.ndarray, hit: np.ndarray, lit: np.ndarray, dop_map: np.ndarray) -> dict:
@@ -37,8 +39,11 @@ def _stats(S: np.ndarray, hit: np.ndarray, lit: np.ndarray, dop_map: np.ndarray)
     }
 
 
-def render_report(image: StokesImage) -> dict[str, Any]:
-    """The report as a JSON-able dict (module docstring)."""
+def render_report(image: StokesImage, record: Mapping[str, Any] | None = None
+                  ) -> dict[str, Any]:
+    """The report as a JSON-able dict (module docstring); ``record``: the job's serialised
+    metadata (:func:`.metadata.serialise_metadata`'s ``report``), stored as ``"record"`` —
+    the same record as the EXR header and the Blender image's properties."""
     S = np.asarray(image.S, dtype=float)
     hit_any = np.asarray(image.mask) > 0
     lit_any = image.signal()
@@ -62,6 +67,7 @@ def render_report(image: StokesImage) -> dict[str, Any]:
         "rays": None if stats is None else {"primary": stats.rays_primary,
                                             "shadow": stats.rays_shadow},
         "metadata": {k: v for k, v in image.metadata.items() if k != "render"},
+        **({} if record is None else {"record": jsonable(record)}),
     }
 
 
@@ -87,11 +93,13 @@ def report_markdown(report: dict[str, Any]) -> str:
 
 
 def write_render_report(image: StokesImage, out_dir: str | os.PathLike[str],
-                        stem: str = "leopol") -> list[Path]:
-    """Write ``<stem>_report.json`` and ``<stem>_report.md`` (atomically); return the paths."""
-    report = render_report(image)
+                        stem: str = "leopol", record: Mapping[str, Any] | None = None
+                        ) -> list[Path]:
+    """Write ``<stem>_report.json`` (strict JSON) and ``<stem>_report.md`` (atomically, into
+    ``out_dir`` — a job's staging folder, :mod:`.transaction`); return the paths."""
+    report = jsonable(render_report(image, record))
     out = Path(out_dir)
     paths = [out / f"{stem}_report.json", out / f"{stem}_report.md"]
-    atomic_write_text(paths[0], json.dumps(report, indent=2, default=str))
+    atomic_write_text(paths[0], json.dumps(report, indent=2, allow_nan=False))
     atomic_write_text(paths[1], report_markdown(report))
     return paths

@@ -293,14 +293,9 @@ class OutputTransaction:
         if self.nested:
             return False
         if exc_type is None:
-            try:
-                self.commit()
-            except OSError as err:
-                self._abort()
-                raise LeopolError(self._io_message(err)) from None
-            except BaseException:
-                self._abort()
-                raise
+            self.commit()
+            return False
+        if self._done:
             return False
         self._abort()
         if isinstance(exc, OSError):
@@ -318,6 +313,18 @@ class OutputTransaction:
             return []
         if self._done:
             return self.files
+        try:
+            return self._commit()
+        except OSError as err:
+            self._abort()
+            raise LeopolError(self._io_message(err)) from None
+        except BaseException:
+            self._abort()
+            raise
+        finally:
+            self._done = True
+
+    def _commit(self) -> list[Path]:
         staging = self.staging
         entries = sorted((e for e in staging.iterdir() if not e.name.startswith(".")),
                          key=lambda e: e.name)
@@ -352,7 +359,6 @@ class OutputTransaction:
                     pass
             raise
         self.files = [self.out_dir / name for name in moved]
-        self._done = True
         self._remove_staging()
         return self.files
 

@@ -3,7 +3,9 @@
 Each sub-system contributes its commands through a module with ``register(subparsers)``;
 that function adds sub-parsers whose ``func`` default takes the parsed ``argparse.Namespace``
 and returns an exit status. :class:`~leopol_addon.errors.LeopolError` becomes a one-line
-message on stderr and exit status 2 (the same status argparse uses for bad flags).
+message on stderr and exit status 2 (the same status argparse uses for bad flags); SIGINT
+(``KeyboardInterrupt``) the line ``leopol: interrupted`` and exit status 130, with nothing of
+the job left visible (every writer goes through :mod:`.io.transaction`).
 """
 
 from __future__ import annotations
@@ -37,10 +39,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
     try:
+        args = build_parser().parse_args(argv)
         return int(args.func(args) or 0)
     except LeopolError as err:
         print(f"leopol: error: {err}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:  # SIGINT: the output transaction has removed its files
+        print("leopol: interrupted", file=sys.stderr)
+        return 130

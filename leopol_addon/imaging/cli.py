@@ -16,13 +16,11 @@ and mean DOP (raw and corrected) over valid pixels.
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import LeopolError
-from ..io.atomic import atomic_write_text
 from ..optics.stokes import stokes_from_polarizers
 from .image import StokesImage
 from .measured import SensorModel, analyse_frames, simulate_frames
@@ -73,8 +71,12 @@ def _frames_from_exr(path: Path) -> list[np.ndarray]:
 
 
 def cmd_polarimetry(args: argparse.Namespace) -> int:
+    from ..io.transaction import check_name, check_output_dir
+
     if (args.frames is None) == (args.from_exr is None):
         raise LeopolError("give either --frames I0 I45 I90 I135 or --from-exr FILE")
+    check_output_dir(args.out, "--out")  # before any work (io.transaction)
+    check_name(args.stem, "--stem")
     frames = (_frames_from_exr(args.from_exr) if args.from_exr is not None
               else [load_frame(Path(p)) for p in args.frames])
     sensor = None
@@ -103,17 +105,12 @@ def cmd_polarimetry(args: argparse.Namespace) -> int:
             {"gain_e_per_adu": sensor.gain, "read_noise_e": sensor.read_noise_e,
              "full_well_adu": sensor.full_well_adu}, "snr_min": args.snr_min,
             "simulated_photons": args.photons}
-    out = Path(args.out)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        raise LeopolError(f"cannot create the output folder {str(out)!r}: {err}") from None
-    from ..io.exr import write_stokes_exr
+    from ..io.exr_numpy import write_stokes_exr_any
     from ..io.previews import write_previews
+    from ..io.reports import write_json
+    from ..io.transaction import OutputTransaction
 
     raw_image = StokesImage.from_stokes(res.stokes, meta)
-    written = [write_stokes_exr(raw_image, out / f"{args.stem}.exr")]
-    written += write_previews(StokesImage.from_stokes(corrected, meta), out, args.stem).values()
     valid = res.valid
     summary = {
         **meta,
@@ -123,9 +120,12 @@ def cmd_polarimetry(args: argparse.Namespace) -> int:
         "mean_dop_corrected": float(res.dop[valid].mean()) if valid.any() else None,
         "median_snr": float(np.median(res.snr[valid])) if valid.any() else None,
     }
-    summary_path = out / f"{args.stem}.json"
-    atomic_write_text(summary_path, json.dumps(summary, indent=2))
-    written.append(summary_path)
+    # all files together or none (a full disk or an interrupt leaves nothing)
+    with OutputTransaction(args.out, param="--out", kind="polarimetry") as tx:
+        _, writer = write_stokes_exr_any(raw_image, tx.path(f"{args.stem}.exr", "--stem"))
+        write_previews(StokesImage.from_stokes(corrected, meta), tx.staging, args.stem)
+        write_json(tx.path(f"{args.stem}.json", "--stem"), {**summary, "exr_writer": writer})
+    written = tx.files
     for path in written:
         print(f"wrote {path}")
     return 0

@@ -34,6 +34,7 @@ from ..errors import LeopolError
 from ..imaging.lightcurve import LightCurve
 from .atomic import atomic_write_text
 from .reports import _plotting, write_json
+from .transaction import OutputTransaction, check_name
 
 #: Decades below the peak shown on the S0 axis when it is logarithmic.
 LOG_DECADES = 8.0
@@ -141,24 +142,24 @@ def write_light_curve(lc: LightCurve, out_dir: str | Path, *, stem: str = "light
                       visible: Sequence[bool] | None = None, title: str = "",
                       time_label: str = "time (s)", metadata: dict[str, Any] | None = None,
                       plots: bool | None = None) -> dict[str, Path]:
-    """Write ``<stem>.csv``, ``<stem>.json`` and (if plotting) ``<stem>.png`` into ``out_dir``;
-    returns {"csv": ..., "json": ..., "png": ...}. ``seconds`` default: the epoch index."""
-    out = Path(out_dir)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        raise LeopolError(f"output folder {str(out)!r} cannot be created ({err.strerror})") \
-            from None
-    paths: dict[str, Path] = {}
+    """Write ``<stem>.csv``, ``<stem>.json`` and (if plotting) ``<stem>.png`` into ``out_dir``
+    together or not at all (one :class:`~.transaction.OutputTransaction`, joined when
+    ``out_dir`` is an open one's staging folder, e.g. with the frame EXRs); returns {"csv":
+    ..., "json": ..., "png": ...} (final paths). ``seconds`` default: the epoch index."""
+    check_name(stem, "stem")
     header, _ = light_curve_table(lc, leading)
-    paths["csv"] = atomic_write_text(out / f"{stem}.csv", light_curve_csv(lc, leading))
+    csv_text = light_curve_csv(lc, leading)
     plotting, note = _plotting(plots)
-    if plotting is not None:
-        x = np.arange(len(lc), dtype=float) if seconds is None else seconds
-        paths["png"] = plot_light_curve(lc, out / f"{stem}.png", x, visible=visible,
-                                        title=title, time_label=time_label)
-    meta = {"kind": "leopol.lightcurve", "leopol_version": __version__,
-            "columns": header, "plots": note or "written", **lc.info,
-            **(metadata or {}), "files": [p.name for p in paths.values()] + [f"{stem}.json"]}
-    paths["json"] = write_json(out / f"{stem}.json", meta)
-    return paths
+    with OutputTransaction(out_dir, param="out_dir", kind="lightcurve") as tx:
+        out = tx.staging
+        paths: dict[str, Path] = {"csv": atomic_write_text(out / f"{stem}.csv", csv_text)}
+        if plotting is not None:
+            x = np.arange(len(lc), dtype=float) if seconds is None else seconds
+            paths["png"] = plot_light_curve(lc, out / f"{stem}.png", x, visible=visible,
+                                            title=title, time_label=time_label)
+        meta = {"kind": "leopol.lightcurve", "leopol_version": __version__,
+                "columns": header, "plots": note or "written", **lc.info,
+                **(metadata or {}),
+                "files": [p.name for p in paths.values()] + [f"{stem}.json"]}
+        paths["json"] = write_json(out / f"{stem}.json", meta)
+    return {k: tx.final(p) for k, p in paths.items()}

@@ -9,8 +9,10 @@
 
 Units: angles in degrees, BRDF in sr⁻¹, DOP dimensionless, Δ in percent. In CSV a missing value
 is ``nan`` (contrast columns of the reference material; masked contrasts); in JSON it is
-``null``. Every file is written atomically. The Blender operators call the two ``write_*``
-functions; their signatures are part of the project's contract.
+``null``. The files of one report appear together or not at all
+(:class:`~.transaction.OutputTransaction`; ``prefix`` must be a plain visible file name). The
+Blender operators call the two ``write_*`` functions; their signatures are part of the
+project's contract.
 """
 
 from __future__ import annotations
@@ -41,6 +43,7 @@ from ..optics.analysis import (
 from ..optics.pbrdf import PAPER_MODE, PBRDFOptions
 from ..optics.spec import SurfaceOptics
 from .atomic import atomic_write, atomic_write_text
+from .transaction import OutputTransaction, check_name
 
 HEMISPHERE_CSV_COLUMNS = ("material", "theta_i_deg", "theta_r_deg", "phi_r_deg", "dop",
                           "brdf_sr", "aop_deg", "lit")
@@ -210,10 +213,18 @@ def write_hemisphere_files(
     wavelength_nm: float | None = None,
     plots: bool | None = None,
 ) -> list[Path]:
-    """Write the plots, CSV, NPZ and JSON of precomputed maps (see the module docstring)."""
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    """Write the plots, CSV, NPZ and JSON of precomputed maps (see the module docstring), all
+    or none (one :class:`~.transaction.OutputTransaction`); returns the final paths."""
+    check_name(prefix, "prefix")
     plotting, plot_note = _plotting(plots)
+    with OutputTransaction(out_dir, param="out_dir", kind="hemisphere") as tx:
+        paths = _hemisphere_files(maps, tx.staging, prefix, wavelength_nm, plotting, plot_note)
+    return [tx.final(p) for p in paths]
+
+
+def _hemisphere_files(maps: dict[str, list[HemisphereMap]], out: Path, prefix: str,
+                      wavelength_nm: float | None, plotting: Any, plot_note: str | None
+                      ) -> list[Path]:
     paths: list[Path] = []
     for name, mlist in maps.items():
         for quantity in ("dop", "brdf") if plotting else ():
@@ -340,10 +351,18 @@ def write_contrast_files(
     wavelength_nm: float | None = None,
     plots: bool | None = None,
 ) -> list[Path]:
-    """Write the Fig. 4 and Fig. 5 plots, CSV and JSON of a computed contrast result."""
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    """Write the Fig. 4 and Fig. 5 plots, CSV and JSON of a computed contrast result, all or
+    none (one :class:`~.transaction.OutputTransaction`); returns the final paths."""
+    check_name(prefix, "prefix")
     plotting, plot_note = _plotting(plots)
+    with OutputTransaction(out_dir, param="out_dir", kind="contrast") as tx:
+        paths = _contrast_files(result, tx.staging, prefix, wavelength_nm, plotting, plot_note)
+    return [tx.final(p) for p in paths]
+
+
+def _contrast_files(result: ContrastResult, out: Path, prefix: str,
+                    wavelength_nm: float | None, plotting: Any, plot_note: str | None
+                    ) -> list[Path]:
     paths: list[Path] = []
     if plotting:
         paths += [

@@ -216,6 +216,7 @@ class OutputTransaction:
         self.out_dir = check_output_dir(out_dir, param)
         self.nested = is_staging(self.out_dir)
         self._staging: Path | None = None
+        self._staged_at: Path | None = None  # kept after the commit, for final()
         self._created: list[Path] = []
         self.files: list[Path] = []
         self.removed_stale: list[Path] = []
@@ -224,7 +225,7 @@ class OutputTransaction:
     # ------------------------------------------------------------------ set-up
     def __enter__(self) -> OutputTransaction:
         if self.nested:
-            self._staging = self.out_dir
+            self._staging = self._staged_at = self.out_dir
             return self
         self._created = [p for p in (self.out_dir, *self.out_dir.parents) if not p.exists()]
         try:
@@ -233,7 +234,7 @@ class OutputTransaction:
             staging = Path(tempfile.mkdtemp(prefix=f"{STAGING_PREFIX}{self.kind}-"
                                             f"{os.getpid()}-", dir=self.out_dir))
             _ACTIVE.add(str(staging))
-            self._staging = staging
+            self._staging = self._staged_at = staging
             (staging / OWNER_FILE).write_text(json.dumps(
                 {"pid": os.getpid(), "host": socket.gethostname(),
                  "start": _start_time(os.getpid()), "time_unix": time.time(),
@@ -266,7 +267,9 @@ class OutputTransaction:
     def final(self, staged: str | os.PathLike[str]) -> Path:
         """The final path of a path inside the staging folder (or of a bare name)."""
         p = Path(staged)
-        rel = p.relative_to(self.staging) if p.is_absolute() else p
+        if self._staged_at is None:
+            raise RuntimeError("OutputTransaction.final() before the 'with' block")
+        rel = p.relative_to(self._staged_at) if p.is_absolute() else p
         return self.out_dir / rel
 
     def _taken(self, name: str) -> bool:

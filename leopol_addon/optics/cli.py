@@ -196,6 +196,7 @@ def cmd_brdf(args: argparse.Namespace) -> int:
 def cmd_hemisphere(args: argparse.Namespace) -> int:
     from ..io.reports import write_hemisphere_report
 
+    _check_outputs(args)
     surfaces = _resolve_surfaces(args, many=True)
     paths = write_hemisphere_report(
         surfaces, args.theta_i, args.out, options=_options(args), prefix=args.prefix,
@@ -210,6 +211,7 @@ def cmd_contrast(args: argparse.Namespace) -> int:
     from ..io.reports import write_contrast_report
     from .analysis import check_zenith
 
+    _check_outputs(args)
     if not args.material and not args.material_file and args.n is None and args.k is None:
         args.material = list(CONTRAST_DEFAULT_MATERIALS)
     surfaces = _resolve_surfaces(args, many=True)
@@ -247,14 +249,28 @@ def _match_name(name: str, names: list[str]) -> str:
 
 # --------------------------------------------------------------------------- paper
 def cmd_paper(args: argparse.Namespace) -> int:
+    from ..io.transaction import OutputTransaction
     from .paper import write_paper_report
 
-    paths, result = write_paper_report(args.out, _check_wavelength(args.wavelength),
-                                       options=_options(args))
+    _check_outputs(args)
+    wavelength = _check_wavelength(args.wavelength)
+    with OutputTransaction(args.out, param="--out", kind="paper") as tx:  # all files or none
+        staged, result = write_paper_report(tx.staging, wavelength, options=_options(args))
+    paths = [tx.final(p) for p in staged]
     _print_paths(paths)
     for c in result.claims:
         print(f"{c.key}: {c.verdict} ({c.computed})")
     return 0
+
+
+def _check_outputs(args: argparse.Namespace) -> None:
+    """``--out`` writable and ``--prefix`` a plain file name, before any work starts
+    (:mod:`..io.transaction`); the files are then written all together or not at all."""
+    from ..io.transaction import check_name, check_output_dir
+
+    check_output_dir(args.out, "--out")
+    if getattr(args, "prefix", None) is not None:
+        check_name(args.prefix, "--prefix")
 
 
 def _print_paths(paths: list[Path]) -> None:

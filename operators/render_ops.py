@@ -12,13 +12,16 @@ What it does (issue 4, architecture.md "Data flow"):
    :class:`~..leopol_addon.imaging.lights.DirectionalLight` / ``PointLight`` (:func:`core_light`);
 4. calls :func:`~..leopol_addon.imaging.render.render_stokes` (which refuses, before allocating,
    a request larger than the memory limit, and a camera inside the target);
-5. writes ``<stem>.exr`` (multilayer, the channels of :data:`~..leopol_addon.io.exr.CHANNELS`)
-   and ``<stem>_{intensity,dop,aop,fusion}.png`` into a hidden staging folder inside the output
-   folder and moves them into place only when all are written: a failed render leaves no file
-   (the EXR with the OpenEXR package where it can write, else with
-   :mod:`~..leopol_addon.io.exr_numpy`: in Debian's Blender 3.4 the bundled OpenEXR clashes
-   with Blender's own libOpenEXR and cannot write);
-6. loads the EXR as a multilayer image (Image Editor) and reports fidelity, rays and timings.
+5. writes ``<stem>.exr`` (multilayer, the channels of :data:`~..leopol_addon.io.exr.CHANNELS`),
+   ``<stem>_{intensity,dop,aop,fusion}.png`` and the report through the core's output
+   transaction (:func:`~..leopol_addon.io.render_files.write_render_files`): all files appear
+   together or none do; a repeated render gets the next free name ``<stem>_0001`` unless
+   ``overwrite``; the EXR writer (OpenEXR, else the numpy writer of Debian's Blender 3.4) is
+   io's choice, recorded in the metadata;
+6. loads the EXR as a multilayer image (Image Editor; an earlier render of the same stem and
+   folder keeps its datablock, pointed at the new file), sets the serialised record on it
+   (``image["leopol.<key>"]``, the strings of the EXR header) and reports fidelity, rays and
+   timings.
 
 Radiometry: the Sun is taken with irradiance 1, so images are radiance per unit solar
 irradiance (sr⁻¹, physics.md §6), whatever the light's Blender strength; a POINT lamp gets the
@@ -62,12 +65,12 @@ from ..leopol_addon import __version__
 from ..leopol_addon.errors import LeopolError
 from ..leopol_addon.imaging.camera import Camera
 from ..leopol_addon.imaging.lights import DirectionalLight, PointLight
+from ..leopol_addon.io.render_files import PREVIEW_NAMES
 from . import common, panels, scene_adapter
 
 #: Image custom property with the render summary (JSON string).
 SUMMARY_KEY = "leopol_render"
-#: The previews written beside the EXR (``<stem>_<name>.png``).
-PREVIEW_NAMES = ("intensity", "dop", "aop", "fusion")
+#: The previews written beside the EXR: ``PREVIEW_NAMES`` (``<stem>_<name>.png``), io's list.
 
 FIDELITY_ITEMS = [
     ('AUTO', "Auto", "Per face when k_s and k_v vary less than the tolerance across the "
@@ -198,28 +201,17 @@ def core_light(light_obj: bpy.types.Object, target_center: np.ndarray
 # --------------------------------------------------------------------------- output folder
 def _planned_output_dir(scene: bpy.types.Scene, override: str) -> Path:
     """The output folder as :func:`common.output_path` resolves it, checked for writability
-    without creating anything (it is created only once the render succeeded)."""
-    path = common.output_path(scene, override).absolute()
-    probe = path
-    while not probe.exists():
-        if probe.parent == probe:
-            break
-        probe = probe.parent
-    if not probe.is_dir():
-        raise LeopolError(f"output folder {str(path)!r} is not writable ({str(probe)!r} is a "
-                          "file, not a folder)")
-    if not os.access(probe, os.W_OK | os.X_OK):
-        raise LeopolError(f"output folder {str(path)!r} is not writable (no write permission "
-                          f"in {str(probe)!r})")
-    return path
+    without creating anything (the render's output transaction creates it when it commits,
+    :mod:`~..leopol_addon.io.transaction`)."""
+    from ..leopol_addon.io.transaction import check_output_dir
+
+    return check_output_dir(common.output_path(scene, override), "output folder")
 
 
 def _stem(text: str) -> str:
-    stem = text.strip()
-    if not stem or stem in (".", "..") or re.search(r"[/\\\x00]", stem):
-        raise LeopolError(f"file name (stem) must be a plain file name without folders "
-                          f"(got {text!r})")
-    return stem
+    from ..leopol_addon.io.transaction import check_name
+
+    return check_name(text.strip(), "file name (stem)")
 
 
 # --------------------------------------------------------------------------- Blender's EXR reader
@@ -281,9 +273,33 @@ def blender_reads_leopol_channels() -> bool:
     return _reads_leopol_channels
 
 
-def load_multilayer(path: Path) -> tuple[bpy.types.Image, dict[str, list[str]]]:
-    """Load (or reload) an EXR as a Blender image; ({layer: passes}) as Blender reads it."""
-    (image,) = common.load_images([path])
+def _previous_image(stem: str, requested: str, folder: Path) -> bpy.types.Image | None:
+    """The image of an earlier render of ``requested`` into ``folder`` (its summary says so),
+    to be pointed at the new file ``stem`` instead of adding a datablock per render."""
+    for image in bpy.data.images:
+        raw = image.get(SUMMARY_KEY)
+        if not raw:
+            continue
+        try:
+            summary = json.loads(raw)
+        except (TypeError, ValueError):
+            continue
+        if summary.get("requested_stem") == requested and \
+                summary.get("output_dir") == str(folder) and summary.get("stem") != stem:
+            return image
+    return None
+
+
+def load_multilayer(path: Path, reuse: bpy.types.Image | None = None
+                    ) -> tuple[bpy.types.Image, dict[str, list[str]]]:
+    """Load (or reload) an EXR as a Blender image — into ``reuse`` if given (an earlier
+    render's datablock); ({layer: passes}) as Blender reads it."""
+    if reuse is not None:
+        reuse.filepath = str(path)
+        reuse.reload()
+        image = reuse
+    else:
+        (image,) = common.load_images([path])
     passes = image_passes(image)  # also makes Blender read the file (type becomes known)
     return image, passes
 
@@ -313,14 +329,13 @@ def _options(op: bpy.types.Operator | None, scene: bpy.types.Scene, overrides: d
 
 
 def render(context: bpy.types.Context, options: dict, output_dir: str = "",
-           progress: common.Progress | None = None) -> dict:
+           progress: common.Progress | None = None, overwrite: bool = False) -> dict:
     """Validate, render, write and load (module docstring); returns the summary dict.
     Raises :class:`LeopolError` for bad input with nothing written and the scene untouched."""
     from ..leopol_addon.imaging.render import RenderOptions, render_stokes, scene_bounds
     from ..leopol_addon.io.exr import CHANNELS
-    from ..leopol_addon.io.exr_numpy import openexr_writes, write_stokes_exr_any
-    from ..leopol_addon.io.previews import write_previews
-    from ..leopol_addon.io.render_report import write_render_report
+    from ..leopol_addon.io.metadata import image_record
+    from ..leopol_addon.io.render_files import write_render_files
 
     def step(message: str) -> None:
         if progress is not None:
@@ -376,41 +391,24 @@ def render(context: bpy.types.Context, options: dict, output_dir: str = "",
     stats = image.stats
     step(f"rendered {camera.width}x{camera.height}: {stats.rays_total} rays, "
          f"fidelity {stats.fidelity}")
-    # Write everything into a staging folder, then move it into place.
+    # One output transaction (io.render_files): all files or none, distinct names unless
+    # overwriting, the EXR writer chosen once in io (recorded in the metadata).
     t_w = time.perf_counter()
-    missing = [p for p in (out_dir, *out_dir.parents) if not p.exists()]
-    out_dir = common.output_dir(scene, str(out_dir))
-    image.metadata["exr_writer"] = "OpenEXR" if openexr_writes() else "leopol numpy writer"
-    staging = None
-    try:
-        staging = Path(tempfile.mkdtemp(prefix=".leopol_render_", dir=out_dir))
-        names = [f"{stem}.exr"] + [f"{stem}_{p}.png" for p in PREVIEW_NAMES]
-        _, writer = write_stokes_exr_any(image, staging / names[0])
-        step(f"wrote {names[0]} ({writer})")
-        write_previews(image, staging, stem, which=PREVIEW_NAMES)
-        names += [p.name for p in write_render_report(image, staging, stem)]
-        step(f"wrote {len(PREVIEW_NAMES)} previews and the report")
-        if companion:
-            names.append(f"{stem}_blender.exr")
-            write_stokes_exr_any(image, staging / names[-1], channel_names={
-                c: blender_channel_name(c) for c in CHANNELS})
-        for name in names:
-            os.replace(staging / name, out_dir / name)
-    except BaseException:
-        if staging is not None:
-            shutil.rmtree(staging, ignore_errors=True)
-        for folder in missing:  # the folders this render created, innermost first
-            try:
-                folder.rmdir()
-            except OSError:
-                break
-        raise
-    shutil.rmtree(staging, ignore_errors=True)
+    record = image_record(image.metadata, __version__)
+    written = write_render_files(
+        image, out_dir, stem, record=record, previews=PREVIEW_NAMES,
+        companion_names={c: blender_channel_name(c) for c in CHANNELS} if companion else None,
+        overwrite=overwrite)
+    image.metadata["exr_writer"] = written.exr_writer
+    step(f"wrote {written.exr.name} ({written.exr_writer})")
+    step(f"wrote {len(written.previews)} previews and the report")
     t_write = time.perf_counter() - t_w
-    files = [out_dir / n for n in names]
+    files = written.files
     t_l = time.perf_counter()
-    shown = files[-1] if companion else files[0]
-    blender_image, passes = load_multilayer(shown)
+    shown = written.companion if companion else written.exr
+    blender_image, passes = load_multilayer(shown, _previous_image(written.stem, stem, out_dir))
+    for key, text in written.metadata.blender.items():  # the record, as the EXR header has it
+        blender_image[key] = text
     t_load = time.perf_counter() - t_l
     step(f"loaded {shown.name} as image {blender_image.name!r}")
     timings = dict(stats.timings)
@@ -426,8 +424,9 @@ def render(context: bpy.types.Context, options: dict, output_dir: str = "",
         "total_seconds": time.perf_counter() - t_start,
         "files": [str(f) for f in files], "image": blender_image.name,
         "image_type": blender_image.type, "image_passes": passes,
-        "companion_exr": str(files[-1]) if companion else None,
-        "exr_writer": image.metadata["exr_writer"],
+        "companion_exr": str(written.companion) if companion else None,
+        "exr_writer": written.exr_writer, "stem": written.stem, "requested_stem": stem,
+        "output_dir": str(out_dir),
         "defaulted_material_slots": list(adapted.defaulted),
     }
     blender_image[SUMMARY_KEY] = json.dumps(summary)
@@ -502,6 +501,10 @@ class LEOPOL_OT_render_polarization(bpy.types.Operator):
         "output_dir": StringProperty(
             name="Output folder", default="", subtype='DIR_PATH', options={'SKIP_SAVE'},
             description="Folder for the EXR and PNGs; empty: the scene's leopol output folder"),
+        "overwrite": BoolProperty(
+            name="Overwrite", default=False, options={'SKIP_SAVE'},
+            description="Replace the files of an earlier render of the same file name; off: "
+                        "a repeated render gets the next free name <stem>_0001, <stem>_0002, ..."),
     }
 
     @classmethod
@@ -512,7 +515,8 @@ class LEOPOL_OT_render_polarization(bpy.types.Operator):
         def body() -> set[str]:
             opts = _options(self, context.scene, {})
             with common.Progress(context, "render", 5) as progress:
-                summary = render(context, opts, self.output_dir, progress)
+                summary = render(context, opts, self.output_dir, progress,
+                                 overwrite=bool(getattr(self, "overwrite", False)))
             for line in summary_lines(summary):
                 self.report({'INFO'}, f"leopol: {line}")
             common.report_warnings(self, check_loaded(summary))
@@ -604,6 +608,9 @@ def add_render_arguments(p) -> None:  # argparse.ArgumentParser
     p.add_argument("--scale", type=float, default=None, metavar="PERCENT",
                    help="percentage of the render resolution (default: the scene's)")
     p.add_argument("--stem", default=None, help="output file stem (default: the scene's)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace an earlier render's files of the same stem (default: the "
+                        "next free name <stem>_0001, ...)")
 
 
 def attitude_names(scene: bpy.types.Scene, requested: list[str] | None) -> list[str | None]:
@@ -658,7 +665,8 @@ def run_cli(args) -> int:
         if name is not None:
             root = base or bpy.path.abspath(scene.leopol.output_dir)
             out = str(Path(root) / name)
-        status = cli.run_operator(bpy.ops.leopol.render_polarization, output_dir=out, **kwargs)
+        status = cli.run_operator(bpy.ops.leopol.render_polarization, output_dir=out,
+                                  overwrite=bool(getattr(args, "overwrite", False)), **kwargs)
         if status:
             return status
     return 0

@@ -55,7 +55,7 @@ def _commands(frames: list[str]) -> dict[str, list[str]]:
 def _bad_outs(tmp: Path) -> dict[str, tuple[Path, str]]:
     (tmp / "afile").write_text("x")
     return {"file": (tmp / "afile", "is a file, not a folder"),
-            "below_file": (tmp / "afile" / "out", "is below the file"),
+            "below_file": (tmp / "afile" / "out", "afile' is a file, not a folder"),
             "uncreatable": (Path("/proc/leopol_out/x"), "cannot be created")}
 
 

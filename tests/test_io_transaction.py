@@ -155,9 +155,9 @@ def test_plain_names_pass():
 def test_output_folder_checks(tmp_path, monkeypatch):
     f = tmp_path / "file"
     f.write_text("x")
-    with pytest.raises(LeopolError, match=r"^--out .* is a file, not a folder"):
+    with pytest.raises(LeopolError, match=r"^--out .* is not writable: it is a file, not a folder"):
         check_output_dir(f)
-    with pytest.raises(LeopolError, match=r"is below the file"):
+    with pytest.raises(LeopolError, match=r"is not writable: '.*file' is a file, not a folder"):
         check_output_dir(f / "sub" / "out")
     with pytest.raises(LeopolError, match="must not be empty"):
         check_output_dir("  ")
@@ -173,7 +173,7 @@ def test_output_folder_checks(tmp_path, monkeypatch):
     monkeypatch.setattr(tr.tempfile, "mkdtemp", read_only)
     with pytest.raises(LeopolError, match=r"^output_dir .* is not writable: Read-only file"):
         check_output_dir(tmp_path, "output_dir")
-    with pytest.raises(LeopolError, match=r"cannot be created .*Read-only file"):
+    with pytest.raises(LeopolError, match=r"is not writable: it cannot be created in .*Read-only file"):
         check_output_dir(tmp_path / "new", "output_dir")
     monkeypatch.setattr(tr.tempfile, "mkdtemp", real)
     # a real one: /proc takes no new folders, even for root

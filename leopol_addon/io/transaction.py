@@ -111,15 +111,16 @@ def check_output_dir(path: str | os.PathLike[str], param: str = "--out") -> Path
             break
         probe = probe.parent
     if not probe.is_dir():
-        where = "is a file" if probe == target else f"is below the file {_echo(probe)}"
-        raise LeopolError(f"{param} {_echo(target)} {where}, not a folder")
+        where = "it" if probe == target else _echo(probe)
+        raise LeopolError(f"{param} {_echo(target)} is not writable: {where} is a file, "
+                          "not a folder")
     try:
         os.rmdir(tempfile.mkdtemp(prefix=".leopol-probe-", dir=probe))
     except OSError as err:
-        what = "is not writable" if probe == target else \
-            f"cannot be created (in {_echo(probe)})"
-        raise LeopolError(f"{param} {_echo(target)} {what}: "
-                          f"{_one_line(err.strerror or err)}") from None
+        why = _one_line(err.strerror or err)
+        if probe != target:
+            why = f"it cannot be created in {_echo(probe)} ({why})"
+        raise LeopolError(f"{param} {_echo(target)} is not writable: {why}") from None
     return target
 
 

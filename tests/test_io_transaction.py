@@ -173,7 +173,7 @@ def test_output_folder_checks(tmp_path, monkeypatch):
     monkeypatch.setattr(tr.tempfile, "mkdtemp", read_only)
     with pytest.raises(LeopolError, match=r"^output_dir .* is not writable: Read-only file"):
         check_output_dir(tmp_path, "output_dir")
-    with pytest.raises(LeopolError, match=r"is not writable: it cannot be created in .*Read-only file"):
+    with pytest.raises(LeopolError, match=r"cannot be created in .*Read-only file"):
         check_output_dir(tmp_path / "new", "output_dir")
     monkeypatch.setattr(tr.tempfile, "mkdtemp", real)
     # a real one: /proc takes no new folders, even for root

@@ -47,6 +47,7 @@ def analyse(scene: bpy.types.Scene, context: bpy.types.Context, out_override: st
             ) -> tuple[list[Path], list[str]]:
     """Validate, write both reports, return (files, warnings). Raises :class:`LeopolError`."""
     from ..leopol_addon.io.reports import write_contrast_report, write_hemisphere_report
+    from ..leopol_addon.io.transaction import OutputTransaction
 
     s = scene.leopol
     materials = scene_leopol_materials(scene)
@@ -64,23 +65,26 @@ def analyse(scene: bpy.types.Scene, context: bpy.types.Context, out_override: st
     out = common.output_dir(scene, out_override)
     options = s.options()
     warnings = []
-    files: list[Path] = []
-    with common.Progress(context, "analyse", 3) as progress:
-        files += write_hemisphere_report(optics, thetas, out, options=options,
+    staged: list[Path] = []
+    with common.Progress(context, "analyse", 2) as progress, \
+            OutputTransaction(out, param="output folder", kind="analyse") as tx:
+        # both reports in one transaction: all their files appear together, or none
+        staged = write_hemisphere_report(optics, thetas, tx.staging, options=options,
                                          wavelength_nm=s.wavelength_nm)
         progress.step(f"hemisphere maps of {len(optics)} material(s) at "
                       f"theta_i = {', '.join(f'{t:g}' for t in thetas)} deg")
         if len(optics) > 1:
-            files += write_contrast_report(optics, ref_name, out,
-                                           theta_r_deg=s.contrast_theta_r_deg,
-                                           phi_r_deg=s.contrast_phi_r_deg, options=options,
-                                           wavelength_nm=s.wavelength_nm)
+            staged += write_contrast_report(optics, ref_name, tx.staging,
+                                            theta_r_deg=s.contrast_theta_r_deg,
+                                            phi_r_deg=s.contrast_phi_r_deg, options=options,
+                                            wavelength_nm=s.wavelength_nm)
             progress.step(f"contrast report against {ref_name}")
         else:
             warnings.append("contrast report needs two or more leopol materials: skipped")
             progress.step("contrast report skipped")
-        common.load_images([p for p in files if p.suffix.lower() == ".png"])
-        progress.step(f"{len(files)} file(s) in {out}")
+    files = [tx.final(p) for p in staged]
+    common.load_images([p for p in files if p.suffix.lower() == ".png"])
+    common.console(f"analyse: {len(files)} file(s) in {out}")
     return files, warnings
 
 

@@ -4,7 +4,8 @@ Each area contributes sub-commands through a module of this package with
 ``add_cli_command(subparsers)``; its sub-parser sets ``run`` (a function of the parsed
 namespace returning an exit status). Listed in :data:`CLI_MODULES` (imaging will add
 ``render``, orbit ``pass``). Exit status: 0 success, 1 operator failure, 2 bad input
-(:class:`LeopolError`, an operator's ERROR report, or bad flags).
+(:class:`LeopolError`, an operator's ERROR report, or bad flags), 130 interrupted (SIGINT:
+one line ``leopol: interrupted``, nothing of the job written).
 
 Blender before 4.2 has no ``-c``: use ``blender -b FILE --python-expr "import bpy;
 bpy.ops.leopol.…()"`` there (README "Batch use"); the operators are the same.
@@ -50,6 +51,9 @@ def execute(argv: Sequence[str]) -> int:
     except LeopolError as err:
         print(f"leopol: error: {err}", file=sys.stderr, flush=True)
         return 2
+    except KeyboardInterrupt:  # SIGINT: the job's output transaction wrote nothing
+        print("leopol: interrupted", file=sys.stderr, flush=True)
+        return 130
 
 
 def open_blend(path: str) -> bpy.types.Scene:
@@ -74,11 +78,15 @@ def select_only(objects: Sequence[bpy.types.Object]) -> None:
 
 def run_operator(operator: Callable[..., set[str]], **kwargs: object) -> int:
     """Call a ``bpy.ops`` operator; exit status 0 if it FINISHED, 2 on an ERROR report."""
+    from . import common
+
     try:
         result = operator(**kwargs)
     except RuntimeError as err:  # bpy.ops raises this when the operator reported an ERROR
         print(f"leopol: error: {str(err).strip()}", file=sys.stderr, flush=True)
         return 2
+    if common.take_interrupt():  # the operator caught a SIGINT: stop the whole command
+        raise KeyboardInterrupt
     return 0 if 'FINISHED' in result else 1
 
 

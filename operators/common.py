@@ -9,7 +9,6 @@ scene only after validation passed, and let :func:`run_guarded` turn a ``LeopolE
 from __future__ import annotations
 
 import sys
-import tempfile
 from collections.abc import Callable, Iterable
 from pathlib import Path
 
@@ -24,13 +23,31 @@ MISSING_DEPENDENCIES: list[str] = []
 LIGHT_TYPES = ("SUN", "POINT")
 
 
+_interrupted = False
+
+
 def run_guarded(op: bpy.types.Operator, body: Callable[[], set[str]]) -> set[str]:
-    """Run ``body``; a :class:`LeopolError` becomes an ERROR report and ``{'CANCELLED'}``."""
+    """Run ``body``; a :class:`LeopolError` becomes an ERROR report and ``{'CANCELLED'}``; a
+    ``KeyboardInterrupt`` (SIGINT in batch runs) a WARNING "interrupted" and ``{'CANCELLED'}``
+    — the job's output transaction has already removed its files — remembered for
+    :func:`take_interrupt` (the batch CLI then exits with status 130)."""
+    global _interrupted
     try:
         return body()
     except LeopolError as err:
         op.report({'ERROR'}, f"leopol: {err}")
         return {'CANCELLED'}
+    except KeyboardInterrupt:
+        _interrupted = True
+        op.report({'WARNING'}, "leopol: interrupted (nothing written)")
+        return {'CANCELLED'}
+
+
+def take_interrupt() -> bool:
+    """Whether an operator was interrupted since the last call (and clear the flag)."""
+    global _interrupted
+    was, _interrupted = _interrupted, False
+    return was
 
 
 def report_warnings(op: bpy.types.Operator, warnings: Iterable[str]) -> None:
@@ -98,15 +115,11 @@ def output_path(scene: bpy.types.Scene, override: str = "") -> Path:
 
 
 def output_dir(scene: bpy.types.Scene, override: str = "") -> Path:
-    """:func:`output_path` as an existing, writable folder (created if needed)."""
-    path = output_path(scene, override)
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryFile(dir=path):
-            pass
-    except OSError as err:
-        raise LeopolError(f"output folder {str(path)!r} is not writable ({err.strerror})") from None
-    return path
+    """:func:`output_path` checked as a folder the job can write to (nothing created: the
+    job's output transaction creates it, :mod:`~..leopol_addon.io.transaction`)."""
+    from ..leopol_addon.io.transaction import check_output_dir
+
+    return check_output_dir(output_path(scene, override), "output folder")
 
 
 def load_images(paths: list[Path]) -> list[bpy.types.Image]:

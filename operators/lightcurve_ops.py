@@ -64,36 +64,51 @@ def render(context: bpy.types.Context, output_dir: str = "", start: str = "", en
            step_s: float = 0.0, stem: str = "lightcurve"):
     """Validate, compute and write the light curve; returns (LightCurve, PassGeometry, paths,
     warnings)."""
-    from ..leopol_addon.imaging.lightcurve import LightCurve, LightCurveOptions, light_curve
-    from ..leopol_addon.io.lightcurve import write_light_curve
-    from ..leopol_addon.io.reports import safe_name
+    from ..leopol_addon.io.transaction import OutputTransaction, check_name, check_output_dir
     from ..leopol_addon.orbit.placement import scene_placement
 
     scene = context.scene
     s = settings(scene)
+    stem = check_name((stem or "lightcurve").strip(), "stem")
+    out = check_output_dir(common.output_path(scene, output_dir), "output folder")
     inputs = orbit_ops.gather(scene, need_sun=False, need_camera=False)
     times = orbit_ops.pass_times(scene, start, end, step_s)
     geo, frames = orbit_ops.pass_geometry_for_frames(inputs, times, s.visible_only,
                                                      scene.frame_start)
     pl = scene_placement(geo, inputs.c, s.world_frame.lower())
-    out = common.output_dir(scene, output_dir)
-    stem = safe_name(stem or "lightcurve")
+    # One output transaction for the CSV, JSON, PNG and frame EXRs: all appear together when
+    # the pass is done; an error, SIGINT or SIGKILL leaves nothing visible (io.transaction).
+    # A rerun starts clean (the frames of an interrupted run are not reused).
+    with OutputTransaction(out, param="output folder", kind="lightcurve") as tx:
+        paths, lc, warnings = _compute_and_write(context, tx, scene, s, inputs, geo, frames,
+                                                 pl, stem)
+    paths = {k: tx.final(v) for k, v in paths.items()}
+    return lc, geo, paths, warnings
+
+
+def _compute_and_write(context, tx, scene, s, inputs, geo, frames, pl, stem: str):
+    """The epochs (frame EXRs into the staging folder as they come), then the CSV/JSON/PNG;
+    returns (staged paths, LightCurve, warnings)."""
+    from ..leopol_addon.imaging.lightcurve import LightCurve, LightCurveOptions, light_curve
+    from ..leopol_addon.io.exr_numpy import exr_writer, write_stokes_exr_any
+    from ..leopol_addon.io.lightcurve import write_light_curve
+
     options = LightCurveOptions(method=s.lc_method.lower(), pixels_across=s.lc_pixels_across,
                                 samples=s.lc_samples, shadows=s.lc_shadows,
                                 pbrdf=scene.leopol.options())
-    frames_dir = out / f"{stem}_frames"
     on_image = None
+    frames_dir = None
     if s.lc_write_exr:
-        from ..leopol_addon.io.exr import write_stokes_exr
-
-        frames_dir.mkdir(parents=True, exist_ok=True)
+        frames_dir = tx.folder(f"{stem}_frames", "stem")
 
         def on_image(i: int, image) -> None:
             image.metadata.update(time_utc=geo.time[i], frame=int(frames[i]),
                                   satellite=geo.satellite, site=inputs.site.name,
                                   wavelength_nm=scene.leopol.wavelength_nm,
-                                  k_s_body=pl.k_s[i].tolist(), k_v_body=pl.k_v[i].tolist())
-            write_stokes_exr(image, frames_dir / f"{stem}_{int(frames[i]):05d}.exr")
+                                  k_s_body=pl.k_s[i].tolist(), k_v_body=pl.k_v[i].tolist(),
+                                  exr_writer=exr_writer())
+            # the writer io chose: OpenEXR, else the numpy one (Debian's Blender 3.4)
+            write_stokes_exr_any(image, frames_dir / f"{stem}_{int(frames[i]):05d}.exr")
 
     n = len(geo)
     warnings: list[str] = []
@@ -144,18 +159,20 @@ def render(context: bpy.types.Context, output_dir: str = "", start: str = "", en
                 "end_utc": geo.time[-1], "frames": [int(frames[0]), int(frames[-1])],
                 "camera_basis": "x = image right, y = image up toward the site's zenith "
                                 "(alt-az), propagation toward the observer",
-                "blend_file": bpy.data.filepath or None}
+                "blend_file": bpy.data.filepath or None,
+                "frame_exrs": None if frames_dir is None else
+                {"folder": frames_dir.name, "exr_writer": exr_writer()}}
         title = (f"{geo.satellite} from {inputs.site.name}, {geo.attitude}, "
                  f"{scene.leopol.wavelength_nm:g} nm — {s.lc_method.lower()}, "
                  f"{s.lc_pixels_across} px across, "
                  f"{lc.rays_total:,} rays")
         paths = write_light_curve(
-            lc, out, stem=stem, leading=leading, seconds=seconds, visible=geo.visible,
+            lc, tx.staging, stem=stem, leading=leading, seconds=seconds, visible=geo.visible,
             title=title, time_label=f"seconds after {geo.time[0]} (UTC)", metadata=meta)
         progress.step(f"wrote {', '.join(p.name for p in paths.values())}")
-    if s.lc_write_exr:
+    if frames_dir is not None:
         paths["exr_dir"] = frames_dir
-    return lc, geo, paths, warnings
+    return paths, lc, warnings
 
 
 class LEOPOL_OT_render_light_curve(orbit_ops.PassRangeProperties, bpy.types.Operator):

@@ -11,7 +11,8 @@ COMMAND is any sub-command of ``blender -c leopol`` (Blender 4.2+; the add-on's
 ``pass``, ``lightcurve``, ...), so the same flags work with either; ``--blend FILE`` may be given
 instead of the positional .blend file. The add-on is registered from this checkout (imported as
 the package ``leopol``, the way ``sample_scenes/build_sample_satellite.py`` does), without
-installing anything. Exit status: 0 success, 1 operator failure, 2 bad input.
+installing anything. Exit status: 0 success, 1 operator failure, 2 bad input, 130 interrupted
+(SIGINT: one line, no partial file).
 
 Extending: a batch command belongs in the add-on (an ``add_cli_command`` in its module, listed
 in ``operators/cli.CLI_MODULES``) so that ``blender -c leopol`` has it too; a command that only
@@ -71,6 +72,16 @@ def _blend_positional(argv: list[str]) -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run one command; SIGINT anywhere (loading Blender, inside an operator) ends with the
+    line ``leopol: interrupted`` and status 130, the job's files not written."""
+    try:
+        return _main(argv)
+    except KeyboardInterrupt:
+        print("leopol: interrupted", file=sys.stderr, flush=True)
+        return 130
+
+
+def _main(argv: list[str] | None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] in TOOL_COMMANDS:
         return int(TOOL_COMMANDS[argv[0]](argv[1:]))

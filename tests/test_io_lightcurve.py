@@ -1,0 +1,123 @@
+"""Light-curve files all together or none: a full disk in the core writer, and real runs of
+``tools/leopol_bpy.py lightcurve`` killed with SIGINT and SIGKILL after their first progress
+line (exit status 130 and one line; nothing visible; the next run cleans the staging folder
+and starts clean)."""
+
+from __future__ import annotations
+
+import errno
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import require
+
+from leopol_addon.errors import LeopolError
+from leopol_addon.imaging.lightcurve import LightCurveOptions, light_curve
+from leopol_addon.imaging.scene import SceneGeometry
+from leopol_addon.io import plots
+from leopol_addon.io.lightcurve import write_light_curve
+from leopol_addon.io.transaction import STAGING_PREFIX
+from leopol_addon.optics.spec import SurfaceOptics
+
+ROOT = Path(__file__).resolve().parents[1]
+TOOL = ROOT / "tools" / "leopol_bpy.py"
+BLEND = ROOT / "sample_scenes" / "sample_satellite.blend"
+TLE = ROOT / "sample_scenes" / "tles" / "leo_2024-10.tle"
+PASS = ["--tle", str(TLE), "--name", "ISS (ZARYA)", "--site", "Siding Spring"]
+
+
+def _plate_curve():
+    v = np.array([[-0.5, -0.5, 0], [0.5, -0.5, 0], [0.5, 0.5, 0], [-0.5, 0.5, 0]], float)
+    g = SceneGeometry(v, np.array([[0, 1, 2], [0, 2, 3]]), np.zeros(2, np.int32),
+                      [SurfaceOptics(name="Al", n=1.0, k=6.0, sigma=0.2)])
+    ks = np.array([[0.3, 0.0, 0.95], [0.2, 0.1, 0.97]])
+    kv = np.array([[-0.3, 0.1, 0.95], [-0.2, 0.0, 0.98]])
+    ks /= np.linalg.norm(ks, axis=1, keepdims=True)
+    kv /= np.linalg.norm(kv, axis=1, keepdims=True)
+    return light_curve(g, ks, kv, options=LightCurveOptions(pixels_across=8))
+
+
+def test_full_disk_on_the_plot_leaves_no_csv(tmp_path, monkeypatch):
+    """The QA case: ENOSPC while saving the PNG used to leave lightcurve.csv alone."""
+    lc = _plate_curve()
+    out = tmp_path / "out"
+
+    def full(*_a, **_k):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(plots, "save_figure", full)
+    with pytest.raises(LeopolError, match="No space left on device") as info:
+        write_light_curve(lc, out, plots=True)
+    assert "\n" not in str(info.value)
+    assert not out.exists()
+    monkeypatch.undo()
+    paths = write_light_curve(lc, out, plots=True)
+    assert sorted(p.name for p in out.iterdir()) == ["lightcurve.csv", "lightcurve.json",
+                                                    "lightcurve.png"]
+    assert set(paths) == {"csv", "json", "png"} and all(p.parent == out for p in
+                                                        paths.values())
+    with pytest.raises(LeopolError, match="stem must be a plain file name"):
+        write_light_curve(lc, out, stem="../../x", plots=False)
+
+
+def _tool(out: Path, start: str, end: str, step: str, *extra: str) -> list[str]:
+    return [sys.executable, str(TOOL), "lightcurve", "--blend", str(BLEND), *PASS,
+            "--start", start, "--end", end, "--step-s", step, "--pixels", "24", "--exr",
+            "--out", str(out), *extra]
+
+
+def _kill_after_first_epoch(out: Path, sig: int) -> tuple[int, str, str]:
+    """Run a long pass (sunlit, 721 epochs, frame EXRs on) and send ``sig`` after the first
+    progress line and a few more epochs."""
+    proc = subprocess.Popen(_tool(out, "2024-10-07T18:46:00Z", "2024-10-07T18:58:00Z", "1"),
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    seen = []
+    deadline = time.monotonic() + 240
+    for line in proc.stdout:
+        seen.append(line)
+        if "leopol: lightcurve [" in line or time.monotonic() > deadline:
+            break
+    assert any("leopol: lightcurve [1/" in line for line in seen), "".join(seen)[-2000:]
+    time.sleep(0.5)  # a few epochs (and their frame EXRs) into the staging folder
+    assert proc.poll() is None, "the run ended before the signal"
+    proc.send_signal(sig)
+    stdout, stderr = proc.communicate(timeout=240)
+    return proc.returncode, "".join(seen) + stdout, stderr
+
+
+@pytest.fixture(scope="module")
+def bpy_available():
+    require("bpy")
+
+
+def test_sigint_ends_with_one_line_exit_130_and_nothing_visible(tmp_path, bpy_available):
+    out = tmp_path / "pass"
+    rc, stdout, stderr = _kill_after_first_epoch(out, signal.SIGINT)
+    assert rc == 130, stderr[-3000:]
+    assert stderr == "leopol: interrupted\n"  # no KeyboardInterrupt traceback
+    assert "Traceback" not in stdout
+    assert not out.exists()  # the run created it; the transaction removed it again
+
+
+def test_sigkill_leaves_only_staging_and_the_rerun_starts_clean(tmp_path, bpy_available):
+    out = tmp_path / "pass"
+    rc, _, _ = _kill_after_first_epoch(out, signal.SIGKILL)
+    assert rc == -signal.SIGKILL
+    entries = list(out.iterdir())
+    assert len(entries) == 1 and entries[0].name.startswith(STAGING_PREFIX)  # hidden only
+    assert list(entries[0].rglob("*.exr"))  # it had written frames
+    run = subprocess.run(_tool(out, "2024-10-07T18:46:00Z", "2024-10-07T18:46:10Z", "5"),
+                         cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr[-3000:]
+    assert sorted(p.name for p in out.iterdir()) == [
+        "lightcurve.csv", "lightcurve.json", "lightcurve.png", "lightcurve_frames"]
+    frames = sorted(p.name for p in (out / "lightcurve_frames").iterdir())
+    assert len(frames) == 3 and all(f.endswith(".exr") for f in frames)  # this run's only
+    rows = (out / "lightcurve.csv").read_text().splitlines()
+    assert len(rows) == 1 + 3

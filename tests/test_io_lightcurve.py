@@ -6,6 +6,7 @@ and starts clean)."""
 from __future__ import annotations
 
 import errno
+import os
 import signal
 import subprocess
 import sys
@@ -29,6 +30,9 @@ TOOL = ROOT / "tools" / "leopol_bpy.py"
 BLEND = ROOT / "sample_scenes" / "sample_satellite.blend"
 TLE = ROOT / "sample_scenes" / "tles" / "leo_2024-10.tle"
 PASS = ["--tle", str(TLE), "--name", "ISS (ZARYA)", "--site", "Siding Spring"]
+#: The numpy path: what is tested is the interrupt, not the kernels (whose first compile
+#: would take most of the run).
+ENV = {**os.environ, "LEOPOL_NUMBA": "0"}
 
 
 def _plate_curve():
@@ -76,7 +80,7 @@ def _kill_after_first_epoch(out: Path, sig: int) -> tuple[int, str, str]:
     progress line and a few more epochs."""
     proc = subprocess.Popen(_tool(out, "2024-10-07T18:46:00Z", "2024-10-07T18:58:00Z", "1"),
                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
+                            text=True, env=ENV)
     seen = []
     deadline = time.monotonic() + 240
     for line in proc.stdout:
@@ -113,7 +117,7 @@ def test_sigkill_leaves_only_staging_and_the_rerun_starts_clean(tmp_path, bpy_av
     assert len(entries) == 1 and entries[0].name.startswith(STAGING_PREFIX)  # hidden only
     assert list(entries[0].rglob("*.exr"))  # it had written frames
     run = subprocess.run(_tool(out, "2024-10-07T18:46:00Z", "2024-10-07T18:46:10Z", "5"),
-                         cwd=ROOT, capture_output=True, text=True, timeout=300)
+                         cwd=ROOT, capture_output=True, text=True, timeout=300, env=ENV)
     assert run.returncode == 0, run.stderr[-3000:]
     assert sorted(p.name for p in out.iterdir()) == [
         "lightcurve.csv", "lightcurve.json", "lightcurve.png", "lightcurve_frames"]

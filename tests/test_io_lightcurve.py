@@ -125,3 +125,16 @@ def test_sigkill_leaves_only_staging_and_the_rerun_starts_clean(tmp_path, bpy_av
     assert len(frames) == 3 and all(f.endswith(".exr") for f in frames)  # this run's only
     rows = (out / "lightcurve.csv").read_text().splitlines()
     assert len(rows) == 1 + 3
+
+
+def test_bad_stem_or_out_is_one_line_exit_2_and_writes_nothing(tmp_path, bpy_available):
+    (tmp_path / "afile").write_text("x")
+    cases = [(["--stem", "../../x"], tmp_path / "out", "stem must be a plain file name"),
+             ([], tmp_path / "afile" / "sub", "is a file, not a folder")]
+    for extra, out, message in cases:
+        run = subprocess.run(_tool(out, "2024-10-07T18:46:00Z", "2024-10-07T18:46:10Z", "5",
+                                   *extra), cwd=ROOT, capture_output=True, text=True,
+                             timeout=300, env=ENV)
+        assert run.returncode == 2 and run.stderr.count("\n") == 1, run.stderr[-2000:]
+        assert message in run.stderr and "Traceback" not in run.stderr + run.stdout
+    assert sorted(p.name for p in tmp_path.rglob("*")) == ["afile"]

@@ -139,16 +139,18 @@ def compute(context: bpy.types.Context, objects: list[bpy.types.Object]
 
 
 def write_csv(path: Path, results: list[tuple[bpy.types.Object, NDArray, NDArray]]) -> Path:
-    """object, polygon, dop, brdf_sr: one row per polygon."""
-    from ..leopol_addon.io.atomic import atomic_write
+    """object, polygon, dop, brdf_sr: one row per polygon (through io's output transaction:
+    a failed write leaves nothing, not even the folder it created)."""
+    from ..leopol_addon.io.transaction import OutputTransaction
 
-    with atomic_write(path) as tmp, open(tmp, "w", newline="", encoding="utf-8") as fh:
+    with OutputTransaction(path.parent, param="output folder", kind="faces") as tx, \
+            open(tx.path(path.name), "w", newline="", encoding="utf-8") as fh:
         out = csv.writer(fh)
         out.writerow(["object", "polygon", "dop", "brdf_sr"])
         for obj, dop, brdf in results:
             for i, (d, b) in enumerate(zip(dop.tolist(), brdf.tolist(), strict=True)):
                 out.writerow([obj.name, i, f"{d:.9g}", f"{b:.9g}"])
-    return path
+    return tx.final(path.name)
 
 
 class LEOPOL_OT_face_polarization(bpy.types.Operator):

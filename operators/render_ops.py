@@ -407,6 +407,8 @@ def render(context: bpy.types.Context, options: dict, output_dir: str = "",
     t_l = time.perf_counter()
     shown = written.companion if companion else written.exr
     blender_image, passes = load_multilayer(shown, _previous_image(written.stem, stem, out_dir))
+    for key in [k for k in blender_image.keys() if k.startswith("leopol.")]:
+        del blender_image[key]  # a reused datablock: no key of the previous record stays
     for key, text in written.metadata.blender.items():  # the record, as the EXR header has it
         blender_image[key] = text
     t_load = time.perf_counter() - t_l
@@ -664,7 +666,9 @@ def run_cli(args) -> int:
         out = base
         if name is not None:
             root = base or bpy.path.abspath(scene.leopol.output_dir)
-            out = str(Path(root) / name)
+            from ..leopol_addon.io.transaction import check_name
+
+            out = str(Path(root) / check_name(name, "--attitude (a sub-folder name)"))
         status = cli.run_operator(bpy.ops.leopol.render_polarization, output_dir=out,
                                   overwrite=bool(getattr(args, "overwrite", False)), **kwargs)
         if status:

@@ -76,6 +76,13 @@ class Progress:
         if bpy.app.background:
             print(f"leopol: {self.task} [{self.done}/{self.total}] {message}".rstrip(), flush=True)
 
+    def skip(self, count: int, message: str = "") -> None:
+        """Count ``count`` steps as done at once (work resumed from a checkpoint)."""
+        self.done = min(self.done + max(int(count), 0), self.total)
+        self.wm.progress_update(self.done)
+        if bpy.app.background:
+            print(f"leopol: {self.task} [{self.done}/{self.total}] {message}".rstrip(), flush=True)
+
     def __exit__(self, *exc: object) -> None:
         self.wm.progress_end()
 

@@ -25,6 +25,9 @@ is loaded as an image); the total number of rays is reported.
 
 from __future__ import annotations
 
+import hashlib
+import json
+
 import bpy
 import numpy as np
 from bpy.props import StringProperty
@@ -76,26 +79,106 @@ def render(context: bpy.types.Context, output_dir: str = "", start: str = "", en
     geo, frames = orbit_ops.pass_geometry_for_frames(inputs, times, s.visible_only,
                                                      scene.frame_start)
     pl = scene_placement(geo, inputs.c, s.world_frame.lower())
+    art, defaulted = body_frame_geometry(scene, inputs)  # (the current frame's, for the key)
+    options = _options(scene, s)
     # One output transaction for the CSV, JSON, PNG and frame EXRs: all appear together when
-    # the pass is done; an error, SIGINT or SIGKILL leaves nothing visible (io.transaction).
-    # A rerun starts clean (the frames of an interrupted run are not reused).
-    with OutputTransaction(out, param="output folder", kind="lightcurve") as tx:
+    # the pass is done; an error leaves nothing, SIGINT or SIGKILL nothing visible
+    # (io.transaction). A rerun of the same job (same inputs: resume key) resumes from the
+    # last checkpoint (every CHECKPOINT_EPOCHS epochs); any other run cleans it up.
+    key = _resume_key(scene, s, geo, frames, pl, art, options, stem)
+    with OutputTransaction(out, param="output folder", kind="lightcurve",
+                           resume_key=key) as tx:
         paths, lc, warnings = _compute_and_write(context, tx, scene, s, inputs, geo, frames,
-                                                 pl, stem)
+                                                 pl, stem, art, defaulted, options)
     paths = {k: tx.final(v) for k, v in paths.items()}
     return lc, geo, paths, warnings
 
 
-def _compute_and_write(context, tx, scene, s, inputs, geo, frames, pl, stem: str):
-    """The epochs (frame EXRs into the staging folder as they come), then the CSV/JSON/PNG;
-    returns (staged paths, LightCurve, warnings)."""
-    from ..leopol_addon.imaging.lightcurve import LightCurve, LightCurveOptions, light_curve
+#: Epochs between two checkpoints of a light curve (the most a resumed run recomputes).
+CHECKPOINT_EPOCHS = 16
+_FIELDS = ("S", "dop", "aop_deg", "sunlit_fraction", "projected_area_m2", "lit_area_m2",
+           "pixel_size_m", "rays")
+
+
+def _options(scene: bpy.types.Scene, s):
+    from ..leopol_addon.imaging.lightcurve import LightCurveOptions
+
+    return LightCurveOptions(method=s.lc_method.lower(), pixels_across=s.lc_pixels_across,
+                             samples=s.lc_samples, shadows=s.lc_shadows,
+                             pbrdf=scene.leopol.options())
+
+
+def _resume_key(scene, s, geo, frames, pl, art, options, stem: str) -> str:
+    """A fingerprint of everything the light curve's files depend on: the per-epoch
+    directions, camera rotations, sunlit fractions and wing angles (the pass, the site, the
+    attitude), the body-frame geometry and its optics, the options, the stem."""
+    from ..leopol_addon import __version__
+
+    h = hashlib.sha256()
+    h.update(json.dumps({
+        "version": __version__, "stem": stem, "exr": bool(s.lc_write_exr),
+        "options": repr(options), "wavelength_nm": float(scene.leopol.wavelength_nm),
+        "times": list(geo.time), "frames": [int(f) for f in frames], "mode": s.attitude_mode,
+        "materials": [repr(m) for m in art.base.materials],
+        "hinges": [(hg.name, np.asarray(hg.pivot).tolist()) for hg in art.hinges],
+        "blend": bpy.data.filepath}, sort_keys=True, default=repr).encode())
+    for arr in (pl.k_s, pl.k_v, pl.camera_rotation_body, geo.sunlit_fraction,
+                pl.wing_angle_rad, art.base.vertices, art.base.triangles,
+                art.base.material_index):
+        if arr is not None:
+            h.update(np.ascontiguousarray(arr).tobytes())
+    return h.hexdigest()
+
+
+def _resumed_parts(tx, n: int, frame_path, sunlit) -> list:
+    """The completed epochs of an adopted checkpoint as one LightCurve piece ([] if there is
+    none or it does not validate: then the staging folder is emptied, a clean start)."""
+    from ..leopol_addon.imaging.lightcurve import LightCurve
+
+    loaded = tx.load_checkpoint()
+    if loaded is None:
+        if tx.resumed:
+            tx.reset()
+        return []
+    arrays, info = loaded
+    try:
+        done = len(arrays["S"])
+        ok = 0 < done <= n and arrays["S"].shape == (done, 4) and all(
+            np.shape(arrays[f]) == (done,) for f in _FIELDS[1:])
+        if ok and frame_path is not None:  # every lit epoch's frame EXR is there
+            ok = all(frame_path(i).is_file() for i in range(done) if sunlit[i] > 0)
+    except KeyError:
+        ok = False
+    if not ok:
+        tx.reset()
+        return []
+    return [LightCurve(*(np.asarray(arrays[f]) for f in _FIELDS), info=info)]
+
+
+def _checkpoint(tx, parts: list) -> None:
+    from ..leopol_addon.imaging.lightcurve import LightCurve
+
+    lc = LightCurve.concatenate(parts)
+    tx.save_checkpoint({f: getattr(lc, f) for f in _FIELDS}, lc.info)
+
+
+def _compute_and_write(context, tx, scene, s, inputs, geo, frames, pl, stem: str, art,
+                       defaulted, options):
+    """The epochs (frame EXRs into the staging folder as they come, a checkpoint every
+    :data:`CHECKPOINT_EPOCHS`), then the CSV/JSON/PNG; returns (staged paths, LightCurve,
+    warnings)."""
+    from ..leopol_addon.imaging.lightcurve import LightCurve, light_curve
     from ..leopol_addon.io.exr_numpy import exr_writer, write_stokes_exr_any
     from ..leopol_addon.io.lightcurve import write_light_curve
 
-    options = LightCurveOptions(method=s.lc_method.lower(), pixels_across=s.lc_pixels_across,
-                                samples=s.lc_samples, shadows=s.lc_shadows,
-                                pbrdf=scene.leopol.options())
+    n = len(geo)
+    frame_path = None
+    if s.lc_write_exr:
+        def frame_path(i: int):
+            return tx.staging / f"{stem}_frames" / f"{stem}_{int(frames[i]):05d}.exr"
+
+    parts = _resumed_parts(tx, n, frame_path, geo.sunlit_fraction)
+    done = sum(len(p) for p in parts)
     on_image = None
     frames_dir = None
     if s.lc_write_exr:
@@ -108,20 +191,21 @@ def _compute_and_write(context, tx, scene, s, inputs, geo, frames, pl, stem: str
                                   k_s_body=pl.k_s[i].tolist(), k_v_body=pl.k_v[i].tolist(),
                                   exr_writer=exr_writer())
             # the writer io chose: OpenEXR, else the numpy one (Debian's Blender 3.4)
-            write_stokes_exr_any(image, frames_dir / f"{stem}_{int(frames[i]):05d}.exr")
+            write_stokes_exr_any(image, frame_path(i))
 
-    n = len(geo)
     warnings: list[str] = []
     with common.Progress(context, "lightcurve", n + 1) as progress:
         def step(i: int, total: int, text: str) -> None:
             progress.step(f"{geo.time[i - 1]} {text}")
 
+        if done:
+            progress.skip(done, f"resumed {done} of {n} epochs from the checkpoint of an "
+                          "interrupted run")
         if inputs.mode == "blender":
-            parts = []
             current = (scene.frame_current, scene.frame_subframe)
             try:
-                for i, f in enumerate(frames):
-                    scene.frame_set(int(f))
+                for i in range(done, n):
+                    scene.frame_set(int(frames[i]))
                     art, defaulted = body_frame_geometry(scene, inputs)
                     parts.append(light_curve(
                         art, pl.k_s[i:i + 1], pl.k_v[i:i + 1],
@@ -130,18 +214,30 @@ def _compute_and_write(context, tx, scene, s, inputs, geo, frames, pl, stem: str
                         on_image=None if on_image is None else
                         (lambda _j, im, i=i: on_image(i, im))))
                     step(i + 1, n, f"S0 {parts[-1].S[0, 0]:.4g} m2/sr")
+                    if (i + 1) % CHECKPOINT_EPOCHS == 0 and i + 1 < n:
+                        _checkpoint(tx, parts)
             finally:
                 scene.frame_set(current[0], subframe=current[1])
-            lc = LightCurve.concatenate(parts)
         else:
-            art, defaulted = body_frame_geometry(scene, inputs)
             angles = None
             if art.hinges and pl.wing_angle_rad is not None:
                 angles = np.stack([pl.wing_angle_rad - w.theta for w in inputs.wings
                                    if w.obj.name in [h.name for h in art.hinges]], axis=1)
-            lc = light_curve(art, pl.k_s, pl.k_v, sunlit_fraction=geo.sunlit_fraction,
-                             hinge_angles=angles, options=options, progress=step,
-                             on_image=on_image, camera_rotations=pl.camera_rotation_body)
+            for a in range(done, n, CHECKPOINT_EPOCHS):  # pieces: the same epochs' results
+                b = min(a + CHECKPOINT_EPOCHS, n)      # (seeds per epoch: first_epoch)
+                parts.append(light_curve(
+                    art, pl.k_s[a:b], pl.k_v[a:b], sunlit_fraction=geo.sunlit_fraction[a:b],
+                    hinge_angles=None if angles is None else angles[a:b], options=options,
+                    progress=lambda i, _n, text, a=a: step(a + i, n, text),
+                    on_image=None if on_image is None else
+                    (lambda j, im, a=a: on_image(a + j, im)),
+                    camera_rotations=pl.camera_rotation_body[a:b], first_epoch=a))
+                if b < n:
+                    _checkpoint(tx, parts)
+        lc = LightCurve.concatenate(parts)
+        lc.info["backend"] = next((p.info.get("backend") for p in parts
+                                   if p.info.get("backend")), lc.info.get("backend", ""))
+        lc.info["resumed_epochs"] = done
         if defaulted:
             warnings.append("default optics (Al, sigma 0.2) for " + ", ".join(defaulted))
         t0 = geo.epochs.utc[0]

@@ -1,12 +1,15 @@
 """Light-curve files all together or none: a full disk in the core writer, and real runs of
 ``tools/leopol_bpy.py lightcurve`` killed with SIGINT and SIGKILL after their first progress
-line (exit status 130 and one line; nothing visible; the next run cleans the staging folder
-and starts clean)."""
+line (exit status 130 and one line; nothing visible, only a hidden staging folder with a
+checkpoint); the rerun of the same job resumes from it to the same files as an uninterrupted
+run, any other job removes it and starts clean."""
 
 from __future__ import annotations
 
 import errno
+import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -75,20 +78,20 @@ def _tool(out: Path, start: str, end: str, step: str, *extra: str) -> list[str]:
             "--out", str(out), *extra]
 
 
-def _kill_after_first_epoch(out: Path, sig: int) -> tuple[int, str, str]:
-    """Run a long pass (sunlit, 721 epochs, frame EXRs on) and send ``sig`` after the first
-    progress line and a few more epochs."""
-    proc = subprocess.Popen(_tool(out, "2024-10-07T18:46:00Z", "2024-10-07T18:58:00Z", "1"),
+def _kill_after(out: Path, sig: int, epoch: int, end: str = "2024-10-07T18:58:00Z"
+                ) -> tuple[int, str, str]:
+    """Run a sunlit pass from 18:46:00 (1 s steps, frame EXRs on) and send ``sig`` once the
+    progress line of ``epoch`` is out."""
+    proc = subprocess.Popen(_tool(out, "2024-10-07T18:46:00Z", end, "1"),
                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, env=ENV)
     seen = []
     deadline = time.monotonic() + 240
     for line in proc.stdout:
         seen.append(line)
-        if "leopol: lightcurve [" in line or time.monotonic() > deadline:
+        if f"leopol: lightcurve [{epoch}/" in line or time.monotonic() > deadline:
             break
-    assert any("leopol: lightcurve [1/" in line for line in seen), "".join(seen)[-2000:]
-    time.sleep(0.5)  # a few epochs (and their frame EXRs) into the staging folder
+    assert any(f"leopol: lightcurve [{epoch}/" in line for line in seen), "".join(seen)[-2000:]
     assert proc.poll() is None, "the run ended before the signal"
     proc.send_signal(sig)
     stdout, stderr = proc.communicate(timeout=240)
@@ -100,31 +103,57 @@ def bpy_available():
     require("bpy")
 
 
-def test_sigint_ends_with_one_line_exit_130_and_nothing_visible(tmp_path, bpy_available):
+def test_sigint_is_one_line_exit_130_and_another_job_starts_clean(tmp_path, bpy_available):
     out = tmp_path / "pass"
-    rc, stdout, stderr = _kill_after_first_epoch(out, signal.SIGINT)
+    rc, stdout, stderr = _kill_after(out, signal.SIGINT, 40)
     assert rc == 130, stderr[-3000:]
     assert stderr == "leopol: interrupted\n"  # no KeyboardInterrupt traceback
     assert "Traceback" not in stdout
-    assert not out.exists()  # the run created it; the transaction removed it again
-
-
-def test_sigkill_leaves_only_staging_and_the_rerun_starts_clean(tmp_path, bpy_available):
-    out = tmp_path / "pass"
-    rc, _, _ = _kill_after_first_epoch(out, signal.SIGKILL)
-    assert rc == -signal.SIGKILL
+    # nothing visible; the hidden staging folder keeps its checkpoint for a rerun
     entries = list(out.iterdir())
-    assert len(entries) == 1 and entries[0].name.startswith(STAGING_PREFIX)  # hidden only
-    assert list(entries[0].rglob("*.exr"))  # it had written frames
+    assert len(entries) == 1 and entries[0].name.startswith(STAGING_PREFIX)
+    assert (entries[0] / ".leopol-checkpoint.npz").is_file()
+    # another job (a different pass) in the folder: the old staging is removed, clean start
     run = subprocess.run(_tool(out, "2024-10-07T18:46:00Z", "2024-10-07T18:46:10Z", "5"),
                          cwd=ROOT, capture_output=True, text=True, timeout=300, env=ENV)
     assert run.returncode == 0, run.stderr[-3000:]
+    assert "resumed" not in run.stdout
     assert sorted(p.name for p in out.iterdir()) == [
         "lightcurve.csv", "lightcurve.json", "lightcurve.png", "lightcurve_frames"]
     frames = sorted(p.name for p in (out / "lightcurve_frames").iterdir())
     assert len(frames) == 3 and all(f.endswith(".exr") for f in frames)  # this run's only
-    rows = (out / "lightcurve.csv").read_text().splitlines()
-    assert len(rows) == 1 + 3
+    assert len((out / "lightcurve.csv").read_text().splitlines()) == 1 + 3
+
+
+def test_sigkill_leaves_only_staging_and_the_rerun_resumes_to_the_same_files(
+        tmp_path, bpy_available):
+    end = "2024-10-07T18:47:40Z"  # 101 epochs
+    out = tmp_path / "pass"
+    rc, _, _ = _kill_after(out, signal.SIGKILL, 50, end)
+    assert rc == -signal.SIGKILL
+    entries = list(out.iterdir())
+    assert len(entries) == 1 and entries[0].name.startswith(STAGING_PREFIX)  # hidden only
+    assert len(list(entries[0].rglob("*.exr"))) >= 48  # frames up to the last checkpoint
+    resumed = subprocess.run(_tool(out, "2024-10-07T18:46:00Z", end, "1"), cwd=ROOT,
+                             capture_output=True, text=True, timeout=300, env=ENV)
+    assert resumed.returncode == 0, resumed.stderr[-3000:]
+    found = re.search(r"resumed (\d+) of 101 epochs", resumed.stdout)
+    assert found, resumed.stdout[-3000:]
+    k = int(found.group(1))  # the last checkpoint before the kill (every 16 epochs)
+    assert k >= 48 and k % 16 == 0
+    assert f"leopol: lightcurve [{k + 1}/102] 2024" in resumed.stdout  # the rest computed,
+    assert f"leopol: lightcurve [{k}/102] 2024" not in resumed.stdout  # 1..k not again
+    clean = tmp_path / "clean"
+    run = subprocess.run(_tool(clean, "2024-10-07T18:46:00Z", end, "1"), cwd=ROOT,
+                         capture_output=True, text=True, timeout=300, env=ENV)
+    assert run.returncode == 0, run.stderr[-3000:]
+    assert sorted(p.name for p in out.iterdir()) == sorted(p.name for p in clean.iterdir())
+    assert (out / "lightcurve.csv").read_text() == (clean / "lightcurve.csv").read_text()
+    frames = sorted(p.name for p in (out / "lightcurve_frames").iterdir())
+    assert frames == sorted(p.name for p in (clean / "lightcurve_frames").iterdir())
+    assert len(frames) == 101
+    meta = json.loads((out / "lightcurve.json").read_text())
+    assert meta["resumed_epochs"] == k and meta["epochs"] == 101
 
 
 def test_bad_stem_or_out_is_one_line_exit_2_and_writes_nothing(tmp_path, bpy_available):

@@ -228,3 +228,48 @@ def test_nested_transaction_joins_the_outer(tmp_path):
             assert not (tmp_path / "out" / "part1.csv").exists()
             raise KeyboardInterrupt
     assert everything(tmp_path) == []
+
+
+def _interrupted_job(out: Path, key: str) -> Path:
+    """A job with a checkpoint, interrupted (SIGINT): its hidden staging folder stays."""
+    import numpy as np
+
+    with pytest.raises(KeyboardInterrupt):
+        with OutputTransaction(out, kind="lc", resume_key=key) as tx:
+            (tx.folder("frames") / "f1.exr").write_bytes(b"frame 1")
+            (tx.staging / "frames" / ".f2.abcd.tmp.exr").write_bytes(b"half")  # unfinished
+            tx.save_checkpoint({"S": np.arange(8.0).reshape(2, 4)}, {"epochs": 2})
+            raise KeyboardInterrupt
+    (kept,) = [p for p in out.iterdir()]
+    assert kept.name.startswith(STAGING_PREFIX) and visible(out) == []
+    return kept
+
+
+def test_resume_adopts_the_same_jobs_checkpoint_only(tmp_path):
+    import numpy as np
+
+    out = tmp_path / "out"
+    _interrupted_job(out, "key-A")
+    with OutputTransaction(out, kind="lc", resume_key="key-A") as tx:
+        assert tx.resumed
+        arrays, info = tx.load_checkpoint()
+        np.testing.assert_array_equal(arrays["S"], np.arange(8.0).reshape(2, 4))
+        assert info == {"epochs": 2}
+        assert everything(tx.staging / "frames") == ["f1.exr"]  # the temp file is gone
+        tx.path("done.csv").write_text("ok")
+    assert visible(out) == ["done.csv", "frames"] and len(list(out.iterdir())) == 2
+    # another job's key: the interrupted folder is cleaned, not adopted
+    other = tmp_path / "other"
+    _interrupted_job(other, "key-A")
+    with OutputTransaction(other, kind="lc", resume_key="key-B") as tx:
+        assert not tx.resumed and tx.load_checkpoint() is None and len(tx.removed_stale) == 1
+    assert list(other.iterdir()) == []
+    # a checkpoint that does not read back: load_checkpoint None, reset empties the folder
+    bad = tmp_path / "bad"
+    kept = _interrupted_job(bad, "key-C")
+    (kept / tr.CHECKPOINT_FILE).write_bytes(b"not an npz")
+    with OutputTransaction(bad, kind="lc", resume_key="key-C") as tx:
+        assert tx.resumed and tx.load_checkpoint() is None
+        tx.reset()
+        assert everything(tx.staging) == [tr.OWNER_FILE] and not tx.resumed
+    assert list(bad.iterdir()) == []

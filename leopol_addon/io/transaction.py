@@ -31,6 +31,11 @@ Rules:
   LeopolError naming the parameter (``--prefix``, ``--stem``).
 * Output folders (:func:`check_output_dir`): a file-shaped, read-only, unwritable, or missing
   and uncreatable folder is one LeopolError before any work starts; nothing is created.
+* Resuming (``resume_key``: a fingerprint of the job's inputs): the job may store its
+  progress with :meth:`OutputTransaction.save_checkpoint`. A SIGINT then keeps the (hidden)
+  staging folder instead of removing it, and the next transaction with the same key in the same
+  folder adopts the stale folder of the killed or interrupted run (:attr:`resumed`,
+  :meth:`load_checkpoint`) instead of cleaning it; any other key cleans it as above.
 * Naming policy: with ``overwrite=False``, :meth:`OutputTransaction.unique_stem` returns
   ``stem``, else ``stem_0001``, ``stem_0002``, ... — the first whose files do not exist yet, so
   repeated renders get distinct names. With ``overwrite=True`` the job's files replace the
@@ -47,9 +52,12 @@ import os
 import shutil
 import socket
 import tempfile
+import threading
 import time
+from collections.abc import Mapping
 from pathlib import Path
 from types import TracebackType
+from typing import Any
 
 from ..errors import LeopolError
 
@@ -57,6 +65,9 @@ from ..errors import LeopolError
 STAGING_PREFIX = ".leopol-staging-"
 #: The owner record inside a staging folder.
 OWNER_FILE = ".leopol-owner.json"
+#: The checkpoint and its key inside a staging folder (:meth:`OutputTransaction.save_checkpoint`).
+CHECKPOINT_FILE = ".leopol-checkpoint.npz"
+RESUME_FILE = ".leopol-resume.json"
 #: Staging folders older than this (seconds) are stale whatever their owner (other hosts).
 STALE_AGE_S = 2 * 24 * 3600.0
 #: Longest file name accepted (bytes, UTF-8; most file systems allow 255).
@@ -65,6 +76,7 @@ MAX_NAME_BYTES = 200
 MAX_ECHO = 120
 
 _ACTIVE: set[str] = set()  # staging folders of this process's open transactions
+_LOCK = threading.Lock()  # cleanup vs. a staging folder not yet in _ACTIVE (threads)
 
 
 def _echo(value: object) -> str:
@@ -210,8 +222,11 @@ class OutputTransaction:
     """
 
     def __init__(self, out_dir: str | os.PathLike[str], *, param: str = "--out",
-                 overwrite: bool = True, kind: str = "job") -> None:
+                 overwrite: bool = True, kind: str = "job",
+                 resume_key: str | None = None) -> None:
         self.param = param
+        self.resume_key = resume_key
+        self.resumed = False
         self.overwrite = bool(overwrite)
         self.kind = "".join(c for c in kind if c.isalnum()) or "job"
         self.out_dir = check_output_dir(out_dir, param)
@@ -231,11 +246,14 @@ class OutputTransaction:
         self._created = [p for p in (self.out_dir, *self.out_dir.parents) if not p.exists()]
         try:
             self.out_dir.mkdir(parents=True, exist_ok=True)
-            self.removed_stale = clean_stale_staging(self.out_dir)
-            staging = Path(tempfile.mkdtemp(prefix=f"{STAGING_PREFIX}{self.kind}-"
-                                            f"{os.getpid()}-", dir=self.out_dir))
-            _ACTIVE.add(str(staging))
-            self._staging = self._staged_at = staging
+            with _LOCK:
+                staging = self._adopt() if self.resume_key else None
+                self.removed_stale = clean_stale_staging(self.out_dir)
+                if staging is None:
+                    staging = Path(tempfile.mkdtemp(prefix=f"{STAGING_PREFIX}{self.kind}-"
+                                                    f"{os.getpid()}-", dir=self.out_dir))
+                    _ACTIVE.add(str(staging))
+                self._staging = self._staged_at = staging
             (staging / OWNER_FILE).write_text(json.dumps(
                 {"pid": os.getpid(), "host": socket.gethostname(),
                  "start": _start_time(os.getpid()), "time_unix": time.time(),
@@ -247,6 +265,78 @@ class OutputTransaction:
                                   f"files: {_one_line(err.strerror or err)}") from None
             raise
         return self
+
+    def _adopt(self) -> Path | None:
+        """The stale staging folder of an earlier run of the same job (its resume key equals
+        ours), renamed to this process's; its unfinished temporary files removed."""
+        now = time.time()
+        for entry in sorted(self.out_dir.iterdir()):
+            if not (entry.name.startswith(f"{STAGING_PREFIX}{self.kind}-") and entry.is_dir()
+                    and not entry.is_symlink() and _is_stale(entry, now)):
+                continue
+            try:
+                key = json.loads((entry / RESUME_FILE).read_text(encoding="utf-8"))["key"]
+            except (OSError, ValueError, KeyError, TypeError):
+                continue
+            if key != self.resume_key:
+                continue
+            target = self.out_dir / (f"{STAGING_PREFIX}{self.kind}-{os.getpid()}-"
+                                     f"{os.urandom(4).hex()}")
+            try:
+                os.rename(entry, target)
+            except OSError:
+                continue  # another run adopted it first
+            _ACTIVE.add(str(target))
+            for tmp in target.rglob(".*.tmp*"):  # atomic_write's unfinished files
+                if tmp.is_file():
+                    tmp.unlink(missing_ok=True)
+            self.resumed = True
+            return target
+        return None
+
+    def save_checkpoint(self, arrays: Mapping[str, Any], info: Mapping[str, Any]) -> None:
+        """Store the job's progress (arrays + JSON-able info) in the staging folder,
+        atomically, under :attr:`resume_key` (a killed or interrupted job leaves it for the
+        next run with the same key, :meth:`load_checkpoint`)."""
+        import numpy as np
+
+        from .atomic import atomic_write, atomic_write_text
+
+        if not self.resume_key:
+            raise RuntimeError("save_checkpoint needs a resume_key")
+        with atomic_write(self.staging / CHECKPOINT_FILE) as tmp:
+            np.savez(tmp, __info__=np.array(json.dumps(dict(info), default=str)),
+                     __key__=np.array(self.resume_key),
+                     **{k: np.asarray(v) for k, v in arrays.items()})
+        atomic_write_text(self.staging / RESUME_FILE, json.dumps({"key": self.resume_key}))
+
+    def load_checkpoint(self) -> tuple[dict[str, Any], dict[str, Any]] | None:
+        """(arrays, info) of an adopted folder's checkpoint whose key is ours; None if there is
+        none or it does not read back (the caller then starts clean: :meth:`reset`)."""
+        if not (self.resumed and self.resume_key):
+            return None
+        import numpy as np
+
+        try:
+            with np.load(self.staging / CHECKPOINT_FILE, allow_pickle=False) as z:
+                data = {k: z[k] for k in z.files}
+            if str(data.pop("__key__")) != self.resume_key:
+                return None
+            info = json.loads(str(data.pop("__info__")))
+        except (OSError, ValueError, KeyError, TypeError, EOFError):
+            return None
+        return data, info
+
+    def reset(self) -> None:
+        """Empty the staging folder (an adopted checkpoint that did not validate)."""
+        for entry in self.staging.iterdir():
+            if entry.name == OWNER_FILE:
+                continue
+            if entry.is_dir() and not entry.is_symlink():
+                shutil.rmtree(entry, ignore_errors=True)
+            else:
+                entry.unlink(missing_ok=True)
+        self.resumed = False
 
     @property
     def staging(self) -> Path:
@@ -300,6 +390,11 @@ class OutputTransaction:
             self.commit()
             return False
         if self._done:
+            return False
+        if exc_type is KeyboardInterrupt and self.resume_key and self._staging is not None \
+                and (self._staging / CHECKPOINT_FILE).is_file():
+            _ACTIVE.discard(str(self._staging))  # kept, hidden, for a rerun to resume
+            self._staging = None
             return False
         self._abort()
         if isinstance(exc, OSError):

@@ -16,7 +16,9 @@ Rules:
 * On any exception in the body — a full disk (``OSError(ENOSPC)``), a LeopolError, a
   ``KeyboardInterrupt`` — the staging folder is removed, output folders the job created are
   removed again, and the exception propagates (an ``OSError`` as one-line
-  :class:`~..errors.LeopolError`). Nothing of the job is left visible.
+  :class:`~..errors.LeopolError`). Nothing of the job is left visible. (One exception: a
+  ``KeyboardInterrupt`` of a resumable job with a checkpoint keeps its hidden staging folder,
+  see "Resuming".)
 * The commit moves each visible top-level entry of the staging folder (files and sub-folders
   such as ``<stem>_frames``) with ``os.replace``. A file it replaces is first moved into the
   staging folder, so a failed commit puts every earlier file back. Only a SIGKILL inside the
@@ -41,8 +43,8 @@ Rules:
   repeated renders get distinct names. With ``overwrite=True`` the job's files replace the
   previous ones of the same names (together, as above).
 
-This module imports nothing of leopol but the error type (renders and light curves pass their
-metadata as plain mappings elsewhere in :mod:`.metadata`).
+This module imports nothing of leopol but the error type and :mod:`.atomic` (renders and light
+curves pass their metadata as plain mappings to :mod:`.metadata`).
 """
 
 from __future__ import annotations

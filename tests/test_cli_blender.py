@@ -97,8 +97,8 @@ def one_line_error(capsys) -> str:
 
 # --------------------------------------------------------------------------- flags
 @pytest.mark.parametrize("command, extra, message", [
-    ("render", ["--spp", "0"], "--spp must be an integer in [1, 16]"),
-    ("render", ["--spp", "99"], "--spp must be an integer in [1, 16]"),
+    ("render", ["--spp", "0"], "--spp must be an integer in [1, 64]"),
+    ("render", ["--spp", "99"], "--spp must be an integer in [1, 64]"),
     ("render", ["--scale", "-5"], "--scale must be in [0, 400] %"),
     ("render", ["--scale", "nan"], "--scale must be in [0, 400] % (0: the scene's Resolution "
                                    "%) (got nan)"),

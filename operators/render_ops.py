@@ -296,30 +296,34 @@ def _previous_image(stem: str, requested: str, folder: Path) -> bpy.types.Image 
     return None
 
 
-def load_multilayer(path: Path, reuse: bpy.types.Image | None = None
-                    ) -> tuple[bpy.types.Image, dict[str, list[str]]]:
+#: {companion?: (passes, image type)} of the first render's file this session (load_multilayer).
+_passes_seen: dict[bool, tuple[dict[str, list[str]], str]] = {}
+
+
+def load_multilayer(path: Path, reuse: bpy.types.Image | None = None,
+                    scheme: bool | None = None
+                    ) -> tuple[bpy.types.Image, dict[str, list[str]], str]:
     """Load (or reload) an EXR as a Blender image — into ``reuse`` if given (an earlier
-    render's datablock); ({layer: passes}) as Blender reads it."""
+    render's datablock); ({layer: passes}) as Blender reads it, and the image type.
+    ``scheme`` (the operator's: companion file or not) lets the probe run once a session."""
     if reuse is not None:
         reuse.filepath = str(path)
         reuse.reload()
         image = reuse
     else:
         (image,) = common.load_images([path])
-    passes = image_passes(image)  # also makes Blender read the file (type becomes known)
-    return image, passes
+    # The compositor probe makes Blender read the file (~40 ms at 512²); the passes of
+    # leopol's files depend only on their channel names, so it runs once per session per
+    # naming scheme (main EXR or Blender companion) and the file is read when first shown.
+    if scheme is None:
+        return image, image_passes(image), image.type
+    if scheme not in _passes_seen:
+        _passes_seen[scheme] = (image_passes(image), image.type)
+    passes, kind = _passes_seen[scheme]
+    return image, passes, kind
 
 
 # --------------------------------------------------------------------------- the job
-def _check_writers() -> None:
-    """matplotlib (previews) must import before a render is started (EXR files are written
-    with OpenEXR where it can write, else with leopol's numpy writer)."""
-    try:
-        import matplotlib  # noqa: F401
-    except ImportError as err:
-        raise LeopolError(f"the PNG previews need matplotlib: {err}") from None
-
-
 def _options(op: bpy.types.Operator | None, scene: bpy.types.Scene, overrides: dict) -> dict:
     """Effective options: the operator's explicitly set ones, else the scene's."""
     s = scene.leopol_render
@@ -375,7 +379,6 @@ def render(context: bpy.types.Context, options: dict, output_dir: str = "",
     camera = core_camera(scene, cam_obj, options["resolution_scale"])
     stem = _stem(options["file_stem"])
     out_dir = _planned_output_dir(scene, output_dir)
-    _check_writers()
     companion = not blender_reads_leopol_channels()
     objects = scene_adapter.scene_mesh_objects(scene, context.view_layer)
     if not objects:
@@ -430,7 +433,8 @@ def render(context: bpy.types.Context, options: dict, output_dir: str = "",
     files = written.files
     t_l = time.perf_counter()
     shown = written.companion if companion else written.exr
-    blender_image, passes = load_multilayer(shown, _previous_image(written.stem, stem, out_dir))
+    blender_image, passes, image_type = load_multilayer(
+        shown, _previous_image(written.stem, stem, out_dir), scheme=companion)
     for key in [k for k in blender_image.keys() if k.startswith("leopol.")]:
         del blender_image[key]  # a reused datablock: no key of the previous record stays
     for key, text in written.metadata.blender.items():  # the record, as the EXR header has it
@@ -449,7 +453,7 @@ def render(context: bpy.types.Context, options: dict, output_dir: str = "",
         "render_seconds": stats.total_seconds,
         "total_seconds": time.perf_counter() - t_start,
         "files": [str(f) for f in files], "image": blender_image.name,
-        "image_type": blender_image.type, "image_passes": passes,
+        "image_type": image_type, "image_passes": passes,
         "companion_exr": str(written.companion) if companion else None,
         "exr_writer": written.exr_writer, "stem": written.stem, "requested_stem": stem,
         "output_dir": str(out_dir),

@@ -54,7 +54,22 @@ def test_zip_compresses_and_falls_back_to_raw_blocks():
     assert len(exr_numpy.encode_exr(flat, compression="zip")) < raw / 20
     noise = np.random.default_rng(0).integers(0, 2**32, (16, 64), dtype=np.uint32)
     block = noise.view(np.float32).tobytes()
-    assert exr_numpy._zip_block(block) == block  # incompressible: stored raw, as OpenEXR does
+    blocks = np.frombuffer(block, np.uint8).reshape(1, -1)
+    assert exr_numpy._zip_blocks(blocks) == [block]  # incompressible: stored raw, as OpenEXR
+
+
+def test_zip_chunks_decode_with_openexr_for_any_height(tmp_path):
+    """Whole 16-line chunks and a shorter last one (height 37) read back bit for bit."""
+    import OpenEXR
+
+    rng = np.random.default_rng(5)
+    a = np.zeros((37, 23), np.float32)
+    a[5:30, 3:20] = rng.normal(size=(25, 17))
+    path = exr_numpy.write_exr(tmp_path / "h.exr", {"A.V": a, "B.V": 2 * a})
+    with OpenEXR.File(str(path)) as f:
+        ch = f.channels()
+        np.testing.assert_array_equal(ch["A.V"].pixels, a)
+        np.testing.assert_array_equal(ch["B.V"].pixels, 2 * a)
 
 
 def test_stokes_exr_equals_the_openexr_writers(tmp_path, monkeypatch):

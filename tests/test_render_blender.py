@@ -596,8 +596,8 @@ def test_companion_exr_for_blenders_that_skip_two_part_names(box_scene, tmp_path
     names = {c: ops().blender_channel_name(c) for c in CHANNELS}
     assert names["Stokes.S0"] == "Stokes.S0.V" and names["DOP.V"] == "leopol.DOP.V"
     path, _ = write_stokes_exr_any(image, tmp_path / "c.exr", channel_names=names)
-    loaded, passes = ops().load_multilayer(path)
-    assert loaded.type == 'MULTILAYER'
+    loaded, passes, kind = ops().load_multilayer(path)
+    assert loaded.type == 'MULTILAYER' and kind == 'MULTILAYER'
     assert passes["Stokes"] == ["S0", "S1", "S2", "S3"]
     assert passes["Polarizer"] == ["I0", "I135", "I45", "I90"]
     assert "DOP" in passes["leopol"] and "FaceIndex" in passes["leopol"]

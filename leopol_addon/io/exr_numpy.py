@@ -44,14 +44,25 @@ def _attr(name: str, type_name: str, value: bytes) -> bytes:
             + struct.pack("<i", len(value)) + value)
 
 
-def _zip_block(raw: bytes) -> bytes:
-    """OpenEXR's ZIP pre-processing (interleave, predictor) and zlib; raw if not smaller."""
-    b = np.frombuffer(raw, np.uint8)
-    t = np.concatenate([b[0::2], b[1::2]])
-    d = t.astype(np.int16)
-    d[1:] = (t[1:].astype(np.int16) - t[:-1].astype(np.int16) + 384) % 256
-    packed = zlib.compress(d.astype(np.uint8).tobytes(), 6)
-    return packed if len(packed) < len(raw) else raw
+#: zlib level of the ZIP chunks: 1 writes ~2.5x faster than 6 for ~15 % larger files (any
+#: level decodes the same way; the renderer's outputs are mostly empty background).
+ZLIB_LEVEL = 1
+
+
+def _zip_blocks(blocks: NDArray[np.uint8]) -> list[bytes]:
+    """OpenEXR's ZIP pre-processing of each row of ``blocks`` (one chunk's raw bytes a row):
+    even bytes then odd bytes, then the delta predictor ``d[i] = t[i] - t[i-1] + 128 (mod
+    256)``; zlib-compressed, or the raw bytes where that would not be smaller (as OpenEXR)."""
+    t = np.concatenate([blocks[:, 0::2], blocks[:, 1::2]], axis=1)
+    d = np.empty_like(t)
+    d[:, 0] = t[:, 0]
+    np.subtract(t[:, 1:], t[:, :-1], out=d[:, 1:])
+    d[:, 1:] += 128
+    out = []
+    for raw, pre in zip(blocks, d, strict=True):
+        packed = zlib.compress(pre.tobytes(), ZLIB_LEVEL)
+        out.append(packed if len(packed) < raw.size else raw.tobytes())
+    return out
 
 
 def encode_exr(channels: dict[str, NDArray], attributes: dict[str, str] | None = None,
@@ -95,11 +106,17 @@ def encode_exr(channels: dict[str, NDArray], attributes: dict[str, str] | None =
     head = struct.pack("<ii", MAGIC, version) + b"".join(header) + b"\0"
     # (H, C, W) float32: per scanline, the channels' rows one after the other.
     stack = np.stack(arrays, axis=1)
-    chunks = []
-    for y0 in range(0, height, lines):
-        raw = stack[y0:y0 + lines].tobytes()
-        data = _zip_block(raw) if code == 3 else raw
-        chunks.append(struct.pack("<ii", y0, len(data)) + data)
+    starts = range(0, height, lines)
+    if code == 3:
+        full = height // lines * lines
+        raw = stack.view(np.uint8).reshape(height, -1)
+        datas = _zip_blocks(raw[:full].reshape(full // lines, -1)) if full else []
+        if full < height:  # the last, shorter chunk
+            datas += _zip_blocks(raw[full:].reshape(1, -1))
+    else:
+        datas = [stack[y0:y0 + lines].tobytes() for y0 in starts]
+    chunks = [struct.pack("<ii", y0, len(data)) + data
+              for y0, data in zip(starts, datas, strict=True)]
     table_end = len(head) + 8 * len(chunks)
     offsets, pos = [], table_end
     for c in chunks:

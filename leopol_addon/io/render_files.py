@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -88,18 +89,25 @@ def write_render_files(image: StokesImage, out_dir: str | os.PathLike[str], stem
         names = render_file_names(stem, previews, companion)
         ser = serialise_metadata({**record, "stem": stem, "files": names,
                                   "exr_writer": writer})
-        write_stokes_exr_any(image, tx.path(names[0]), attributes=ser.exr_header)
-        shown: dict[str, Path] = {}
-        if previews:
-            from .previews import write_previews
+        # The EXR(s) in a worker thread (OpenEXR and zlib release the GIL) while this thread
+        # draws the previews and the report; the pool is joined inside the transaction, so
+        # an error or an interrupt removes the staging only once the writer has stopped.
+        with ThreadPoolExecutor(max_workers=1, thread_name_prefix="leopol-exr") as pool:
+            main = pool.submit(write_stokes_exr_any, image, tx.path(names[0]),
+                               attributes=ser.exr_header)
+            second = None
+            if companion:
+                second = pool.submit(write_stokes_exr_any, image, tx.path(names[-1]),
+                                     channel_names=dict(companion_names),
+                                     attributes=ser.exr_header)
+            shown: dict[str, Path] = {}
+            if previews:
+                from .previews import write_previews
 
-            shown = write_previews(image, tx.staging, stem, which=previews)
-        report = write_render_report(image, tx.staging, stem, record=ser.report)
-        comp = None
-        if companion:
-            comp, _ = write_stokes_exr_any(image, tx.path(names[-1]),
-                                           channel_names=dict(companion_names),
-                                           attributes=ser.exr_header)
+                shown = write_previews(image, tx.staging, stem, which=previews)
+            report = write_render_report(image, tx.staging, stem, record=ser.report)
+            main.result()
+            comp = None if second is None else second.result()[0]
     return RenderFiles(stem=stem, exr=tx.final(names[0]),
                        previews={k: tx.final(v) for k, v in shown.items()},
                        report=tuple(tx.final(p) for p in report),

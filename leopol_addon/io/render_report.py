@@ -25,14 +25,13 @@ from .atomic import atomic_write_text
 from .metadata import jsonable
 
 
-def _stats(S: np.ndarray, hit: np.ndarray, lit: np.ndarray, dop_map: np.ndarray) -> dict:
-    total = S[hit].sum(axis=0) if hit.any() else np.zeros(4)
+def _row(total: np.ndarray, pixels: int, lit: int, s0_lit: float, dop_lit: float) -> dict:
     aop = aop_deg(total)
     return {
-        "pixels": int(hit.sum()),
-        "lit_pixels": int(lit.sum()),
-        "mean_s0_lit": float(S[lit, 0].mean()) if lit.any() else 0.0,
-        "mean_pixel_dop_lit": float(dop_map[lit].mean()) if lit.any() else 0.0,
+        "pixels": pixels,
+        "lit_pixels": lit,
+        "mean_s0_lit": s0_lit / lit if lit else 0.0,
+        "mean_pixel_dop_lit": dop_lit / lit if lit else 0.0,
         "summed_stokes": [float(x) for x in total],
         "summed_dop": float(dolp(total)),
         "summed_aop_deg": None if np.isnan(aop) else float(aop),
@@ -43,24 +42,41 @@ def render_report(image: StokesImage, record: Mapping[str, Any] | None = None
                   ) -> dict[str, Any]:
     """The report as a JSON-able dict (module docstring); ``record``: the job's serialised
     metadata (:func:`.metadata.serialise_metadata`'s ``report``), stored as ``"record"`` —
-    the same record as the EXR header and the Blender image's properties."""
+    the same record as the EXR header and the Blender image's properties.
+
+    The per-material sums are one :func:`numpy.bincount` pass per quantity over the hit
+    pixels (not one mask per material)."""
     S = np.asarray(image.S, dtype=float)
-    hit_any = np.asarray(image.mask) > 0
-    lit_any = image.signal()
-    dop_map = image.dop()
-    mat = np.asarray(image.material_index)
+    hit = (np.asarray(image.mask) > 0).ravel()
+    lit = image.signal().ravel() & hit
+    dop_map = image.dop().ravel()
+    s_flat = S.reshape(-1, 4)
+    mat = np.asarray(image.material_index).ravel()
     names = [m.get("name", f"material {i}")
              for i, m in enumerate(image.metadata.get("materials", []))]
+    # Bin 0: hit pixels without a material (index -1); bin i + 1: material i.
+    idx = np.where(hit, np.maximum(mat, -1) + 1, 0)[hit]
+    nbin = int(idx.max()) + 1 if idx.size else 1
+    lit_h = lit[hit]
+    count = np.bincount(idx, minlength=nbin)
+    n_lit = np.bincount(idx, weights=lit_h, minlength=nbin)
+    s0_lit = np.bincount(idx, weights=np.where(lit_h, s_flat[hit, 0], 0.0), minlength=nbin)
+    dop_lit = np.bincount(idx, weights=np.where(lit_h, dop_map[hit], 0.0), minlength=nbin)
+    sums = np.stack([np.bincount(idx, weights=s_flat[hit, c], minlength=nbin)
+                     for c in range(4)], axis=-1)
     materials = []
-    for idx in sorted(int(i) for i in np.unique(mat[mat >= 0])):
-        sel = mat == idx
-        row = {"index": idx, "name": names[idx] if idx < len(names) else f"material {idx}"}
-        row.update(_stats(S, sel & hit_any, sel & lit_any, dop_map))
+    present = sorted(int(i) for i in np.unique(mat[mat >= 0]))
+    for m in present:
+        b = m + 1
+        row = {"index": m, "name": names[m] if m < len(names) else f"material {m}"}
+        row.update(_row(sums[b], int(count[b]), int(n_lit[b]), float(s0_lit[b]),
+                        float(dop_lit[b])))
         materials.append(row)
     stats = image.stats
     return {
         "image": {"width": image.width, "height": image.height},
-        "target": _stats(S, hit_any, lit_any, dop_map),
+        "target": _row(sums.sum(axis=0), int(hit.sum()), int(lit.sum()),
+                       float(s0_lit.sum()), float(dop_lit.sum())),
         "materials": materials,
         "render": image.metadata.get("render", {}),
         "fidelity": getattr(stats, "fidelity", None),

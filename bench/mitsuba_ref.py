@@ -58,21 +58,52 @@ _SIGMA_FLOOR = 0.005
 
 
 # --------------------------------------------------------------------------- variant selection
+#: The probe: a 4×4 render with the plugins :func:`render_mitsuba` uses (a trivial drjit kernel
+#: is not enough: libLLVM 15 runs one, then aborts the process compiling the first render).
+_LLVM_PROBE = f"""
+import mitsuba as mi, drjit as dr
+mi.set_variant({FAST_VARIANT!r})
+T = mi.ScalarTransform4f()
+scene = mi.load_dict({{
+    "type": "scene",
+    "integrator": {{"type": "stokes", "integrator": {{"type": "direct"}}}},
+    "sensor": {{"type": "orthographic", "sampler": {{"type": "stratified", "sample_count": 1,
+               "jitter": False}}, "film": {{"type": "hdrfilm", "width": 4, "height": 4,
+               "rfilter": {{"type": "box"}}}}}},
+    "light": {{"type": "directional", "direction": [0, 0, 1]}},
+    "shape": {{"type": "rectangle", "to_world": T.translate([0, 0, 2]) @ T.rotate([1, 0, 0], 180),
+              "bsdf": {{"type": "roughconductor", "distribution": "beckmann", "alpha": 0.3}}}},
+}})
+img = mi.render(scene, spp=1)
+assert dr.max(dr.ravel(img))[0] > 0, "black probe image"
+"""
+
+
 @functools.cache
-def llvm_variant_works() -> bool:
-    """True if ``llvm_ad_mono_polarized`` loads and runs a kernel (probed in a subprocess)."""
-    code = (
-        "import mitsuba as mi, drjit as dr\n"
-        f"mi.set_variant('{FAST_VARIANT}')\n"
-        "x = dr.arange(mi.Float, 4) * 2\n"
-        "assert dr.sum(x)[0] == 12.0\n"
-    )
+def llvm_variant_probe() -> tuple[bool, str]:
+    """(works, reason): whether ``llvm_ad_mono_polarized`` renders a tiny polarized scene, run in
+    a subprocess because an unsupported libLLVM (e.g. Debian's 15) aborts the interpreter
+    ("Fatal Python error: Aborted"). ``reason`` is the failure's last line ('' when it works)."""
     try:
-        res = subprocess.run([sys.executable, "-c", code], capture_output=True, timeout=120,
-                             env=dict(os.environ))
-    except (OSError, subprocess.TimeoutExpired):
-        return False
-    return res.returncode == 0
+        res = subprocess.run([sys.executable, "-c", _LLVM_PROBE], capture_output=True, text=True,
+                             timeout=300, env=dict(os.environ))
+    except (OSError, subprocess.TimeoutExpired) as err:
+        return False, f"Mitsuba's {FAST_VARIANT} probe did not run: {err}"
+    if res.returncode == 0:
+        return True, ""
+    lines = [ln for ln in (res.stderr or res.stdout).splitlines() if ln.strip()]
+    last = next((ln for ln in lines if ln.startswith("LLVM ERROR")), None) or \
+        next((ln for ln in reversed(lines) if "Error" in ln), lines[-1] if lines else "")
+    how = "aborted (signal %d)" % -res.returncode if res.returncode < 0 else \
+        f"exit {res.returncode}"
+    return False, (f"Mitsuba's {FAST_VARIANT} variant failed in a subprocess ({how}: "
+                   f"{last.strip()[:200]}); it needs libLLVM >= 16 (Debian: libllvm19, or set "
+                   "DRJIT_LIBLLVM_PATH)")
+
+
+def llvm_variant_works() -> bool:
+    """True if ``llvm_ad_mono_polarized`` renders (:func:`llvm_variant_probe`)."""
+    return llvm_variant_probe()[0]
 
 
 def pick_variant(prefer: str | None = None) -> str:

@@ -109,13 +109,26 @@ def output_dir(scene: bpy.types.Scene, override: str = "") -> Path:
     return path
 
 
+#: Custom property on every image :func:`load_images` loaded.
+LOADED_KEY = "leopol_loaded"
+
+
 def load_images(paths: list[Path]) -> list[bpy.types.Image]:
-    """Load (or reload, if already loaded) image files so they show in the Image Editor."""
+    """Load (or reload, if already loaded) image files so they show in the Image Editor.
+
+    The pixel buffers of the images loaded by earlier calls are freed (Blender reads them again
+    from their files when they are shown): renders into new folders would otherwise keep every
+    earlier result in memory (~14 MB per 512² render)."""
     images = []
     for path in paths:
         image = bpy.data.images.load(str(path), check_existing=True)
         image.reload()
+        image[LOADED_KEY] = True
         images.append(image)
+    new = {image.as_pointer() for image in images}
+    for image in bpy.data.images:
+        if image.get(LOADED_KEY) and image.as_pointer() not in new and image.has_data:
+            image.buffers_free()
     return images
 
 

@@ -1,5 +1,7 @@
 # leopol: one-command set-up, demo, tests, distribution and benchmarks.
 # Every target creates/uses the virtual environment .venv (Python 3.11) in the checkout.
+# System packages: tools/system-packages.txt (the one list; tools/bootstrap.sh installs the
+# missing ones as root, or names them and the apt-get command otherwise; .ci/run uses it too).
 
 PYTHON ?= python3.11
 VENV   := .venv
@@ -7,15 +9,33 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 OUT    ?= out
 
-.PHONY: venv demo test lint dist bench clean
+.PHONY: venv sysdeps demo test lint dist bench clean
 
 $(STAMP): requirements.txt requirements-dev.txt
-	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -r requirements-dev.txt
+	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "leopol: $(PYTHON) not found: install" \
+	    "Python 3.11 (Debian: sudo apt-get install python3.11 python3.11-venv) or run" \
+	    "make PYTHON=/path/to/python3.11"; exit 1; }
+	@$(PYTHON) -c 'import sys; sys.exit(sys.version_info[:2] != (3, 11))' || { echo "leopol:" \
+	    "$(PYTHON) is Python $$($(PYTHON) -c 'import platform; print(platform.python_version())')," \
+	    "bpy 5.0.1 needs 3.11: run make PYTHON=/path/to/python3.11"; exit 1; }
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV) >$(VENV).log 2>&1 || { rm -rf $(VENV); echo \
+	    "leopol: $(PYTHON) -m venv failed: $$(tail -n 1 $(VENV).log) (Debian: sudo apt-get" \
+	    "install python3.11-venv)"; exit 1; }
+	@rm -f $(VENV).log
+	@echo "leopol: installing requirements-dev.txt into $(VENV) (log: $(VENV)/pip.log)"
+	@$(PY) -m pip install --upgrade pip >$(VENV)/pip.log 2>&1 || true
+	@$(PY) -m pip install -r requirements-dev.txt >>$(VENV)/pip.log 2>&1 || { echo "leopol:" \
+	    "pip could not install requirements-dev.txt: $$(grep -m 1 -E '^ERROR|Error' \
+	    $(VENV)/pip.log || tail -n 1 $(VENV)/pip.log) (no network or no wheel for this" \
+	    "platform? full log: $(VENV)/pip.log)"; exit 1; }
 	@touch $(STAMP)
 
 venv: $(STAMP)
+
+## System packages (tools/system-packages.txt): installed as root, else named; never fails
+## locally (the tests that need a missing one skip with the reason; under CI=true they fail).
+sysdeps:
+	@bash tools/bootstrap.sh
 
 BLEND  := sample_scenes/sample_satellite.blend
 PASS   := --tle sample_scenes/tles/leo_2024-10.tle --name "ISS (ZARYA)" --site "Siding Spring" \
@@ -27,19 +47,27 @@ PASS   := --tle sample_scenes/tles/leo_2024-10.tle --name "ISS (ZARYA)" --site "
 ##  3. one pass keyframed in Blender and its polarimetric light curve, $(OUT)/pass;
 ##  4. the four polarizer images of attitude 1 through a simulated detector -> DOP/fusion
 ##     (the paper's Sec. VI), $(OUT)/polarimetry.
-demo: $(STAMP)
+## Steps 2-4 need the bpy module: if it does not import, they are skipped with the reason.
+demo: sysdeps $(STAMP)
 	$(PY) -m leopol_addon paper --out $(OUT)/paper
-	$(PY) tools/leopol_bpy.py render $(BLEND) --out $(OUT)/render --attitude all --spp 4
-	$(PY) tools/leopol_bpy.py pass --blend $(BLEND) $(PASS) --save $(OUT)/pass/pass.blend
-	$(PY) tools/leopol_bpy.py lightcurve --blend $(BLEND) $(PASS) --out $(OUT)/pass
-	$(PY) -m leopol_addon polarimetry --from-exr $(OUT)/render/attitude_1/render.exr \
-	    --photons 5000 --read-noise 5 --out $(OUT)/polarimetry
-	@echo "leopol demo: outputs in $(OUT)/ (paper/summary.md, render/*/render_report.md)"
+	@if $(PY) tools/check_env.py bpy; then \
+	    set -e; set -x; \
+	    $(PY) tools/leopol_bpy.py render $(BLEND) --out $(OUT)/render --attitude all --spp 4; \
+	    $(PY) tools/leopol_bpy.py pass --blend $(BLEND) $(PASS) --save $(OUT)/pass/pass.blend; \
+	    $(PY) tools/leopol_bpy.py lightcurve --blend $(BLEND) $(PASS) --out $(OUT)/pass; \
+	    $(PY) -m leopol_addon polarimetry --from-exr $(OUT)/render/attitude_1/render.exr \
+	        --photons 5000 --read-noise 5 --out $(OUT)/polarimetry; \
+	    echo "leopol demo: outputs in $(OUT)/ (paper/summary.md, render/*/render_report.md)"; \
+	else \
+	    echo "leopol demo: the render, the pass, the light curve and the polarimetry need the" \
+	         "bpy module (line above): skipped; outputs in $(OUT)/paper (summary.md)"; \
+	fi
 
-## The whole test suite (pytest) and the linter.
-test: $(STAMP)
+## The whole test suite (pytest) and the linter. pytest's exit 5 (no test collected) fails.
+test: sysdeps $(STAMP)
 	$(PY) -m ruff check .
-	$(PY) -m pytest -q
+	@$(PY) -m pytest -q; rc=$$?; [ $$rc != 5 ] || echo "leopol: pytest collected no test" \
+	    "(exit 5): that is a failure"; exit $$rc
 
 lint: $(STAMP)
 	$(PY) -m ruff check .

@@ -94,8 +94,8 @@ def llvm_variant_probe() -> tuple[bool, str]:
     lines = [ln for ln in (res.stderr or res.stdout).splitlines() if ln.strip()]
     last = next((ln for ln in lines if ln.startswith("LLVM ERROR")), None) or \
         next((ln for ln in reversed(lines) if "Error" in ln), lines[-1] if lines else "")
-    how = "aborted (signal %d)" % -res.returncode if res.returncode < 0 else \
-        f"exit {res.returncode}"
+    how = (f"aborted (signal {-res.returncode})" if res.returncode < 0
+           else f"exit {res.returncode}")
     return False, (f"Mitsuba's {FAST_VARIANT} variant failed in a subprocess ({how}: "
                    f"{last.strip()[:200]}); it needs libLLVM >= 16 (Debian: libllvm19, or set "
                    "DRJIT_LIBLLVM_PATH)")

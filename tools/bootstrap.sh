@@ -9,6 +9,7 @@ cd "$(dirname "$0")/.."
 list=${LEOPOL_SYSTEM_PACKAGES:-tools/system-packages.txt}
 ci=false
 case "${CI:-}" in 1|true|TRUE|True|yes) ci=true ;; esac
+[ -r "$list" ] || { echo "leopol: cannot read the system package list $list"; exit 1; }
 pkgs=$(sed 's/#.*//' "$list" | xargs)
 if ! command -v dpkg-query >/dev/null 2>&1; then
     echo "leopol: cannot check the system packages (no dpkg-query): the tests that need" \

@@ -12,12 +12,11 @@ OUT    ?= out
 .PHONY: venv sysdeps demo test lint dist bench clean
 
 $(STAMP): requirements.txt requirements-dev.txt
-	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "leopol: $(PYTHON) not found: install" \
-	    "Python 3.11 (Debian: sudo apt-get install python3.11 python3.11-venv) or run" \
-	    "make PYTHON=/path/to/python3.11"; exit 1; }
-	@$(PYTHON) -c 'import sys; sys.exit(sys.version_info[:2] != (3, 11))' || { echo "leopol:" \
-	    "$(PYTHON) is Python $$($(PYTHON) -c 'import platform; print(platform.python_version())')," \
-	    "bpy 5.0.1 needs 3.11: run make PYTHON=/path/to/python3.11"; exit 1; }
+	@v=$$($(PYTHON) -c 'import platform; print(platform.python_version())' 2>/dev/null) || { \
+	    echo "leopol: $(PYTHON) not found (or it does not run): install Python 3.11 (Debian:" \
+	    "sudo apt-get install python3.11 python3.11-venv) or run make PYTHON=/path/to/python3.11"; \
+	    exit 1; }; case $$v in 3.11.*) ;; *) echo "leopol: $(PYTHON) is Python $$v; bpy 5.0.1" \
+	    "needs 3.11: run make PYTHON=/path/to/python3.11"; exit 1;; esac
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV) >$(VENV).log 2>&1 || { rm -rf $(VENV); echo \
 	    "leopol: $(PYTHON) -m venv failed: $$(tail -n 1 $(VENV).log) (Debian: sudo apt-get" \
 	    "install python3.11-venv)"; exit 1; }

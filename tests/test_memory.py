@@ -91,6 +91,7 @@ def _run(mode: str) -> dict:
 
 def _check(result: dict) -> None:
     rss_first, rss_total = result["rss"][str(N_FIRST)], result["rss"][str(N_TOTAL)]
+    print(f"RSS {rss_first:.1f} MB after {N_FIRST} renders, {rss_total:.1f} MB after {N_TOTAL}")
     assert rss_total <= (1 + TOLERANCE) * rss_first, (
         f"RSS {rss_first:.0f} MB after {N_FIRST} renders, {rss_total:.0f} MB after {N_TOTAL}")
     # Every render's image is still listed, only the newest holds pixels; an earlier one reads

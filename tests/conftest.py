@@ -86,8 +86,8 @@ def pytest_terminal_summary(terminalreporter, exitstatus, config) -> None:
     ref = sys.modules.get("bench.mitsuba_ref")
     if ref is not None and ref.llvm_variant_probe.cache_info().currsize:
         ok, reason = ref.llvm_variant_probe()
-        results["mitsuba_llvm"] = check_env.Probe("mitsuba_llvm", ok, reason +
-                                                  ("" if ok else "; the scalar variant was used"))
+        note = "" if ok else "; bench.mitsuba_ref falls back to the scalar variant"
+        results["mitsuba_llvm"] = check_env.Probe("mitsuba_llvm", ok, reason + note)
     for p in results.values():
         if not p.ok:
             terminalreporter.write_line(f"leopol: probe {p.name} failed: {p.reason}")

@@ -51,6 +51,8 @@ def _hint(text: str) -> str:
     if "cannot open shared object file" in text:
         return ("; the bpy module needs Blender's runtime libraries: sudo apt-get install "
                 "--no-install-recommends blender")
+    if "No module named" in text:
+        return "; it is in requirements-dev.txt: make venv"
     return ""
 
 
@@ -79,7 +81,7 @@ def _python(code: str) -> list[str]:
 
 def _probe_bpy() -> Probe:
     return run_probe("bpy", _python("import bpy, mathutils, bpy_extras"),
-                     "import bpy (pip install -r requirements-dev.txt)")
+                     "import bpy")
 
 
 def _probe_mitsuba() -> Probe:

@@ -174,3 +174,52 @@ def test_bootstrap_as_a_user_names_the_missing_package_and_the_command(tmp_path,
     assert lines[0].startswith("leopol: missing system packages: leopol-no-such-package")
     assert "sudo apt-get install -y --no-install-recommends leopol-no-such-package" in lines[0]
     assert run.returncode == (1 if ci else 0)
+
+
+def test_bootstrap_as_root_runs_apt_get_update_then_installs_the_missing(tmp_path):
+    """As root: ``apt-get update`` then ``apt-get install`` of exactly the missing packages
+    (a stub ``apt-get`` on PATH records its calls; nothing is installed)."""
+    if os.geteuid() != 0:
+        pytest.skip("bootstrap.sh installs only as root")
+    if shutil.which("dpkg-query") is None:
+        pytest.skip("no dpkg-query (not Debian): bootstrap.sh cannot check packages")
+    stub = tmp_path / "bin"
+    stub.mkdir()
+    calls = tmp_path / "calls.txt"
+    (stub / "apt-get").write_text(f'#!/bin/sh\necho "$*" >> {calls}\n')
+    (stub / "apt-get").chmod(0o755)
+    listing = tmp_path / "packages.txt"
+    listing.write_text("make  # installed\nleopol-no-such-package  # missing\n")
+    env = {k: v for k, v in os.environ.items() if k != "CI"}
+    env.update(LEOPOL_SYSTEM_PACKAGES=str(listing), PATH=f"{stub}{os.pathsep}{env['PATH']}")
+    run = subprocess.run(["bash", str(ROOT / "tools" / "bootstrap.sh")], capture_output=True,
+                         text=True, timeout=120, env=env)
+    assert run.returncode == 0, run.stdout + run.stderr
+    assert run.stdout.strip() == "leopol: installing the missing system packages: " \
+        "leopol-no-such-package"
+    assert calls.read_text().splitlines() == [
+        "update -qq", "install -y -qq --no-install-recommends leopol-no-such-package"]
+
+
+@pytest.mark.parametrize("ci", [False, True])
+def test_bootstrap_as_root_when_apt_get_fails_says_so_and_fails_only_in_ci(tmp_path, ci):
+    if os.geteuid() != 0:
+        pytest.skip("bootstrap.sh installs only as root")
+    if shutil.which("dpkg-query") is None:
+        pytest.skip("no dpkg-query (not Debian): bootstrap.sh cannot check packages")
+    stub = tmp_path / "bin"
+    stub.mkdir()
+    (stub / "apt-get").write_text("#!/bin/sh\necho 'E: no network' >&2\nexit 100\n")
+    (stub / "apt-get").chmod(0o755)
+    listing = tmp_path / "packages.txt"
+    listing.write_text("leopol-no-such-package\n")
+    env = {k: v for k, v in os.environ.items() if k != "CI"}
+    env.update(LEOPOL_SYSTEM_PACKAGES=str(listing), PATH=f"{stub}{os.pathsep}{env['PATH']}")
+    if ci:
+        env["CI"] = "true"
+    run = subprocess.run(["bash", str(ROOT / "tools" / "bootstrap.sh")], capture_output=True,
+                         text=True, timeout=120, env=env)
+    last = run.stdout.strip().splitlines()[-1]
+    assert last.startswith("leopol: apt-get could not install leopol-no-such-package")
+    assert last.endswith("fail under CI=true" if ci else "skip")
+    assert run.returncode == (1 if ci else 0)

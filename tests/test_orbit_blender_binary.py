@@ -69,4 +69,5 @@ def test_keyframe_pass_and_light_curve_in_blender_34(blender, user_scripts, tmp_
                                    [-np.sin(theta), 0, -np.cos(theta)], atol=1e-6)
     rows = (out / "lightcurve.csv").read_text().splitlines()
     assert len(rows) == len(times) + 1 and (out / "lightcurve.png").stat().st_size > 10_000
-    assert json.loads((out / "lightcurve.json").read_text())["backend"] == "bvh"
+    # The legacy zip bundles embreex (loaded beside Blender's libembree3): the user's caster.
+    assert json.loads((out / "lightcurve.json").read_text())["backend"] == "embree"

@@ -180,3 +180,20 @@ def normal_reflectance(n: ArrayLike, k: ArrayLike) -> NDArray[np.float64]:
     k = np.asarray(k, dtype=float)
     m = np.maximum(n + 1.0, k)
     return (((n - 1) / m) ** 2 + (k / m) ** 2) / (((n + 1) / m) ** 2 + (k / m) ** 2)
+
+
+def fresnel_transmission_terms(cos_theta: ArrayLike, n: ArrayLike,
+                               k: ArrayLike) -> FresnelMuellerTerms:
+    """The Mueller terms of the smooth interface's transmission at (external) incidence angle
+    θ, in the s/p bases of the two beams (dimensionless): ``Ts = 1 − Rs``, ``Tp = 1 − Rp``
+    (:func:`fresnel_reflectance`: the fraction of the power that crosses the interface),
+    ``half_sum = (Ts + Tp)/2``, ``half_diff = (Ts − Tp)/2``, ``cross_re = √(Ts Tp)``,
+    ``cross_im = 0`` — for k = 0 this is Mitsuba 3's ``mueller::specular_transmission``
+    (``[[A, B, 0, 0], [B, A, 0, 0], [0, 0, C, 0], [0, 0, 0, C]]``), and by reciprocity the
+    same matrix applies to the way out at the internal angle that refracts into θ. For k > 0
+    the power entering the absorbing medium (its phase is not modelled: cross_im = 0)."""
+    rs, rp = fresnel_reflectance(cos_theta, n, k)
+    ts = np.clip(1.0 - rs, 0.0, 1.0)
+    tp = np.clip(1.0 - rp, 0.0, 1.0)
+    return FresnelMuellerTerms(0.5 * (ts + tp), 0.5 * (ts - tp), np.sqrt(ts * tp),
+                               np.zeros_like(ts))

@@ -72,8 +72,26 @@ class PBRDFOptions:
         if self.shadowing not in ("none", "smith"):
             raise LeopolError(f"shadowing must be 'none' or 'smith' (got {self.shadowing!r})")
 
+    @property
+    def is_paper_mode(self) -> bool:
+        """True for the paper's pure Priest–Meier model (no shadowing, no diffuse term): every
+        material is then evaluated as Priest–Meier, whatever its own model (:mod:`.models`)."""
+        return self.shadowing == "none" and not self.diffuse
 
+    def describe(self) -> str:
+        """One line for reports: "paper mode (…)" or the options."""
+        if self.is_paper_mode:
+            return "paper mode (pure Priest–Meier: no shadowing, no diffuse term)"
+        return (f"materials as modelled (shadowing {self.shadowing}, diffuse/sub-surface "
+                f"terms {'on' if self.diffuse else 'off'})")
+
+
+#: The paper's model: pure Priest–Meier (the default of the pBRDF functions and the paper's
+#: analyses, which report it).
 PAPER_MODE = PBRDFOptions()
+#: Materials as modelled: Smith shadowing–masking on and each material's diffuse/sub-surface
+#: term wherever its albedo is > 0 (the default of renders and light curves).
+MATERIAL_MODE = PBRDFOptions(shadowing="smith", diffuse=True)
 
 
 # --------------------------------------------------------------------------- input checks

@@ -1,0 +1,279 @@
+"""The per-material scattering models beside the paper's Priest–Meier pBRDF, and the one entry
+point that evaluates each material with its own model (:func:`surface_stokes_unpolarized`).
+
+Every model is the Priest–Meier specular microfacet term (:mod:`.pbrdf`: D, Smith G when
+``options.shadowing == "smith"``, the facet's Fresnel Mueller matrix) plus the model's diffuse or
+sub-surface term, added when ``options.diffuse`` is on:
+
+- ``"priest_meier"``: the Lambertian depolarizing term ``ρd/π · diag(1, 0, 0, 0)`` (physics.md §3,
+  as Hyde et al. 2009). Not energy-kept at grazing incidence when ρd is large (the specular and
+  the diffuse albedo add up; tested and reported).
+- ``"pplastic"`` (:func:`pplastic_mueller`): a polarized diffuse base as Mitsuba 3's
+  ``pplastic`` (src/bsdfs/pplastic.cpp, after Baek, Jeon, Kim & Jarabo, "Simultaneous acquisition
+  of polarimetric SVBRDF and normals", ACM TOG 37(6) 268, 2018): light refracts into the binder
+  (smooth interface, Fresnel transmission Mueller ``T(θi)``), is depolarized by sub-surface
+  scattering with albedo ρd, and refracts out (``T(θr)``): ``ρd/π · T(θr)·diag(1,0,0,0)·T(θi)``,
+  in the macro-surface s/p bases (s ⟂ the plane of the normal and the beam). The exit refraction
+  polarizes the diffuse light in the plane of emission (p), 90° from the specular reflection.
+- ``"maxwell_beard"`` (:func:`maxwell_beard_mueller`): the Maxwell–Beard-type pBRDF (Maxwell,
+  Beard, Weiner, Ladd & Ladd, "Bidirectional reflectance model validation and utilization",
+  AFAL-TR-73-303, 1973; the DIRSIG Beard–Maxwell form): specular microfacet term + Lambertian
+  ρD + the volumetric term ``2ρv/(cos θi + cos θr)``, both sub-surface terms fully depolarizing
+  (``diag(1,0,0,0)``). leopol departures, stated: the specular term's shadowing is Smith's
+  (the 1973 shadowing-obscuration function SO(θN, β; τ, Ω) does not vanish at grazing incidence,
+  so the specular albedo would grow without bound there; SO is not implemented), and the
+  sub-surface terms enter and leave through the binder's Fresnel transmittance
+  ``T̄ = 1 − (Rs + Rp)/2`` (as in ``pplastic``) so that energy is kept: ρD + 4πρv <= 1.
+
+All terms are reciprocal (``M(L→V) = Q M(V→L)ᵀ Q``, Q = diag(1, 1, −1, 1), tested) and the
+sub-surface terms are rank one with non-negative Cloude eigenvalues.
+
+Directions and bases as :mod:`.pbrdf`: ``k_s`` toward the Sun, ``k_v`` toward the observer,
+``normal`` the macro normal (unit (..., 3), one frame); default bases the macro-surface s/p bases.
+Units sr⁻¹.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..errors import LeopolError
+from . import _vec
+from .fresnel import fresnel_transmission_terms
+from .microfacet import HORIZON_COS
+from .mueller import _beam_basis, _rotation_cs
+from .pbrdf import (
+    PAPER_MODE,
+    Basis,
+    PBRDFOptions,
+    _beam_x,
+    _normalised,
+    check_angles,
+    macro_bases,
+    pbrdf_mueller,
+    pbrdf_stokes_unpolarized,
+)
+from .spec import MODELS, SurfaceOptics, validate_optics
+
+_Z = np.array([0.0, 0.0, 1.0])
+
+
+# --------------------------------------------------------------------------- the terms
+def _macro_rotations(k_s, k_v, normal, in_basis, out_basis, need_input: bool):
+    """(cos i, cos r, rotation macro-out → out basis, rotation in basis → macro-in or None)."""
+    ks, kv, nn = (_normalised(nm, v) for nm, v in (("k_s", k_s), ("k_v", k_v),
+                                                     ("normal", normal)))
+    cos_i, cos_r = _vec.dot(ks, nn), _vec.dot(kv, nn)
+    mx, my = _beam_basis(kv, nn)  # s_out ∝ n × k_v, p_out = k_v × s_out
+    rot_out = _rotation_cs(_beam_x("out_basis", out_basis, kv, nn), mx, my)
+    rot_in = None
+    if need_input:
+        k_in = _vec.neg(ks)
+        ix, iy = _beam_basis(k_in, nn)  # s_in ∝ k_s × n
+        c, s = _rotation_cs(_beam_x("in_basis", in_basis, k_in, nn), ix, iy)
+        rot_in = (c, -s)
+    return cos_i, cos_r, rot_out, rot_in
+
+
+def _transmission(cos_theta, n, k):
+    """(T̄, (Ts − Tp)/2) of the binder interface at a macro angle (0 below the horizon)."""
+    t = fresnel_transmission_terms(np.maximum(cos_theta, 0.0), n, k)
+    return t.half_sum, t.half_diff
+
+
+def sub_surface_columns(cos_i: ArrayLike, cos_r: ArrayLike, n: ArrayLike, k: ArrayLike,
+                        rho_d: ArrayLike, rho_v: ArrayLike, polarized: ArrayLike
+                        ) -> tuple[NDArray, NDArray, NDArray, NDArray]:
+    """The rank-one sub-surface term in the macro-surface s/p bases, as
+    ``(scale, b_out, a_in, b_in)``: the matrix is ``scale · (1, b_out, 0, 0)ᵀ (a_in, b_in, 0, 0)``
+    with ``scale = (ρd/π + 2ρv/(cos θi + cos θr)) · T̄(θr)``;
+    ``b_out = B(θr)/T̄(θr)`` and ``b_in = B(θi)`` where ``polarized`` (pplastic), else 0
+    (depolarizing: Maxwell–Beard). 0 where a beam is at or below the horizon."""
+    ci = np.asarray(cos_i, dtype=float)
+    cr = np.asarray(cos_r, dtype=float)
+    valid = (ci > HORIZON_COS) & (cr > HORIZON_COS)
+    a_i, b_i = _transmission(ci, n, k)
+    a_o, b_o = _transmission(cr, n, k)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        vol = np.where(valid, 2.0 * np.asarray(rho_v, dtype=float)
+                       / np.where(valid, ci + cr, 1.0), 0.0)
+        b_rel = np.where(a_o > 0, b_o / np.where(a_o > 0, a_o, 1.0), 0.0)
+    scale = np.where(valid, (np.asarray(rho_d, dtype=float) / np.pi + vol) * a_o, 0.0)
+    pol = np.asarray(polarized, dtype=bool)
+    return scale, np.where(pol, b_rel, 0.0), a_i, np.where(pol, b_i, 0.0)
+
+
+def _sub_surface_matrix(cos_i, cos_r, n, k, rho_d, rho_v, polarized, rot_out, rot_in):
+    """(..., 4, 4) sub-surface Mueller matrix in the caller's bases."""
+    scale, b_out, a_in, b_in = sub_surface_columns(cos_i, cos_r, n, k, rho_d, rho_v, polarized)
+    co, so = rot_out
+    ci, si = rot_in
+    col = (np.ones_like(scale), co * b_out, -so * b_out, np.zeros_like(scale))  # R_out t_out
+    row = (a_in, b_in * ci, b_in * si, np.zeros_like(scale))                    # t_inᵀ R_in
+    shape = np.broadcast_shapes(*(np.shape(x) for x in (*col, *row, scale)))
+    m = np.empty(shape + (4, 4))
+    for a in range(4):
+        for b in range(4):
+            m[..., a, b] = scale * col[a] * row[b]
+    return m
+
+
+def _sub_surface_stokes(cos_i, cos_r, n, k, rho_d, rho_v, polarized, rot_out):
+    """(..., 4) first column of the sub-surface term in the caller's output basis."""
+    scale, b_out, a_in, _ = sub_surface_columns(cos_i, cos_r, n, k, rho_d, rho_v, polarized)
+    co, so = rot_out
+    w = scale * a_in
+    return np.stack(np.broadcast_arrays(w, w * co * b_out, -w * so * b_out, 0.0 * w), axis=-1)
+
+
+# --------------------------------------------------------------------------- named models
+def _specular_options(options: PBRDFOptions) -> PBRDFOptions:
+    if not isinstance(options, PBRDFOptions):
+        raise LeopolError("options must be a PBRDFOptions")
+    return PBRDFOptions(shadowing=options.shadowing, diffuse=False)
+
+
+def _check_albedos(rho_d: ArrayLike, rho_v: ArrayLike) -> None:
+    for label, arr in (("diffuse_albedo", rho_d), ("volume_albedo", rho_v)):
+        a = np.asarray(arr, dtype=float)
+        if not np.all(np.isfinite(a)) or np.any(a < 0):
+            raise LeopolError(f"{label} must be finite and >= 0")
+    if np.any(np.asarray(rho_d, dtype=float) + 4 * np.pi * np.asarray(rho_v, dtype=float)
+              > 1 + 1e-12):
+        raise LeopolError("diffuse_albedo + 4π·volume_albedo must be <= 1")
+
+
+def pplastic_mueller(k_s: ArrayLike, k_v: ArrayLike, normal: ArrayLike, n: ArrayLike,
+                     k: ArrayLike, sigma: ArrayLike, *, diffuse_albedo: ArrayLike = 0.0,
+                     options: PBRDFOptions = PAPER_MODE, in_basis: Basis | None = None,
+                     out_basis: Basis | None = None) -> NDArray[np.float64]:
+    """The polarized-diffuse-base pBRDF (Mitsuba 3 ``pplastic``, Baek et al. 2018; module
+    docstring) as a (..., 4, 4) Mueller matrix, sr⁻¹: the specular term of
+    :func:`~.pbrdf.pbrdf_mueller` + (with ``options.diffuse``) ``ρd/π · T(θr)·diag(1,0,0,0)·
+    T(θi)`` with T the binder's Fresnel transmission Mueller matrix
+    (:func:`~.fresnel.fresnel_transmission_terms`). n, k: the binder's index; σ its rms slope;
+    diffuse_albedo: the base's albedo ρd in [0, 1]."""
+    _check_albedos(diffuse_albedo, 0.0)
+    m = pbrdf_mueller(k_s, k_v, normal, n, k, sigma, options=_specular_options(options),
+                      in_basis=in_basis, out_basis=out_basis)
+    if options.diffuse:
+        cos_i, cos_r, ro, ri = _macro_rotations(k_s, k_v, normal, in_basis, out_basis, True)
+        m = m + _sub_surface_matrix(cos_i, cos_r, n, k, diffuse_albedo, 0.0, True, ro, ri)
+    return m
+
+
+def maxwell_beard_mueller(k_s: ArrayLike, k_v: ArrayLike, normal: ArrayLike, n: ArrayLike,
+                          k: ArrayLike, sigma: ArrayLike, *, diffuse_albedo: ArrayLike = 0.0,
+                          volume_albedo: ArrayLike = 0.0, options: PBRDFOptions = PAPER_MODE,
+                          in_basis: Basis | None = None, out_basis: Basis | None = None
+                          ) -> NDArray[np.float64]:
+    """The Maxwell–Beard-type pBRDF (module docstring) as a (..., 4, 4) Mueller matrix, sr⁻¹:
+    the specular term of :func:`~.pbrdf.pbrdf_mueller` + (with ``options.diffuse``)
+    ``T̄(θi)·T̄(θr)·(ρD/π + 2ρv/(cos θi + cos θr))·diag(1, 0, 0, 0)``. diffuse_albedo: ρD;
+    volume_albedo: ρv (ρD + 4πρv <= 1)."""
+    _check_albedos(diffuse_albedo, volume_albedo)
+    m = pbrdf_mueller(k_s, k_v, normal, n, k, sigma, options=_specular_options(options),
+                      in_basis=in_basis, out_basis=out_basis)
+    if options.diffuse:
+        cos_i, cos_r, ro, ri = _macro_rotations(k_s, k_v, normal, in_basis, out_basis, True)
+        m = m + _sub_surface_matrix(cos_i, cos_r, n, k, diffuse_albedo, volume_albedo, False,
+                                    ro, ri)
+    return m
+
+
+# --------------------------------------------------------------------------- dispatch
+def surface_mueller(k_s: ArrayLike, k_v: ArrayLike, normal: ArrayLike, optics: SurfaceOptics,
+                    *, options: PBRDFOptions = PAPER_MODE, in_basis: Basis | None = None,
+                    out_basis: Basis | None = None) -> NDArray[np.float64]:
+    """The (..., 4, 4) Mueller matrix (sr⁻¹) of one surface with its own model
+    (``optics.model``); in paper mode every model is pure Priest–Meier."""
+    if not isinstance(optics, SurfaceOptics):
+        raise LeopolError(f"optics must be a SurfaceOptics (got {type(optics).__name__})")
+    args = (k_s, k_v, normal, optics.n, optics.k, optics.sigma)
+    kw = {"options": options, "in_basis": in_basis, "out_basis": out_basis}
+    if optics.model == "pplastic":
+        return pplastic_mueller(*args, diffuse_albedo=optics.diffuse_albedo, **kw)
+    if optics.model == "maxwell_beard":
+        return maxwell_beard_mueller(*args, diffuse_albedo=optics.diffuse_albedo,
+                                     volume_albedo=optics.volume_albedo, **kw)
+    return pbrdf_mueller(*args, diffuse_albedo=optics.diffuse_albedo, **kw)
+
+
+def surface_angles(theta_i: ArrayLike, phi_i: ArrayLike, theta_r: ArrayLike, phi_r: ArrayLike,
+                   optics: SurfaceOptics, *, options: PBRDFOptions = PAPER_MODE
+                   ) -> NDArray[np.float64]:
+    """:func:`surface_mueller` at angles (radians, macro frame z = normal), in the
+    macro-surface s/p bases of the two beams (:func:`~.pbrdf.macro_bases`)."""
+    check_angles(theta_i, phi_i, theta_r, phi_r)
+    k_s, k_v, b_in, b_out = macro_bases(theta_i, phi_i, theta_r, phi_r)
+    return surface_mueller(k_s, k_v, _Z, optics, options=options, in_basis=b_in,
+                           out_basis=b_out)
+
+
+def _table(materials: Sequence[SurfaceOptics]) -> tuple[NDArray, ...]:
+    """(n, k, σ, ρd, ρv, model id) per material, (M,) each."""
+    if isinstance(materials, SurfaceOptics):
+        materials = (materials,)
+    mats = tuple(materials)
+    if not mats:
+        raise LeopolError("materials must not be empty")
+    for m in mats:
+        if not isinstance(m, SurfaceOptics):
+            raise LeopolError(f"materials must be SurfaceOptics (got {type(m).__name__})")
+    cols = np.array([[m.n, m.k, m.sigma, m.diffuse_albedo, m.volume_albedo] for m in mats],
+                    dtype=float)
+    model = np.array([MODELS.index(m.model) for m in mats], dtype=np.int64)
+    return (*cols.T, model)
+
+
+def surface_stokes_unpolarized(
+    k_s: ArrayLike, k_v: ArrayLike, normal: ArrayLike,
+    materials: SurfaceOptics | Sequence[SurfaceOptics],
+    material_index: ArrayLike | None = None, *, options: PBRDFOptions = PAPER_MODE,
+    out_basis: Basis | None = None,
+) -> NDArray[np.float64]:
+    """Stokes vector (..., 4), sr⁻¹, of ``f @ (1, 0, 0, 0)`` with each row's material and that
+    material's model (multiply by cos θi · E for radiance) — the renderer's one optics call.
+
+    materials: one SurfaceOptics (then material_index is None) or a sequence of M; with
+    material_index (integers in [0, M), broadcastable to the rows) row i uses
+    ``materials[material_index[i]]``. The specular term of all rows is one
+    :func:`~.pbrdf.pbrdf_stokes_unpolarized` call (with the Lambertian term of the
+    "priest_meier" rows); the other models' sub-surface terms are added where
+    ``options.diffuse`` is on. Column 0 of :func:`surface_mueller` (tested).
+    """
+    n, k, sigma, rho, rho_v, model = _table(materials)
+    if material_index is None:
+        if len(n) != 1:
+            raise LeopolError("several materials need a material_index")
+        idx = np.zeros((), dtype=np.int64)
+    else:
+        idx = np.asarray(material_index)
+        if idx.dtype.kind not in "iu":
+            raise LeopolError(f"material_index must be integers (got dtype {idx.dtype})")
+        if idx.size and (idx.min() < 0 or idx.max() >= len(n)):
+            raise LeopolError(f"material_index must be in [0, {len(n)}) "
+                              "(the number of materials)")
+    if not isinstance(options, PBRDFOptions):
+        raise LeopolError("options must be a PBRDFOptions")
+    pm = model == 0
+    rho_pm = np.where(pm, rho, 0.0)
+    s = pbrdf_stokes_unpolarized(k_s, k_v, normal, n, k, sigma[idx],
+                                 diffuse_albedo=rho_pm[idx], options=options,
+                                 out_basis=out_basis, material_index=idx)
+    if not options.diffuse or np.all(pm[idx] if idx.ndim else pm[int(idx)]):
+        return s
+    cos_i, cos_r, rot_out, _ = _macro_rotations(k_s, k_v, normal, None, out_basis, False)
+    other = ~pm
+    sub = _sub_surface_stokes(cos_i, cos_r, n[idx], k[idx], np.where(other, rho, 0.0)[idx],
+                              rho_v[idx], (model == MODELS.index("pplastic"))[idx], rot_out)
+    return s + sub
+
+
+def check_surface(optics: SurfaceOptics) -> None:
+    """Raise LeopolError naming the parameter unless ``optics`` is a valid surface."""
+    validate_optics(optics.n, optics.k, optics.sigma, optics.diffuse_albedo, where=optics.name,
+                    model=optics.model, volume_albedo=optics.volume_albedo)

@@ -25,7 +25,7 @@ from leopol_addon.imaging.lightcurve import (
 )
 from leopol_addon.imaging.scene import SceneGeometry
 from leopol_addon.optics.materials import get_material
-from leopol_addon.optics.pbrdf import pbrdf_stokes_unpolarized
+from leopol_addon.optics.pbrdf import PAPER_MODE, pbrdf_stokes_unpolarized
 from leopol_addon.optics.spec import SurfaceOptics
 
 AL = get_material("Al").nk(550.0)
@@ -64,7 +64,7 @@ def test_flat_plate_against_the_closed_form(material: str, nk: tuple[float, floa
     length, width = 2.0, 1.3
     g = plate(length, width, nk)
     lc = light_curve(g, ks, kv, up, lit, options=LightCurveOptions(
-        method=method, pixels_across=96, backend="numpy"))
+        method=method, pixels_across=96, backend="numpy", pbrdf=PAPER_MODE))
     normal = np.broadcast_to([0.0, 0.0, 1.0], ks.shape)
     f = pbrdf_stokes_unpolarized(ks, kv, normal, nk[0], nk[1], 0.2)
     cos_i, cos_r = ks[:, 2], kv[:, 2]

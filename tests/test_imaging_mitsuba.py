@@ -39,6 +39,7 @@ from bench.mitsuba_ref import (
     smith_factor_image,
 )
 from bench.satellite import satellite_scene
+from leopol_addon.optics.pbrdf import PAPER_MODE
 
 pytestmark = pytest.mark.mitsuba
 
@@ -148,7 +149,7 @@ def test_stokes_image_matches_mitsuba(mitsuba, view, backend, fidelity, variant)
 
     scene, cam, light, ks = _setup(view)
     leo = render_stokes(scene, cam, light, RenderOptions(samples=1, fidelity=fidelity,
-                                                         backend=backend))
+                                                         backend=backend, pbrdf=PAPER_MODE))
     assert leo.stats.fidelity == fidelity and leo.stats.backend == backend
     mats = [Material(m.n, m.k, m.sigma) for m in scene.materials]
     view_m = OrthoView.from_camera(cam)

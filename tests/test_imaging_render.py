@@ -23,7 +23,7 @@ from leopol_addon.imaging.render import (
     render_stokes,
 )
 from leopol_addon.imaging.scene import SceneGeometry
-from leopol_addon.optics.pbrdf import PBRDFOptions
+from leopol_addon.optics.pbrdf import PAPER_MODE, PBRDFOptions
 from leopol_addon.optics.spec import SurfaceOptics
 
 AL = SurfaceOptics("Al", 1.015, 6.627, 0.3)
@@ -82,7 +82,7 @@ def test_pure_priest_meier_image_matches_closed_forms(backend):
     scene = _box_and_plate()
     cam = _ortho_camera(KV)
     img = render_stokes(scene, cam, DirectionalLight(KS, 1.0),
-                        RenderOptions(samples=1, backend=backend))
+                        RenderOptions(samples=1, backend=backend, pbrdf=PAPER_MODE))
     assert img.stats.fidelity == "per_face"
     normals = _polygon_normals()
     lit = img.S[..., 0] > 0
@@ -125,7 +125,7 @@ def test_dielectric_plate_dop_and_smith_and_diffuse_options():
     kv = _unit([-np.sin(np.radians(62)), 0.1, np.cos(np.radians(62))])
     cam = _ortho_camera(kv, (64, 64), 3.0)
     one = {"samples": 1, "backend": "numpy"}
-    base = render_stokes(scene, cam, DirectionalLight(ks), RenderOptions(**one))
+    base = render_stokes(scene, cam, DirectionalLight(ks), RenderOptions(**one, pbrdf=PAPER_MODE))
     lit = base.S[..., 0] > 0
     assert lit.sum() > 500
     dop0 = closed_form_dop(ks, kv, 1.5, 0.0)

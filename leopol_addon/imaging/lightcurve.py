@@ -58,7 +58,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import LeopolError
-from ..optics.pbrdf import PAPER_MODE, PBRDFOptions, pbrdf_stokes_unpolarized
+from ..optics.models import surface_stokes_unpolarized
+from ..optics.pbrdf import MATERIAL_MODE, PBRDFOptions
 from ..orbit.placement import camera_rotation
 from .camera import Camera
 from .image import StokesImage
@@ -156,7 +157,7 @@ class LightCurveOptions:
     max_face_samples: int = 1024
     seed: int | None = 0
     shadows: bool = True
-    pbrdf: PBRDFOptions = PAPER_MODE
+    pbrdf: PBRDFOptions = MATERIAL_MODE
     backend: str = "auto"
 
     def __post_init__(self) -> None:
@@ -327,13 +328,11 @@ def _faces_epoch(scene: SceneGeometry, caster: RayCaster, ks: NDArray, kv: NDArr
     weight = proj_area[good] * f_lit[good]
     mats = scene.materials
     mi = scene.material_index[good]
-    table = np.array([[o.n, o.k, o.sigma, o.diffuse_albedo] for o in mats], dtype=float)[mi]
     x_cam, y_cam = np.broadcast_to(rot[:, 0], (len(good), 3)), \
         np.broadcast_to(rot[:, 1], (len(good), 3))
-    st = pbrdf_stokes_unpolarized(
+    st = surface_stokes_unpolarized(  # each material with its own model
         np.broadcast_to(ks, (len(good), 3)), np.broadcast_to(kv, (len(good), 3)),
-        normals[good], table[:, 0], table[:, 1], table[:, 2], diffuse_albedo=table[:, 3],
-        options=opt.pbrdf, out_basis=(x_cam, y_cam))
+        normals[good], mats, mi, options=opt.pbrdf, out_basis=(x_cam, y_cam))
     total = (st * (cos_i[good] * weight)[:, None]).sum(axis=0)
     return total, visible_area, float(weight.sum()), rays
 

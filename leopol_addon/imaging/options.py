@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from typing import Any, Literal
 
 from ..errors import LeopolError
-from ..optics.pbrdf import PAPER_MODE, PBRDFOptions
+from ..optics.pbrdf import MATERIAL_MODE, PBRDFOptions
 from .raycast import BACKENDS
 
 Fidelity = Literal["auto", "per_face", "per_sample"]
@@ -36,7 +36,8 @@ class RenderOptions:
         light and an orthographic camera), "per_sample", or "auto" (per_face when the angular
         spreads of k_s and k_v over the target are <= ``fidelity_tolerance_deg``, degrees);
     shadows: cast shadow rays toward the light (self-shadowing);
-    pbrdf: model options (Smith shadowing, diffuse term);
+    pbrdf: model options (default MATERIAL_MODE: Smith shadowing on and each material's
+        diffuse/sub-surface term; PAPER_MODE is the paper's pure Priest–Meier);
     backend: ray caster built when none is passed ("auto" | "embree" | "bvh" | "numpy");
     smooth_shading: shade with the scene's interpolated per-corner normals (forces per_sample;
         the geometric normal still decides visibility);
@@ -52,7 +53,7 @@ class RenderOptions:
     fidelity: Fidelity = "auto"
     fidelity_tolerance_deg: float = 0.005
     shadows: bool = True
-    pbrdf: PBRDFOptions = PAPER_MODE
+    pbrdf: PBRDFOptions = MATERIAL_MODE
     backend: str = "auto"
     smooth_shading: bool = False
     memory_limit_mb: float | None = None

@@ -38,7 +38,8 @@ from numpy.typing import NDArray
 
 from .. import __version__
 from ..errors import LeopolError
-from ..optics.pbrdf import PBRDFOptions, pbrdf_stokes_unpolarized
+from ..optics.models import surface_stokes_unpolarized
+from ..optics.pbrdf import PBRDFOptions
 from .adaptive import refine_mask
 from .camera import Camera
 from .coverage import TILE, Coverage, coverage
@@ -300,8 +301,7 @@ def _validate_materials(tables: SceneTables, pbrdf: PBRDFOptions) -> None:
     LeopolError naming the bad constant)."""
     m = len(tables.mat_n)
     z = np.broadcast_to([0.0, 0.0, 1.0], (m, 3))
-    pbrdf_stokes_unpolarized(z, z, z, tables.mat_n, tables.mat_k, tables.mat_sigma,
-                             diffuse_albedo=tables.mat_rho, options=pbrdf)
+    surface_stokes_unpolarized(z, z, z, tables.scene.materials, np.arange(m), options=pbrdf)
 
 
 def _batches(rows: NDArray, cols: NDArray, per: int, threads: int) -> list[tuple]:

@@ -16,7 +16,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from ..optics.pbrdf import PBRDFOptions, pbrdf_stokes_unpolarized
+from ..optics.models import surface_stokes_unpolarized
+from ..optics.pbrdf import PBRDFOptions
 from .camera import Camera
 from .lights import DirectionalLight, PointLight
 from .tables import SceneTables
@@ -72,11 +73,8 @@ class FaceShader:
         self.evaluated += len(rows)
         if not len(rows):
             return
-        mi = self.material[rows]
-        t = self.tables
         k_v = self.k_v[rows]
-        s = pbrdf_stokes_unpolarized(
-            self.k_s[rows], k_v, self.normals[rows], t.mat_n[mi], t.mat_k[mi], t.mat_sigma[mi],
-            diffuse_albedo=t.mat_rho[mi], options=self.pbrdf,
-            out_basis=self.camera.stokes_basis(k_v))
+        s = surface_stokes_unpolarized(  # each material with its own model
+            self.k_s[rows], k_v, self.normals[rows], self.tables.scene.materials,
+            self.material[rows], options=self.pbrdf, out_basis=self.camera.stokes_basis(k_v))
         self.table[rows] = s * (self.cos_i[rows] * self.irradiance[rows])[:, None]

@@ -13,7 +13,8 @@ from collections.abc import Callable
 import numpy as np
 from numpy.typing import NDArray
 
-from ..optics.pbrdf import PBRDFOptions, pbrdf_stokes_unpolarized
+from ..optics.models import surface_stokes_unpolarized
+from ..optics.pbrdf import PBRDFOptions
 from .camera import Camera
 from .lights import DirectionalLight, PointLight
 from .tables import SceneTables
@@ -66,9 +67,8 @@ class SampleShader:
                 # decided visibility above.
                 shade_n = self._smooth_normals(st, p[sel])
                 cos_shade = np.maximum(np.einsum("ij,ij->i", shade_n, ks[sel]), 0.0)
-            s = pbrdf_stokes_unpolarized(
-                ks[sel], kv[sel], shade_n, tab.mat_n[mi], tab.mat_k[mi], tab.mat_sigma[mi],
-                diffuse_albedo=tab.mat_rho[mi], options=self.pbrdf,
+            s = surface_stokes_unpolarized(  # each material with its own model
+                ks[sel], kv[sel], shade_n, tab.scene.materials, mi, options=self.pbrdf,
                 out_basis=self.camera.stokes_basis(kv[sel]))
             values[hidx[sel]] = s * (cos_shade * e[sel])[:, None]
         lit = np.zeros(len(tri), bool)

@@ -153,18 +153,67 @@ def test_data_files_cite_their_source(key):
 
 
 def test_defaults_sigma_and_albedo():
-    for key in ("Al", "Mg", "Ti", "Si", "GaAs", "fused_silica", "cover_glass", "Au", "Kapton"):
+    for key in ("Al", "Mg", "Ti", "Si", "GaAs", "fused_silica", "Au", "Kapton"):
         mat = get_material(key)
-        assert mat.diffuse_albedo == 0.0
+        assert mat.diffuse_albedo == 0.0 and mat.volume_albedo == 0.0
+        assert mat.model == "priest_meier"  # the paper's materials stay as they are
         assert 0.0 < mat.sigma <= 0.5
     assert get_material("Al").sigma == 0.2  # the body metal of physics.md §5
     assert get_material("Si").sigma < get_material("Al").sigma
     white, black = get_material("white_paint"), get_material("black_paint")
-    assert white.diffuse_albedo == pytest.approx(0.8)
-    assert black.diffuse_albedo == pytest.approx(0.05)
     for paint in (white, black):
         n, k = paint.nk(550.0)
         assert (n, k) == (1.5, 0.0)
+        assert paint.model == "maxwell_beard"
+    assert get_material("cover_glass").model == "pplastic"
+    assert get_material("kapton_mli").model == "maxwell_beard"
+
+
+#: The published solar absorptance each coating preset is calibrated to (materials.py docstring,
+#: the data files' provenance lines): DHR(θi = 0°) = 1 − α_s under MATERIAL_MODE at 550 nm.
+SOLAR_ABSORPTANCE = {"white_paint": 0.20, "black_paint": 0.95, "kapton_mli": 0.40,
+                     "cover_glass": 0.92}
+
+
+@pytest.mark.parametrize("key", sorted(SOLAR_ABSORPTANCE))
+def test_coating_presets_reflect_one_minus_their_solar_absorptance(key):
+    from leopol_addon.optics.analysis import directional_hemispherical_reflectance
+    from leopol_addon.optics.pbrdf import MATERIAL_MODE, PAPER_MODE
+
+    optics = get_material(key).optics(550.0)
+    dhr = directional_hemispherical_reflectance(optics, 0.0, options=MATERIAL_MODE)[0]
+    assert dhr == pytest.approx(1.0 - SOLAR_ABSORPTANCE[key], abs=0.005)
+    # in paper mode the same preset is a bare rough dielectric mirror (R0 of its binder)
+    bare = directional_hemispherical_reflectance(optics, 0.0, options=PAPER_MODE)[0]
+    assert bare < 0.1
+    assert key in mats.PRESET_PROVENANCE
+    assert "not" in (get_material(key).source + mats.PRESET_PROVENANCE[key]).lower()
+
+
+def test_model_and_volume_albedo_round_trip_through_a_file(tmp_path):
+    mat = Material.from_nk("coat", 1.6, 0.0, sigma=0.2, diffuse_albedo=0.3,
+                           model="maxwell_beard", volume_albedo=0.02)
+    path = tmp_path / "coat.csv"
+    save_material_file(mat, path)
+    again = load_material_file(path)
+    assert (again.model, again.volume_albedo, again.diffuse_albedo) == ("maxwell_beard", 0.02,
+                                                                        0.3)
+    o = again.optics(550.0)
+    assert (o.model, o.volume_albedo) == ("maxwell_beard", 0.02)
+    assert again.optics(550.0, model="pplastic").volume_albedo == 0.0
+
+
+@pytest.mark.parametrize("header, match", [
+    ("# model: lambert", "model"),
+    ("# model: priest_meier\n# volume_albedo: 0.01", "volume_albedo"),
+    ("# model: maxwell_beard\n# volume_albedo: 0.09", "volume_albedo"),
+    ("# model: maxwell_beard\n# diffuse_albedo: 0.9\n# volume_albedo: 0.05", "4π"),
+])
+def test_bad_model_headers_name_the_parameter(tmp_path, header, match):
+    path = tmp_path / "bad.csv"
+    path.write_text(header + "\nwavelength_nm,n,k\n400,1.5,0\n500,1.5,0\n")
+    with pytest.raises(LeopolError, match=match):
+        load_material_file(path)
 
 
 def test_cover_glass_is_fused_silica():
@@ -216,7 +265,7 @@ def test_optics_record():
     assert (opt.n, opt.k) == mat.nk(550.0)
     assert opt.sigma == mat.sigma and opt.diffuse_albedo == 0.0 and opt.name == "Ti"
     assert mat.optics(550.0, sigma=0.07).sigma == 0.07
-    assert get_material("white_paint").optics(700.0).diffuse_albedo == pytest.approx(0.8)
+    assert get_material("white_paint").optics(700.0).diffuse_albedo == pytest.approx(0.8165)
     with pytest.raises(LeopolError, match="sigma"):
         mat.optics(550.0, sigma=0.0)
     with pytest.raises(LeopolError, match="single number"):

@@ -20,7 +20,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import LeopolError
-from .pbrdf import PAPER_MODE, PBRDFOptions, macro_bases, pbrdf_angles, pbrdf_stokes_unpolarized
+from .models import surface_angles, surface_stokes_unpolarized
+from .pbrdf import PAPER_MODE, PBRDFOptions, macro_bases
 from .spec import SurfaceOptics
 from .stokes import aop_deg, dolp
 
@@ -149,9 +150,9 @@ def evaluate_geometry(
     pi_ = float(check_azimuth("phi_i", phi_i_deg))
     pr = float(check_azimuth("phi_r", phi_r_deg))
     # Evaluated as a batch of one (the core's array path), then unpacked.
-    m = pbrdf_angles(
-        np.radians([ti]), np.radians([pi_]), np.radians([tr]), np.radians([pr]),
-        optics.n, optics.k, optics.sigma, diffuse_albedo=optics.diffuse_albedo, options=options)
+    m = surface_angles(
+        np.radians([ti]), np.radians([pi_]), np.radians([tr]), np.radians([pr]), optics,
+        options=options)
     m = np.asarray(m, dtype=float).reshape(4, 4)
     dop, aop = dop_aop_from_stokes(m[:, 0])
     beta, alpha = local_angles_deg(ti, pi_, tr, pr)
@@ -227,10 +228,8 @@ def hemisphere_map(
     tt, pp = np.meshgrid(theta, phi, indexing="ij")
     ks, kv, _, out_basis = macro_bases(
         math.radians(ti), math.radians(pi_), np.radians(tt), np.radians(pp))
-    stokes = pbrdf_stokes_unpolarized(
-        ks, kv, _Z, optics.n, optics.k, optics.sigma, diffuse_albedo=optics.diffuse_albedo,
-        options=options, out_basis=out_basis,
-    )
+    stokes = surface_stokes_unpolarized(ks, kv, _Z, optics, options=options,
+                                        out_basis=out_basis)
     stokes = np.asarray(stokes, dtype=float)
     dop, aop = dop_aop_from_stokes(stokes)
     return HemisphereMap(
@@ -333,9 +332,7 @@ def material_contrast(
     brdf: dict[str, NDArray[np.float64]] = {}
     dop: dict[str, NDArray[np.float64]] = {}
     for o in optics_list:  # loop over materials only; each is one vectorised call over θi
-        s = np.asarray(pbrdf_stokes_unpolarized(
-            ks, kv, _Z, o.n, o.k, o.sigma, diffuse_albedo=o.diffuse_albedo, options=options),
-            dtype=float)
+        s = np.asarray(surface_stokes_unpolarized(ks, kv, _Z, o, options=options), dtype=float)
         brdf[o.name] = s[..., 0].copy()
         dop[o.name] = dop_aop_from_stokes(s)[0]
 
@@ -356,3 +353,34 @@ def material_contrast(
         theta_i_deg=ti, theta_r_deg=tr, phi_r_deg=pr, phi_i_deg=pi_,
         brdf=brdf, dop=dop, c_b=c_b, c_p=c_p, delta_pct=delta, masked=masked,
     )
+
+
+# --------------------------------------------------------------------------- energy
+def directional_hemispherical_reflectance(
+    optics: SurfaceOptics,
+    theta_i_deg: ArrayLike,
+    *,
+    options: PBRDFOptions = PAPER_MODE,
+    n_mu: int = 384,
+    n_phi: int = 720,
+) -> NDArray[np.float64]:
+    """``ρ(θi) = ∫ f00 cos θr dω`` over the viewing hemisphere (unpolarized light; the
+    white-furnace test: <= 1 for an energy-keeping model), for each θi (degrees, Sun at
+    φi = 0). Quadrature: Gauss–Legendre in cos θr (n_mu nodes, denser toward both ends) times
+    the rectangle rule in φr (n_phi, spectrally accurate for the periodic integrand)."""
+    ti = np.atleast_1d(check_zenith("theta_i", theta_i_deg)).astype(float)
+    if int(n_mu) < 8 or int(n_phi) < 8:
+        raise LeopolError("n_mu and n_phi must be >= 8")
+    x, w = np.polynomial.legendre.leggauss(int(n_mu))
+    mu, w_mu = 0.5 * (x + 1.0), 0.5 * w
+    phi = np.linspace(0.0, 2 * np.pi, int(n_phi), endpoint=False)
+    mm, pp = np.meshgrid(mu, phi, indexing="ij")
+    st = np.sqrt(1.0 - mm * mm)
+    kv = np.stack([st * np.cos(pp), st * np.sin(pp), mm], axis=-1)
+    weight = (mm * w_mu[:, None]) * (2 * np.pi / int(n_phi))
+    out = np.empty(ti.shape)
+    for j, t in enumerate(ti):
+        ks = direction_deg(t, 0.0)
+        s0 = surface_stokes_unpolarized(ks, kv, _Z, optics, options=options)[..., 0]
+        out[j] = float(np.sum(s0 * weight))
+    return out

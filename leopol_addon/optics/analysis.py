@@ -361,26 +361,38 @@ def directional_hemispherical_reflectance(
     theta_i_deg: ArrayLike,
     *,
     options: PBRDFOptions = PAPER_MODE,
-    n_mu: int = 384,
-    n_phi: int = 720,
+    n_theta: int = 256,
+    n_phi: int = 256,
 ) -> NDArray[np.float64]:
-    """``ρ(θi) = ∫ f00 cos θr dω`` over the viewing hemisphere (unpolarized light; the
-    white-furnace test: <= 1 for an energy-keeping model), for each θi (degrees, Sun at
-    φi = 0). Quadrature: Gauss–Legendre in cos θr (n_mu nodes, denser toward both ends) times
-    the rectangle rule in φr (n_phi, spectrally accurate for the periodic integrand)."""
+    """``ρ(θi) = ∫ f00 cos θr dω_r`` over the viewing hemisphere (unpolarized light; the
+    white-furnace test: <= 1 for an energy-keeping model), for each θi (degrees, Sun at φi = 0).
+
+    Quadrature over the half vector h (the facet normal mirroring k_s into k_v):
+    ``k_v = 2 (k_s·h) h − k_s``, ``dω_r = 4 (k_s·h) dω_h``, so the narrow specular lobe, a
+    Gaussian in tan θh of width ~σ whatever θi, is resolved at grazing incidence too (a grid in
+    θr is not: there the lobe is squeezed against the horizon). θh: Gauss–Legendre (n_theta
+    nodes) in s ∈ (0, 1) with ``tan θh = √2σ·s/(1 − s)``; φh: rectangle rule (n_phi, periodic).
+    Directions k_v below the horizon contribute 0 (the model masks them)."""
     ti = np.atleast_1d(check_zenith("theta_i", theta_i_deg)).astype(float)
-    if int(n_mu) < 8 or int(n_phi) < 8:
-        raise LeopolError("n_mu and n_phi must be >= 8")
-    x, w = np.polynomial.legendre.leggauss(int(n_mu))
-    mu, w_mu = 0.5 * (x + 1.0), 0.5 * w
-    phi = np.linspace(0.0, 2 * np.pi, int(n_phi), endpoint=False)
-    mm, pp = np.meshgrid(mu, phi, indexing="ij")
-    st = np.sqrt(1.0 - mm * mm)
-    kv = np.stack([st * np.cos(pp), st * np.sin(pp), mm], axis=-1)
-    weight = (mm * w_mu[:, None]) * (2 * np.pi / int(n_phi))
+    if int(n_theta) < 8 or int(n_phi) < 8:
+        raise LeopolError("n_theta and n_phi must be >= 8")
+    a = math.sqrt(2.0) * max(float(optics.sigma), 1e-3)
+    x, w = np.polynomial.legendre.leggauss(int(n_theta))
+    u, wu = 0.5 * (x + 1.0), 0.5 * w
+    th = np.arctan2(a * u, 1.0 - u)
+    dth = wu * a / ((1.0 - u) ** 2 + (a * u) ** 2)
+    ph = np.linspace(0.0, 2 * np.pi, int(n_phi), endpoint=False)
+    tt, pp = np.meshgrid(th, ph, indexing="ij")
+    h = np.stack([np.sin(tt) * np.cos(pp), np.sin(tt) * np.sin(pp), np.cos(tt)], axis=-1)
+    d_omega_h = (np.sin(th) * dth)[:, None] * (2 * np.pi / int(n_phi))
     out = np.empty(ti.shape)
     for j, t in enumerate(ti):
         ks = direction_deg(t, 0.0)
+        kh = h @ ks
+        ok = kh > 0
+        kv = 2.0 * kh[..., None] * h - ks
+        kv[~ok] = _Z
         s0 = surface_stokes_unpolarized(ks, kv, _Z, optics, options=options)[..., 0]
-        out[j] = float(np.sum(s0 * weight))
+        out[j] = float(np.sum(np.where(ok & (kv[..., 2] > 0), s0 * kv[..., 2] * 4.0 * kh, 0.0)
+                              * d_omega_h))
     return out

@@ -1,0 +1,262 @@
+"""The per-material models (optics/models.py, issue 17): energy (white furnace), Mueller
+reciprocity, realizability (Cloude), closed-form limits, paper mode, the renderer's dispatch."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from leopol_addon.errors import LeopolError
+from leopol_addon.optics.analysis import directional_hemispherical_reflectance
+from leopol_addon.optics.fresnel import fresnel_reflectance
+from leopol_addon.optics.materials import get_material, list_materials
+from leopol_addon.optics.models import (
+    maxwell_beard_mueller,
+    pplastic_mueller,
+    surface_mueller,
+    surface_stokes_unpolarized,
+)
+from leopol_addon.optics.mueller import A_INV, A, beam_basis
+from leopol_addon.optics.pbrdf import MATERIAL_MODE, PAPER_MODE, PBRDFOptions, pbrdf_mueller
+from leopol_addon.optics.spec import MODELS, VOLUME_ALBEDO_MAX, SurfaceOptics
+from leopol_addon.optics.stokes import dolp
+
+Z = np.array([0.0, 0.0, 1.0])
+GRAZING = (0.0, 30.0, 60.0, 80.0, 85.0, 89.0, 89.9)
+PRESETS = tuple(list_materials())
+
+
+def _optics(key: str, model: str) -> SurfaceOptics:
+    return get_material(key).optics(550.0, model=model)
+
+
+def _random_pairs(rng, n, max_deg=88.0):
+    th = np.radians(rng.uniform(0.0, max_deg, size=(2, n)))
+    ph = rng.uniform(0.0, 2 * np.pi, size=(2, n))
+    d = np.stack([np.sin(th) * np.cos(ph), np.sin(th) * np.sin(ph), np.cos(th)], axis=-1)
+    return d[0], d[1]
+
+
+# --------------------------------------------------------------------------- energy
+@pytest.mark.parametrize("model", MODELS)
+@pytest.mark.parametrize("key", PRESETS)
+def test_white_furnace_every_preset_under_every_model(key, model):
+    """DHR(θi) <= 1 up to θi = 89.9° with Smith and each model's sub-surface term; the
+    priest_meier Lambertian term is the one exception (next test), so it is checked here for
+    the presets without a diffuse albedo, and for the others with the diffuse term off."""
+    optics = _optics(key, model)
+    options = MATERIAL_MODE
+    if model == "priest_meier" and optics.diffuse_albedo > 0:
+        options = PBRDFOptions(shadowing="smith", diffuse=False)
+    dhr = directional_hemispherical_reflectance(optics, GRAZING, options=options, n_theta=128,
+                                                n_phi=128)
+    assert np.all(dhr <= 1.0), dict(zip(GRAZING, dhr.round(4), strict=True))
+    assert np.all(dhr > 0.0)
+
+
+def test_priest_meier_lambertian_and_paper_mode_are_not_energy_kept():
+    """Why the defaults and the coating models changed: pure Priest–Meier (no shadowing)
+    reflects more than it receives at grazing incidence (Al 1.29 at 85°, issue 17), and the
+    Lambertian ρd/π added to a Smith-shadowed specular lobe exceeds 1 near 90° for white paint
+    (its specular albedo and ρd add up); its Maxwell–Beard preset stays below 1."""
+    al = get_material("Al").optics(550.0)
+    paper = directional_hemispherical_reflectance(al, [0.0, 85.0], options=PAPER_MODE)
+    assert paper[0] < 1.0 and paper[1] == pytest.approx(1.29, abs=0.01)
+    smith = directional_hemispherical_reflectance(al, [85.0], options=MATERIAL_MODE)
+    assert smith[0] < 0.9
+    lambert = _optics("white_paint", "priest_meier")
+    assert directional_hemispherical_reflectance(lambert, [89.9], options=MATERIAL_MODE)[0] > 1
+    mb = _optics("white_paint", "maxwell_beard")
+    assert directional_hemispherical_reflectance(mb, [89.9], options=MATERIAL_MODE)[0] < 1
+
+
+def test_furnace_quadrature_against_closed_forms():
+    """The quadrature to 3e-4 where n = 1 (no interface: R = 0, T = 1, no specular term): the
+    Lambertian DHR is ρd, the
+    Maxwell–Beard volumetric DHR is 4πρv (1 − c ln((1 + c)/c)), c = cos θi (∫ 2ρv μ/(c + μ) dω)."""
+    rho_v = 0.05
+    mb = SurfaceOptics("vol", 1.0, 0.0, 0.2, 0.0, "maxwell_beard", rho_v)
+    theta = np.array([0.0, 40.0, 75.0, 89.0])
+    c = np.cos(np.radians(theta))
+    expected = 4 * np.pi * rho_v * (1 - c * np.log((1 + c) / c))
+    got = directional_hemispherical_reflectance(mb, theta, options=MATERIAL_MODE)
+    np.testing.assert_allclose(got, expected, rtol=3e-4)
+    for model in ("priest_meier", "pplastic", "maxwell_beard"):
+        lam = SurfaceOptics("lam", 1.0, 0.0, 0.2, 0.6, model)
+        got = directional_hemispherical_reflectance(lam, [0.0, 60.0], options=MATERIAL_MODE)
+        np.testing.assert_allclose(got, 0.6, rtol=3e-4)
+
+
+def test_maxwell_beard_closed_form_terms():
+    """The sub-surface term at one geometry: T̄(θi) T̄(θr) (ρD/π + 2ρv/(cos θi + cos θr)) in
+    M00 only (depolarizing), T̄ = 1 − (Rs + Rp)/2; without it (σ → floor, far from the lobe)
+    the whole matrix is that term."""
+    n, rho_d, rho_v = 1.5, 0.4, 0.03
+    ti, tr = np.radians(35.0), np.radians(70.0)
+    ks = np.array([np.sin(ti), 0.0, np.cos(ti)])
+    kv = np.array([np.sin(tr) * np.cos(2.0), np.sin(tr) * np.sin(2.0), np.cos(tr)])
+    m = maxwell_beard_mueller(ks, kv, Z, n, 0.0, 0.005, diffuse_albedo=rho_d,
+                              volume_albedo=rho_v, options=MATERIAL_MODE)
+    t_i = 1 - 0.5 * sum(fresnel_reflectance(math.cos(ti), n, 0.0))
+    t_r = 1 - 0.5 * sum(fresnel_reflectance(math.cos(tr), n, 0.0))
+    expect = t_i * t_r * (rho_d / np.pi + 2 * rho_v / (math.cos(ti) + math.cos(tr)))
+    assert m[0, 0] == pytest.approx(expect, rel=1e-12)
+    m[0, 0] = 0.0
+    assert np.all(m == 0.0)
+
+
+def test_pplastic_diffuse_polarization_closed_form():
+    """Far from the specular lobe pplastic's light is the base's: DOP = |Ts − Tp|/(Ts + Tp)
+    of the exit refraction at θr (independent of θi), E-vector in the plane of emission
+    (S1 < 0 in the macro basis s ⟂ that plane)."""
+    n = 1.6
+    for t_i, t_r in ((20.0, 75.0), (60.0, 75.0), (10.0, 50.0)):
+        ks = np.array([np.sin(np.radians(t_i)), 0.0, np.cos(np.radians(t_i))])
+        kv = np.array([0.0, np.sin(np.radians(t_r)), np.cos(np.radians(t_r))])
+        o = SurfaceOptics("p", n, 0.0, 0.005, 0.7, "pplastic")
+        s = surface_stokes_unpolarized(ks, kv, Z, o, options=MATERIAL_MODE)
+        rs, rp = fresnel_reflectance(np.cos(np.radians(t_r)), n, 0.0)
+        assert float(dolp(s)) == pytest.approx(abs(rp - rs) / (2 - rs - rp), rel=1e-12)
+        assert s[1] < 0 and abs(s[2]) < 1e-15 * s[0]
+
+
+# --------------------------------------------------------------------------- reciprocity
+def _bases(k_s, k_v, rng):
+    """Random right-handed bases of the incident beam (along −k_s) and the reflected (k_v)."""
+    x_in, y_in = beam_basis(-k_s, rng.normal(size=k_s.shape))
+    x_out, y_out = beam_basis(k_v, rng.normal(size=k_v.shape))
+    return (x_in, y_in), (x_out, y_out)
+
+
+Q = np.diag([1.0, 1.0, -1.0, 1.0])
+
+
+@pytest.mark.parametrize("model", MODELS)
+@pytest.mark.parametrize("options", [PAPER_MODE, MATERIAL_MODE], ids=["paper", "material"])
+def test_mueller_reciprocity(model, options):
+    """M(L→V) = Q·M(V→L)ᵀ·Q with the reversed beams' bases (x, −y) of the forward ones."""
+    rng = np.random.default_rng(17)
+    k_s, k_v = _random_pairs(rng, 200)
+    b_in, b_out = _bases(k_s, k_v, rng)
+    for key in ("white_paint", "kapton_mli", "cover_glass", "Al", "Si"):
+        o = _optics(key, model)
+        fwd = surface_mueller(k_s, k_v, Z, o, options=options, in_basis=b_in, out_basis=b_out)
+        rev = surface_mueller(k_v, k_s, Z, o, options=options,
+                              in_basis=(b_out[0], -b_out[1]), out_basis=(b_in[0], -b_in[1]))
+        scale = np.maximum(np.abs(fwd).max(axis=(-2, -1), keepdims=True), 1e-300)
+        np.testing.assert_allclose(fwd / scale, Q @ np.swapaxes(rev, -2, -1) @ Q / scale,
+                                   atol=1e-12, rtol=0, err_msg=f"{key} {model}")
+
+
+# --------------------------------------------------------------------------- realizability
+def cloude_eigenvalues(m):
+    """Eigenvalues of the Cloude coherency matrix of Mueller matrices (..., 4, 4): with
+    K = A⁻¹ M A (= J ⊗ J* for a Jones matrix), C[(a c), (b d)] = K[(a b), (c d)] is
+    Σ vec(J) vec(J)ᴴ over the ensemble: Hermitian and positive semi-definite iff M is a
+    realizable (ensemble-of-Jones) Mueller matrix."""
+    k = A_INV @ np.asarray(m, dtype=complex) @ A
+    k = k.reshape(k.shape[:-2] + (2, 2, 2, 2))  # [a, b, c, d]
+    c = np.swapaxes(k, -3, -2).reshape(k.shape[:-4] + (4, 4))  # [a, c, b, d]
+    return np.linalg.eigvalsh(0.5 * (c + np.conj(np.swapaxes(c, -2, -1))))
+
+
+def test_cloude_criterion_separates_physical_from_unphysical():
+    rng = np.random.default_rng(3)
+    from leopol_addon.optics.mueller import jones_to_mueller
+    j = rng.normal(size=(50, 2, 2)) + 1j * rng.normal(size=(50, 2, 2))
+    assert cloude_eigenvalues(jones_to_mueller(j)).min() > -1e-10
+    assert cloude_eigenvalues(np.diag([1.0, 0, 0, 0])).min() >= 0  # ideal depolarizer
+    assert cloude_eigenvalues(np.diag([1.0, 1, 1, -1])).min() < -0.4  # not realizable
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_every_matrix_is_realizable(model):
+    rng = np.random.default_rng(29)
+    k_s, k_v = _random_pairs(rng, 400, max_deg=89.9)
+    b_in, b_out = _bases(k_s, k_v, rng)
+    for key in PRESETS:
+        o = _optics(key, model)
+        for options in (PAPER_MODE, MATERIAL_MODE):
+            m = surface_mueller(k_s, k_v, Z, o, options=options, in_basis=b_in, out_basis=b_out)
+            ev = cloude_eigenvalues(m)
+            tol = 1e-12 * np.maximum(m[..., 0, 0], 1e-300)
+            assert np.all(ev.min(axis=-1) >= -tol), (key, model)
+
+
+# --------------------------------------------------------------------------- dispatch
+def test_paper_mode_is_pure_priest_meier_for_every_model():
+    rng = np.random.default_rng(5)
+    k_s, k_v = _random_pairs(rng, 100)
+    for key in PRESETS:
+        for model in MODELS:
+            o = _optics(key, model)
+            m = surface_mueller(k_s, k_v, Z, o, options=PAPER_MODE)
+            np.testing.assert_array_equal(m, pbrdf_mueller(k_s, k_v, Z, o.n, o.k, o.sigma))
+
+
+def test_one_call_for_mixed_materials_is_column_zero_of_each_mueller():
+    rng = np.random.default_rng(11)
+    k_s, k_v = _random_pairs(rng, 300)
+    mats = [get_material(k).optics(550.0) for k in ("Al", "white_paint", "cover_glass",
+                                                      "kapton_mli", "black_paint")]
+    idx = rng.integers(0, len(mats), size=300)
+    _, b_out = _bases(k_s, k_v, rng)
+    s = surface_stokes_unpolarized(k_s, k_v, Z, mats, idx, options=MATERIAL_MODE,
+                                   out_basis=b_out)
+    for i, o in enumerate(mats):
+        sel = idx == i
+        m = surface_mueller(k_s[sel], k_v[sel], Z, o, options=MATERIAL_MODE,
+                            out_basis=(b_out[0][sel], b_out[1][sel]))
+        np.testing.assert_allclose(s[sel], m[..., :, 0], rtol=1e-13, atol=1e-300)
+
+
+def test_bad_inputs_name_the_parameter():
+    o = SurfaceOptics("p", 1.5, 0.0, 0.2, 0.5, "pplastic")
+    with pytest.raises(LeopolError, match="model"):
+        SurfaceOptics("x", 1.5, 0.0, 0.2, 0.5, "lambert")
+    with pytest.raises(LeopolError, match="volume_albedo"):
+        SurfaceOptics("x", 1.5, 0.0, 0.2, 0.0, "maxwell_beard", VOLUME_ALBEDO_MAX * 1.01)
+    with pytest.raises(LeopolError, match="material_index"):
+        surface_stokes_unpolarized(Z, Z, Z, [o, o], np.array([0, 2]), options=MATERIAL_MODE)
+    with pytest.raises(LeopolError, match="material_index"):
+        surface_stokes_unpolarized(Z, Z, Z, [o, o], options=MATERIAL_MODE)
+    with pytest.raises(LeopolError, match="4π"):
+        maxwell_beard_mueller(Z, Z, Z, 1.5, 0.0, 0.2, diffuse_albedo=0.9, volume_albedo=0.05,
+                              options=MATERIAL_MODE)
+    with pytest.raises(LeopolError, match="options"):
+        pplastic_mueller(Z, Z, Z, 1.5, 0.0, 0.2, options="smith")  # type: ignore[arg-type]
+
+
+# --------------------------------------------------------------------------- renderer
+def test_render_default_is_material_mode_and_white_paint_renders_as_paint():
+    """RenderOptions' default is MATERIAL_MODE; a white-painted plate's image equals the optics
+    entry point (× cos θi) and its DOP is the paint's, well below the bare binder's (paper
+    mode: a rough dielectric mirror near Brewster's angle)."""
+    from leopol_addon.imaging import meshes
+    from leopol_addon.imaging.camera import Camera, rotation_from_view
+    from leopol_addon.imaging.lights import DirectionalLight
+    from leopol_addon.imaging.options import RenderOptions
+    from leopol_addon.imaging.render import render_stokes
+
+    assert RenderOptions().pbrdf == MATERIAL_MODE
+    paint = get_material("white_paint").optics(550.0)
+    scene = meshes.merge([meshes.plate((0, 0, 0), (2, 0, 0), (0, 2, 0))], [paint])
+    ks = np.array([np.sin(np.radians(50)), 0.0, np.cos(np.radians(50))])
+    kv = np.array([-np.sin(np.radians(62)), 0.1, np.cos(np.radians(62))])
+    kv /= np.linalg.norm(kv)
+    cam = Camera(np.array([1.0, 1.0, 0.0]) + 15 * kv, rotation_from_view(kv), 32, 32,
+                 projection="orthographic", ortho_scale=3.0)
+    one = {"samples": 1, "backend": "numpy"}
+    img = render_stokes(scene, cam, DirectionalLight(ks), RenderOptions(**one))
+    bare = render_stokes(scene, cam, DirectionalLight(ks), RenderOptions(**one,
+                                                                         pbrdf=PAPER_MODE))
+    lit = img.S[..., 0] > 0
+    assert lit.sum() > 100
+    expected = surface_stokes_unpolarized(ks, kv, Z, paint, options=MATERIAL_MODE,
+                                          out_basis=cam.stokes_basis(kv[None])) * ks[2]
+    np.testing.assert_allclose(img.S[lit], np.broadcast_to(expected, img.S[lit].shape),
+                               rtol=2e-6, atol=1e-9)
+    assert img.dop()[lit].max() < 0.5 * bare.dop()[lit].min()
+    assert bare.dop()[lit].min() > 0.7

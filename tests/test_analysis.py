@@ -321,3 +321,77 @@ def test_atomic_write_leaves_nothing_when_body_raises(tmp_path):
         raise KeyError("x")
     assert target.read_text() == "kept"
     assert [p.name for p in tmp_path.iterdir()] == ["b.png"]
+
+
+# --------------------------------------------------------------------------- issue 17
+def test_sphere_dop_in_paper_mode_is_fresnel_at_half_the_phase_angle():
+    """In paper mode every facet of the sphere that reflects toward the observer does so with
+    β = g/2 (cos 2β = k_s·k_v) and the same s axis (∝ k_s × k_v): the disk-integrated DOP is
+    the Fresnel DOP (Rs − Rp)/(Rs + Rp) at β = g/2, whatever σ, and it is polarized ⟂ the
+    scattering plane (S1 > 0 in the basis x ⟂ that plane)."""
+    from leopol_addon.optics.dop_phase import sphere_phase_curve
+    from leopol_addon.optics.fresnel import fresnel_reflectance
+    from leopol_addon.optics.pbrdf import PAPER_MODE
+
+    g = np.array([20.0, 60.0, 100.0, 140.0])
+    for o in (SurfaceOptics("glass", 1.5, 0.0, 0.3), SurfaceOptics("Si", 4.077, 0.028, 0.05)):
+        c = sphere_phase_curve(o, g, options=PAPER_MODE, n_normals=4000)
+        rs, rp = fresnel_reflectance(np.cos(np.radians(g / 2)), o.n, o.k)
+        np.testing.assert_allclose(c.dop, (rs - rp) / (rs + rp), rtol=1e-9)
+        assert np.all(c.stokes[:, 1] > 0)
+
+
+def test_sphere_of_an_interface_free_diffuser_is_unpolarized():
+    """n = 1: no specular term and T = 1, so every model's sphere is unpolarized (DOP 0) and its
+    S0 follows the Lambert sphere phase law ∝ (sin g + (π − g) cos g) for the Lambertian term."""
+    from leopol_addon.optics.dop_phase import sphere_phase_curve
+    from leopol_addon.optics.pbrdf import MATERIAL_MODE
+
+    g = np.array([10.0, 50.0, 90.0, 130.0])
+    gr = np.radians(g)
+    law = np.sin(gr) + (np.pi - gr) * np.cos(gr)
+    for model in ("priest_meier", "pplastic", "maxwell_beard"):
+        c = sphere_phase_curve(SurfaceOptics("d", 1.0, 0.0, 0.2, 0.7, model), g,
+                               options=MATERIAL_MODE, n_normals=40000)
+        assert np.all(c.dop < 1e-12)
+        np.testing.assert_allclose(c.stokes[:, 0] / c.stokes[0, 0], law / law[0], rtol=2e-3)
+
+
+def test_paper_summary_says_paper_mode_and_claims_reproduced(tmp_path):
+    from leopol_addon.optics.paper import run_paper, summary_markdown
+    from leopol_addon.optics.pbrdf import MATERIAL_MODE
+
+    result = run_paper()
+    assert result.options.is_paper_mode
+    assert all(c.reproduced for c in result.claims) and len(result.claims) == 4
+    text = summary_markdown(result)
+    assert "paper mode (pure Priest–Meier: no shadowing, no diffuse term)" in text
+    assert "explicit switch" in text
+    other = summary_markdown(run_paper(options=MATERIAL_MODE, n_theta=12, n_phi=13))
+    assert "Not paper mode" in other
+
+
+def test_hemisphere_map_and_contrast_for_any_model():
+    """The analyses dispatch on the material's model: paper mode ignores it; with the
+    depolarizing sub-surface terms (priest_meier, maxwell_beard) a painted surface's DOP is
+    below the bare binder's everywhere lit; pplastic's base is itself polarized (p, by the exit
+    refraction), so near the horizon, far from the specular lobe, its DOP can exceed it."""
+    from leopol_addon.optics.materials import get_material
+    from leopol_addon.optics.pbrdf import MATERIAL_MODE, PAPER_MODE
+
+    paint = get_material("white_paint").optics(550.0)
+    bare = hemisphere_map(paint, 45.0, options=PAPER_MODE, n_theta=18, n_phi=37)
+    for model in ("priest_meier", "maxwell_beard", "pplastic"):
+        o = get_material("white_paint").optics(550.0, model=model)
+        assert np.array_equal(hemisphere_map(o, 45.0, options=PAPER_MODE, n_theta=18,
+                                             n_phi=37).dop, bare.dop)
+        m = hemisphere_map(o, 45.0, options=MATERIAL_MODE, n_theta=18, n_phi=37)
+        lit = m.lit & bare.lit & (bare.dop > 1e-3)
+        if model == "pplastic":
+            assert np.any(m.dop[lit] > bare.dop[lit])
+            assert np.median(m.dop[lit] / bare.dop[lit]) < 0.5
+        else:
+            assert np.all(m.dop[lit] < bare.dop[lit])
+    glass = get_material("cover_glass").optics(550.0)
+    c = material_contrast([paint, glass], "white_paint", options=MATERIAL_MODE)
+    assert np.all(np.isfinite(c.brdf["cover_glass"])) and c.options == MATERIAL_MODE

@@ -7,8 +7,12 @@ and exit status 2.
 Surfaces are given either as library materials (``--material NAME`` at ``--wavelength NM``),
 as material files (``--material-file PATH``, the CSV format of :mod:`.materials`), or as
 constants (``--n N --k K --sigma S``). ``--sigma`` overrides a material's default rms slope.
-The model is the paper's (no shadowing, no diffuse term) unless ``--shadowing smith`` or
-``--diffuse RHO|material`` is given.
+The model is the paper's (pure Priest–Meier: no shadowing, no diffuse term) unless
+``--shadowing smith`` or ``--diffuse RHO|material`` is given. ``--model NAME`` evaluates the
+surfaces with that scattering model (:data:`~.spec.MODELS`; ``material``: each material's own)
+and switches to the materials-as-modelled defaults (Smith on, each material's diffuse and
+sub-surface terms) unless ``--shadowing``/``--diffuse`` say otherwise; ``--paper-mode`` forces
+the paper's model.
 """
 
 from __future__ import annotations
@@ -26,8 +30,8 @@ import numpy as np
 from ..errors import LeopolError
 from ..validate import check_allocation, finite, integer_in, positive
 from .materials import get_material, load_material_file
-from .pbrdf import PBRDFOptions
-from .spec import SIGMA_FLOOR, SurfaceOptics
+from .pbrdf import PAPER_MODE, PBRDFOptions
+from .spec import MODELS, SIGMA_FLOOR, SurfaceOptics
 
 DEFAULT_WAVELENGTH_NM = 550.0
 CONTRAST_DEFAULT_MATERIALS = ("Al", "Mg", "Ti")
@@ -72,18 +76,55 @@ def _add_surface_args(p: argparse.ArgumentParser, *, many: bool) -> None:
 
 def _add_model_args(p: argparse.ArgumentParser, *, diffuse: bool = True) -> None:
     g = p.add_argument_group("model (default: the paper's Priest-Meier model)")
-    g.add_argument("--shadowing", choices=("none", "smith"), default="none",
-                   help="Smith shadowing-masking (Beckmann) or none (paper)")
+    g.add_argument("--shadowing", choices=("none", "smith"), default=None,
+                   help="Smith shadowing-masking (Beckmann) or none (paper; the default "
+                        "without --model)")
     if not diffuse:
-        p.set_defaults(diffuse=None)
+        p.set_defaults(diffuse=None, model=None, volume_albedo=None, paper_mode=False)
         return
     g.add_argument("--diffuse", type=_diffuse_arg, default=None, metavar="RHO|material",
-                   help="add a Lambertian depolarizing term of albedo RHO in [0, 1], or "
-                        "'material' for each material's own albedo")
+                   help="add the diffuse term with albedo RHO in [0, 1], or 'material' for "
+                        "each material's own albedo")
+    g.add_argument("--model", choices=("material", *MODELS), default=None,
+                   help="scattering model of the surfaces ('material': each material's own; "
+                        "priest_meier, maxwell_beard, pplastic); implies Smith shadowing and "
+                        "the materials' diffuse/sub-surface terms unless --shadowing/--diffuse "
+                        "are given")
+    g.add_argument("--volume-albedo", type=float, default=None, metavar="RHO_V",
+                   help="Maxwell-Beard volumetric albedo ρv in [0, 1/(4π)] (with --model "
+                        "maxwell_beard)")
+    g.add_argument("--paper-mode", action="store_true",
+                   help="force the paper's pure Priest-Meier model (no shadowing, no diffuse)")
 
 
 def _options(args: argparse.Namespace) -> PBRDFOptions:
-    return PBRDFOptions(shadowing=args.shadowing, diffuse=args.diffuse is not None)
+    model = getattr(args, "model", None)
+    if getattr(args, "paper_mode", False):
+        if args.shadowing == "smith" or args.diffuse is not None or model not in (None,
+                                                                                  "priest_meier"):
+            raise LeopolError("--paper-mode is pure Priest-Meier: it excludes --shadowing "
+                              "smith, --diffuse and --model other than priest_meier")
+        return PAPER_MODE
+    shadowing = args.shadowing or ("smith" if model is not None else "none")
+    return PBRDFOptions(shadowing=shadowing,
+                        diffuse=args.diffuse is not None or model is not None)
+
+
+def _apply_model(o: SurfaceOptics, args: argparse.Namespace) -> SurfaceOptics:
+    """The surface with --model and --volume-albedo applied (validated by SurfaceOptics)."""
+    model = getattr(args, "model", None)
+    rho_v = getattr(args, "volume_albedo", None)
+    if rho_v is not None:
+        finite("--volume-albedo", rho_v)
+        if (model or o.model) != "maxwell_beard":
+            raise LeopolError("--volume-albedo is a Maxwell-Beard parameter: give --model "
+                              "maxwell_beard")
+    if model in (None, "material") and rho_v is None:
+        return o
+    new_model = o.model if model in (None, "material") else model
+    volume = rho_v if rho_v is not None else (o.volume_albedo
+                                              if new_model == "maxwell_beard" else 0.0)
+    return dataclasses.replace(o, model=new_model, volume_albedo=volume)
 
 
 def _check_wavelength(value: float | None) -> float:
@@ -127,7 +168,7 @@ def _resolve_surfaces(args: argparse.Namespace, *, many: bool) -> list[SurfaceOp
             raise LeopolError("no surface given: use --material NAME, --material-file PATH "
                               "or --n N --k K --sigma S")
         surfaces = [m.optics(wl, sigma=args.sigma) for m in materials]
-    surfaces = [_apply_diffuse(o, args.diffuse) for o in surfaces]
+    surfaces = [_apply_model(_apply_diffuse(o, args.diffuse), args) for o in surfaces]
     if not many and len(surfaces) != 1:
         raise LeopolError("brdf evaluates one surface: give one --material or --material-file")
     seen = [o.name for o in surfaces]
@@ -179,6 +220,8 @@ def cmd_brdf(args: argparse.Namespace) -> int:
             "material": optics.name, "n": optics.n, "k": optics.k, "sigma": optics.sigma,
             "sigma_effective": effective_sigma(optics.sigma),
             "diffuse_albedo": optics.diffuse_albedo if options.diffuse else 0.0,
+            "model": "priest_meier" if options.is_paper_mode else optics.model,
+            "volume_albedo": optics.volume_albedo if options.diffuse else 0.0,
             "wavelength_nm": wl,
             "options": {"shadowing": options.shadowing, "diffuse": options.diffuse},
             "theta_i_deg": r.theta_i_deg, "phi_i_deg": r.phi_i_deg,
@@ -198,14 +241,17 @@ def cmd_brdf(args: argparse.Namespace) -> int:
         return 0
     wl_text = f" at {wl:g} nm" if wl is not None else ""
     aop = "undefined (unpolarized)" if math.isnan(r.aop_deg) else f"{r.aop_deg:.4f} deg"
-    mode = "paper mode" if options == PBRDFOptions() else (
-        f"shadowing {options.shadowing}, diffuse {'on' if options.diffuse else 'off'}")
+    mode = "paper mode" if options.is_paper_mode else (
+        f"model {optics.model}, shadowing {options.shadowing}, "
+        f"diffuse {'on' if options.diffuse else 'off'}")
     lines = [
         f"surface  {optics.name}: n = {optics.n:.6g}, k = {optics.k:.6g}{wl_text}, "
         f"sigma = {optics.sigma:g}"
         + (f" (evaluated with the model's floor {SIGMA_FLOOR:g})"
            if optics.sigma < SIGMA_FLOOR else "")
         + (f", diffuse albedo {optics.diffuse_albedo:g}" if options.diffuse else "")
+        + (f", volume albedo {optics.volume_albedo:g}"
+           if options.diffuse and optics.volume_albedo else "")
         + f" ({mode})",
         f"geometry theta_i = {r.theta_i_deg:g}, phi_i = {r.phi_i_deg:g}, "
         f"theta_r = {r.theta_r_deg:g}, phi_r = {r.phi_r_deg:g} deg",
@@ -298,6 +344,23 @@ def cmd_paper(args: argparse.Namespace) -> int:
     return 0
 
 
+# --------------------------------------------------------------------------- dop-phase
+def cmd_dop_phase(args: argparse.Namespace) -> int:
+    from ..io.reports import write_json
+    from .dop_phase import OBSERVED_DOP_BAND, OBSERVED_DOP_SOURCE, write_dop_phase_chart
+
+    n_normals = integer_in("--n-normals", args.n_normals, 100, 2_000_000, "facet normals")
+    names = [get_material(n).name for n in args.material]
+    out = Path(args.out)
+    curves = write_dop_phase_chart(out, names, wavelength_nm=_check_wavelength(args.wavelength),
+                                   n_normals=n_normals)
+    record = out.with_suffix(".json")
+    write_json(record, {"kind": "leopol.dop_phase", "observed_dop_band": OBSERVED_DOP_BAND,
+                        "observed_dop_source": OBSERVED_DOP_SOURCE, "curves": curves})
+    _print_paths([out, record])
+    return 0
+
+
 def _print_paths(paths: list[Path]) -> None:
     for p in paths:
         print(f"wrote {p}")
@@ -374,3 +437,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    metavar="NM", help="wavelength in nm (default 550)")
     _add_model_args(p, diffuse=False)
     p.set_defaults(func=cmd_paper)
+
+    from .dop_phase import CHART_PRESETS
+
+    p = subparsers.add_parser(
+        "dop-phase", help="DOP versus phase angle of presets under each model (PNG + JSON)",
+        description="Disk-integrated DOP of a sphere of each material versus the solar phase "
+                    "angle, one panel per model (paper mode, priest_meier, maxwell_beard, "
+                    "pplastic), with the ground-observed satellite DOP band.")
+    p.add_argument("--material", "--materials", dest="material", nargs="+",
+                   default=list(CHART_PRESETS), metavar="NAME", help="library materials")
+    p.add_argument("--wavelength", type=float, default=DEFAULT_WAVELENGTH_NM, metavar="NM",
+                   help="wavelength in nm (default 550)")
+    p.add_argument("--n-normals", type=int, default=20000,
+                   help="facet normals on the sphere (default 20000)")
+    p.add_argument("--out", type=Path, default=Path("out/dop_phase.png"), help="PNG path")
+    p.set_defaults(func=cmd_dop_phase)

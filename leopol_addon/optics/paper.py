@@ -212,8 +212,13 @@ def summary_markdown(result: PaperResult, files: Sequence[Path] = ()) -> str:
     """The human-readable summary: claims next to computed values, verdicts, details."""
     wl = result.wavelength_nm
     opt = result.options
-    mode = "paper mode (no shadowing, no diffuse term)" if opt == PAPER_MODE else (
-        f"shadowing = {opt.shadowing}, diffuse = {opt.diffuse}")
+    mode = opt.describe()
+    mode_note = ("Paper mode is an explicit switch (``PAPER_MODE``): every material is pure "
+                 "Priest–Meier here whatever its own model; renders and light curves default "
+                 "to the materials as modelled (``MATERIAL_MODE``: Smith shadowing, diffuse and "
+                 "sub-surface terms)." if opt.is_paper_mode else
+                 "Not paper mode: the paper's claims are stated for pure Priest–Meier "
+                 "(``PAPER_MODE``), so verdicts here are outside the paper's model.")
     lines = [
         "# leopol: the paper's analyses",
         "",
@@ -221,6 +226,8 @@ def summary_markdown(result: PaperResult, files: Sequence[Path] = ()) -> str:
         f"Computed by leopol {__version__} (`python -m leopol_addon paper`), Priest–Meier "
         f"pBRDF, {mode}, unpolarized sunlight, λ = {wl:g} nm. Every verdict below is computed "
         "from the numbers with the stated tolerance.",
+        "",
+        mode_note,
         "",
         "| material | role | n | k | σ |",
         "|---|---|---|---|---|",
@@ -304,6 +311,7 @@ def write_paper_report(
         "kind": "leopol.paper", "leopol_version": __version__, "paper": PAPER_TITLE,
         "wavelength_nm": wavelength_nm,
         "options": {"shadowing": options.shadowing, "diffuse": options.diffuse},
+        "paper_mode": options.is_paper_mode,
         "claims": [{"key": c.key, "paper": c.paper, "computed": c.computed,
                     "tolerance": c.tolerance, "verdict": c.verdict,
                     "reproduced": c.reproduced, "numbers": c.numbers} for c in result.claims],

@@ -14,7 +14,7 @@ Directions (physics.md §1): ``k_s`` is the Sun light's +Z axis (a SUN light shi
 or, for a POINT light, the unit vector from the centroid to the light; ``k_v`` is the unit vector
 from the centroid to a perspective camera, or an orthographic camera's +Z axis. Faces turned
 away from the Sun or the observer get DOP 0 and BRDF 0. Values come from
-:func:`~..leopol_addon.optics.pbrdf.pbrdf_stokes_unpolarized` on arrays of all faces at once.
+:func:`~..leopol_addon.optics.models.surface_stokes_unpolarized` on arrays of all faces at once.
 
 The mesh evaluated by the depsgraph is used when its polygons are the original ones (no
 modifier, or deform-only modifiers); otherwise the original mesh (a warning says so), because
@@ -30,7 +30,7 @@ from bpy.props import BoolProperty, StringProperty
 from numpy.typing import NDArray
 
 from ..leopol_addon.errors import LeopolError
-from ..leopol_addon.optics.pbrdf import pbrdf_stokes_unpolarized
+from ..leopol_addon.optics.models import surface_stokes_unpolarized
 from ..leopol_addon.optics.stokes import dolp
 from . import common, scene_adapter
 
@@ -75,13 +75,10 @@ def view_directions(sun: bpy.types.Object, camera: bpy.types.Object,
 def face_values(adapted: scene_adapter.AdaptedScene, sun: bpy.types.Object,
                 camera: bpy.types.Object, options) -> tuple[NDArray, NDArray]:
     """(DOP, BRDF f00 in sr⁻¹) per polygon of ``adapted``."""
-    materials = adapted.geometry.materials
-    idx = adapted.polygon_material
-    table = np.array([[m.n, m.k, m.sigma, m.diffuse_albedo] for m in materials]).reshape(-1, 4)
-    n, k, sigma, albedo = (table[idx, c] for c in range(4))
     k_s, k_v = view_directions(sun, camera, adapted.polygon_center)
-    stokes = pbrdf_stokes_unpolarized(k_s, k_v, adapted.polygon_normal, n, k, sigma,
-                                      diffuse_albedo=albedo, options=options)
+    stokes = surface_stokes_unpolarized(k_s, k_v, adapted.polygon_normal,
+                                        adapted.geometry.materials, adapted.polygon_material,
+                                        options=options)  # each material with its own model
     return dolp(stokes), stokes[..., 0]
 
 

@@ -26,8 +26,11 @@ def draw_material_settings(layout: bpy.types.UILayout, material: bpy.types.Mater
     sub = col.column(align=True)
     sub.prop(s, "n")
     sub.prop(s, "k")
+    col.prop(s, "model")
     col.prop(s, "sigma")
     col.prop(s, "diffuse_albedo")
+    if s.model == 'MAXWELL_BEARD':
+        col.prop(s, "volume_albedo")
     if not s.enabled:
         layout.label(text="Not modelled: default Al, sigma 0.2", icon='INFO')
 

@@ -1,9 +1,11 @@
 """leopol's settings stored in the .blend file: ``material.leopol`` and ``scene.leopol``.
 
 Per material (:class:`LeopolMaterialSettings`): whether leopol models it, a preset from the
-material library, and the constants n, k (n + ik as tabulated, k >= 0), sigma (rms facet slope)
-and diffuse_albedo. A preset fills all four for the scene wavelength; afterwards the preset's
-n and k follow the scene wavelength, while sigma and diffuse_albedo stay as the user set them.
+material library, its scattering model (Priest–Meier, Maxwell–Beard, polarized diffuse base)
+and the constants n, k (n + ik as tabulated, k >= 0), sigma (rms facet slope), diffuse_albedo
+and volume_albedo (Maxwell–Beard ρv). A preset fills them all for the scene wavelength;
+afterwards the preset's n and k follow the scene wavelength, while the model, sigma and the
+albedos stay as the user set them.
 Typing n or k by hand switches the preset to CUSTOM (then n and k are used as typed).
 
 A material whose ``enabled`` is off (or an empty slot) is modelled with :data:`DEFAULT_PRESET`
@@ -26,7 +28,9 @@ from bpy.props import (
 )
 
 from ..leopol_addon.errors import LeopolError
+from ..leopol_addon.imaging.options import option_default
 from ..leopol_addon.optics.materials import get_material, list_materials
+from ..leopol_addon.optics.spec import VOLUME_ALBEDO_MAX
 from . import common
 
 #: The optics given to materials without leopol settings: generic aluminium, sigma 0.2.
@@ -44,13 +48,29 @@ def _preset_items() -> list[tuple[str, str, str, int]]:
     items = []  # the library's entries, then CUSTOM
     for key in list_materials():
         mat = get_material(key)
-        items.append((key, key, f"{mat.label} (sigma {mat.sigma:g}, diffuse albedo "
-                                f"{mat.diffuse_albedo:g}; data: {mat.source})", _enum_number(key)))
-    items.append((CUSTOM, "Custom", "n, k, sigma and diffuse albedo as typed", 0))
+        items.append((key, key, f"{mat.label} (model {mat.model}, sigma {mat.sigma:g}, "
+                                f"diffuse albedo {mat.diffuse_albedo:g}"
+                                + (f", volume albedo {mat.volume_albedo:g}"
+                                   if mat.volume_albedo else "")
+                                + f"; data: {mat.source})", _enum_number(key)))
+    items.append((CUSTOM, "Custom", "n, k, sigma and the albedos as typed", 0))
     return items
 
 
 PRESET_ITEMS = _preset_items()
+#: The scattering models (optics.spec.MODELS) as enum items: identifier = the model in capitals.
+MODEL_ITEMS = [
+    ('PRIEST_MEIER', "Priest-Meier", "The paper's microfacet pBRDF; its diffuse term is "
+     "Lambertian and depolarizing, rho_d/pi (can exceed energy at grazing incidence for a "
+     "large rho_d)", 0),
+    ('MAXWELL_BEARD', "Maxwell-Beard", "Specular microfacet term + Beard-Maxwell's "
+     "depolarizing volumetric term 2 rho_v/(cos theta_i + cos theta_r) and Lambertian rho_d, "
+     "through the binder's Fresnel transmittance (Maxwell et al. 1973, DIRSIG form; coated "
+     "and painted surfaces)", 1),
+    ('PPLASTIC', "Polarized diffuse base", "Specular microfacet term + a diffuse base seen "
+     "through the binder's Fresnel transmission in and out, polarized by the exit refraction "
+     "(Mitsuba 3 pplastic, after Baek et al. 2018; glass over a diffuse base)", 2),
+]
 LIBRARY_PRESET_ITEMS = PRESET_ITEMS[:-1]  # without CUSTOM
 _filling = False  # True while code (not the user) writes n/k: keeps the preset as it is
 
@@ -68,6 +88,8 @@ def fill_from_preset(settings: "LeopolMaterialSettings", wavelength_nm: float,
         settings.n, settings.k = n, k
         if not nk_only:
             settings.sigma, settings.diffuse_albedo = mat.sigma, mat.diffuse_albedo
+            settings.model = mat.model.upper()
+            settings.volume_albedo = mat.volume_albedo
     finally:
         _filling = False
 
@@ -125,9 +147,24 @@ class LeopolMaterialSettings(bpy.types.PropertyGroup):
         description="RMS facet slope per axis (dimensionless; Beckmann roughness = sqrt(2) "
                     "sigma); 0.005 is the floor set by the Sun's 0.27 deg radius")
     diffuse_albedo: FloatProperty(
-        name="Diffuse albedo", default=0.0, min=0.0, max=1.0, precision=3,
-        description="Lambertian depolarizing albedo rho_d in [0, 1] (dimensionless); used "
-                    "when the scene's diffuse term is on")
+        name="Diffuse albedo", default=0.0, min=0.0, max=1.0, precision=4,
+        description="Albedo rho_d in [0, 1] (dimensionless) of the depolarizing diffuse "
+                    "term (Priest-Meier: Lambertian; Maxwell-Beard: its Lambertian rho_D; "
+                    "polarized diffuse base: the base's albedo); used when the scene's "
+                    "diffuse term is on")
+    model: EnumProperty(
+        name="Model", items=MODEL_ITEMS, default='PRIEST_MEIER',
+        description="Scattering model of this material (outside paper mode; with shadowing "
+                    "off and the diffuse term off every model is pure Priest-Meier)")
+    volume_albedo: FloatProperty(
+        name="Volume albedo", default=0.0, min=0.0, max=VOLUME_ALBEDO_MAX, precision=4,
+        description="Maxwell-Beard volumetric albedo rho_v in [0, 1/(4 pi)] (dimensionless); "
+                    "rho_d + 4 pi rho_v must be <= 1 (energy); only the Maxwell-Beard model "
+                    "uses it")
+
+    def model_name(self) -> str:
+        """The core's model name (optics.spec.MODELS) of the ``model`` enum."""
+        return self.model.lower()
 
 
 def _poll_light(_self: object, obj: bpy.types.Object) -> bool:
@@ -154,15 +191,16 @@ class LeopolSceneSettings(bpy.types.PropertyGroup):
         update=_on_wavelength,
         description="Vacuum wavelength of the simulation, nm; presets take n and k at it")
     shadowing: EnumProperty(
-        name="Shadowing", default='NONE', items=[
+        name="Shadowing", default=option_default("pbrdf").shadowing.upper(), items=[
             ('NONE', "None (paper)", "Pure Priest-Meier: no shadowing-masking"),
             ('SMITH', "Smith", "Smith shadowing-masking for the Beckmann facet distribution"),
         ],
         description="Facet shadowing-masking model (dimensionless factor on the pBRDF)")
     use_diffuse: BoolProperty(
-        name="Diffuse term", default=False,
-        description="Add each material's Lambertian depolarizing term diffuse_albedo/pi "
-                    "(sr^-1) to the pBRDF; off is the paper's model")
+        name="Diffuse term", default=bool(option_default("pbrdf").diffuse),
+        description="Add each material's diffuse/sub-surface term (its model's: Lambertian, "
+                    "Maxwell-Beard volume, polarized diffuse base; sr^-1) to the pBRDF. With "
+                    "shadowing None and this off: the paper's pure Priest-Meier model")
     sun: PointerProperty(
         name="Sun", type=bpy.types.Object, poll=_poll_light,
         description="Light object for the Sun: a SUN light (distant, direction along its -Z "

@@ -58,8 +58,13 @@ def material_optics(material: bpy.types.Material, wavelength_nm: float) -> Surfa
             n, k = get_material(s.preset).nk(wavelength_nm)
         except LeopolError as err:
             raise LeopolError(f"material {material.name!r} (preset {s.preset}): {err}") from None
-    return SurfaceOptics(material.name, float(n), float(k), float(s.sigma),
-                         float(s.diffuse_albedo))
+    model = s.model_name()
+    try:
+        return SurfaceOptics(material.name, float(n), float(k), float(s.sigma),
+                             float(s.diffuse_albedo), model,
+                             float(s.volume_albedo) if model == "maxwell_beard" else 0.0)
+    except LeopolError as err:
+        raise LeopolError(f"material {material.name!r}: {err}") from None
 
 
 @dataclass(frozen=True)

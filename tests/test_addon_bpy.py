@@ -33,7 +33,8 @@ SCENE_PROPS = ("wavelength_nm", "shadowing", "use_diffuse", "sun", "observer", "
                "pixels_x", "pixels_y", "pixel_pitch_um", "focal_length_mm", "output_dir",
                "hemisphere_theta_i", "contrast_theta_r_deg", "contrast_phi_r_deg",
                "contrast_reference")
-MATERIAL_PROPS = ("enabled", "preset", "n", "k", "sigma", "diffuse_albedo")
+MATERIAL_PROPS = ("enabled", "preset", "n", "k", "sigma", "diffuse_albedo", "model",
+                  "volume_albedo")
 
 
 @pytest.fixture(scope="module")
@@ -72,6 +73,8 @@ def scene(addon):
     cam.rotation_euler = (1.1, 0.0, 0.87)
     sc.camera = cam
     sc.leopol.sun = sun
+    # the closed-form oracles below are the paper's model (the UI default is MATERIAL_MODE)
+    sc.leopol.shadowing, sc.leopol.use_diffuse = 'NONE', False
     bpy.context.view_layer.update()
     for obj in sc.objects:
         obj.select_set(obj is box)
@@ -135,6 +138,40 @@ def test_every_operator_and_property_registers(addon):
     orders = [getattr(bpy.types, c).bl_order for c in
               ("LEOPOL_PT_scene", "LEOPOL_PT_materials", "LEOPOL_PT_analyses")]
     assert orders == sorted(orders)
+
+
+def test_ui_model_defaults_and_presets(addon):
+    """Scene defaults are RenderOptions' (MATERIAL_MODE: Smith, diffuse on); a coating preset
+    fills its model and albedos; the face values use each material's model."""
+    from leopol_addon.imaging.options import RenderOptions
+    from leopol_addon.optics.models import surface_stokes_unpolarized
+
+    bpy.ops.wm.read_homefile(use_empty=True)
+    sc = bpy.context.scene
+    opts, default = sc.leopol.options(), RenderOptions().pbrdf  # the add-on's own module copy
+    assert (opts.shadowing, opts.diffuse) == (default.shadowing, default.diffuse)
+    assert (default.shadowing, default.diffuse) == ("smith", True)
+    mat = bpy.data.materials.new("Paint")
+    mat.leopol.enabled = True
+    mat.leopol.preset = "white_paint"
+    ref = get_material("white_paint")
+    assert mat.leopol.model == 'MAXWELL_BEARD'
+    assert mat.leopol.volume_albedo == pytest.approx(ref.volume_albedo, rel=1e-6)
+    assert mat.leopol.diffuse_albedo == pytest.approx(ref.diffuse_albedo, rel=1e-6)
+    optics = addon_env.submodule("operators.scene_adapter").material_optics(mat, 550.0)
+    assert (optics.model, optics.volume_albedo) == ("maxwell_beard", mat.leopol.volume_albedo)
+    mat.leopol.model = 'PPLASTIC'
+    optics = addon_env.submodule("operators.scene_adapter").material_optics(mat, 550.0)
+    assert (optics.model, optics.volume_albedo) == ("pplastic", 0.0)
+    z = np.array([0.3, 0.0, 1.0]) / np.hypot(0.3, 1.0)
+    from leopol_addon.optics.pbrdf import MATERIAL_MODE
+    from leopol_addon.optics.spec import SurfaceOptics
+
+    optics = SurfaceOptics(optics.name, optics.n, optics.k, optics.sigma,
+                           optics.diffuse_albedo, optics.model, optics.volume_albedo)
+    s = surface_stokes_unpolarized(z, np.array([0.0, 0.0, 1.0]), np.array([0.0, 0.0, 1.0]),
+                                   optics, options=MATERIAL_MODE)
+    assert s[0] > 0.1  # the base's diffuse light is there
 
 
 def test_tooltips_state_units(addon):

@@ -18,11 +18,12 @@ Bus                       MLI_Au (Au),         1.2 × 1.2 × 1.6 m box; side fac
 Radiator                  Radiator_OSR         optical solar reflector tiles (fused silica)
                           (fused_silica)       on the -X face
 Wing_L, Wing_R            SolarCell_Si (Si),   3.0 × 1.2 m panels, 4 × 10 cells; the cells sit
-                          Panel_Back (Kapton)  under cover glass, modelled as the cell material
+                          Panel_Back           under cover glass, modelled as the cell material
                                                itself (Si preset: the glass adds one weak
                                                reflection at n ≈ 1.46 that this omits), with
                                                σ = 0.25 (:data:`CELL_SIGMA`: textured cells,
-                                               rougher than the preset's polished wafer)
+                                               rougher than the preset's polished wafer);
+                                               backs: (kapton_mli) aluminized polyimide MLI
 Yoke_L, Yoke_R            Body_Al (Al)         booms from bus to wings
 Dish                      Dish_Ti (Ti)         parabolic reflector, 1.0 m diameter, f/D 0.4
 Mast                      Mast_White (white_paint)   1.0 m antenna mast
@@ -74,7 +75,7 @@ MATERIALS = {  # name: (leopol preset, viewport RGBA)
     "Body_Al": ("Al", (0.75, 0.75, 0.78, 1.0)),
     "Radiator_OSR": ("fused_silica", (0.8, 0.85, 0.95, 1.0)),
     "SolarCell_Si": ("Si", (0.05, 0.08, 0.25, 1.0)),
-    "Panel_Back": ("Kapton", (0.7, 0.4, 0.1, 1.0)),
+    "Panel_Back": ("kapton_mli", (0.7, 0.4, 0.1, 1.0)),
     "Dish_Ti": ("Ti", (0.55, 0.55, 0.6, 1.0)),
     "Mast_White": ("white_paint", (0.95, 0.95, 0.95, 1.0)),
     "Baffle_Black": ("black_paint", (0.02, 0.02, 0.02, 1.0)),

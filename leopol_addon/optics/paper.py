@@ -213,12 +213,12 @@ def summary_markdown(result: PaperResult, files: Sequence[Path] = ()) -> str:
     wl = result.wavelength_nm
     opt = result.options
     mode = opt.describe()
-    mode_note = ("Paper mode is an explicit switch (``PAPER_MODE``): every material is pure "
+    mode_note = ("Paper mode is an explicit switch (`PAPER_MODE`): every material is pure "
                  "Priest–Meier here whatever its own model; renders and light curves default "
-                 "to the materials as modelled (``MATERIAL_MODE``: Smith shadowing, diffuse and "
+                 "to the materials as modelled (`MATERIAL_MODE`: Smith shadowing, diffuse and "
                  "sub-surface terms)." if opt.is_paper_mode else
                  "Not paper mode: the paper's claims are stated for pure Priest–Meier "
-                 "(``PAPER_MODE``), so verdicts here are outside the paper's model.")
+                 "(`PAPER_MODE`), so verdicts here are outside the paper's model.")
     lines = [
         "# leopol: the paper's analyses",
         "",

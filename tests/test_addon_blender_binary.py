@@ -69,6 +69,7 @@ assert addon_utils.enable("leopol", default_set=True) is not None
 import sgp4, OpenEXR, matplotlib
 mods = {m.__name__: m.__file__ for m in (sgp4, OpenEXR, matplotlib)}
 sc = bpy.context.scene
+sc.leopol.shadowing, sc.leopol.use_diffuse = 'NONE', False  # the oracle below: paper mode
 objs = [o for o in sc.objects if o.type == 'MESH']
 for o in sc.objects:
     o.select_set(o in objs)

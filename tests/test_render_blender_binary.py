@@ -21,6 +21,7 @@ from leopol_addon.imaging.lights import DirectionalLight
 from leopol_addon.imaging.render import RenderOptions, render_stokes
 from leopol_addon.imaging.scene import SceneGeometry
 from leopol_addon.io.exr import CHANNELS, read_stokes_exr, stokes_channels
+from leopol_addon.optics.pbrdf import PBRDFOptions
 from leopol_addon.optics.spec import SurfaceOptics
 
 pytestmark = pytest.mark.blender
@@ -83,8 +84,8 @@ def test_batch_render_from_legacy_zip(blender, user_scripts, tmp_path):
         np.testing.assert_array_equal(companion["Stokes.S0.V"], channels["Stokes.S0"])
     # the core, here, on the geometry Blender 3.4 read, with the camera and Sun of the header
     geo = np.load(tmp_path / "geometry.npz")
-    mats = tuple(SurfaceOptics(m["name"], m["n"], m["k"], m["sigma"], m["diffuse_albedo"])
-                 for m in md["materials"])
+    mats = tuple(SurfaceOptics(m["name"], m["n"], m["k"], m["sigma"], m["diffuse_albedo"],
+                               m["model"], m["volume_albedo"]) for m in md["materials"])
     scene = SceneGeometry(geo["vertices"], geo["triangles"], geo["material_index"], mats,
                           face_index=geo["face_index"])
     cam = md["camera"]
@@ -98,7 +99,8 @@ def test_batch_render_from_legacy_zip(blender, user_scripts, tmp_path):
     r = md["render"]
     ref = render_stokes(scene, camera, light, RenderOptions(
         samples=r["samples_per_pixel_side"], adaptive=r["adaptive"], fidelity=r["fidelity"],
-        shadows=r["shadows"], backend="numpy"))
+        shadows=r["shadows"], backend="numpy",
+        pbrdf=PBRDFOptions(md["model"]["shadowing"], md["model"]["diffuse"])))
     want = stokes_channels(ref)
     same = (channels["FaceIndex.V"] == want["FaceIndex.V"]) & (channels["Mask.V"]
                                                                 == want["Mask.V"])

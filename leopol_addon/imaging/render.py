@@ -425,7 +425,9 @@ def _metadata(scene: SceneGeometry, camera: Camera, light: Any, opt: RenderOptio
         "camera": camera.describe(),
         "light": light.describe(),
         "materials": [{"name": m.name, "n": m.n, "k": m.k, "sigma": m.sigma,
-                       "diffuse_albedo": m.diffuse_albedo} for m in scene.materials],
-        "model": {"brdf": "Priest-Meier polarimetric microfacet (seed Eqs. 1-2)",
+                       "diffuse_albedo": m.diffuse_albedo, "model": m.model,
+                       "volume_albedo": m.volume_albedo} for m in scene.materials],
+        "model": {"brdf": "Priest-Meier polarimetric microfacet (seed Eqs. 1-2) + each "
+                          "material's model (optics.models; pure Priest-Meier in paper mode)",
                   "shadowing": opt.pbrdf.shadowing, "diffuse": opt.pbrdf.diffuse},
     }

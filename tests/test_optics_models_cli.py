@@ -81,3 +81,15 @@ def test_dop_phase_command_writes_chart_and_curves(capsys, tmp_path):
         assert panel["white_paint"][0] < 1e-4  # backscatter: 0 but for the lattice
     rc, _, err = run(capsys, "dop-phase", "--material", "nope", "--out", str(out))
     assert rc == 2 and "unknown material" in err
+
+
+def test_hemisphere_models_figure(tmp_path):
+    """The white paint's hemisphere DOP: a bare dielectric mirror in paper mode (DOP 1 at
+    Brewster's angle somewhere on the forward side), well below it under every model."""
+    from leopol_addon.optics.dop_phase import write_hemisphere_models_figure
+
+    path = tmp_path / "h.png"
+    peaks = write_hemisphere_models_figure(path, n_theta=18, n_phi=37)
+    assert path.read_bytes()[:4] == b"\x89PNG"
+    paper, *models = peaks.values()
+    assert paper > 0.95 and len(models) == 3 and all(p < 0.8 for p in models)

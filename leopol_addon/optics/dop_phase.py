@@ -1,5 +1,7 @@
 """DOP versus solar phase angle of each preset under each model, against the DOP that ground
-observers report for satellites (issue 17, item 4): ``docs/img/dop_phase.png``.
+observers report for satellites (issue 17, item 4): ``docs/img/dop_phase.png``; and one
+preset's hemisphere DOP maps under each model (:func:`write_hemisphere_models_figure`,
+``docs/img/hemisphere_white_paint_models.png``).
 
 The target is a sphere of the material (the disk-integrated light of a convex body with every
 facet orientation: what a distant telescope sees of an unresolved object): for a phase angle g
@@ -148,3 +150,45 @@ def write_dop_phase_chart(path: str | Path, presets: Sequence[str] = CHART_PRESE
     plt.close(fig)
     atomic_write_bytes(Path(path), buf.getvalue())
     return result
+
+
+def write_hemisphere_models_figure(path: str | Path, preset: str = "white_paint",
+                                   theta_i_deg: float = 45.0, wavelength_nm: float = 550.0,
+                                   n_theta: int = 45, n_phi: int = 121) -> dict[str, float]:
+    """Polar maps of the DOP over the viewing hemisphere (Sun at θi, φi = 0) of one preset in
+    paper mode and under each model (MATERIAL_MODE): PNG; returns each panel's max DOP over
+    lit directions. Radius θr, angle φr (the forward specular plane at φr = 180°)."""
+    import io as _io
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ..io.atomic import atomic_write_bytes
+    from .analysis import hemisphere_map
+
+    cases = chart_cases((preset,), wavelength_nm)
+    fig, axes = plt.subplots(1, len(cases), figsize=(3.6 * len(cases), 3.6),
+                             subplot_kw={"projection": "polar"})
+    peaks: dict[str, float] = {}
+    for ax, (title, options, (optics,)) in zip(axes, cases, strict=True):
+        m = hemisphere_map(optics, theta_i_deg, options=options, n_theta=n_theta, n_phi=n_phi)
+        tt, pp = m.mesh_deg()
+        dop = np.where(m.lit, m.dop, np.nan)
+        mesh = ax.pcolormesh(np.radians(pp), tt, dop, vmin=0.0, vmax=1.0, cmap="viridis",
+                             shading="nearest")
+        peaks[title] = float(np.nanmax(dop))
+        ax.set_title(f"{title}\nmax DOP {peaks[title]:.2f}", fontsize=8)
+        ax.set_yticklabels([])
+        ax.set_xticks(np.radians([0.0, 90.0, 180.0, 270.0]))
+        ax.tick_params(labelsize=7)
+        ax.set_ylim(0, 90)
+    fig.colorbar(mesh, ax=list(axes), shrink=0.7, label="DOP")
+    fig.suptitle(f"{preset}: DOP over the viewing hemisphere, Sun at θi = {theta_i_deg:g}°, "
+                 f"φi = 0°, {wavelength_nm:g} nm", fontsize=9)
+    buf = _io.BytesIO()
+    fig.savefig(buf, format="png", dpi=100)
+    plt.close(fig)
+    atomic_write_bytes(Path(path), buf.getvalue())
+    return peaks

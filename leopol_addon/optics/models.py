@@ -56,7 +56,7 @@ from .pbrdf import (
     pbrdf_mueller,
     pbrdf_stokes_unpolarized,
 )
-from .spec import MODELS, SurfaceOptics, validate_optics
+from .spec import MODELS, SurfaceOptics
 
 _Z = np.array([0.0, 0.0, 1.0])
 
@@ -264,16 +264,22 @@ def surface_stokes_unpolarized(
     s = pbrdf_stokes_unpolarized(k_s, k_v, normal, n, k, sigma[idx],
                                  diffuse_albedo=rho_pm[idx], options=options,
                                  out_basis=out_basis, material_index=idx)
-    if not options.diffuse or np.all(pm[idx] if idx.ndim else pm[int(idx)]):
+    shape = s.shape[:-1]
+    flat = shape if shape else (1,)
+    other = np.broadcast_to((~pm)[idx], shape).reshape(flat)
+    if not options.diffuse or not np.any(other):
         return s
-    cos_i, cos_r, rot_out, _ = _macro_rotations(k_s, k_v, normal, None, out_basis, False)
-    other = ~pm
-    sub = _sub_surface_stokes(cos_i, cos_r, n[idx], k[idx], np.where(other, rho, 0.0)[idx],
-                              rho_v[idx], (model == MODELS.index("pplastic"))[idx], rot_out)
-    return s + sub
+    # The sub-surface terms of the rows whose model has one (a subset: cost only there).
+    sel = np.nonzero(other)
 
+    def rows(v: ArrayLike) -> NDArray:
+        return np.broadcast_to(np.asarray(v, dtype=float), shape + (3,)).reshape(flat + (3,))[sel]
 
-def check_surface(optics: SurfaceOptics) -> None:
-    """Raise LeopolError naming the parameter unless ``optics`` is a valid surface."""
-    validate_optics(optics.n, optics.k, optics.sigma, optics.diffuse_albedo, where=optics.name,
-                    model=optics.model, volume_albedo=optics.volume_albedo)
+    basis = None if out_basis is None else (rows(out_basis[0]), rows(out_basis[1]))
+    cos_i, cos_r, rot_out, _ = _macro_rotations(rows(k_s), rows(k_v), rows(normal), None, basis,
+                                                False)
+    mi = np.broadcast_to(idx, shape).reshape(flat)[sel]
+    out = s.reshape(flat + (4,)).copy()
+    out[sel] += _sub_surface_stokes(cos_i, cos_r, n[mi], k[mi], rho[mi], rho_v[mi],
+                                    model[mi] == MODELS.index("pplastic"), rot_out)
+    return out.reshape(s.shape)

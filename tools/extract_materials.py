@@ -103,26 +103,9 @@ SPECS = [
                 "(amber colour); for its front-surface Fresnel reflection k << n and matters "
                 "little",
                 "sigma 0.3: crinkled multi-layer-insulation blanket"]),
-    Spec("white_paint", "matte white thermal-control paint (dielectric binder + diffuse)",
-         "representative model: binder n = 1.5, k = 0 (silicone/polyurethane binders n ~ 1.4-1.5);"
-         f" diffuse albedo rho_d = 1 - alpha_s with alpha_s ~ 0.2; {PAINT_SOURCES}", None, 0.3,
-         diffuse_albedo=0.8,
-         notes=["rho_d = 0.8 corresponds to a solar absorptance alpha_s ~ 0.2 (e.g. Z93, "
-                "A276 class white paints); a band average, the same at every wavelength",
-                "1 - alpha_s also contains the binder's specular reflection (~0.04 at normal "
-                "incidence for n = 1.5), so rho_d = 1 - alpha_s slightly overstates the "
-                "diffuse part",
-                "sigma 0.3: matte paint surface"]),
-    Spec("black_paint", "matte black thermal-control paint (dielectric binder + diffuse)",
-         "representative model: binder n = 1.5, k = 0 (silicone/polyurethane binders n ~ 1.4-1.5);"
-         f" diffuse albedo rho_d = 1 - alpha_s with alpha_s ~ 0.95; {PAINT_SOURCES}", None, 0.3,
-         diffuse_albedo=0.05,
-         notes=["rho_d = 0.05 corresponds to a solar absorptance alpha_s ~ 0.95 (e.g. "
-                "Aeroglaze Z306 class black paints); a band average, the same at every wavelength",
-                "1 - alpha_s also contains the binder's specular reflection (~0.04 at normal "
-                "incidence for n = 1.5): the true diffuse part of a black paint may be as low "
-                "as ~0.01",
-                "sigma 0.3: matte paint surface"]),
+    # white_paint and black_paint are not extracted: their files in leopol_addon/optics/data
+    # are calibrated by hand (Maxwell-Beard albedos from the published solar absorptance, issue
+    # 17; provenance in the files and materials.PRESET_PROVENANCE) and must not be overwritten.
 ]
 
 #: Wavelengths (nm) written for the wavelength-independent paint models.

@@ -7,7 +7,8 @@ triangles; cached as an NPZ so later runs need no bpy) at 256², 1024² and 2048
 model with every edge cut 9 times (262,548 triangles, same shape) at 1024². Orthographic camera
 along the scene camera's direction framing the satellite, distant Sun from the scene's Sun
 light, 1 sample per pixel, self-shadowing on, pure Priest–Meier (fidelity auto → per_face;
-leopol's default ignores the materials' diffuse albedo, so the Mitsuba scene gets none).
+rendered with ``pbrdf=PAPER_MODE``, which ignores the materials' diffuse albedo, so the
+Mitsuba scene gets none).
 Without bpy and without the cache the generated satellite of
 :func:`leopol_addon.imaging.meshes.satellite` is used instead, and the output says so.
 
@@ -74,6 +75,7 @@ from leopol_addon.imaging.raycast import embree_available, make_caster  # noqa: 
 from leopol_addon.imaging.render import RenderOptions, render_stokes  # noqa: E402
 from leopol_addon.imaging.tables import SceneTables  # noqa: E402
 from leopol_addon.io.exr import write_stokes_exr  # noqa: E402
+from leopol_addon.optics.pbrdf import PAPER_MODE  # noqa: E402
 
 RESULTS = ROOT / "bench" / "results"
 K_V = np.array([0.9, -0.6, 0.5]) / np.linalg.norm([0.9, -0.6, 0.5])
@@ -187,7 +189,7 @@ MAX_REPEATS = 41
 
 def _run_case(label, scene, cam, light, backend, repeats, tmp, pipeline, numpy_only):
     size = cam.width
-    options = RenderOptions(samples=1, threads=2 if pipeline else 1)
+    options = RenderOptions(samples=1, threads=2 if pipeline else 1, pbrdf=PAPER_MODE)
     t0 = time.perf_counter()
     caster = make_caster(scene, backend)
     SceneTables.of(scene)

@@ -57,6 +57,7 @@ from leopol_addon.imaging.lights import DirectionalLight, PointLight  # noqa: E4
 from leopol_addon.imaging.raycast import embree_available, make_caster  # noqa: E402
 from leopol_addon.imaging.render import RenderOptions, render_stokes  # noqa: E402
 from leopol_addon.optics.fresnel import fresnel_reflectance  # noqa: E402
+from leopol_addon.optics.pbrdf import PAPER_MODE  # noqa: E402
 
 RESULTS = ROOT / "bench" / "results"
 K_V = np.array([0.6, -0.6, 0.53]) / np.linalg.norm([0.6, -0.6, 0.53])  # toward the camera
@@ -167,7 +168,8 @@ def chart_a(size: int, repeats: int, quick: bool) -> tuple[list[dict], dict]:
     print(f"[a] leopol reference: 16x16 samples per pixel at {size}^2 ...", flush=True)
     ref_n = 4 if quick else 16
     t_ref, ref_img = time_leopol(scene, cam, light,
-                                 RenderOptions(samples=ref_n, adaptive=False, fidelity="per_face"),
+                                 RenderOptions(samples=ref_n, adaptive=False, fidelity="per_face",
+                                               pbrdf=PAPER_MODE),
                                  casters[backends[0]], 1)
     ref = make_reference(ref_img, scene, K_S, K_V)
     print(f"    {t_ref:.2f} s; interior pixels {int(ref.interior.sum())}", flush=True)
@@ -177,7 +179,8 @@ def chart_a(size: int, repeats: int, quick: bool) -> tuple[list[dict], dict]:
     for b in backends:
         for fid in ("per_face", "per_sample"):
             for mode, n in settings:
-                opt = RenderOptions(samples=n, adaptive=(mode == "adaptive"), fidelity=fid)
+                opt = RenderOptions(samples=n, adaptive=(mode == "adaptive"), fidelity=fid,
+                                    pbrdf=PAPER_MODE)
                 reps = repeats if (b == "embree" or n == 1 or mode == "adaptive") else \
                     max(1, repeats // 2)
                 t, img = time_leopol(scene, cam, light, opt, casters[b], reps)

@@ -141,8 +141,8 @@ def load_sample(attitude: str = "attitude_1", cuts: int = 0, blend: Path = BLEND
 
 
 def without_diffuse(scene: SceneGeometry) -> SceneGeometry:
-    """The same scene with every diffuse albedo 0 (what leopol renders with its default
-    ``PBRDFOptions(diffuse=False)``; the Mitsuba reference refuses diffuse terms)."""
+    """The same scene with every diffuse albedo 0 and every model Priest–Meier (what leopol
+    renders in ``PAPER_MODE``; the Mitsuba reference refuses diffuse terms)."""
     mats = tuple(SurfaceOptics(m.name, m.n, m.k, m.sigma, 0.0) for m in scene.materials)
     return SceneGeometry(vertices=scene.vertices, triangles=scene.triangles,
                          material_index=scene.material_index, materials=mats,

@@ -140,7 +140,7 @@ def test_mueller_reciprocity(model, options):
     rng = np.random.default_rng(17)
     k_s, k_v = _random_pairs(rng, 200)
     b_in, b_out = _bases(k_s, k_v, rng)
-    for key in ("white_paint", "kapton_mli", "cover_glass", "Al", "Si"):
+    for key in PRESETS:
         o = _optics(key, model)
         fwd = surface_mueller(k_s, k_v, Z, o, options=options, in_basis=b_in, out_basis=b_out)
         rev = surface_mueller(k_v, k_s, Z, o, options=options,

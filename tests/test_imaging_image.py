@@ -87,3 +87,23 @@ def test_shape_validation():
         StokesImage.from_stokes(np.zeros((4, 4, 3)))
     with pytest.raises(LeopolError, match="mask"):
         StokesImage(np.zeros((4, 4, 4)), np.zeros((3, 4)), np.zeros((4, 4)), np.zeros((4, 4)))
+
+
+def test_products_are_computed_once_per_threshold_and_follow_a_new_S():
+    """The writers of one render share the derived products (cached, read-only); assigning S
+    (also ``image.S *= k``) drops them, so they always equal the closed forms of the S in use."""
+    from leopol_addon.optics import stokes as st
+
+    rng = np.random.default_rng(7)
+    S = rng.normal(size=(6, 5, 4))
+    S[..., 0] = np.abs(S[..., 0]) + 0.1
+    image = StokesImage.from_stokes(S)
+    t = image.threshold()
+    assert image.dop() is image.dop() and not image.dop().flags.writeable
+    np.testing.assert_array_equal(image.dop(), st.dolp(S, t))
+    np.testing.assert_array_equal(image.aop_deg(0.2), st.aop_deg(S, 0.2))
+    image.S *= 2.0  # a new S: threshold and products follow
+    assert image.threshold() == pytest.approx(2 * t)
+    np.testing.assert_array_equal(image.dop(), st.dolp(2 * S, 2 * t))
+    image.S = S[::-1].copy()
+    np.testing.assert_array_equal(image.signal(), S[::-1, :, 0] > image.threshold())

@@ -49,6 +49,24 @@ class StokesImage:
     face_index: NDArray
     metadata: dict[str, Any] = field(default_factory=dict)
     stats: Any = None
+    #: Derived products (threshold, DOP, AoP, ...) computed once per threshold: the writers of
+    #: one render (EXR, previews, report) ask for the same ones. Cleared when ``S`` is
+    #: assigned (``image.S *= k`` too); an image's ``S`` is not to be changed in place
+    #: through a view after its products were asked for.
+    _memo: dict = field(default_factory=dict, init=False, repr=False, compare=False)
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        if name == "S" and "_memo" in self.__dict__:
+            self._memo.clear()
+        object.__setattr__(self, name, value)
+
+    def _cached(self, key: tuple, compute):
+        if key not in self._memo:
+            value = compute()
+            if isinstance(value, np.ndarray):
+                value.setflags(write=False)  # shared by every caller: read-only
+            self._memo[key] = value
+        return self._memo[key]
 
     def __post_init__(self) -> None:
         s = np.asarray(self.S)
@@ -91,27 +109,35 @@ class StokesImage:
         """The S0 threshold in use (module docstring)."""
         if s0_threshold is not None:
             return float(s0_threshold)
-        peak = float(np.max(self.S[..., 0])) if self.S.size else 0.0
-        return S0_THRESHOLD_REL * peak if peak > 0 else 0.0
+
+        def relative() -> float:
+            peak = float(np.max(self.S[..., 0])) if self.S.size else 0.0
+            return S0_THRESHOLD_REL * peak if peak > 0 else 0.0
+
+        return self._cached(("threshold",), relative)
 
     def signal(self, s0_threshold: float | None = None) -> NDArray[np.bool_]:
         """(H, W) True where S0 > threshold."""
-        return self.S[..., 0] > self.threshold(s0_threshold)
+        t = self.threshold(s0_threshold)
+        return self._cached(("signal", t), lambda: self.S[..., 0] > t)
 
     # ------------------------------------------------------------------ polarization products
     def dop(self, s0_threshold: float | None = None) -> NDArray[np.float64]:
         """Degree of (linear) polarization sqrt(S1² + S2²)/S0 (the paper's DOP); 0 below the
         threshold."""
-        return st.dolp(self.S, self.threshold(s0_threshold))
+        t = self.threshold(s0_threshold)
+        return self._cached(("dop", t), lambda: st.dolp(self.S, t))
 
     def docp(self, s0_threshold: float | None = None) -> NDArray[np.float64]:
         """Degree of circular polarization |S3|/S0; 0 below the threshold."""
-        return st.docp(self.S, self.threshold(s0_threshold))
+        t = self.threshold(s0_threshold)
+        return self._cached(("docp", t), lambda: st.docp(self.S, t))
 
     def aop_deg(self, s0_threshold: float | None = None) -> NDArray[np.float64]:
         """Angle of polarization, degrees in (−90, 90], counter-clockwise from image right
         toward image up; NaN below the threshold or where the light is unpolarized."""
-        return st.aop_deg(self.S, self.threshold(s0_threshold))
+        t = self.threshold(s0_threshold)
+        return self._cached(("aop", t), lambda: st.aop_deg(self.S, t))
 
     def polarizer(self, angle_deg: float) -> NDArray[np.float64]:
         """Intensity behind an ideal linear polarizer at ``angle_deg`` from image right:

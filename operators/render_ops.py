@@ -221,7 +221,6 @@ def _stem(text: str) -> str:
 
 
 # --------------------------------------------------------------------------- Blender's EXR reader
-_reads_leopol_channels: bool | None = None
 
 
 def image_passes(image: bpy.types.Image) -> dict[str, list[str]]:
@@ -255,28 +254,41 @@ def blender_channel_name(name: str) -> str:
     return f"leopol.{layer}.V" if chan == "V" else f"{layer}.{chan}.V"
 
 
-def blender_reads_leopol_channels() -> bool:
-    """Whether this Blender's EXR reader shows leopol's ``Stokes.S0`` channels (probed once
-    per session on a 2×2 file in a temporary folder; nothing stays in ``bpy.data``)."""
-    global _reads_leopol_channels
-    if _reads_leopol_channels is None:
+#: {companion?: (passes, image type)} as this Blender reads leopol's channel names, probed
+#: once per session on a 2×2 file (:func:`scheme_passes`).
+_passes_seen: dict[bool, tuple[dict[str, list[str]], str]] = {}
+
+
+def scheme_passes(companion: bool) -> tuple[dict[str, list[str]], str]:
+    """({layer: passes}, image type) that this Blender shows for a file with leopol's
+    channels (:data:`~..leopol_addon.io.exr.CHANNELS`), named as the main EXR or (``companion``)
+    as the companion: probed once per session on a 2×2 file with exactly those names in a
+    temporary folder (nothing stays in ``bpy.data``). A render's own file has the same names,
+    so it need not be read at render time (Blender reads it when it is first shown)."""
+    if companion not in _passes_seen:
+        from ..leopol_addon.io.exr import CHANNELS
         from ..leopol_addon.io.exr_numpy import write_exr
 
         folder = tempfile.mkdtemp(prefix="leopol_exr_probe_")
         try:
             px = np.ones((2, 2), np.float32)
-            path = write_exr(os.path.join(folder, "probe.exr"),
-                             {"Stokes.S0": px, "Stokes.S1": px, "DOP.V": px})
+            names = [blender_channel_name(c) if companion else c for c in CHANNELS]
+            path = write_exr(os.path.join(folder, "probe.exr"), {n: px for n in names})
             image = bpy.data.images.load(str(path))
             try:
-                found = image_passes(image)
+                _passes_seen[companion] = (image_passes(image), image.type)
             finally:
                 bpy.data.images.remove(image)
-            _reads_leopol_channels = ("Stokes" in found.get("", [])
-                                      or "S0" in found.get("Stokes", []))
         finally:
             shutil.rmtree(folder, ignore_errors=True)
-    return _reads_leopol_channels
+    return _passes_seen[companion]
+
+
+def blender_reads_leopol_channels() -> bool:
+    """Whether this Blender's EXR reader shows leopol's ``Stokes.S0`` channels (the probe of
+    :func:`scheme_passes`)."""
+    found = scheme_passes(False)[0]
+    return "Stokes" in found.get("", []) or "S0" in found.get("Stokes", [])
 
 
 def _previous_image(stem: str, requested: str, folder: Path) -> bpy.types.Image | None:
@@ -296,30 +308,24 @@ def _previous_image(stem: str, requested: str, folder: Path) -> bpy.types.Image 
     return None
 
 
-#: {companion?: (passes, image type)} of the first render's file this session (load_multilayer).
-_passes_seen: dict[bool, tuple[dict[str, list[str]], str]] = {}
-
-
 def load_multilayer(path: Path, reuse: bpy.types.Image | None = None,
                     scheme: bool | None = None
                     ) -> tuple[bpy.types.Image, dict[str, list[str]], str]:
     """Load (or reload) an EXR as a Blender image — into ``reuse`` if given (an earlier
     render's datablock); ({layer: passes}) as Blender reads it, and the image type.
-    ``scheme`` (the operator's: companion file or not) lets the probe run once a session."""
+    ``scheme`` (the operator's: companion file or not): the passes and type are those of the
+    session's probe of that naming scheme (:func:`scheme_passes`), the file itself is not read."""
     if reuse is not None:
         reuse.filepath = str(path)
         reuse.reload()
         image = reuse
     else:
         (image,) = common.load_images([path])
-    # The compositor probe makes Blender read the file (~40 ms at 512²); the passes of
-    # leopol's files depend only on their channel names, so it runs once per session per
-    # naming scheme (main EXR or Blender companion) and the file is read when first shown.
+    # The compositor probe makes Blender read the file (~40 ms at 512², ~0.5 s the first time
+    # in Blender 3.4); the passes of leopol's files depend only on their channel names.
     if scheme is None:
         return image, image_passes(image), image.type
-    if scheme not in _passes_seen:
-        _passes_seen[scheme] = (image_passes(image), image.type)
-    passes, kind = _passes_seen[scheme]
+    passes, kind = scheme_passes(scheme)
     return image, passes, kind
 
 

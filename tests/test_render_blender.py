@@ -196,8 +196,12 @@ def test_render_writes_exr_previews_and_loads_multilayer(box_scene, tmp_path):
     assert len(new) == 1
     image = new[0]
     assert Path(bpy.path.abspath(image.filepath)) == tmp_path / "render.exr"
-    assert image.type == 'MULTILAYER'
+    # The render does not read its file back (its passes are known from the session's
+    # probe of the same channel names); asked for its passes, Blender reads a multilayer image.
+    summary = json.loads(image[ops().SUMMARY_KEY])
     passes = ops().image_passes(image)
+    assert image.type == 'MULTILAYER' and summary["image_type"] == 'MULTILAYER'
+    assert passes == summary["image_passes"]
     shown = {p for layer in passes.values() for p in layer}
     assert {"Stokes", "DOP", "AoP", "DoCP", "Mask", "MaterialIndex", "FaceIndex",
             "Polarizer"} <= shown

@@ -42,6 +42,7 @@ g = adapter.adapt_objects(bpy.context.evaluated_depsgraph_get(), objs,
 np.savez(OUT + "/../geometry.npz", vertices=g.vertices, triangles=g.triangles,
          material_index=g.material_index, face_index=g.face_index)
 image, summary = ops.latest_summary()
+ops.image_passes(image)  # Blender reads the file (the render itself does not read it back)
 json.dump({"result": sorted(result), "numpy": np.__version__, "summary": summary,
            "image_type": image.type}, open(OUT + "/../dump.json", "w"))
 """
@@ -97,10 +98,11 @@ def test_batch_render_from_legacy_zip(blender, user_scripts, tmp_path):
                     shift_x=cam["shift"][0], shift_y=cam["shift"][1])
     light = DirectionalLight(md["light"]["direction_to_light"], md["light"]["irradiance"])
     r = md["render"]
+    model = json.loads(header["leopol.model"])["model"]  # the header's model options
     ref = render_stokes(scene, camera, light, RenderOptions(
         samples=r["samples_per_pixel_side"], adaptive=r["adaptive"], fidelity=r["fidelity"],
         shadows=r["shadows"], backend="numpy",
-        pbrdf=PBRDFOptions(md["model"]["shadowing"], md["model"]["diffuse"])))
+        pbrdf=PBRDFOptions(model["shadowing"], model["diffuse"])))
     want = stokes_channels(ref)
     same = (channels["FaceIndex.V"] == want["FaceIndex.V"]) & (channels["Mask.V"]
                                                                 == want["Mask.V"])

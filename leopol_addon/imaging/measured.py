@@ -34,12 +34,15 @@ class SensorModel:
 
     gain: electrons per ADU (images are in ADU; 1 means images in electrons);
     read_noise_e: rms read noise in electrons; full_well_adu: saturation level in ADU
-    (``None``: never saturates).
+    (``None``: never saturates); dark_e: mean dark electrons per pixel, already subtracted
+    from the images (its shot noise remains); quantisation: add the ADC's 1/12 ADU².
     """
 
     gain: float = 1.0
     read_noise_e: float = 0.0
     full_well_adu: float | None = None
+    dark_e: float = 0.0
+    quantisation: bool = False
 
     def __post_init__(self) -> None:
         if not self.gain > 0:
@@ -48,10 +51,18 @@ class SensorModel:
             raise LeopolError(f"read_noise_e must be >= 0 (got {self.read_noise_e})")
         if self.full_well_adu is not None and not self.full_well_adu > 0:
             raise LeopolError(f"full_well_adu must be > 0 (got {self.full_well_adu})")
+        if not self.dark_e >= 0:
+            raise LeopolError(f"dark_e must be >= 0 (got {self.dark_e})")
 
     def variance(self, image_adu: NDArray) -> NDArray:
-        """Per-pixel variance (ADU²) of an image: shot noise plus read noise."""
-        return np.maximum(image_adu, 0.0) / self.gain + (self.read_noise_e / self.gain) ** 2
+        """Per-pixel variance (ADU²) of an image: shot noise plus read noise (plus the dark's
+        shot noise and quantisation when set)."""
+        var = np.maximum(image_adu, 0.0) / self.gain + (self.read_noise_e / self.gain) ** 2
+        if self.dark_e > 0:
+            var = var + self.dark_e / self.gain**2
+        if self.quantisation:
+            var = var + 1.0 / 12.0
+        return var
 
 
 def simulate_frames(stokes: ArrayLike, sensor: SensorModel, scale_adu: float = 1.0,
@@ -94,12 +105,37 @@ class PolarimetryResult:
     saturated: NDArray
 
 
+def analyser_matrix(angles_deg: ArrayLike, extinction_ratio: ArrayLike = np.inf,
+                    transmission: ArrayLike = 1.0) -> NDArray[np.float64]:
+    """(4, 3) measurement matrix of four real linear analysers: row j gives
+    ``I_j = a0 S0 + a1 S1 + a2 S2`` with ``a0 = ½ (k1 + k2)``,
+    ``(a1, a2) = ½ (k1 − k2) (cos 2θ_j, sin 2θ_j)``, major transmittance ``k1 = transmission``
+    and minor ``k2 = k1 / extinction_ratio`` (the first row of a partial polarizer's Mueller
+    matrix). Ideal (ER = ∞, k1 = 1) at 0/45/90/135: the formulas of this module's docstring."""
+    t = np.radians(np.asarray(angles_deg, dtype=float))
+    er = np.broadcast_to(np.asarray(extinction_ratio, dtype=float), t.shape)
+    k1 = np.broadcast_to(np.asarray(transmission, dtype=float), t.shape)
+    if t.shape != (4,):
+        raise LeopolError(f"analyser angles must be 4 values (got {np.shape(angles_deg)})")
+    if not np.all(er > 1):
+        raise LeopolError(f"extinction ratios must be > 1 (got {er.tolist()})")
+    if not np.all((k1 > 0) & (k1 <= 1)):
+        raise LeopolError(f"analyser transmission must be in (0, 1] (got {k1.tolist()})")
+    k2 = k1 / er
+    return np.column_stack([0.5 * (k1 + k2), 0.5 * (k1 - k2) * np.cos(2 * t),
+                            0.5 * (k1 - k2) * np.sin(2 * t)])
+
+
 def analyse_frames(i0: ArrayLike, i45: ArrayLike, i90: ArrayLike, i135: ArrayLike,
-                   sensor: SensorModel | None = None, snr_min: float = 3.0) -> PolarimetryResult:
+                   sensor: SensorModel | None = None, snr_min: float = 3.0,
+                   analysers: ArrayLike | None = None) -> PolarimetryResult:
     """Stokes, DOP (raw and bias-corrected), AoP and validity from four polarizer images.
 
     ``sensor=None`` treats the images as noise-free (simulated): no bias correction, and only
-    pixels with S0 <= 0 are masked.
+    pixels with S0 <= 0 are masked. ``analysers``: a (4, 3) :func:`analyser_matrix` of the
+    four frames (calibrated real analysers); the Stokes vector is then its least-squares
+    inverse applied to the frames and the variances propagate through it (``var S_k =
+    Σ_j W⁺_kj² var I_j``); None: the ideal formulas.
     """
     frames = [np.asarray(x, dtype=float) for x in (i0, i45, i90, i135)]
     shapes = {f.shape for f in frames}
@@ -109,14 +145,26 @@ def analyse_frames(i0: ArrayLike, i45: ArrayLike, i90: ArrayLike, i135: ArrayLik
         raise LeopolError("the polarizer images contain NaN or infinite values")
     if not snr_min >= 0:
         raise LeopolError(f"snr_min must be >= 0 (got {snr_min})")
-    s = stokes_from_polarizers(*frames)
     if sensor is None:
         var = [np.zeros_like(f) for f in frames]
     else:
         var = [sensor.variance(f) for f in frames]
-    var_s0 = 0.25 * (var[0] + var[1] + var[2] + var[3])
-    # σ of S1 and S2 (averaged: P̂'s noise is isotropic when both are alike).
-    var_s12 = 0.5 * ((var[0] + var[2]) + (var[1] + var[3]))
+    if analysers is None:
+        s = stokes_from_polarizers(*frames)
+        var_s0 = 0.25 * (var[0] + var[1] + var[2] + var[3])
+        # σ of S1 and S2 (averaged: P̂'s noise is isotropic when both are alike).
+        var_s12 = 0.5 * ((var[0] + var[2]) + (var[1] + var[3]))
+    else:
+        w = np.asarray(analysers, dtype=float)
+        if w.shape != (4, 3) or not np.all(np.isfinite(w)):
+            raise LeopolError(f"analysers must be a finite (4, 3) matrix (got {w.shape})")
+        winv = np.linalg.pinv(w)  # (3, 4)
+        stack = np.stack(frames, axis=-1)
+        lin = stack @ winv.T
+        s = np.concatenate([lin, np.zeros(lin.shape[:-1] + (1,))], axis=-1)
+        vstack = np.stack(var, axis=-1)
+        var_s0 = vstack @ (winv[0] ** 2)
+        var_s12 = 0.5 * (vstack @ (winv[1] ** 2) + vstack @ (winv[2] ** 2))
     s0 = s[..., 0]
     positive = s0 > 0
     safe_s0 = np.where(positive, s0, 1.0)

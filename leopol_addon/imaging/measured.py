@@ -159,12 +159,11 @@ def analyse_frames(i0: ArrayLike, i45: ArrayLike, i90: ArrayLike, i135: ArrayLik
         if w.shape != (4, 3) or not np.all(np.isfinite(w)):
             raise LeopolError(f"analysers must be a finite (4, 3) matrix (got {w.shape})")
         winv = np.linalg.pinv(w)  # (3, 4)
-        stack = np.stack(frames, axis=-1)
-        lin = stack @ winv.T
-        s = np.concatenate([lin, np.zeros(lin.shape[:-1] + (1,))], axis=-1)
-        vstack = np.stack(var, axis=-1)
-        var_s0 = vstack @ (winv[0] ** 2)
-        var_s12 = 0.5 * (vstack @ (winv[1] ** 2) + vstack @ (winv[2] ** 2))
+        s = np.zeros(frames[0].shape + (4,))
+        for k in range(3):
+            s[..., k] = sum(winv[k, j] * frames[j] for j in range(4))
+        var_s0 = sum(winv[0, j] ** 2 * var[j] for j in range(4))
+        var_s12 = 0.5 * sum((winv[1, j] ** 2 + winv[2, j] ** 2) * var[j] for j in range(4))
     s0 = s[..., 0]
     positive = s0 > 0
     safe_s0 = np.where(positive, s0, 1.0)

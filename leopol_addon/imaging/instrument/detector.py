@@ -3,7 +3,7 @@
 Signal chain per pixel and exposure (``t`` s): photo-electrons ``N = QE · photons`` (the QE is
 the band's, :class:`~.radiometry.Radiometry`) plus dark electrons ``D = dark_current · t``;
 Poisson shot noise on ``N + D``, Gaussian read noise (``read_noise_e`` rms), clipped to
-``[0, full_well_e]``; then ``ADU = floor(e / gain + bias)`` clipped to ``[0, 2^adc_bits − 1]``.
+``[0, full_well_e]``; then ``ADU = round(e / gain + bias)`` clipped to ``[0, 2^adc_bits − 1]``.
 :meth:`Detector.reduce` subtracts bias and the mean dark (``D / gain``) and returns float ADU
 with the saturated pixels flagged; :meth:`Detector.sensor_model` is the matching noise model of
 :mod:`~leopol_addon.imaging.measured` (shot + read + dark + quantisation, saturation level).
@@ -109,7 +109,7 @@ class Detector:
         if self.read_noise_e > 0:
             counts += rng.normal(0.0, self.read_noise_e, counts.shape)
         np.clip(counts, 0.0, self.full_well_e, out=counts)
-        adu = np.floor(counts / self.gain_e_per_adu + self.bias_adu)
+        adu = np.rint(counts / self.gain_e_per_adu + self.bias_adu)
         np.clip(adu, 0.0, float(self.adc_max), out=adu)
         return adu.astype(np.uint16 if self.adc_bits <= 16 else np.uint32)
 

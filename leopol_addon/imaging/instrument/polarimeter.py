@@ -142,10 +142,10 @@ class DoFP:
         reps = (-(-shape[0] // 2), -(-shape[1] // 2))
         return np.tile(tile, reps)[:shape[0], :shape[1]]
 
-    def mosaic(self, stokes: NDArray) -> NDArray[np.float64]:
-        """(H, W) mosaic intensity of a Stokes cube (3 or 4, H, W) through the per-pixel
-        analysers."""
-        _, h, w = stokes.shape
+    def coefficients(self, shape: tuple[int, int]) -> NDArray[np.float64]:
+        """(3, H, W) per-pixel analyser row (a0, a1, a2): the mosaic is
+        ``a0 S0 + a1 S1 + a2 S2`` (per-pixel angle scatter and extinction ratio, seeded)."""
+        h, w = shape
         theta = np.radians(self.angle_map((h, w)))
         rng = np.random.default_rng(self.seed)
         if self.angle_spread_deg > 0:
@@ -157,8 +157,14 @@ class DoFP:
             er = self.extinction_ratio * np.exp(self.extinction_spread
                                                 * rng.standard_normal((h, w)))
             k2 = k1 / np.maximum(er, 1.0 + 1e-9)
-        return 0.5 * ((k1 + k2) * stokes[0] + (k1 - k2) * (
-            stokes[1] * np.cos(2 * theta) + stokes[2] * np.sin(2 * theta)))
+        return np.stack([0.5 * (k1 + k2), 0.5 * (k1 - k2) * np.cos(2 * theta),
+                         0.5 * (k1 - k2) * np.sin(2 * theta)])
+
+    def mosaic(self, stokes: NDArray) -> NDArray[np.float64]:
+        """(H, W) mosaic intensity of a Stokes cube (3 or 4, H, W) through the per-pixel
+        analysers."""
+        a = self.coefficients(stokes.shape[1:])
+        return a[0] * stokes[0] + a[1] * stokes[1] + a[2] * stokes[2]
 
     def matrix(self) -> NDArray[np.float64]:
         return analyser_matrix(POLARIZER_ANGLES_DEG, self.extinction_ratio, self.transmission)

@@ -35,8 +35,8 @@ from __future__ import annotations
 
 import math
 import time
-from functools import lru_cache
 from dataclasses import dataclass, field, replace
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -48,8 +48,15 @@ from ..image import StokesImage
 from ..measured import PolarimetryResult, SensorModel, analyse_frames
 from .detector import Detector
 from .polarimeter import DivisionOfTime, DoFP, FourAnalysers, Polarimeter, demosaick
-from .psf import ARCSEC, PSFKernel, check_aperture, convolve_fft, padded_shape, psf_kernel, \
-    shift_transfer
+from .psf import (
+    ARCSEC,
+    PSFKernel,
+    check_aperture,
+    convolve_fft,
+    padded_shape,
+    psf_kernel,
+    shift_transfer,
+)
 from .radiometry import Radiometry, monochromatic_v
 
 ANGLES = POLARIZER_ANGLES_DEG

@@ -1,0 +1,136 @@
+"""The instrument's optics: Bessel functions against their integral representation, the Airy
+pattern (first zero at 1.22 λ/D, Rayleigh's encircled energy), an obscured aperture against an
+independent FFT-of-the-pupil computation, the pixel-integrated seeing kernel's second moment,
+flux conservation of the FFT convolution and of the plate-scale rebinning, bad input.
+
+poppy (the issue's suggested reference) is not used: installing it into the project's venv
+pulls numpy 2 / astropy 8 / scipy and breaks bpy's numpy<2 pin, so the obscured aperture is
+checked against a numerical Fraunhofer integral (FFT of the sampled annular pupil) instead.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from leopol_addon.errors import LeopolError
+from leopol_addon.imaging.instrument.observe import Atmosphere, Telescope, rebin
+from leopol_addon.imaging.instrument.psf import (
+    ARCSEC,
+    airy_encircled_energy,
+    airy_intensity,
+    bessel_j0,
+    bessel_j1,
+    convolve_fft,
+    psf_kernel,
+)
+
+LAM = 550e-9
+D = 0.5
+
+
+def test_bessel_against_integral_representation():
+    # J_n(x) = (1/π) ∫_0^π cos(nτ − x sin τ) dτ (trapezoid on a periodic integrand: exact to
+    # round-off at this resolution)
+    x = np.linspace(0.0, 60.0, 3001)
+    tau = np.linspace(0.0, math.pi, 20001)
+    for n, fn in ((0, bessel_j0), (1, bessel_j1)):
+        ref = np.trapz(np.cos(n * tau[None] - x[:, None] * np.sin(tau[None])), tau, axis=1) \
+            / math.pi
+        assert np.max(np.abs(fn(x) - ref)) < 2e-7
+
+
+def test_airy_first_zero_at_1_22_lambda_over_d():
+    theta = np.linspace(1.0, 1.4, 400001) * LAM / D
+    i = airy_intensity(theta, LAM, D)
+    first_zero = theta[np.argmin(i)] * D / LAM
+    assert first_zero == pytest.approx(1.21967, abs=2e-5)
+    # peak per steradian: π D² / (4 λ²) for unit energy
+    assert airy_intensity(0.0, LAM, D) == pytest.approx(math.pi * D**2 / (4 * LAM**2))
+
+
+@pytest.mark.parametrize("radius_ld", [0.61, 1.22, 2.23, 5.0])
+def test_airy_energy_against_rayleigh_encircled_energy(radius_ld):
+    # radial integral 2π ∫ I(θ) θ dθ of the normalised pattern vs 1 − J0² − J1²
+    r = radius_ld * LAM / D
+    theta = np.linspace(0.0, r, 200001)
+    ee = np.trapz(2 * math.pi * theta * airy_intensity(theta, LAM, D), theta)
+    assert ee == pytest.approx(float(airy_encircled_energy(r, LAM, D)), abs=2e-6)
+
+
+def test_obscured_aperture_against_fft_of_the_pupil():
+    eps = 0.35
+    n, q = 2048, 8                 # grid, samples per λ/D in the focal plane
+    pupil_d = n // q               # pupil diameter in samples
+    y, x = np.mgrid[:n, :n] - n / 2 + 0.5
+    rho = np.hypot(x, y) / (pupil_d / 2)
+    pupil = ((rho <= 1) & (rho >= eps)).astype(float)
+    field = np.fft.fftshift(np.fft.fft2(pupil))
+    num = np.abs(field) ** 2
+    num /= num.sum()                 # unit energy over the focal-plane samples
+    step = LAM / D / q             # angular size of a focal-plane sample
+    prof = num[n // 2, n // 2:n // 2 + 5 * q] / step**2     # per steradian along a row
+    theta = np.arange(prof.size) * step
+    ana = airy_intensity(theta, LAM, D, eps)
+    # the sampled annulus's area differs from π(1-ε²)D²/4 by its pixelation: compare shapes
+    # (normalised to the peak) and the peak itself to 1 %
+    assert prof[0] == pytest.approx(ana[0], rel=0.01)
+    assert np.max(np.abs(prof / prof[0] - ana / ana[0])) < 3e-3
+    # and the obscuration moves energy out of the core: first zero inside 1.22 λ/D
+    fine = np.linspace(0.8, 1.3, 50001) * LAM / D
+    assert fine[np.argmin(airy_intensity(fine, LAM, D, eps))] * D / LAM < 1.2
+
+
+def test_kernel_unit_energy_and_gaussian_second_moment():
+    pixel = 0.2 * ARCSEC
+    fwhm = 1.2 * ARCSEC
+    # a 100 m aperture: diffraction negligible; Gaussian seeing of known σ
+    k = psf_kernel(pixel, 100.0, LAM, seeing_fwhm_rad=fwhm, seeing_profile_name="gaussian",
+                   oversample=9, half_width=30)
+    assert k.kernel.sum() == pytest.approx(1.0, abs=1e-12)
+    h = k.half_width
+    c = (np.arange(2 * h + 1) - h)
+    m2 = float((k.kernel.sum(axis=0) * c**2).sum())          # pixels²
+    sigma_px = fwhm / pixel / (2 * math.sqrt(2 * math.log(2)))
+    # pixel integration adds the box's variance 1/12 pixel²
+    assert m2 == pytest.approx(sigma_px**2 + 1.0 / 12.0, rel=2e-3)
+
+
+def test_convolution_conserves_flux():
+    rng = np.random.default_rng(1)
+    k = psf_kernel(0.3 * ARCSEC, 0.5, LAM, obscuration=0.3, seeing_fwhm_rad=1.5 * ARCSEC)
+    h = k.half_width
+    img = np.zeros((3, 30 + 2 * h + 4, 25 + 2 * h + 6))
+    img[:, h + 2:h + 32, h + 3:h + 28] = rng.uniform(0, 1, (3, 30, 25))
+    out = convolve_fft(img, k.kernel)
+    assert np.allclose(out.sum(axis=(1, 2)), img.sum(axis=(1, 2)), rtol=1e-12)
+    # a point source becomes the kernel
+    pt = np.zeros((1, 2 * h + 11, 2 * h + 11))
+    pt[0, h + 5, h + 5] = 1.0
+    got = convolve_fft(pt, k.kernel)[0, 5:2 * h + 6, 5:2 * h + 6]
+    assert np.allclose(got, k.kernel, atol=1e-14)
+
+
+@pytest.mark.parametrize("ratio", [1.0, 0.37, 2.5, 3.0])
+def test_rebin_conserves_flux_and_constant(ratio):
+    rng = np.random.default_rng(2)
+    img = np.zeros((2, 40, 50))
+    img[:, 10:30, 12:40] = rng.uniform(0, 1, (2, 20, 28))
+    shape = (2 * math.ceil(40 / ratio / 2) + 2, 2 * math.ceil(50 / ratio / 2) + 2)
+    out = rebin(img, ratio, shape)
+    assert np.allclose(out.sum(axis=(1, 2)), img.sum(axis=(1, 2)), rtol=1e-12)
+    flat = rebin(np.ones((1, 40, 50)), ratio, (4, 4))
+    assert np.allclose(flat, ratio**2)    # interior output pixels cover ratio² render pixels
+
+
+def test_bad_optics_inputs_are_clear():
+    with pytest.raises(LeopolError, match="aperture must be > 0"):
+        Telescope(aperture_m=0.0)
+    with pytest.raises(LeopolError, match="obscuration"):
+        Telescope(obscuration=1.0)
+    with pytest.raises(LeopolError, match="seeing FWHM must be >= 0"):
+        Atmosphere(seeing_fwhm_arcsec=-1.0)
+    with pytest.raises(LeopolError, match="seeing FWHM must be >= 0"):
+        psf_kernel(1e-6, 0.5, LAM, seeing_fwhm_rad=-1e-6)
+    with pytest.raises(LeopolError, match="aperture must be > 0"):
+        airy_intensity(0.0, LAM, 0.0)

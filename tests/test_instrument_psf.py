@@ -29,13 +29,18 @@ LAM = 550e-9
 D = 0.5
 
 
+def _trap(y, x):
+    """Trapezoid rule along the last axis (numpy 1/2 agnostic)."""
+    return np.sum(0.5 * (y[..., 1:] + y[..., :-1]) * np.diff(x), axis=-1)
+
+
 def test_bessel_against_integral_representation():
     # J_n(x) = (1/π) ∫_0^π cos(nτ − x sin τ) dτ (trapezoid on a periodic integrand: exact to
     # round-off at this resolution)
     x = np.linspace(0.0, 60.0, 3001)
     tau = np.linspace(0.0, math.pi, 20001)
     for n, fn in ((0, bessel_j0), (1, bessel_j1)):
-        ref = np.trapz(np.cos(n * tau[None] - x[:, None] * np.sin(tau[None])), tau, axis=1) \
+        ref = _trap(np.cos(n * tau[None] - x[:, None] * np.sin(tau[None])), tau) \
             / math.pi
         assert np.max(np.abs(fn(x) - ref)) < 2e-7
 
@@ -54,7 +59,7 @@ def test_airy_energy_against_rayleigh_encircled_energy(radius_ld):
     # radial integral 2π ∫ I(θ) θ dθ of the normalised pattern vs 1 − J0² − J1²
     r = radius_ld * LAM / D
     theta = np.linspace(0.0, r, 200001)
-    ee = np.trapz(2 * math.pi * theta * airy_intensity(theta, LAM, D), theta)
+    ee = _trap(2 * math.pi * theta * airy_intensity(theta, LAM, D), theta)
     assert ee == pytest.approx(float(airy_encircled_energy(r, LAM, D)), abs=2e-6)
 
 

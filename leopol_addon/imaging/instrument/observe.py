@@ -238,9 +238,11 @@ class ObservedImage:
     info: dict[str, Any]
 
     def errors(self) -> dict[str, NDArray]:
-        """Per valid pixel (1-D arrays): measured − true DOP (corrected and raw) and the AoP
-        difference wrapped to (−90, 90] degrees (NaN where either is undefined)."""
-        v = self.result.valid
+        """Per pixel that is valid and where the truth has signal (1-D arrays): measured −
+        true DOP (corrected and raw) and the AoP difference wrapped to (−90, 90] degrees (NaN
+        where either is undefined). Light the PSF spreads onto background pixels has no true
+        DOP there and is left out."""
+        v = self.result.valid & self.truth.signal()
         true_dop = self.truth.dop()[v]
         da = self.result.aop_deg[v] - self.truth.aop_deg()[v]
         da = (da + 90.0) % 180.0 - 90.0
@@ -609,3 +611,19 @@ def sequence_conditions(s0: ArrayLike, times_s: ArrayLike, rate_rad_s: ArrayLike
     scales = np.interp(tk, t, s0) / ref if ref > 0 else np.ones(4)
     rate = float(np.asarray(rate_rad_s, float)[index]) if tracking == "sidereal" else 0.0
     return (rate / obs.plate_scale_rad, 0.0), scales
+
+
+def render_pixel_rad(metadata: dict[str, Any], range_km: float | None = None) -> float:
+    """The render's angular pixel from a StokesImage's metadata (``metadata["camera"]``):
+    a perspective camera's IFOV, or an orthographic pixel (m) over ``range_km``."""
+    cam = metadata.get("camera") if isinstance(metadata, dict) else None
+    if not isinstance(cam, dict):
+        raise LeopolError("the image has no camera metadata: give its angular pixel size")
+    if "ifov_urad" in cam:
+        return float(cam["ifov_urad"]) * 1e-6
+    if "pixel_size_m" in cam:
+        if range_km is None or not (math.isfinite(range_km) and range_km > 0):
+            raise LeopolError("an orthographic render needs the range to the target "
+                              "(--range-km) to know its angular pixel size")
+        return float(cam["pixel_size_m"]) / (range_km * 1e3)
+    raise LeopolError("the image's camera metadata has neither ifov_urad nor pixel_size_m")

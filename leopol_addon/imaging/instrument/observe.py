@@ -417,6 +417,31 @@ def _point_stamp(kern: NDArray, n: int) -> NDArray[np.float64]:
     return out
 
 
+def _disc_stamps(psf: NDArray, diameters_px: NDArray) -> NDArray[np.float64]:
+    """(N, M, M): ``psf`` (M, M, centred on M//2) convolved with uniform discs of the given
+    diameters (pixels, rounded to 1/8 pixel; area-weighted on a 4×4 sub-grid per pixel, unit
+    energy), by FFT."""
+    m = psf.shape[0]
+    c = m // 2
+    fp = np.fft.rfft2(np.fft.ifftshift(psf))
+    out = np.empty((len(diameters_px), m, m))
+    cache: dict[float, NDArray] = {}
+    for i, d in enumerate(np.round(np.asarray(diameters_px, float) * 8.0) / 8.0):
+        if d not in cache:
+            b = min(m // 2, int(math.ceil(d / 2.0)) + 1)        # half box, pixels
+            sub = (np.arange(8 * b) + 0.5) / 4.0 - b - 0.5
+            yy, xx = np.meshgrid(sub, sub, indexing="ij")
+            small = (np.hypot(xx, yy) <= max(d, 0.25) / 2.0).reshape(2 * b, 4, 2 * b, 4) \
+                .mean(axis=(1, 3))
+            disc = np.zeros((m, m))
+            disc[c - b:c + b, c - b:c + b] = small
+            disc /= disc.sum()
+            conv = np.fft.irfft2(fp * np.fft.rfft2(np.fft.ifftshift(disc)), (m, m))
+            cache[d] = np.maximum(np.fft.fftshift(conv), 0.0)
+        out[i] = cache[d]
+    return out
+
+
 def _aperture_sum(psf: NDArray, half: int, d: NDArray) -> NDArray[np.float64]:
     """Sum of ``psf`` (M, M, centred on M//2) shifted by ``d`` (..., 2) = (dx, dy) pixels
     inside the fixed square [c − half, c + half)²: integral image, bilinear in d."""
@@ -442,7 +467,7 @@ def _aperture_sum(psf: NDArray, half: int, d: NDArray) -> NDArray[np.float64]:
 def observe_light_curve(stokes_m2_sr: ArrayLike, range_km: ArrayLike, obs: Observation,
                         times_s: ArrayLike | None = None,
                         motion_px_s: ArrayLike | None = None,
-                        aperture_fwhm: float = 2.0,
+                        aperture_fwhm: float = 2.0, target_diameter_m: float | None = None,
                         rng: np.random.Generator | None = None) -> ObservedLightCurve:
     """Measured polarimetry of an unresolved target (module docstring).
 
@@ -452,7 +477,10 @@ def observe_light_curve(stokes_m2_sr: ArrayLike, range_km: ArrayLike, obs: Obser
     ``t + frame offsets``); motion_px_s: (N, 2) or (2,) the target's motion on the detector
     during the sequence (division of time; 0 for a telescope that tracks the target);
     aperture_fwhm: half side of the square photometric aperture in units of the PSF's FWHM
-    (rounded up to whole superpixels, centred on the target).
+    (rounded up to whole superpixels, centred on the target), plus half the target's largest
+    image; target_diameter_m: the target's size — its image is then a uniform disc of
+    ``diameter / range`` (per epoch) convolved with the PSF, not a point (a partly resolved
+    target: the per-pixel peak for saturation, the flux in the aperture, the DoFP sampling).
 
     Noise: the aperture sum of independent Poisson pixels is Poisson in the summed
     expectation, so each of the four sums is drawn directly (shot noise of signal and dark),
@@ -478,12 +506,21 @@ def observe_light_curve(stokes_m2_sr: ArrayLike, range_km: ArrayLike, obs: Obser
     lam = obs.radiometry.effective_wavelength_nm * 1e-9
     fwhm_px = math.hypot(1.029 * lam / obs.telescope.aperture_m,
                          obs.atmosphere.seeing_fwhm_arcsec * ARCSEC) / obs.plate_scale_rad
-    half = 2 * math.ceil((aperture_fwhm * fwhm_px + 1.0) / 2.0)
+    if target_diameter_m is not None and not (math.isfinite(target_diameter_m)
+                                              and target_diameter_m > 0):
+        raise LeopolError(f"target_diameter_m must be > 0 (got {target_diameter_m})")
+    extent = (np.zeros(n_ep) if target_diameter_m is None
+              else target_diameter_m / r / obs.plate_scale_rad)
+    half = 2 * math.ceil((aperture_fwhm * fwhm_px + 0.5 * float(extent.max()) + 1.0) / 2.0)
     n = 2 * half
     big = max(n, 2 * (kern.shape[0] // 2) + 2)
     stamp = _point_stamp(kern, big)
     lo = big // 2 - half
     stamp = stamp[lo:lo + n, lo:lo + n]                  # the aperture (flux beyond it lost)
+    stamps = None
+    if target_diameter_m is not None:
+        stamps = _disc_stamps(_point_stamp(kern, big + 2 * half), extent)[
+            :, lo + half:lo + half + n, lo + half:lo + half + n]
     if isinstance(pol, DivisionOfTime):
         mv = np.zeros((n_ep, 2)) if motion_px_s is None else np.broadcast_to(
             np.asarray(motion_px_s, float), (n_ep, 2))
@@ -492,17 +529,30 @@ def observe_light_curve(stokes_m2_sr: ArrayLike, range_km: ArrayLike, obs: Obser
         mv = np.zeros((n_ep, 2))
         offsets = np.zeros(4)
     if isinstance(pol, DoFP):
-        coef = pol.coefficients((n, n)) * stamp             # (3, n, n)
+        coef = pol.coefficients((n, n))                      # (3, n, n)
         amap = pol.angle_map((n, n))
-        m = np.stack([coef[:, amap == a].sum(axis=1) for a in ANGLES])   # (4, 3)
-        lam_e = per_exp @ m.T                                # (N, 4) expected sums
-        peak = np.einsum("nc,cp->np", per_exp, coef.reshape(3, -1)).max(axis=1)
+        if stamps is None:
+            cs = coef * stamp
+            m = np.stack([cs[:, amap == a].sum(axis=1) for a in ANGLES])   # (4, 3)
+            lam_e = per_exp @ m.T                                # (N, 4) expected sums
+            peak = np.einsum("nc,cp->np", per_exp, cs.reshape(3, -1)).max(axis=1)
+        else:
+            sel = [amap == a for a in ANGLES]
+            m = np.stack([np.einsum("cp,np->nc", coef[:, q], stamps[:, q]) for q in sel],
+                         axis=1)                                 # (N, 4, 3)
+            lam_e = np.einsum("nkc,nc->nk", m, per_exp)
+            peak = np.einsum("nc,cij,nij->nij", per_exp, coef, stamps).reshape(
+                n_ep, -1).max(axis=1)
         npix = n * n // 4
     elif isinstance(pol, FourAnalysers):
         w = pol.matrix()
         frames_e = per_exp @ w.T
-        lam_e = frames_e * stamp.sum()
-        peak = frames_e.max(axis=1) * stamp.max()
+        if stamps is None:
+            lam_e = frames_e * stamp.sum()
+            peak = frames_e.max(axis=1) * stamp.max()
+        else:
+            lam_e = frames_e * stamps.sum(axis=(1, 2))[:, None]
+            peak = frames_e.max(axis=1) * stamps.max(axis=(1, 2))
         npix = n * n
     else:
         if times_s is None:
@@ -532,6 +582,9 @@ def observe_light_curve(stokes_m2_sr: ArrayLike, range_km: ArrayLike, obs: Obser
                 d = (offsets[None, :, None] + j * det.exposure_s) * mv[:, None, :]  # (N,4,2)
                 frac[:, seq_idx] += _aperture_sum(full, half, d) / 9.0
             peak = frames_e.max(axis=1) * stamp.max()
+        elif stamps is not None:
+            frac = stamps.sum(axis=(1, 2))[:, None]
+            peak = frames_e.max(axis=1) * stamps.max(axis=(1, 2))
         else:
             frac = stamp.sum()
             peak = frames_e.max(axis=1) * stamp.max()

@@ -139,3 +139,24 @@ def test_bad_optics_inputs_are_clear():
         psf_kernel(1e-6, 0.5, LAM, seeing_fwhm_rad=-1e-6)
     with pytest.raises(LeopolError, match="aperture must be > 0"):
         airy_intensity(0.0, LAM, 0.0)
+
+
+def test_fourier_shift_and_smear_against_direct():
+    from leopol_addon.imaging.instrument.psf import padded_shape, shift_transfer
+
+    y, x = np.mgrid[:48, :48].astype(float)
+
+    def blob(cx, cy):
+        return np.exp(-0.5 * ((x - cx) ** 2 + (y - cy) ** 2) / 2.0**2)
+
+    img = np.stack([blob(20.0, 24.0), blob(20.0, 24.0)])
+    pad = padded_shape((48, 48), 1, margin=10)
+    tr = shift_transfer(pad, np.array([[3.4, -2.7], [0.0, 0.0]]),
+                        np.array([[0.0, 0.0], [6.0, 0.0]]))
+    out = convolve_fft(img, np.ones((1, 1)), tr, margin=10)
+    # a shift of (3.4 right, 2.7 up) is the Gaussian moved there
+    assert np.max(np.abs(out[0] - blob(23.4, 21.3))) < 1e-6
+    # a 6-pixel smear along x is the mean of the Gaussian over the segment
+    ref = np.mean([blob(20.0 + u, 24.0) for u in np.linspace(-3, 3, 4001)], axis=0)
+    assert np.max(np.abs(out[1] - ref)) < 3e-4      # peak 1: band-limited box
+    assert out.sum(axis=(1, 2)) == pytest.approx(img.sum(axis=(1, 2)), rel=1e-9)

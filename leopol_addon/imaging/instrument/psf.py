@@ -264,8 +264,17 @@ def shift_transfer(padded: tuple[int, int], shifts_px: NDArray,
     fy = np.fft.fftfreq(hp)[None, :, None]
     fx = np.fft.rfftfreq(wp)[None, None, :]
     d = np.asarray(shifts_px, dtype=float)
-    out = np.exp(-2j * np.pi * (fx * d[:, 0, None, None] + fy * d[:, 1, None, None]))
-    if smear_px is not None:
-        s = np.asarray(smear_px, dtype=float)
+    s = None if smear_px is None else np.asarray(smear_px, dtype=float)
+    # separable phase ramps (one exp per row and per column, not per element)
+    ex = np.exp(-2j * np.pi * fx * d[:, 0, None, None])
+    ey = np.exp(-2j * np.pi * fy * d[:, 1, None, None])
+    if s is not None and not np.any(s[:, 1]):
+        ex = ex * np.sinc(fx * s[:, 0, None, None])
+        s = None
+    elif s is not None and not np.any(s[:, 0]):
+        ey = ey * np.sinc(fy * s[:, 1, None, None])
+        s = None
+    out = ey * ex
+    if s is not None:
         out = out * np.sinc(fx * s[:, 0, None, None] + fy * s[:, 1, None, None])
     return out

@@ -1,0 +1,417 @@
+"""Benchmark and charts of the instrument stage (issue 14): speed, and where measured DOP goes
+wrong, per polarimeter type; the sample pass "as observed".
+
+``.venv/bin/python bench/bench_instrument.py [--no-pass]``
+
+1. **Speed**: ``observe_image`` on a 1024² frame (four channels behind four analysers, PSF by
+   FFT, noise) for a frame full of signal and for a typical render (target on 25 % of the
+   frame), per stage; the other polarimeter types too (best of 3).
+2. **Charts** (the generated satellite of ``bench/satellite.py``, rendered once, orthographic,
+   512 px across): per-pixel DOP and AoP error (rms over valid pixels where the truth has
+   signal) and the error of the whole-target (integrated) DOP, against (a) signal level,
+   (b) the target's angular size from resolved to unresolved, (c) seeing — for four
+   analysers, DoFP (superpixel, bilinear, gradient) and division of time (with a 3 %/s
+   brightness change and a 20 px/s residual tracking error).
+3. **The sample pass** (needs ``bpy``; ``--no-pass`` skips it): the sample satellite on the
+   ISS pass over Siding Spring (2024-10-07 18:44:00–18:53:59 UTC, 600 epochs, the pass of
+   ``bench_lightcurve.py``), seen with a PlaneWave CDK20 (0.5 m) and an IMX250MZR-like DoFP
+   camera: the light curve computed (the ideal), then observed (the light curve "as
+   observed"), timed; measured vs true DOP; and one epoch rendered at twice the plate scale
+   and observed by each polarimeter type (fusion images).
+
+Writes ``bench/results/instrument.md``, ``bench/results/instrument_*.png`` and the README
+figures ``docs/img/instrument_*.png``. Timings depend on the machine's load (2 cores shared
+with other jobs); they are measurements, not tests.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "bench"))
+
+from leopol_addon.imaging.image import StokesImage  # noqa: E402
+from leopol_addon.imaging.instrument.observe import (  # noqa: E402
+    Observation,
+    observe_image,
+    observe_light_curve,
+)
+from leopol_addon.imaging.instrument.polarimeter import DivisionOfTime, DoFP, FourAnalysers  # noqa: E402,E501
+from leopol_addon.imaging.instrument.presets import make_observation  # noqa: E402
+from leopol_addon.imaging.lightcurve import LightCurveOptions, light_curve  # noqa: E402
+
+RESULTS = ROOT / "bench" / "results"
+DOCS = ROOT / "docs" / "img"
+K_S = np.array([0.3, 0.2, 0.93]) / np.linalg.norm([0.3, 0.2, 0.93])
+K_V = np.array([-0.938, -0.106, 0.33]) / np.linalg.norm([-0.938, -0.106, 0.33])
+START, END = "2024-10-07T18:44:00Z", "2024-10-07T18:53:59Z"
+
+
+def best_of(fn, n=3):
+    best, out = math.inf, None
+    for _ in range(n):
+        t = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - t)
+    return best, out
+
+
+# ---------------------------------------------------------------------- 1. speed
+def speed(lines: list[str]) -> None:
+    obs = make_observation("generic_0p5m", "imx455", "four", seeing_arcsec=1.0,
+                           exposure_s=0.01)
+    rng = np.random.default_rng(0)
+    full = np.zeros((1024, 1024, 4))
+    full[..., 0] = rng.uniform(0.5, 1.0, (1024, 1024)) * 1e-3
+    full[..., 1] = 0.2 * full[..., 0]
+    part = np.zeros_like(full)
+    part[256:768, 256:768] = full[256:768, 256:768]
+    obs.kernel()                                          # the PSF kernel is cached per optics
+    lines += ["## 1. Speed: the instrument stage on a 1024² frame", "",
+              f"Machine: 2 cores shared with five other helpers' jobs "
+              f"(os.cpu_count() = {os.cpu_count()}, load average "
+              f"{os.getloadavg()[0]:.1f} at the start); best of 3. numpy's FFT (pocketfft) is "
+              "single-threaded; scipy is not a dependency.", "",
+              "| polarimeter | frame | total (s) | rebin | optics (PSF FFT + analysers) | "
+              "detector (Poisson, read, ADC) | analysis |", "|---|---|---|---|---|---|---|"]
+    for label, pol in (("four analysers", FourAnalysers()), ("DoFP bilinear", DoFP()),
+                       ("DoFP gradient", DoFP(demosaic="gradient")),
+                       ("division of time", DivisionOfTime())):
+        o = Observation(telescope=obs.telescope, atmosphere=obs.atmosphere, polarimeter=pol,
+                        detector=obs.detector, radiometry=obs.radiometry)
+        for fname, img in (("full of signal", full), ("target on 25 %", part)):
+            t, got = best_of(lambda o=o, img=img: observe_image(img, o.plate_scale_rad, o))
+            s = got.info["seconds"]
+            lines.append(f"| {label} | {fname} | {t:.3f} | {s['rebin']:.3f} | "
+                         f"{s['optics']:.3f} | {s['detector']:.3f} | {s['analysis']:.3f} |")
+            print(lines[-1], flush=True)
+    x = np.zeros((3, 1024, 1024))
+    from leopol_addon.imaging.instrument.psf import convolve_fft
+
+    t_fft, _ = best_of(lambda: convolve_fft(x, obs.kernel().kernel))
+    lines += ["", f"The three-channel PSF convolution alone (1024² + kernel margin, "
+                  f"{obs.kernel().kernel.shape[0]}² kernel): {t_fft:.3f} s.", ""]
+
+
+# ---------------------------------------------------------------------- 2. charts
+def render_target(pixels: int = 512) -> StokesImage:
+    from satellite import satellite_scene
+
+    imgs: list[StokesImage] = []
+    light_curve(satellite_scene(), K_S[None], K_V[None],
+                options=LightCurveOptions(method="grid", pixels_across=pixels),
+                on_image=lambda i, im: imgs.append(im))
+    return imgs[0]
+
+
+POLARIMETERS = (("four analysers", "four", {}), ("DoFP superpixel", "dofp",
+                                                 {"demosaic": "superpixel"}),
+                ("DoFP bilinear", "dofp", {"demosaic": "bilinear"}),
+                ("DoFP gradient", "dofp", {"demosaic": "gradient"}),
+                ("division of time", "dot", {"cadence_s": 0.05}))
+
+
+def measure(img: StokesImage, angle_rad: float, pol: str, kw: dict, seeing: float,
+            exposure: float, seed: int = 0) -> dict:
+    """Per-pixel and integrated errors of one observation of ``img`` whose render pixel
+    subtends ``angle_rad``."""
+    obs = make_observation("cdk20", "imx250mzr", pol, seeing_arcsec=seeing,
+                           exposure_s=exposure, seed=seed, **kw)
+    extra = {}
+    if pol == "dot":
+        t = obs.polarimeter.times(obs.detector.exposure_s)
+        extra = {"frame_scales": 1.0 + 0.03 * t, "motion_px_s": (20.0, 0.0)}
+    h, w = img.S.shape[:2]
+    ratio = obs.plate_scale_rad / angle_rad
+    shape = tuple(max(16, 2 * math.ceil((n / ratio + 2 * obs.kernel().half_width + 8) / 2))
+                  for n in (h, w))
+    got = observe_image(img, angle_rad, obs, frame_shape=shape, **extra)
+    e = got.errors()
+    res = got.result
+    tot_m = res.stokes.sum(axis=(0, 1))
+    tot_t = got.truth.S.sum(axis=(0, 1))
+    dop_int = lambda s: math.hypot(s[1], s[2]) / s[0] if s[0] > 0 else 0.0  # noqa: E731
+    sig = got.truth.signal()
+    return {"dop_rms": float(np.sqrt(np.mean(e["dop"] ** 2))) if e["dop"].size else np.nan,
+            "aop_rms": float(np.sqrt(np.nanmean(e["aop_deg"] ** 2))) if e["dop"].size
+            else np.nan,
+            "dop_int_err": dop_int(tot_m) - dop_int(tot_t),
+            "median_e": float(np.median(got.truth.S[..., 0][sig]) * obs.detector.gain_e_per_adu)
+            if sig.any() else 0.0,
+            "pixels_across": w / ratio, "valid": int(res.valid.sum())}
+
+
+def charts(lines: list[str]) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    img = render_target(512)
+    size_m = img.metadata["camera"]["pixel_size_m"] * 512
+    true_int = img.S.sum(axis=(0, 1))
+    lines += ["## 2. Where measured DOP goes wrong", "",
+              f"Target: the generated satellite (`bench/satellite.py`, {size_m:.1f} m frame), "
+              f"phase angle {math.degrees(math.acos(K_S @ K_V)):.0f}°, integrated DOP "
+              f"{math.hypot(*true_int[1:3]) / true_int[0]:.3f}; CDK20 (0.508 m, f/6.8, 39 % "
+              "obstruction) + IMX250MZR-like detector (3.45 µm: 0.206\"/px; 12 bit, 10.5 ke⁻, "
+              "2.3 e⁻, QE 0.5; DoFP extinction ratio 100, calibrated), V monochromatic. "
+              "Division of time: 4 frames 50 ms apart, S0 changing 3 %/s, 20 px/s residual "
+              "motion. Errors: rms over valid pixels where the truth has signal (per pixel), "
+              "and the error of the DOP of the summed Stokes vector (integrated).", ""]
+    base_angle = 0.206 / 206265 / 2          # render pixel: half a detector pixel
+    sweeps = {
+        "signal": ("exposure (s)", [1e-5, 3e-5, 1e-4, 3e-4, 1e-3, 3e-3],
+                   lambda x: dict(angle_rad=base_angle, seeing=1.0, exposure=x)),
+        "size": ("target across (detector pixels)", [400, 200, 100, 50, 20, 10, 5, 2],
+                 lambda x: dict(angle_rad=x * 0.206 / 206265 / 512, seeing=1.0,
+                                exposure=1e-3)),
+        "seeing": ("seeing FWHM (arcsec)", [0.0, 0.5, 1.0, 1.5, 2.0, 3.0],
+                   lambda x: dict(angle_rad=base_angle, seeing=x, exposure=1e-3)),
+    }
+    results: dict = {}
+    for key, (xlabel, xs, make) in sweeps.items():
+        for label, pol, kw in POLARIMETERS:
+            rows = []
+            for x in xs:
+                a = make(x)
+                rows.append(measure(img, a["angle_rad"], pol, kw, a["seeing"], a["exposure"]))
+            results[(key, label)] = rows
+            print(key, label, [f"{r['dop_rms']:.3f}/{r['dop_int_err']:+.4f}" for r in rows],
+                  flush=True)
+    fig, axes = plt.subplots(3, 3, figsize=(14, 11))
+    for row, (key, (xlabel, xs, _)) in enumerate(sweeps.items()):
+        for label, _, _ in POLARIMETERS:
+            rs = results[(key, label)]
+            x = [r["median_e"] for r in rs] if key == "signal" else xs
+            axes[row, 0].plot(x, [r["dop_rms"] for r in rs], "o-", label=label, ms=3)
+            axes[row, 1].plot(x, [r["aop_rms"] for r in rs], "o-", label=label, ms=3)
+            axes[row, 2].plot(x, [abs(r["dop_int_err"]) for r in rs], "o-", label=label, ms=3)
+        xl = "median signal (e⁻ per pixel, S0)" if key == "signal" else xlabel
+        for c, yl in enumerate(("per-pixel DOP error (rms)", "per-pixel AoP error (rms, deg)",
+                                "|integrated DOP error|")):
+            ax = axes[row, c]
+            ax.set_xlabel(xl)
+            ax.set_ylabel(yl)
+            ax.grid(alpha=0.3)
+            if key in ("signal", "size"):
+                ax.set_xscale("log")
+            if c != 1:
+                ax.set_yscale("log")
+        if key == "size":
+            for c in range(3):
+                axes[row, c].invert_xaxis()
+    axes[0, 0].legend(fontsize=8)
+    fig.suptitle("Measured vs rendered DOP/AoP: signal, angular size (resolved → unresolved), "
+                 "seeing", fontsize=11)
+    fig.tight_layout()
+    for path in (RESULTS / "instrument_errors.png", DOCS / "instrument_errors.png"):
+        fig.savefig(path, dpi=90)
+    plt.close(fig)
+    for key, (xlabel, xs, _) in sweeps.items():
+        lines += [f"### {key}: {xlabel}", "",
+                  "| polarimeter | " + " | ".join(f"{x:g}" for x in xs) + " |",
+                  "|---|" + "---|" * len(xs)]
+        for label, _, _ in POLARIMETERS:
+            rs = results[(key, label)]
+            lines.append(f"| {label} (DOP rms / integrated ΔDOP) | " + " | ".join(
+                f"{r['dop_rms']:.3f} / {r['dop_int_err']:+.4f}" for r in rs) + " |")
+        if key == "signal":
+            lines.append("| median S0 (e⁻/px) | " + " | ".join(
+                f"{r['median_e']:.0f}" for r in results[(key, 'four analysers')]) + " |")
+        lines.append("")
+    lines += ["![errors](instrument_errors.png)", ""]
+
+
+# ---------------------------------------------------------------------- 3. the sample pass
+def sample_pass(lines: list[str]) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    try:
+        import bpy  # noqa: F401
+    except ImportError as err:
+        lines += ["## 3. The sample pass", "", f"Skipped: bpy not importable ({err}).", ""]
+        return
+    sys.path.insert(0, str(ROOT / "tools"))
+    import leopol_bpy
+
+    addon = leopol_bpy.load_addon()
+    ops = addon.operators
+    import bpy
+
+    bpy.ops.wm.open_mainfile(filepath=str(ROOT / "sample_scenes" / "sample_satellite.blend"))
+    scene = bpy.context.scene
+    o = scene.leopol.orbit
+    o.tle_source, o.tle_file = 'FILE', str(ROOT / "sample_scenes" / "tles" / "leo_2024-10.tle")
+    o.satellite_name, o.site_preset = "ISS (ZARYA)", "Siding Spring"
+    o.pass_start, o.pass_end, o.pass_step_s = START, END, 1.0
+    o.attitude_mode = 'SUN_POINTING'
+    from leopol.leopol_addon.orbit.placement import scene_placement
+
+    inputs = ops.orbit_ops.gather(scene, need_sun=False, need_camera=False)
+    times = ops.orbit_ops.pass_times(scene)
+    geo, _ = ops.orbit_ops.pass_geometry_for_frames(inputs, times, False, scene.frame_start)
+    pl = scene_placement(geo, inputs.c, "teme")
+    art, _ = ops.lightcurve_ops.body_frame_geometry(scene, inputs)
+    angles = np.stack([pl.wing_angle_rad - w.theta for w in inputs.wings], axis=1)
+    n = len(geo)
+    seconds = (np.asarray(geo.epochs.utc) - geo.epochs.utc[0]).astype(np.int64) / 1e9
+    t0 = time.perf_counter()
+    lc = light_curve(art, pl.k_s, pl.k_v, sunlit_fraction=geo.sunlit_fraction,
+                     hinge_angles=angles, camera_rotations=pl.camera_rotation_body)
+    t_ideal = time.perf_counter() - t0
+    lo, hi = art.base.bounds()
+    diameter = float(np.linalg.norm(hi - lo))
+    obs_by = {}
+    timings = {}
+    for label, pol, kw in (("DoFP bilinear", "dofp", {"demosaic": "bilinear"}),
+                           ("four analysers", "four", {}),
+                           ("division of time", "dot", {"cadence_s": 0.05})):
+        obs = make_observation("cdk20", "imx250mzr", pol, seeing_arcsec=1.5,
+                               exposure_s=0.002, **kw)
+        t1 = time.perf_counter()
+        got = observe_light_curve(lc.S, geo.range_km, obs, times_s=seconds,
+                                  target_diameter_m=diameter)
+        timings[label] = time.perf_counter() - t1
+        obs_by[label] = got
+    lines += ["## 3. The sample pass as observed", "",
+              f"The sample satellite (bounding diagonal {diameter:.1f} m; not the ISS — the "
+              f"ISS TLE gives the orbit) over Siding Spring, {START} .. {END}, {n} epochs, "
+              "Sun-pointing wings; CDK20 + IMX250MZR-like camera, 2 ms exposures, seeing "
+              "1.5\" (Moffat β 4.765), V monochromatic (Φ☉ = 4.53e20 photons m⁻² s⁻¹); the "
+              "target as a uniform disc of its size convolved with the PSF, square "
+              "photometric aperture.", "",
+              f"- ideal light curve (`light_curve`, faces): **{t_ideal:.2f} s**",
+              ]
+    for label, t in timings.items():
+        lines.append(f"- observed, {label}: +{t:.3f} s → **{(t_ideal + t) / t_ideal:.3f}×** "
+                     f"the ideal (target < 2×)")
+    vis = geo.visible & (lc.S[:, 0] > 0)
+    for label, got in obs_by.items():
+        v = got.result.valid & vis
+        d = got.result.dop[v] - got.dop_true[v]
+        lines.append(f"- {label}: {int(v.sum())} valid visible epochs, saturated "
+                     f"{int(got.result.saturated.sum())}, DOP error mean {d.mean():+.4f}, "
+                     f"rms {np.sqrt(np.mean(d**2)):.4f}; S0 peak "
+                     f"{got.electrons_per_s.max():.3g} e⁻/s")
+    lines.append("")
+    fig, ax = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    ax[0].plot(seconds, lc.dop, "k-", lw=1.2, label="true (rendered)")
+    for label, got in obs_by.items():
+        v = got.result.valid & vis
+        ax[0].plot(seconds[v], got.result.dop[v], ".", ms=2.5, label=f"measured, {label}")
+    ax[0].set_ylabel("DOP")
+    ax[0].legend(fontsize=8)
+    ax[0].grid(alpha=0.3)
+    for label, got in obs_by.items():
+        v = got.result.valid & vis
+        ax[1].plot(seconds[v], got.result.dop[v] - got.dop_true[v], ".", ms=2.5, label=label)
+    ax[1].set_ylabel("measured − true DOP")
+    ax[1].set_xlabel(f"seconds after {START}")
+    ax[1].grid(alpha=0.3)
+    fig.suptitle("Sample pass as observed: CDK20 0.5 m + IMX250MZR-like camera, seeing 1.5\"",
+                 fontsize=10)
+    fig.tight_layout()
+    for path in (RESULTS / "instrument_pass_lightcurve.png",
+                 DOCS / "instrument_pass_lightcurve.png"):
+        fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+    # one epoch as images: the brightest visible epoch, rendered at half the plate scale
+    i = int(np.argmax(np.where(vis, lc.S[:, 0] / geo.range_km**2, 0)))
+    obs = make_observation("cdk20", "imx250mzr", "dofp", seeing_arcsec=1.5, exposure_s=0.002)
+    r_m = geo.range_km[i] * 1e3
+    across = diameter / r_m / obs.plate_scale_rad              # detector pixels
+    px = int(min(1024, max(32, 2 * across)))
+    imgs: list[StokesImage] = []
+    light_curve(art, pl.k_s[i:i + 1], pl.k_v[i:i + 1],
+                sunlit_fraction=geo.sunlit_fraction[i:i + 1], hinge_angles=angles[i:i + 1],
+                camera_rotations=pl.camera_rotation_body[i:i + 1],
+                options=LightCurveOptions(method="grid", pixels_across=px, samples=2),
+                on_image=lambda j, im: imgs.append(im))
+    img = imgs[0]
+    angle = img.metadata["camera"]["pixel_size_m"] / r_m
+    panels = [("rendered (truth at the plate scale)", None)]
+    outs = {}
+    for label, pol, kw in (("four analysers", "four", {}),
+                           ("DoFP superpixel", "dofp", {"demosaic": "superpixel"}),
+                           ("DoFP gradient", "dofp", {"demosaic": "gradient"}),
+                           ("division of time", "dot", {"cadence_s": 0.05})):
+        o2 = make_observation("cdk20", "imx250mzr", pol, seeing_arcsec=1.5,
+                              exposure_s=0.002, **kw)
+        extra = {}
+        if pol == "dot":
+            t = o2.polarimeter.times(o2.detector.exposure_s)
+            s0 = lc.S[:, 0]
+            rel = np.gradient(s0, seconds)[i] / s0[i]
+            extra = {"frame_scales": 1 + rel * t, "motion_px_s": (5.0, 0.0)}
+        h, w = img.S.shape[:2]
+        ratio = o2.plate_scale_rad / angle
+        shape = tuple(2 * math.ceil((nn / ratio + 2 * o2.kernel().half_width + 8) / 2)
+                      for nn in (h, w))
+        outs[label] = observe_image(img, angle, o2, frame_shape=shape, **extra)
+        panels.append((label, outs[label]))
+    fig, axes = plt.subplots(2, len(panels), figsize=(3.2 * len(panels), 6.4))
+    truth = outs["four analysers"].truth
+    for c, (label, got) in enumerate(panels):
+        im = truth if got is None else got.measured
+        axes[0, c].imshow(im.fusion_rgb(), interpolation="nearest")
+        axes[0, c].set_title(label, fontsize=8)
+        d = truth.dop() if got is None else np.where(got.result.valid, got.result.dop, np.nan)
+        axes[1, c].imshow(d, vmin=0, vmax=0.6, cmap="viridis", interpolation="nearest")
+        for a in axes[:, c]:
+            a.set_xticks([])
+            a.set_yticks([])
+    axes[0, 0].set_ylabel("fusion (hue AoP, sat. DOP)")
+    axes[1, 0].set_ylabel("DOP (0–0.6)")
+    fig.suptitle(f"{geo.time[i]}: range {geo.range_km[i]:.0f} km, phase "
+                 f"{geo.phase_angle_deg[i]:.0f}°, {across:.0f} px across at 0.206\"/px",
+                 fontsize=9)
+    fig.tight_layout()
+    for path in (RESULTS / "instrument_pass_images.png", DOCS / "instrument_pass_images.png"):
+        fig.savefig(path, dpi=90)
+    plt.close(fig)
+    lines += [f"Epoch {geo.time[i]} as images (rendered at half the plate scale, "
+              f"{px} px across the bounding sphere; {across:.0f} detector pixels):", ""]
+    for label, got in outs.items():
+        e = got.errors()
+        lines.append(f"- {label}: DOP error rms {np.sqrt(np.mean(e['dop']**2)):.4f}, AoP "
+                     f"error rms {np.sqrt(np.nanmean(e['aop_deg']**2)):.2f}° over "
+                     f"{e['dop'].size} pixels")
+    lines += ["", "![pass light curve](instrument_pass_lightcurve.png)", "",
+              "![pass images](instrument_pass_images.png)", ""]
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--no-pass", action="store_true")
+    ap.add_argument("--only", choices=("speed", "charts", "pass"))
+    args = ap.parse_args()
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    lines = ["# Instrument benchmark (`bench/bench_instrument.py`)", ""]
+    if args.only in (None, "speed"):
+        speed(lines)
+    if args.only in (None, "charts"):
+        charts(lines)
+    if args.only in (None, "pass") and not args.no_pass:
+        sample_pass(lines)
+    name = "instrument.md" if args.only is None else f"instrument_{args.only}.md"
+    (RESULTS / name).write_text("\n".join(lines) + "\n")
+    print(f"wrote {RESULTS / name}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -179,7 +179,7 @@ def charts(lines: list[str]) -> None:
                    lambda x: dict(angle_rad=base_angle, seeing=x, exposure=1e-3)),
     }
     results: dict = {}
-    for key, (xlabel, xs, make) in sweeps.items():
+    for key, (_, xs, make) in sweeps.items():
         for label, pol, kw in POLARIMETERS:
             rows = []
             for x in xs:

@@ -167,56 +167,73 @@ def _png_bytes(fig) -> bytes:
     return buf.getvalue()
 
 
-def cmd_observe(args: argparse.Namespace) -> int:
-    obs = observation_from_args(args)
-    out = Path(args.out)
+def run_observe(obs, out: Path, stem: str = "observed", exr: Path | None = None,
+                light_curve: Path | None = None, range_km: float | None = None,
+                target_diameter_m: float | None = None, label: str = "") -> list[Path]:
+    """Observe a leopol EXR or light-curve CSV with ``obs`` and write the outputs (module
+    docstring); returns the files written. The one implementation behind the ``observe``
+    command, ``blender -c leopol observe`` and the ``leopol.observe`` operator."""
+    if (exr is None) == (light_curve is None):
+        raise LeopolError("give either an EXR or a light-curve CSV to observe")
     written: list[Path] = []
-    if args.exr is not None:
+    if exr is not None:
         from ...io.exr import image_from_exr
 
-        if not Path(args.exr).is_file():
-            raise LeopolError(f"no such EXR file: {bounded_text(str(args.exr))}")
-        image = image_from_exr(args.exr)
-        pixel = render_pixel_rad(image.metadata, args.range_km)
+        if not Path(exr).is_file():
+            raise LeopolError(f"no such EXR file: {bounded_text(str(exr))}")
+        image = image_from_exr(exr)
+        pixel = render_pixel_rad(image.metadata, range_km)
         got = observe_image(image, pixel, obs)
-        summary = {"source": str(args.exr), "observation": obs.describe(), **got.info,
+        summary = {"source": str(exr), "observation": obs.describe(), **got.info,
                    **image_summary(got)}
-        try:
-            out.mkdir(parents=True, exist_ok=True)
-        except OSError as err:
-            raise LeopolError(f"cannot create the output folder {str(out)!r}: {err}") from None
+        _mkdir(out)
         from ...io.exr import write_stokes_exr
         from ...io.previews import write_previews
 
-        written.append(write_stokes_exr(got.measured, out / f"{args.stem}.exr"))
-        written += write_previews(got.measured, out, args.stem).values()
+        written.append(write_stokes_exr(got.measured, out / f"{stem}.exr"))
+        written += write_previews(got.measured, out, stem).values()
         buf = io.BytesIO()
         np.savez_compressed(buf, **{str(k): v for k, v in got.raw.items()})
-        written.append(atomic_write_bytes(out / f"{args.stem}_raw.npz", buf.getvalue()))
+        written.append(atomic_write_bytes(out / f"{stem}_raw.npz", buf.getvalue()))
     else:
-        lc = read_light_curve_csv(Path(args.light_curve))
+        lc = read_light_curve_csv(Path(light_curve))
         s = np.column_stack([lc[f"S{i}_m2_sr"] for i in range(4)])
-        got = observe_light_curve(s, lc["range_km"], obs, times_s=lc["seconds"])
+        got = observe_light_curve(s, lc["range_km"], obs, times_s=lc["seconds"],
+                                  target_diameter_m=target_diameter_m)
         res = got.result
         v = res.valid
         d = res.dop[v] - got.dop_true[v]
-        summary = {"source": str(args.light_curve), "observation": obs.describe(), **got.info,
+        summary = {"source": str(light_curve), "observation": obs.describe(), **got.info,
+                   "target_diameter_m": target_diameter_m,
                    "epochs": int(v.size), "valid": int(v.sum()),
                    "saturated": int(res.saturated.sum()),
                    "dop_error_mean": float(d.mean()) if d.size else None,
                    "dop_error_rms": float(np.sqrt(np.mean(d**2))) if d.size else None}
-        try:
-            out.mkdir(parents=True, exist_ok=True)
-        except OSError as err:
-            raise LeopolError(f"cannot create the output folder {str(out)!r}: {err}") from None
-        written.append(atomic_write_text(out / f"{args.stem}.csv", light_curve_table(lc, got)))
-        fig = plot_observed_light_curve(lc["seconds"], got, f"{obs.telescope.name}, "
-                                        f"{obs.detector.name}, {args.polarimeter}, seeing "
-                                        f"{obs.atmosphere.seeing_fwhm_arcsec:g}\"")
-        written.append(atomic_write_bytes(out / f"{args.stem}.png", _png_bytes(fig)))
-    written.append(atomic_write_text(out / f"{args.stem}.json",
+        _mkdir(out)
+        written.append(atomic_write_text(out / f"{stem}.csv", light_curve_table(lc, got)))
+        fig = plot_observed_light_curve(lc["seconds"], got, label or (
+            f"{obs.telescope.name}, {obs.detector.name}, {obs.polarimeter.kind}, seeing "
+            f"{obs.atmosphere.seeing_fwhm_arcsec:g}\""))
+        written.append(atomic_write_bytes(out / f"{stem}.png", _png_bytes(fig)))
+    written.append(atomic_write_text(out / f"{stem}.json",
                                      json.dumps(summary, indent=2, allow_nan=False,
                                                 default=_json_default)))
+    return written
+
+
+def _mkdir(out: Path) -> None:
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise LeopolError(f"cannot create the output folder {str(out)!r}: {err}") from None
+
+
+def cmd_observe(args: argparse.Namespace) -> int:
+    obs = observation_from_args(args)
+    if args.target_diameter is not None:
+        positive("--target-diameter", args.target_diameter, "m")
+    written = run_observe(obs, Path(args.out), args.stem, args.exr, args.light_curve,
+                          args.range_km, args.target_diameter)
     for p in written:
         print(f"wrote {p}")
     return 0
@@ -232,17 +249,14 @@ def _json_default(o):
     raise TypeError(type(o).__name__)
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
-    """Add ``observe`` to the ``python -m leopol_addon`` dispatcher."""
-    p = subparsers.add_parser(
-        "observe", help="a render or light curve as a telescope + polarimeter measures it",
-        description="Telescope PSF, seeing, polarimeter (four analysers, DoFP mosaic, "
-                    "division of time) and detector applied to a leopol EXR or light-curve "
-                    "CSV; measured Stokes, DOP, AoP against the truth (issue 14).")
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The flags of ``observe`` (shared with ``blender -c leopol observe``)."""
     src = p.add_argument_group("input (one of)")
     src.add_argument("--exr", type=Path, help="a leopol Stokes EXR")
     src.add_argument("--light-curve", type=Path, help="a leopol light-curve CSV")
     src.add_argument("--range-km", type=float, help="range to the target (orthographic EXR)")
+    src.add_argument("--target-diameter", type=float, metavar="M",
+                     help="light curve: the target's size (a disc, not a point)")
     o = p.add_argument_group("instrument")
     o.add_argument("--telescope", default="cdk20", choices=sorted(TELESCOPES))
     o.add_argument("--aperture", type=float, metavar="M", help="override the aperture (m)")
@@ -269,4 +283,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     o.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, required=True, help="output folder")
     p.add_argument("--stem", default="observed", help="output file stem")
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``observe`` to the ``python -m leopol_addon`` dispatcher."""
+    p = subparsers.add_parser(
+        "observe", help="a render or light curve as a telescope + polarimeter measures it",
+        description="Telescope PSF, seeing, polarimeter (four analysers, DoFP mosaic, "
+                    "division of time) and detector applied to a leopol EXR or light-curve "
+                    "CSV; measured Stokes, DOP, AoP against the truth (issue 14).")
+    add_arguments(p)
     p.set_defaults(func=cmd_observe)

@@ -124,6 +124,14 @@ def measure(img: StokesImage, angle_rad: float, pol: str, kw: dict, seeing: floa
             exposure: float, seed: int = 0) -> dict:
     """Per-pixel and integrated errors of one observation of ``img`` whose render pixel
     subtends ``angle_rad``."""
+    if exposure is None:
+        # the brightest pixel at half the full well: probe without noise at 1 s
+        probe = make_observation("cdk20", "imx250mzr", "four", seeing_arcsec=seeing,
+                                 exposure_s=1.0, noise=False, full_well_e=1e30)
+        peak = observe_image(img, angle_rad, probe).info["peak_electrons"]
+        exposure = 0.5 * 10500.0 / peak
+    if pol == "dot":
+        kw = {**kw, "cadence_s": max(kw.get("cadence_s", 0.0), exposure)}
     obs = make_observation("cdk20", "imx250mzr", pol, seeing_arcsec=seeing,
                            exposure_s=exposure, seed=seed, **kw)
     extra = {}
@@ -141,7 +149,8 @@ def measure(img: StokesImage, angle_rad: float, pol: str, kw: dict, seeing: floa
     tot_t = got.truth.S.sum(axis=(0, 1))
     dop_int = lambda s: math.hypot(s[1], s[2]) / s[0] if s[0] > 0 else 0.0  # noqa: E731
     sig = got.truth.signal()
-    return {"dop_rms": float(np.sqrt(np.mean(e["dop"] ** 2))) if e["dop"].size else np.nan,
+    return {"exposure_s": exposure, "saturated": int(res.saturated.sum()),
+            "dop_rms": float(np.sqrt(np.mean(e["dop"] ** 2))) if e["dop"].size else np.nan,
             "aop_rms": float(np.sqrt(np.nanmean(e["aop_deg"] ** 2))) if e["dop"].size
             else np.nan,
             "dop_int_err": dop_int(tot_m) - dop_int(tot_t),
@@ -165,18 +174,22 @@ def charts(lines: list[str]) -> None:
               f"{math.hypot(*true_int[1:3]) / true_int[0]:.3f}; CDK20 (0.508 m, f/6.8, 39 % "
               "obstruction) + IMX250MZR-like detector (3.45 µm: 0.206\"/px; 12 bit, 10.5 ke⁻, "
               "2.3 e⁻, QE 0.5; DoFP extinction ratio 100, calibrated), V monochromatic. "
-              "Division of time: 4 frames 50 ms apart, S0 changing 3 %/s, 20 px/s residual "
+              "Division of time: 4 frames 50 ms apart (or back to back when the exposure is longer), S0 changing 3 %/s, 20 px/s residual "
               "motion. Errors: rms over valid pixels where the truth has signal (per pixel), "
-              "and the error of the DOP of the summed Stokes vector (integrated).", ""]
+              "and the error of the DOP of the summed Stokes vector (integrated). Size and "
+              "seeing sweeps: exposure set so the brightest expected pixel is at half the "
+              "full well; the signal sweep saturates the glint at its two longest "
+              "exposures (saturated pixels are masked, but their clipped light biases the "
+              "integrated DOP).", ""]
     base_angle = 0.206 / 206265 / 2          # render pixel: half a detector pixel
     sweeps = {
         "signal": ("exposure (s)", [1e-5, 3e-5, 1e-4, 3e-4, 1e-3, 3e-3],
                    lambda x: dict(angle_rad=base_angle, seeing=1.0, exposure=x)),
         "size": ("target across (detector pixels)", [400, 200, 100, 50, 20, 10, 5, 2],
                  lambda x: dict(angle_rad=x * 0.206 / 206265 / 512, seeing=1.0,
-                                exposure=1e-3)),
+                                exposure=None)),
         "seeing": ("seeing FWHM (arcsec)", [0.0, 0.5, 1.0, 1.5, 2.0, 3.0],
-                   lambda x: dict(angle_rad=base_angle, seeing=x, exposure=1e-3)),
+                   lambda x: dict(angle_rad=base_angle, seeing=x, exposure=None)),
     }
     results: dict = {}
     for key, (_, xs, make) in sweeps.items():
@@ -211,8 +224,9 @@ def charts(lines: list[str]) -> None:
             for c in range(3):
                 axes[row, c].invert_xaxis()
     axes[0, 0].legend(fontsize=8)
-    fig.suptitle("Measured vs rendered DOP/AoP: signal, angular size (resolved → unresolved), "
-                 "seeing", fontsize=11)
+    fig.suptitle("Measured vs rendered DOP/AoP: signal (exposure sweep), angular size "
+                 "(resolved → unresolved) and seeing (exposure: brightest pixel at half the "
+                 "full well)", fontsize=10)
     fig.tight_layout()
     for path in (RESULTS / "instrument_errors.png", DOCS / "instrument_errors.png"):
         fig.savefig(path, dpi=90)
@@ -225,9 +239,13 @@ def charts(lines: list[str]) -> None:
             rs = results[(key, label)]
             lines.append(f"| {label} (DOP rms / integrated ΔDOP) | " + " | ".join(
                 f"{r['dop_rms']:.3f} / {r['dop_int_err']:+.4f}" for r in rs) + " |")
-        if key == "signal":
-            lines.append("| median S0 (e⁻/px) | " + " | ".join(
-                f"{r['median_e']:.0f}" for r in results[(key, 'four analysers')]) + " |")
+        ref = results[(key, "four analysers")]
+        lines.append("| median S0 (e⁻/px) | " + " | ".join(
+            f"{r['median_e']:.0f}" for r in ref) + " |")
+        lines.append("| saturated pixels (four analysers) | " + " | ".join(
+            f"{r['saturated']}" for r in ref) + " |")
+        lines.append("| exposure (s) | " + " | ".join(f"{r['exposure_s']:.2g}" for r in ref)
+                     + " |")
         lines.append("")
     lines += ["![errors](instrument_errors.png)", ""]
 

@@ -18,6 +18,7 @@ from . import (
     face_ops,
     lightcurve_ops,
     material_ops,
+    observation_ops,
     orbit_ops,
     orbit_props,
     panels,
@@ -26,7 +27,7 @@ from . import (
 )
 
 _MODULES = (properties, detector, material_ops, analysis_ops, face_ops, attitude_ops, panels,
-            render_ops, orbit_props, orbit_ops, lightcurve_ops, cli)
+            render_ops, orbit_props, orbit_ops, lightcurve_ops, observation_ops, cli)
 
 
 def register(missing_dependencies: list[str] | None = None) -> None:

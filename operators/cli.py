@@ -29,7 +29,7 @@ _UNBOUNDED = 1e37
 COMMAND_ID = "leopol"
 #: Modules (relative to this package) that provide ``add_cli_command(subparsers)``.
 CLI_MODULES: tuple[str, ...] = (".analysis_ops", ".face_ops", ".render_ops", ".orbit_ops",
-                                ".lightcurve_ops")
+                                ".lightcurve_ops", ".observation_ops")
 
 _handles: list[object] = []
 

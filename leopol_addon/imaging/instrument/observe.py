@@ -138,6 +138,8 @@ class Observation:
                               f"(got {type(self.polarimeter).__name__})")
         if not (math.isfinite(self.snr_min) and self.snr_min >= 0):
             raise LeopolError(f"snr_min must be >= 0 (got {self.snr_min})")
+        if isinstance(self.polarimeter, DivisionOfTime):
+            self.polarimeter.cadence(self.detector.exposure_s)   # cadence >= exposure
 
     @property
     def plate_scale_rad(self) -> float:

@@ -158,3 +158,11 @@ def test_observe_command_bad_input(tmp_path, capsys, argv, message):
 def test_observation_rejects_a_bad_mosaic_and_bias():
     with pytest.raises(LeopolError, match="mosaic layout must be a 2x2 permutation"):
         Observation(polarimeter=DoFP(layout=((0, 0), (90, 135))))
+
+
+def test_dark_pixels_are_not_biased_by_clipping():
+    # read noise around zero signal stays on the ADC scale thanks to the bias: mean 0
+    det = Detector(gain_e_per_adu=1.0, read_noise_e=3.0, dark_current_e_s=0.0, bias_adu=100,
+                   adc_bits=12)
+    red, _ = det.reduce(det.expose(np.zeros(200_000), np.random.default_rng(9)))
+    assert abs(red.mean()) < 0.03

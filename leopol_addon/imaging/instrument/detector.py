@@ -2,8 +2,9 @@
 
 Signal chain per pixel and exposure (``t`` s): photo-electrons ``N = QE · photons`` (the QE is
 the band's, :class:`~.radiometry.Radiometry`) plus dark electrons ``D = dark_current · t``;
-Poisson shot noise on ``N + D``, Gaussian read noise (``read_noise_e`` rms), clipped to
-``[0, full_well_e]``; then ``ADU = round(e / gain + bias)`` clipped to ``[0, 2^adc_bits − 1]``.
+Poisson shot noise on ``N + D``, Gaussian read noise (``read_noise_e`` rms), capped at
+``full_well_e``; then ``ADU = round(e / gain + bias)`` clipped to ``[0, 2^adc_bits − 1]`` (the
+bias keeps the read noise of dark pixels on the scale, so their mean is not pushed up).
 :meth:`Detector.reduce` subtracts bias and the mean dark (``D / gain``) and returns float ADU
 with the saturated pixels flagged; :meth:`Detector.sensor_model` is the matching noise model of
 :mod:`~leopol_addon.imaging.measured` (shot + read + dark + quantisation, saturation level).
@@ -108,7 +109,8 @@ class Detector:
         counts = rng.poisson(e).astype(np.float64)
         if self.read_noise_e > 0:
             counts += rng.normal(0.0, self.read_noise_e, counts.shape)
-        np.clip(counts, 0.0, self.full_well_e, out=counts)
+        np.minimum(counts, self.full_well_e, out=counts)   # no floor: the bias keeps
+        # read noise of dark pixels on the ADC's scale, as on a real sensor
         adu = np.rint(counts / self.gain_e_per_adu + self.bias_adu)
         np.clip(adu, 0.0, float(self.adc_max), out=adu)
         return adu.astype(np.uint16 if self.adc_bits <= 16 else np.uint32)

@@ -27,7 +27,13 @@ ER = k1/k2 passes ``I = ½ (k1 + k2) S0 + ½ (k1 − k2) (S1 cos 2θ + S2 sin 2�
     ``g_d = |A(p) − A(p+2d)| + |X(p+d) − X(p+3d)|`` (the inverse-squared-gradient weights of
     Pekkucuksen & Altunbasak's GBTF Bayer demosaicking, ICIP 2010). Across a sharp edge the
     side that does not cross it dominates. A simplified stencil, not a reimplementation of
-    Gao & Gruev's published gradient sums.
+    Gao & Gruev's published gradient sums. Measured (tests, ``bench/bench_instrument.py``):
+    exact on straight and curved sharp edges of unpolarized light where superpixel and
+    bilinear are not, better on blocky polarized texture; but about twice bilinear's error on
+    smooth polarization gradients, and, being non-linear, it does not conserve each
+    channel's sum: the DOP of a whole unresolved target summed from it is biased (−0.03 at
+    2–10 pixels across in the bench) — sum superpixel or bilinear images (or use
+    :func:`~.observe.observe_light_curve`'s native-pixel photometry) for integrated DOP.
 
   Borders: the mosaic is mirrored (period-preserving), so the first two pixels at each edge
   use reflected samples.

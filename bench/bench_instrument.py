@@ -174,8 +174,8 @@ def charts(lines: list[str]) -> None:
               f"{math.hypot(*true_int[1:3]) / true_int[0]:.3f}; CDK20 (0.508 m, f/6.8, 39 % "
               "obstruction) + IMX250MZR-like detector (3.45 µm: 0.206\"/px; 12 bit, 10.5 ke⁻, "
               "2.3 e⁻, QE 0.5; DoFP extinction ratio 100, calibrated), V monochromatic. "
-              "Division of time: 4 frames 50 ms apart (or back to back when the exposure is longer), S0 changing 3 %/s, 20 px/s residual "
-              "motion. Errors: rms over valid pixels where the truth has signal (per pixel), "
+              "Division of time: 4 frames 50 ms apart (or back to back when the exposure "
+              "is longer), S0 changing 3 %/s, 20 px/s residual motion. Errors: rms over valid pixels where the truth has signal (per pixel), "
               "and the error of the DOP of the summed Stokes vector (integrated). Size and "
               "seeing sweeps: exposure set so the brightest expected pixel is at half the "
               "full well; the signal sweep saturates the glint at its two longest "
@@ -276,6 +276,10 @@ def sample_pass(lines: list[str]) -> None:
     o.satellite_name, o.site_preset = "ISS (ZARYA)", "Siding Spring"
     o.pass_start, o.pass_end, o.pass_step_s = START, END, 1.0
     o.attitude_mode = 'SUN_POINTING'
+    # the add-on's own copy of the core (imported as the package ``leopol``): its geometry
+    # classes are not this checkout's ``leopol_addon`` ones
+    from leopol.leopol_addon.imaging.lightcurve import LightCurveOptions as LCO
+    from leopol.leopol_addon.imaging.lightcurve import light_curve as lc_addon
     from leopol.leopol_addon.orbit.placement import scene_placement
 
     inputs = ops.orbit_ops.gather(scene, need_sun=False, need_camera=False)
@@ -287,8 +291,8 @@ def sample_pass(lines: list[str]) -> None:
     n = len(geo)
     seconds = (np.asarray(geo.epochs.utc) - geo.epochs.utc[0]).astype(np.int64) / 1e9
     t0 = time.perf_counter()
-    lc = light_curve(art, pl.k_s, pl.k_v, sunlit_fraction=geo.sunlit_fraction,
-                     hinge_angles=angles, camera_rotations=pl.camera_rotation_body)
+    lc = lc_addon(art, pl.k_s, pl.k_v, sunlit_fraction=geo.sunlit_fraction,
+                  hinge_angles=angles, camera_rotations=pl.camera_rotation_body)
     t_ideal = time.perf_counter() - t0
     lo, hi = art.base.bounds()
     diameter = float(np.linalg.norm(hi - lo))
@@ -353,13 +357,13 @@ def sample_pass(lines: list[str]) -> None:
     r_m = geo.range_km[i] * 1e3
     across = diameter / r_m / obs.plate_scale_rad              # detector pixels
     px = int(min(1024, max(32, 2 * across)))
-    imgs: list[StokesImage] = []
-    light_curve(art, pl.k_s[i:i + 1], pl.k_v[i:i + 1],
-                sunlit_fraction=geo.sunlit_fraction[i:i + 1], hinge_angles=angles[i:i + 1],
-                camera_rotations=pl.camera_rotation_body[i:i + 1],
-                options=LightCurveOptions(method="grid", pixels_across=px, samples=2),
-                on_image=lambda j, im: imgs.append(im))
-    img = imgs[0]
+    imgs = []
+    lc_addon(art, pl.k_s[i:i + 1], pl.k_v[i:i + 1],
+             sunlit_fraction=geo.sunlit_fraction[i:i + 1], hinge_angles=angles[i:i + 1],
+             camera_rotations=pl.camera_rotation_body[i:i + 1],
+             options=LCO(method="grid", pixels_across=px, samples=2),
+             on_image=lambda j, im: imgs.append(im))
+    img = StokesImage.from_stokes(np.asarray(imgs[0].S), dict(imgs[0].metadata))
     angle = img.metadata["camera"]["pixel_size_m"] / r_m
     panels = [("rendered (truth at the plate scale)", None)]
     outs = {}

@@ -54,6 +54,8 @@ DOCS = ROOT / "docs" / "img"
 K_S = np.array([0.3, 0.2, 0.93]) / np.linalg.norm([0.3, 0.2, 0.93])
 K_V = np.array([-0.938, -0.106, 0.33]) / np.linalg.norm([-0.938, -0.106, 0.33])
 START, END = "2024-10-07T18:44:00Z", "2024-10-07T18:53:59Z"
+#: Exposure of the sample pass (s): the brightest epoch's peak pixel stays below the full well.
+EXPOSURE_PASS = 0.05
 
 
 def best_of(fn, n=3):
@@ -303,7 +305,7 @@ def sample_pass(lines: list[str]) -> None:
                            ("four analysers", "four", {}),
                            ("division of time", "dot", {"cadence_s": 0.05})):
         obs = make_observation("cdk20", "imx250mzr", pol, seeing_arcsec=1.5,
-                               exposure_s=0.002, **kw)
+                               exposure_s=EXPOSURE_PASS, **kw)
         t1 = time.perf_counter()
         got = observe_light_curve(lc.S, geo.range_km, obs, times_s=seconds,
                                   target_diameter_m=diameter)
@@ -312,7 +314,8 @@ def sample_pass(lines: list[str]) -> None:
     lines += ["## 3. The sample pass as observed", "",
               f"The sample satellite (bounding diagonal {diameter:.1f} m; not the ISS — the "
               f"ISS TLE gives the orbit) over Siding Spring, {START} .. {END}, {n} epochs, "
-              "Sun-pointing wings; CDK20 + IMX250MZR-like camera, 2 ms exposures, seeing "
+              f"Sun-pointing wings; CDK20 + IMX250MZR-like camera, {EXPOSURE_PASS * 1e3:g} ms "
+              "exposures, seeing "
               "1.5\" (Moffat β 4.765), V monochromatic (Φ☉ = 4.53e20 photons m⁻² s⁻¹); the "
               "target as a uniform disc of its size convolved with the PSF, square "
               "photometric aperture.", "",
@@ -354,7 +357,8 @@ def sample_pass(lines: list[str]) -> None:
 
     # one epoch as images: the brightest visible epoch, rendered at half the plate scale
     i = int(np.argmax(np.where(vis, lc.S[:, 0] / geo.range_km**2, 0)))
-    obs = make_observation("cdk20", "imx250mzr", "dofp", seeing_arcsec=1.5, exposure_s=0.002)
+    obs = make_observation("cdk20", "imx250mzr", "dofp", seeing_arcsec=1.5,
+                           exposure_s=EXPOSURE_PASS)
     r_m = geo.range_km[i] * 1e3
     across = diameter / r_m / obs.plate_scale_rad              # detector pixels
     px = int(min(1024, max(32, 2 * across)))
@@ -373,7 +377,7 @@ def sample_pass(lines: list[str]) -> None:
                            ("DoFP gradient", "dofp", {"demosaic": "gradient"}),
                            ("division of time", "dot", {"cadence_s": 0.05})):
         o2 = make_observation("cdk20", "imx250mzr", pol, seeing_arcsec=1.5,
-                              exposure_s=0.002, **kw)
+                              exposure_s=EXPOSURE_PASS, **kw)
         extra = {}
         if pol == "dot":
             t = o2.polarimeter.times(o2.detector.exposure_s)
@@ -388,12 +392,18 @@ def sample_pass(lines: list[str]) -> None:
         panels.append((label, outs[label]))
     fig, axes = plt.subplots(2, len(panels), figsize=(3.2 * len(panels), 6.4))
     truth = outs["four analysers"].truth
+    rows_, cols_ = np.nonzero(truth.signal())
+    m_ = int(3 * 1.5 / 0.206) + 4          # three seeing FWHM around the target
+    crop = (slice(max(0, rows_.min() - m_), rows_.max() + m_ + 1),
+            slice(max(0, cols_.min() - m_), cols_.max() + m_ + 1))
     for c, (label, got) in enumerate(panels):
         im = truth if got is None else got.measured
-        axes[0, c].imshow(im.fusion_rgb(), interpolation="nearest")
+        axes[0, c].imshow(im.fusion_rgb()[crop], interpolation="nearest")
         axes[0, c].set_title(label, fontsize=8)
-        d = truth.dop() if got is None else np.where(got.result.valid, got.result.dop, np.nan)
-        axes[1, c].imshow(d, vmin=0, vmax=0.6, cmap="viridis", interpolation="nearest")
+        d = (np.where(truth.signal(), truth.dop(), np.nan) if got is None
+             else np.where(got.result.valid, got.result.dop, np.nan))
+        axes[1, c].imshow(d[crop], vmin=0, vmax=0.6, cmap="viridis",
+                          interpolation="nearest")
         for a in axes[:, c]:
             a.set_xticks([])
             a.set_yticks([])

@@ -209,3 +209,39 @@ def test_bad_polarimeter_and_detector_inputs_are_clear():
         Detector(gain_e_per_adu=0.0)
     with pytest.raises(LeopolError, match="demosaic must be one of"):
         DoFP(demosaic="nearest")
+
+
+def test_four_analysers_angle_error_closed_form_and_calibration():
+    d = math.radians(4.0)
+    p = 0.5
+    s = np.zeros((8, 8, 4))
+    s[..., 0] = 1e-4                             # ~7e4 e- per pixel: no round-off against the bias
+    s[..., 1] = p * 1e-4
+    for calibrated in (False, True):
+        pol = FourAnalysers(angle_errors_deg=(4.0, 0.0, 0.0, 0.0), calibrated=calibrated)
+        obs = _noise_free(pol)
+        got = observe_image(s, obs.plate_scale_rad, obs).result.dop_raw
+        # I0 behind a polarizer at 4°: S1' = ½ p (1 + cos 2δ), S0' = 1 + ¼ p (cos 2δ − 1)
+        expect = p if calibrated else 0.5 * p * (1 + math.cos(2 * d)) / (
+            1 + 0.25 * p * (math.cos(2 * d) - 1))
+        assert np.allclose(got, expect, rtol=1e-9)
+
+
+def test_pass_rates_and_sequence_conditions():
+    from leopol_addon.imaging.instrument.observe import angular_rate_rad_s, sequence_conditions
+
+    w = 0.01                                        # rad/s, a line of sight turning uniformly
+    t = np.arange(0.0, 20.0, 0.5)
+    los = np.column_stack([np.cos(w * t), np.sin(w * t), np.zeros_like(t)])
+    rate = angular_rate_rad_s(los, t)
+    assert np.allclose(rate[1:-1], w, rtol=1e-4)
+    pol = DivisionOfTime(cadence_s=0.1)
+    obs = Observation(polarimeter=pol)
+    s0 = 2.0 + 0.3 * t                              # linear: the frames' scales are exact
+    motion, scales = sequence_conditions(s0, t, rate, 10, obs, tracking="sidereal")
+    assert motion[0] == pytest.approx(rate[10] / obs.plate_scale_rad)
+    assert np.allclose(scales, (s0[10] + 0.3 * pol.times(obs.detector.exposure_s)) / s0[10])
+    motion, _ = sequence_conditions(s0, t, rate, 10, obs, tracking="target")
+    assert motion == (0.0, 0.0)
+    with pytest.raises(LeopolError, match="tracking must be"):
+        sequence_conditions(s0, t, rate, 10, obs, tracking="none")

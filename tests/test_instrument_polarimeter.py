@@ -245,3 +245,22 @@ def test_pass_rates_and_sequence_conditions():
     assert motion == (0.0, 0.0)
     with pytest.raises(LeopolError, match="tracking must be"):
         sequence_conditions(s0, t, rate, 10, obs, tracking="none")
+
+
+def test_dofp_per_pixel_extinction_ratio_statistics():
+    # light polarized along / across each pixel's own analyser reads k1 / k2: their ratio is
+    # that pixel's extinction ratio, log-normal about the nominal value with the given spread
+    pol = DoFP(extinction_ratio=200.0, extinction_spread=0.3, seed=7)
+    shape = (200, 200)
+    theta = np.radians(pol.angle_map(shape))
+    along = np.stack([np.ones(shape), np.cos(2 * theta), np.sin(2 * theta)])
+    across = np.stack([np.ones(shape), -np.cos(2 * theta), -np.sin(2 * theta)])
+    er = pol.mosaic(along) / pol.mosaic(across)
+    assert np.log(er).mean() == pytest.approx(math.log(200.0), abs=0.01)
+    assert np.log(er).std() == pytest.approx(0.3, rel=0.02)
+    # the same seed gives the same sensor; another seed another one
+    assert np.array_equal(pol.mosaic(along), DoFP(extinction_ratio=200.0,
+                                                  extinction_spread=0.3, seed=7).mosaic(along))
+    assert not np.array_equal(pol.mosaic(across), DoFP(extinction_ratio=200.0,
+                                                       extinction_spread=0.3,
+                                                       seed=8).mosaic(across))

@@ -276,7 +276,7 @@ def observe_image(image: StokesImage | ArrayLike, render_pixel_rad: float, obs: 
     division-of-time sequence relative to the render (time order; default all 1).
     """
     t_start = time.perf_counter()
-    s_img = image.S if isinstance(image, StokesImage) else np.asarray(image)
+    s_img = np.asarray(getattr(image, "S", image))      # a StokesImage or a bare array
     if s_img.ndim != 3 or s_img.shape[2] != 4:
         raise LeopolError(f"the Stokes image must be (H, W, 4) (got {s_img.shape})")
     if not np.all(np.isfinite(s_img)):

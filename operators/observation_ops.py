@@ -53,6 +53,10 @@ class LeopolObservationSettings(bpy.types.PropertyGroup):
                                         "(0: the EXR's camera must be perspective)")
     target_diameter_m: FloatProperty(name="Target size (m)", default=0.0, min=0.0,
                                      description="Light curve: the target's size (0: a point)")
+    tracking: EnumProperty(name="Tracking", items=[
+        ('target', "Satellite", "The telescope follows the satellite"),
+        ('sidereal', "Stars", "The telescope follows the stars: the satellite crosses the "
+                              "frame during a division-of-time sequence")], default='target')
     telescope: EnumProperty(name="Telescope", items=_TELESCOPE_ITEMS, default="cdk20")
     aperture_m: FloatProperty(name="Aperture override (m)", default=0.0, min=0.0,
                               description="0: the preset's")
@@ -115,7 +119,8 @@ def observe(scene: bpy.types.Scene, output_dir: str = "", stem: str = "observed"
     return run_observe(obs, out, stem or "observed", exr=Path(path) if is_exr else None,
                        light_curve=None if is_exr else Path(path),
                        range_km=s.range_km or None,
-                       target_diameter_m=s.target_diameter_m or None)
+                       target_diameter_m=s.target_diameter_m or None,
+                       tracking=s.tracking)
 
 
 class LEOPOL_OT_observe(bpy.types.Operator):
@@ -176,6 +181,8 @@ class LEOPOL_PT_observation(bpy.types.Panel):
             box.prop(s, "demosaic")
         if s.polarimeter == 'dot':
             box.prop(s, "cadence_s")
+            if s.source == 'LIGHT_CURVE':
+                box.prop(s, "tracking")
         box.prop(s, "extinction_ratio")
         box.prop(s, "calibrated")
         box = layout.box()

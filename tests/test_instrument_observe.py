@@ -127,10 +127,10 @@ def test_observe_command_on_an_exr(tmp_path, capsys, polarimeter):
 
 
 def test_observe_command_on_a_light_curve(tmp_path, capsys):
-    rows = ["frame,time_utc,seconds,range_km,S0_m2_sr,S1_m2_sr,S2_m2_sr,S3_m2_sr"]
+    rows = ["frame,time_utc,seconds,az_deg,el_deg,range_km,S0_m2_sr,S1_m2_sr,S2_m2_sr,S3_m2_sr"]
     for i in range(20):
-        rows.append(f"{i},2024-10-07T18:44:{i:02d}Z,{i},{900 - 5 * i},{1 + 0.05 * i},0.2,"
-                    f"-0.1,0")
+        rows.append(f"{i},2024-10-07T18:44:{i:02d}Z,{i},{100 + 0.5 * i},{40 + 0.3 * i},"
+                    f"{900 - 5 * i},{1 + 0.05 * i},0.2,-0.1,0")
     src = tmp_path / "lc.csv"
     src.write_text("\n".join(rows) + "\n")
     out = tmp_path / "lc_out"
@@ -139,6 +139,14 @@ def test_observe_command_on_a_light_curve(tmp_path, capsys):
     lines = (out / "observed.csv").read_text().splitlines()
     assert len(lines) == 21
     assert (out / "observed.png").stat().st_size > 5000
+    # a sidereal-tracking rotating polarizer: the satellite (~0.5 deg/s) crosses the aperture
+    # between frames, so the measured DOP is far from the truth (0.22)
+    assert main(["observe", "--light-curve", str(src), "--polarimeter", "dot", "--camera",
+                 "imx455", "--out", str(out), "--stem", "sidereal", "--tracking", "sidereal",
+                 "--cadence", "0.1", "--exposure", "0.01", "--no-noise"]) == 0
+    tracked = json.loads((out / "observed.json").read_text())
+    moving = json.loads((out / "sidereal.json").read_text())
+    assert abs(tracked["dop_error_mean"]) < 0.01 and abs(moving["dop_error_mean"]) > 0.1
 
 
 @pytest.mark.parametrize("argv, message", [

@@ -117,7 +117,27 @@ def read_light_curve_csv(path: Path) -> dict[str, np.ndarray]:
         raise LeopolError(f"{bounded_text(str(path))}: non-numeric values in "
                           f"{', '.join(need)}") from None
     cols["time_utc"] = np.array([r.get("time_utc", "") for r in rows])
+    for k in ("az_deg", "el_deg"):
+        if k in rows[0]:
+            try:
+                cols[k] = np.array([float(r[k]) for r in rows])
+            except ValueError:
+                raise LeopolError(f"{bounded_text(str(path))}: non-numeric {k}") from None
     return cols
+
+
+def sidereal_motion_px_s(lc: dict, obs) -> np.ndarray:
+    """(N, 2) the target's motion on the detector (pixels/s along image x) for a telescope
+    tracking the stars, from the CSV's az/el (the alt-az frame turns with the Earth, 7e-5
+    rad/s, negligible beside a LEO pass's 1e-3–1e-2 rad/s)."""
+    from .observe import angular_rate_rad_s
+
+    if "az_deg" not in lc or "el_deg" not in lc:
+        raise LeopolError("--tracking sidereal needs the light curve's az_deg and el_deg columns")
+    az, el = np.radians(lc["az_deg"]), np.radians(lc["el_deg"])
+    los = np.column_stack([np.cos(el) * np.sin(az), np.cos(el) * np.cos(az), np.sin(el)])
+    rate = angular_rate_rad_s(los, lc["seconds"])
+    return np.column_stack([rate / obs.plate_scale_rad, np.zeros_like(rate)])
 
 
 def light_curve_table(lc: dict, got: ObservedLightCurve) -> str:
@@ -169,10 +189,15 @@ def _png_bytes(fig) -> bytes:
 
 def run_observe(obs, out: Path, stem: str = "observed", exr: Path | None = None,
                 light_curve: Path | None = None, range_km: float | None = None,
-                target_diameter_m: float | None = None, label: str = "") -> list[Path]:
+                target_diameter_m: float | None = None, label: str = "",
+                tracking: str = "target") -> list[Path]:
     """Observe a leopol EXR or light-curve CSV with ``obs`` and write the outputs (module
     docstring); returns the files written. The one implementation behind the ``observe``
-    command, ``blender -c leopol observe`` and the ``leopol.observe`` operator."""
+    command, ``blender -c leopol observe`` and the ``leopol.observe`` operator.
+    ``tracking`` (light curves, division of time): "target" (the telescope follows the
+    satellite) or "sidereal" (it follows the stars: the target crosses the frame)."""
+    if tracking not in ("target", "sidereal"):
+        raise LeopolError(f"tracking must be 'target' or 'sidereal' (got {tracking!r})")
     if (exr is None) == (light_curve is None):
         raise LeopolError("give either an EXR or a light-curve CSV to observe")
     written: list[Path] = []
@@ -198,13 +223,14 @@ def run_observe(obs, out: Path, stem: str = "observed", exr: Path | None = None,
     else:
         lc = read_light_curve_csv(Path(light_curve))
         s = np.column_stack([lc[f"S{i}_m2_sr"] for i in range(4)])
+        motion = sidereal_motion_px_s(lc, obs) if tracking == "sidereal" else None
         got = observe_light_curve(s, lc["range_km"], obs, times_s=lc["seconds"],
-                                  target_diameter_m=target_diameter_m)
+                                  motion_px_s=motion, target_diameter_m=target_diameter_m)
         res = got.result
         v = res.valid
         d = res.dop[v] - got.dop_true[v]
         summary = {"source": str(light_curve), "observation": obs.describe(), **got.info,
-                   "target_diameter_m": target_diameter_m,
+                   "target_diameter_m": target_diameter_m, "tracking": tracking,
                    "epochs": int(v.size), "valid": int(v.sum()),
                    "saturated": int(res.saturated.sum()),
                    "dop_error_mean": float(d.mean()) if d.size else None,
@@ -233,7 +259,7 @@ def cmd_observe(args: argparse.Namespace) -> int:
     if args.target_diameter is not None:
         positive("--target-diameter", args.target_diameter, "m")
     written = run_observe(obs, Path(args.out), args.stem, args.exr, args.light_curve,
-                          args.range_km, args.target_diameter)
+                          args.range_km, args.target_diameter, tracking=args.tracking)
     for p in written:
         print(f"wrote {p}")
     return 0
@@ -257,6 +283,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     src.add_argument("--range-km", type=float, help="range to the target (orthographic EXR)")
     src.add_argument("--target-diameter", type=float, metavar="M",
                      help="light curve: the target's size (a disc, not a point)")
+    src.add_argument("--tracking", choices=("target", "sidereal"), default="target",
+                     help="light curve, division of time: the telescope follows the "
+                          "satellite (default) or the stars")
     o = p.add_argument_group("instrument")
     o.add_argument("--telescope", default="cdk20", choices=sorted(TELESCOPES))
     o.add_argument("--aperture", type=float, metavar="M", help="override the aperture (m)")

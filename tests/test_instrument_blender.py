@@ -70,3 +70,15 @@ def test_observe_operator_bad_input_is_an_error_report(addon, tmp_path):
     with pytest.raises(RuntimeError, match="cadence_s .* must be >= the exposure"):
         bpy.ops.leopol.observe(output_dir=str(tmp_path / "y"))
     assert not (tmp_path / "y").exists()
+
+
+def test_blender_batch_observe_command(addon, tmp_path, capsys):
+    cli = addon_env.submodule("operators.cli")
+    out = tmp_path / "batch"
+    assert cli.execute(["observe", "--exr", str(_exr(tmp_path)), "--polarimeter", "four",
+                        "--out", str(out), "--exposure", "0.05"]) == 0
+    assert (out / "observed.exr").is_file() and (out / "observed.json").is_file()
+    assert cli.execute(["observe", "--exr", str(_exr(tmp_path)), "--seeing", "-2",
+                        "--out", str(tmp_path / "bad")]) == 2
+    assert "--seeing must be in [0" in capsys.readouterr().err
+    assert not (tmp_path / "bad").exists()

@@ -295,7 +295,8 @@ def observe_image(image: StokesImage | ArrayLike, render_pixel_rad: float, obs: 
     # 1. electrons per exposure per render pixel (three linear Stokes components)
     e_per_unit = (obs.radiometry.solar_photon_irradiance_per_m2_s * render_pixel_rad**2
                   * obs.electrons_per_photon_m2 * det.exposure_s)
-    chan = np.moveaxis(np.asarray(s_img[..., :3], dtype=float), -1, 0) * e_per_unit
+    chan = np.ascontiguousarray(np.moveaxis(np.asarray(s_img[..., :3], dtype=float), -1, 0)
+                                ) * e_per_unit
     # 2. plate scale: the truth
     truth_e = rebin(chan, ratio, shape) if (ratio != 1.0 or shape != s_img.shape[:2]) else chan
     t_rebin = time.perf_counter()

@@ -174,3 +174,31 @@ def test_dark_pixels_are_not_biased_by_clipping():
                    adc_bits=12)
     red, _ = det.reduce(det.expose(np.zeros(200_000), np.random.default_rng(9)))
     assert abs(red.mean()) < 0.03
+
+
+def test_observe_writes_all_files_or_none(tmp_path, capsys, monkeypatch):
+    """The observe job goes through the output transaction: a writer failing half-way (a
+    full disk) leaves no file; a file-shaped --out or an escaping --stem is one line, exit 2."""
+    import errno
+
+    from leopol_addon.io import previews
+
+    path = _write_exr(tmp_path)
+    out = tmp_path / "out"
+
+    def full_disk(*a, **k):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(previews, "write_previews", full_disk)
+    rc = main(["observe", "--exr", str(path), "--out", str(out), "--exposure", "0.05"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "No space left" in err and err.count("\n") == 1
+    assert not out.exists() or not any(p for p in out.iterdir() if not p.name.startswith("."))
+    monkeypatch.undo()
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    for argv in (["--out", str(blocker)], ["--out", str(out), "--stem", "../../x"]):
+        rc = main(["observe", "--exr", str(path), *argv])
+        err = capsys.readouterr().err
+        assert rc == 2 and err.count("\n") == 1 and "Traceback" not in err
+    assert not (tmp_path.parent / "x.json").exists()

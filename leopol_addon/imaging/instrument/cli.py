@@ -200,7 +200,10 @@ def run_observe(obs, out: Path, stem: str = "observed", exr: Path | None = None,
         raise LeopolError(f"tracking must be 'target' or 'sidereal' (got {tracking!r})")
     if (exr is None) == (light_curve is None):
         raise LeopolError("give either an EXR or a light-curve CSV to observe")
-    written: list[Path] = []
+    from ...io.transaction import OutputTransaction, check_name, check_output_dir
+
+    check_output_dir(out, "--out")  # before any work
+    check_name(stem, "--stem")
     if exr is not None:
         from ...io.exr import image_from_exr
 
@@ -211,15 +214,6 @@ def run_observe(obs, out: Path, stem: str = "observed", exr: Path | None = None,
         got = observe_image(image, pixel, obs)
         summary = {"source": str(exr), "observation": obs.describe(), **got.info,
                    **image_summary(got)}
-        _mkdir(out)
-        from ...io.exr import write_stokes_exr
-        from ...io.previews import write_previews
-
-        written.append(write_stokes_exr(got.measured, out / f"{stem}.exr"))
-        written += write_previews(got.measured, out, stem).values()
-        buf = io.BytesIO()
-        np.savez_compressed(buf, **{str(k): v for k, v in got.raw.items()})
-        written.append(atomic_write_bytes(out / f"{stem}_raw.npz", buf.getvalue()))
     else:
         lc = read_light_curve_csv(Path(light_curve))
         s = np.column_stack([lc[f"S{i}_m2_sr"] for i in range(4)])
@@ -235,23 +229,28 @@ def run_observe(obs, out: Path, stem: str = "observed", exr: Path | None = None,
                    "saturated": int(res.saturated.sum()),
                    "dop_error_mean": float(d.mean()) if d.size else None,
                    "dop_error_rms": float(np.sqrt(np.mean(d**2))) if d.size else None}
-        _mkdir(out)
-        written.append(atomic_write_text(out / f"{stem}.csv", light_curve_table(lc, got)))
-        fig = plot_observed_light_curve(lc["seconds"], got, label or (
-            f"{obs.telescope.name}, {obs.detector.name}, {obs.polarimeter.kind}, seeing "
-            f"{obs.atmosphere.seeing_fwhm_arcsec:g}\""))
-        written.append(atomic_write_bytes(out / f"{stem}.png", _png_bytes(fig)))
-    written.append(atomic_write_text(out / f"{stem}.json",
-                                     json.dumps(summary, indent=2, allow_nan=False,
-                                                default=_json_default)))
-    return written
+    # Every file of the job together or none (io.transaction: a full disk or an interrupt
+    # leaves nothing visible).
+    with OutputTransaction(out, param="--out", kind="observe") as tx:
+        if exr is not None:
+            from ...io.exr import write_stokes_exr
+            from ...io.previews import write_previews
 
-
-def _mkdir(out: Path) -> None:
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        raise LeopolError(f"cannot create the output folder {str(out)!r}: {err}") from None
+            write_stokes_exr(got.measured, tx.path(f"{stem}.exr", "--stem"))
+            write_previews(got.measured, tx.staging, stem)
+            buf = io.BytesIO()
+            np.savez_compressed(buf, **{str(k): v for k, v in got.raw.items()})
+            atomic_write_bytes(tx.path(f"{stem}_raw.npz", "--stem"), buf.getvalue())
+        else:
+            atomic_write_text(tx.path(f"{stem}.csv", "--stem"), light_curve_table(lc, got))
+            fig = plot_observed_light_curve(lc["seconds"], got, label or (
+                f"{obs.telescope.name}, {obs.detector.name}, {obs.polarimeter.kind}, seeing "
+                f"{obs.atmosphere.seeing_fwhm_arcsec:g}\""))
+            atomic_write_bytes(tx.path(f"{stem}.png", "--stem"), _png_bytes(fig))
+        atomic_write_text(tx.path(f"{stem}.json", "--stem"),
+                          json.dumps(summary, indent=2, allow_nan=False,
+                                     default=_json_default))
+    return list(tx.files)
 
 
 def cmd_observe(args: argparse.Namespace) -> int:

@@ -1,0 +1,226 @@
+"""Earthshine: the sunlit Earth as a second, extended, unpolarized light source.
+
+Model: a spherical Earth (mean radius :data:`R_EARTH_KM`) reflecting sunlight as a Lambertian
+surface of albedo ``a`` (default 0.3, per band: :attr:`..optics.spectral.Band.earth_albedo`),
+unpolarized. A point P of the Earth with outward normal n_P has radiance
+``L = a · E☉ · max(0, n_P · ŝ) / π`` (ŝ: toward the Sun, the same for the satellite and the
+Earth: the Sun is distant); the terminator is where n_P · ŝ = 0 (the Sun direction of the epoch,
+:mod:`.sun`). All quantities here are **per unit solar irradiance** (E☉ = 1).
+
+Quadrature (:func:`earth_cap`): directions ω from the satellite over the Earth's disc, a cone of
+half-angle ρ = asin(R/r) about nadir (r: the satellite's geocentric distance). With
+u = cos θ (θ from nadir) the solid angle is dω = du dφ; the limb's square-root behaviour is
+removed by u = cos ρ + (1 − cos ρ) s², and the rule is Gauss–Legendre in s (``n_theta``) times
+the midpoint rule in φ (``n_phi``). Node j carries the weight ``W_j = L_j dω_j`` (sr, per unit
+solar irradiance), so the irradiance on a plate of normal n is ``Σ_j W_j max(0, n · ω_j)`` and
+the reflected Stokes of a face is ``Σ_j f(ω_j, k_v) max(0, n · ω_j) W_j`` (the full pBRDF).
+Error: the same sums with half the nodes per axis; their difference is reported
+(:attr:`EarthCap.coarse`).
+
+Frame: whatever frame ``nadir`` and ``k_sun`` are given in (the body frame in light curves);
+``directions`` come out in it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..errors import LeopolError
+
+#: Mean radius of the Earth (IUGG R1 = (2a + b)/3 of WGS84), km.
+R_EARTH_KM = 6371.0088
+#: Default Lambertian albedo of the Earth (about its Bond albedo).
+DEFAULT_ALBEDO = 0.3
+#: Default quadrature resolution (nodes in s = the radial variable, and in azimuth).
+DEFAULT_N_THETA = 24
+DEFAULT_N_PHI = 48
+
+
+def _unit(name: str, v: ArrayLike) -> NDArray[np.float64]:
+    a = np.asarray(v, dtype=float).reshape(-1)
+    if a.shape != (3,) or not np.all(np.isfinite(a)) or not np.linalg.norm(a) > 0:
+        raise LeopolError(f"{name} must be a finite non-zero 3-vector (got {v!r})")
+    return a / np.linalg.norm(a)
+
+
+def check_albedo(albedo: float) -> float:
+    """The Earth's albedo as a float in [0, 1], else LeopolError."""
+    try:
+        a = float(albedo)
+    except (TypeError, ValueError):
+        raise LeopolError(f"earthshine albedo must be a number in [0, 1] "
+                          f"(got {albedo!r})") from None
+    if not (math.isfinite(a) and 0.0 <= a <= 1.0):
+        raise LeopolError(f"earthshine albedo must be in [0, 1] (got {albedo})")
+    return a
+
+
+@dataclass(frozen=True)
+class EarthCap:
+    """The Earth's disc seen from a satellite as quadrature nodes (module docstring).
+
+    ``directions`` (J, 3): unit vectors from the satellite toward Earth points (input frame);
+    ``weights`` (J,): ``L dω`` per unit solar irradiance (sr·sr⁻¹ = dimensionless) — 0 on the
+    night side; ``albedo``; ``half_angle_rad`` ρ; ``distance_km`` r; ``coarse``: the same cap
+    with half the nodes per axis (for the error estimate; None for a coarse cap itself).
+    """
+
+    directions: NDArray[np.float64]
+    weights: NDArray[np.float64]
+    albedo: float
+    half_angle_rad: float
+    distance_km: float
+    coarse: EarthCap | None = None
+
+    @property
+    def lit(self) -> NDArray[np.bool_]:
+        """(J,) nodes on the sunlit side."""
+        return self.weights > 0
+
+    def irradiance(self, normals: ArrayLike) -> NDArray[np.float64]:
+        """Earthshine irradiance (per unit solar irradiance) on plates of unit ``normals``
+        (..., 3), no obstruction: Σ_j W_j max(0, n · ω_j)."""
+        n = np.asarray(normals, dtype=float)
+        return np.clip(n @ self.directions.T, 0.0, None) @ self.weights
+
+    def irradiance_error(self, normals: ArrayLike) -> NDArray[np.float64]:
+        """|fine − coarse| estimate of :meth:`irradiance`'s quadrature error."""
+        if self.coarse is None:
+            raise LeopolError("this cap has no coarse rule to estimate its error")
+        return np.abs(self.irradiance(normals) - self.coarse.irradiance(normals))
+
+    def describe(self) -> dict:
+        return {"model": "spherical Lambertian Earth, unpolarized", "albedo": self.albedo,
+                "radius_km": R_EARTH_KM, "distance_km": self.distance_km,
+                "half_angle_deg": math.degrees(self.half_angle_rad),
+                "nodes": int(len(self.weights)), "lit_nodes": int(np.count_nonzero(self.lit))}
+
+
+def _frame(z: NDArray) -> tuple[NDArray, NDArray]:
+    a = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = np.cross(a, z)
+    x /= np.linalg.norm(x)
+    return x, np.cross(z, x)
+
+
+def earth_cap(nadir: ArrayLike, distance_km: float, k_sun: ArrayLike | None,
+              albedo: float = DEFAULT_ALBEDO, *, n_theta: int = DEFAULT_N_THETA,
+              n_phi: int = DEFAULT_N_PHI, radius_km: float = R_EARTH_KM,
+              with_error: bool = True) -> EarthCap:
+    """The quadrature of the Earth's disc seen from a satellite (module docstring).
+
+    ``nadir`` (3,): from the satellite toward the Earth's centre; ``distance_km``: the
+    satellite's geocentric distance (> ``radius_km``); ``k_sun`` (3,): toward the Sun, or None
+    for a **uniformly lit** Earth (every point of radiance a/π per unit irradiance: the
+    closed-form view-factor case); ``albedo`` in [0, 1].
+    """
+    z = _unit("nadir", nadir)
+    s_hat = None if k_sun is None else _unit("k_sun", k_sun)
+    a = check_albedo(albedo)
+    r = float(distance_km)
+    if not (math.isfinite(r) and r > radius_km):
+        raise LeopolError(f"the satellite's geocentric distance must be > the Earth's radius "
+                          f"{radius_km:g} km (got {distance_km} km)")
+    for name, v in (("n_theta", n_theta), ("n_phi", n_phi)):
+        if int(v) != v or v < 2:
+            raise LeopolError(f"earthshine {name} must be a whole number >= 2 (got {v})")
+    rho = math.asin(radius_km / r)
+    c = math.cos(rho)
+    x, y = _frame(z)
+    sg, wg = np.polynomial.legendre.leggauss(int(n_theta))
+    s = 0.5 * (sg + 1.0)
+    ws = 0.5 * wg
+    u = c + (1.0 - c) * s * s
+    du = 2.0 * (1.0 - c) * s * ws
+    phi = (np.arange(int(n_phi)) + 0.5) * (2.0 * math.pi / n_phi)
+    dphi = 2.0 * math.pi / n_phi
+    sin_t = np.sqrt(np.clip(1.0 - u * u, 0.0, None))
+    d = (sin_t[:, None, None] * (np.cos(phi)[None, :, None] * x + np.sin(phi)[None, :, None] * y)
+         + u[:, None, None] * z).reshape(-1, 3)
+    w_omega = np.repeat(du * dphi, len(phi))
+    if s_hat is None:
+        radiance = np.full(len(d), a / math.pi)
+    else:
+        uu = np.repeat(u, len(phi))
+        # distance to the Earth point along d: t = r u − sqrt(R² − r² (1 − u²))
+        t = r * uu - np.sqrt(np.clip(radius_km ** 2 - r * r * (1.0 - uu * uu), 0.0, None))
+        n_p = (-r * z + t[:, None] * d) / radius_km  # Earth point from the centre, unit
+        radiance = a / math.pi * np.clip(n_p @ s_hat, 0.0, None)
+    coarse = None
+    if with_error:
+        coarse = earth_cap(z, r, s_hat, a, n_theta=max(2, n_theta // 2),
+                           n_phi=max(2, n_phi // 2), radius_km=radius_km, with_error=False)
+    return EarthCap(d, radiance * w_omega, a, rho, r, coarse)
+
+
+def view_factor_sphere(distance_ratio: float, tilt_rad: ArrayLike) -> NDArray[np.float64]:
+    """Closed-form view factor from a differential plate to a sphere: ``H = r/R`` (plate
+    distance from the centre over the radius, > 1), ``tilt_rad`` φ between the plate normal
+    and the direction to the centre. Fully visible (φ <= acos(1/H)): cos φ / H²; partly
+    (J. R. Howell, *A Catalog of Radiation Heat Transfer Configuration Factors*, factor B-?,
+    "plane element to sphere"): 1/2 − asin(√(H²−1)/(H sin φ))/π + [cos φ acos(−√(H²−1) cot φ)
+    − √(H²−1) √(1 − H² cos² φ)]/(π H²); 0 when the sphere is wholly behind the plate."""
+    h = float(distance_ratio)
+    phi = np.asarray(tilt_rad, dtype=float)
+    if not h > 1:
+        raise LeopolError(f"distance ratio r/R must be > 1 (got {distance_ratio})")
+    g = math.sqrt(h * h - 1.0)
+    full = phi <= math.acos(1.0 / h)
+    none = phi >= math.pi - math.acos(1.0 / h)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        sp = np.sin(phi)
+        part = (0.5 - np.arcsin(np.clip(g / (h * sp), -1, 1)) / math.pi
+                + (np.cos(phi) * np.arccos(np.clip(-g * np.cos(phi) / sp, -1, 1))
+                   - g * np.sqrt(np.clip(1.0 - h * h * np.cos(phi) ** 2, 0, None)))
+                / (math.pi * h * h))
+    return np.where(full, np.cos(phi) / h ** 2, np.where(none, 0.0, part))
+
+
+def share_upper_bound(earth_s0: float, sun_s0: float) -> float:
+    """Earthshine's share of the total S0, ``E/(E + S)`` (0 when both are 0)."""
+    tot = earth_s0 + sun_s0
+    return 0.0 if tot <= 0 else earth_s0 / tot
+
+
+def earthshine_stokes(cap: EarthCap, normals: ArrayLike, k_v: ArrayLike, n: ArrayLike,
+                      k: ArrayLike, sigma: ArrayLike, diffuse_albedo: ArrayLike, *,
+                      options=None, out_basis=None, max_pairs: int = 1 << 18
+                      ) -> NDArray[np.float64]:
+    """(F, 4) Stokes reflected toward ``k_v`` by F faces lit by the whole cap, no obstruction:
+    ``Σ_j f(ω_j, k_v) max(0, n_f · ω_j) W_j`` through the full pBRDF
+    (:func:`~..optics.pbrdf.pbrdf_stokes_unpolarized`), per unit solar irradiance (the same
+    units as the Sun's ``f cos θi``). ``normals`` (F, 3); ``k_v`` (3,) or (F, 3); ``n``, ``k``,
+    ``sigma``, ``diffuse_albedo`` (F,) per face; ``out_basis``: (x, y) of the camera, (3,) each
+    or (F, 3). Evaluated over (face, lit node) pairs in chunks of ``max_pairs``."""
+    from ..optics.pbrdf import PAPER_MODE, pbrdf_stokes_unpolarized
+
+    nrm = np.asarray(normals, dtype=float).reshape(-1, 3)
+    f_count = len(nrm)
+    kv = np.broadcast_to(np.asarray(k_v, dtype=float), (f_count, 3))
+    arrs = [np.broadcast_to(np.asarray(a, dtype=float), (f_count,))
+            for a in (n, k, sigma, diffuse_albedo)]
+    bx = by = None
+    if out_basis is not None:
+        bx = np.broadcast_to(np.asarray(out_basis[0], dtype=float), (f_count, 3))
+        by = np.broadcast_to(np.asarray(out_basis[1], dtype=float), (f_count, 3))
+    lit = np.flatnonzero(cap.weights > 0)
+    dirs, wts = cap.directions[lit], cap.weights[lit]
+    out = np.zeros((f_count, 4))
+    if not len(lit) or not f_count:
+        return out
+    cos = nrm @ dirs.T  # (F, J)
+    fi, ji = np.nonzero(cos > 0)
+    opts = PAPER_MODE if options is None else options
+    for a in range(0, len(fi), max_pairs):
+        f, j = fi[a:a + max_pairs], ji[a:a + max_pairs]
+        basis = None if bx is None else (bx[f], by[f])
+        s = pbrdf_stokes_unpolarized(dirs[j], kv[f], nrm[f], arrs[0][f], arrs[1][f],
+                                     arrs[2][f], diffuse_albedo=arrs[3][f], options=opts,
+                                     out_basis=basis)
+        s *= (cos[f, j] * wts[j])[:, None]
+        np.add.at(out, f, s)
+    return out

@@ -1,0 +1,126 @@
+"""Earthshine (issue 13 item 2): the cap quadrature against the closed-form view factor of a
+uniformly lit sphere, the terminator case against an independent surface integration, and the
+pBRDF contribution against a direct sum."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from leopol_addon.errors import LeopolError
+from leopol_addon.optics.pbrdf import PBRDFOptions, pbrdf_stokes_unpolarized
+from leopol_addon.orbit.earthshine import (
+    R_EARTH_KM,
+    earth_cap,
+    earthshine_stokes,
+    view_factor_sphere,
+)
+
+TILTS_DEG = (0.0, 15.0, 30.0, 45.0, 60.0, 75.0, 90.0, 105.0, 120.0, 135.0, 150.0)
+
+
+def _plate(tilt_deg: float, azimuth_deg: float = 0.0) -> np.ndarray:
+    """Plate normal tilted by ``tilt`` from nadir (−Z) toward azimuth ``azimuth``."""
+    t, a = math.radians(tilt_deg), math.radians(azimuth_deg)
+    return np.array([math.sin(t) * math.cos(a), math.sin(t) * math.sin(a), -math.cos(t)])
+
+
+@pytest.mark.parametrize("altitude_km", [400.0, 800.0, 5000.0])
+def test_uniform_sphere_matches_closed_form_view_factor(altitude_km):
+    """E = a · F(H, φ) for a uniformly lit Lambertian sphere, to 1e-4 relative (1e-7 absolute
+    where F is nearly 0), plates tilted 0–150°."""
+    r = R_EARTH_KM + altitude_km
+    cap = earth_cap([0.0, 0.0, -1.0], r, None, 1.0, n_theta=128, n_phi=256)
+    for tilt in TILTS_DEG:
+        got = float(cap.irradiance(_plate(tilt, 37.0)))
+        want = float(view_factor_sphere(r / R_EARTH_KM, math.radians(tilt)))
+        assert abs(got - want) <= max(1e-4 * want, 1e-7), (tilt, got, want)
+
+
+def test_albedo_scales_and_error_estimate_bounds_error():
+    r = R_EARTH_KM + 500.0
+    cap = earth_cap([0.0, 0.0, -1.0], r, None, 0.3)
+    for tilt in (0.0, 60.0, 90.0):
+        n = _plate(tilt)
+        want = 0.3 * float(view_factor_sphere(r / R_EARTH_KM, math.radians(tilt)))
+        got = float(cap.irradiance(n))
+        assert abs(got - want) <= 2.0 * float(cap.irradiance_error(n)) + 1e-12
+
+
+def _surface_integral(r_km, k_sun, normals, albedo, n=1200):
+    """Independent: midpoint rule over the Earth's surface (angle α from the sub-satellite
+    point, azimuth ψ) of L cos θ_P cos θ_plate / d² dA over the visible cap."""
+    R = R_EARTH_KM
+    amax = math.acos(R / r_km)
+    a = (np.arange(n) + 0.5) * amax / n
+    p = (np.arange(2 * n) + 0.5) * math.pi / n
+    A, P = np.meshgrid(a, p, indexing="ij")
+    n_p = np.stack([np.sin(A) * np.cos(P), np.sin(A) * np.sin(P), np.cos(A)], -1)  # +Z up
+    sat = np.array([0.0, 0.0, r_km])
+    v = sat - R * n_p
+    d = np.linalg.norm(v, axis=-1)
+    cos_p = np.einsum("ijk,ijk->ij", n_p, v) / d
+    omega = -v / d[..., None]  # from the satellite toward the point
+    L = albedo / math.pi * np.clip(n_p @ k_sun, 0.0, None)
+    dA = R * R * np.sin(A) * (amax / n) * (math.pi / n)
+    g = (L * cos_p * dA / (d * d)).reshape(-1)  # km² / km²
+    om = omega.reshape(-1, 3)
+    return [float(g @ np.clip(om @ nrm, 0.0, None)) for nrm in normals]
+
+
+@pytest.mark.parametrize("sun_angle_deg", [0.0, 60.0, 90.0, 110.0, 150.0])
+def test_terminator_matches_independent_surface_integration(sun_angle_deg):
+    """Sunlit cap with the terminator (Sun at ``sun_angle`` from the zenith of the
+    sub-satellite point) vs a surface integral over the Earth in other coordinates."""
+    r = R_EARTH_KM + 600.0
+    s = math.radians(sun_angle_deg)
+    k_sun = np.array([math.sin(s), 0.0, math.cos(s)])
+    cap = earth_cap([0.0, 0.0, -1.0], r, k_sun, 0.3, n_theta=96, n_phi=192)
+    plates = [_plate(t, a) for t, a in ((0.0, 0.0), (45.0, 0.0), (80.0, 180.0), (100.0, 90.0))]
+    for tilt, nrm, want in zip((0, 45, 80, 100), plates,
+                               _surface_integral(r, k_sun, plates, 0.3), strict=True):
+        got = float(cap.irradiance(nrm))
+        assert abs(got - want) <= 2e-4 * max(want, 1e-3), (sun_angle_deg, tilt, got, want)
+
+
+def test_night_side_gives_nothing():
+    cap = earth_cap([0.0, 0.0, -1.0], R_EARTH_KM + 500.0, [0.0, 0.0, -1.0])
+    assert float(cap.irradiance(_plate(0.0))) == 0.0
+
+
+def test_pbrdf_contribution_equals_direct_sum():
+    """earthshine_stokes = Σ_j f(ω_j) cos θ_j W_j evaluated node by node."""
+    cap = earth_cap([0.0, 0.0, -1.0], R_EARTH_KM + 500.0, [0.6, 0.0, 0.8], 0.3,
+                    n_theta=8, n_phi=16)
+    nrm = np.array([_plate(20.0, 10.0), _plate(70.0, 200.0)])
+    kv = np.array([0.3, 0.1, -0.95]) / np.linalg.norm([0.3, 0.1, -0.95])
+    opts = PBRDFOptions(shadowing="smith", diffuse=True)
+    got = earthshine_stokes(cap, nrm, kv, 1.2, 6.0, 0.2, 0.1, options=opts, max_pairs=7)
+    for f in range(2):
+        want = np.zeros(4)
+        for d, w in zip(cap.directions, cap.weights, strict=True):
+            c = float(nrm[f] @ d)
+            if c > 0 and w > 0 and float(nrm[f] @ kv) > 0:
+                want += pbrdf_stokes_unpolarized(d, kv, nrm[f], 1.2, 6.0, 0.2,
+                                                 diffuse_albedo=0.1, options=opts) * c * w
+        assert np.allclose(got[f], want, rtol=1e-12, atol=1e-18)
+    # a white Lambertian face (diffuse only) reflects E/π
+    lam = earthshine_stokes(cap, nrm, kv, 1.0, 0.0, 0.2, 1.0,
+                            options=PBRDFOptions(diffuse=True))
+    # n = 1, k = 0: no Fresnel reflection, so only the diffuse ρ/π · E remains
+    assert np.allclose(lam[:, 0], cap.irradiance(nrm) / math.pi, rtol=1e-12)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"albedo": 1.2}, "albedo must be in"),
+    ({"albedo": -0.1}, "albedo must be in"),
+    ({"distance_km": 6000.0}, "geocentric distance"),
+    ({"n_theta": 1}, "n_theta"),
+])
+def test_bad_input(kwargs, match):
+    args = {"nadir": [0, 0, -1], "distance_km": R_EARTH_KM + 500.0, "k_sun": [0, 0, 1]}
+    args.update(kwargs)
+    with pytest.raises(LeopolError, match=match):
+        earth_cap(**args)

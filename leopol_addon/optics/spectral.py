@@ -16,8 +16,9 @@ face is linear in the facet's Fresnel terms ``(Rs ± Rp)/2`` at its local angle 
 average is exact once those are averaged. :func:`choose_wavelengths` picks the fewest
 wavelengths (equal-weight bins of w, one node at each bin's weighted mean wavelength) for which
 the bins reproduce the 1 nm band averages of ``(Rs + Rp)/2`` (relative) and the ratio
-``⟨Rs − Rp⟩/⟨Rs + Rp⟩`` (absolute: the specular DOP) within ``tolerance`` for every material and every
-β given — one wavelength where one suffices — and reports the choice (:class:`SpectralSampling`).
+``⟨Rs − Rp⟩/⟨Rs + Rp⟩`` (absolute: the specular DOP) within ``tolerance`` for every material
+and every β given — one wavelength where one suffices — and reports the choice
+(:class:`SpectralSampling`).
 
 Built-in bands (``data/bands/*.csv``, README there): Johnson–Cousins U, B, V, R, I (Bessell
 1990) and a generic CMOS ``clear`` band (a model). A user band: :func:`load_band_file` (same
@@ -82,7 +83,8 @@ class SolarSpectrum:
 
     def total(self) -> float:
         """∫ F dλ over the table (W m⁻², trapezoid)."""
-        return float(np.trapz(self.irradiance, self.wavelength_nm))
+        w, f = self.wavelength_nm, self.irradiance
+        return float(np.sum(0.5 * (f[1:] + f[:-1]) * np.diff(w)))
 
 
 @functools.cache

@@ -59,7 +59,9 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..errors import LeopolError
 from ..optics.pbrdf import PAPER_MODE, PBRDFOptions, pbrdf_stokes_unpolarized
+from ..optics.spectral import Band, SpectralSampling, get_band
 from ..orbit.placement import camera_rotation
+from . import sources
 from .camera import Camera
 from .image import StokesImage
 from .lights import DirectionalLight
@@ -146,7 +148,14 @@ class LightCurveOptions:
     adaptive supersampling (grid); ``max_face_samples``: cap per face (faces); ``seed``: of
     the jittered face samples (faces; per epoch ``[seed, i]``, so runs repeat exactly; None:
     stratum centroids, no jitter); ``shadows``,
-    ``pbrdf``, ``backend``: as :class:`~.render.RenderOptions` (evaluation is per face)."""
+    ``pbrdf``, ``backend``: as :class:`~.render.RenderOptions` (evaluation is per face).
+    Light (:mod:`.sources`): ``band`` (a :class:`~..optics.spectral.Band` or its name; None:
+    the materials' constants as given, one wavelength), ``spectral_tolerance`` and
+    ``wavelengths`` (override) of the automatic wavelength count; ``earthshine``: "off",
+    "on" or "auto" (skipped in an epoch where its share of S0, unshadowed — an upper bound —
+    is below ``earthshine_tolerance``); ``earthshine_albedo`` (None: the band's, else 0.3),
+    ``earthshine_nodes`` (n_theta, n_phi) of the cap quadrature, ``earthshine_rays``: shadow
+    rays toward the Earth per visible face sample (faces method only)."""
 
     method: str = "faces"
     pixels_across: int = 128
@@ -158,8 +167,17 @@ class LightCurveOptions:
     shadows: bool = True
     pbrdf: PBRDFOptions = PAPER_MODE
     backend: str = "auto"
+    band: str | Band | None = None
+    spectral_tolerance: float = 1e-3
+    wavelengths: int | None = None
+    earthshine: str = "off"
+    earthshine_tolerance: float = 1e-3
+    earthshine_albedo: float | None = None
+    earthshine_nodes: tuple[int, int] = (24, 48)
+    earthshine_rays: int = 4
 
     def __post_init__(self) -> None:
+        sources.check_source_options(self)
         if self.method not in ("faces", "grid"):
             raise LeopolError(f"method must be 'faces' or 'grid' (got {self.method!r})")
         if int(self.max_face_samples) != self.max_face_samples or self.max_face_samples < 1:
@@ -176,7 +194,9 @@ class LightCurveOptions:
 
     def render_options(self) -> RenderOptions:
         return RenderOptions(samples=self.samples, adaptive=self.adaptive, fidelity="per_face",
-                             shadows=self.shadows, pbrdf=self.pbrdf, backend=self.backend)
+                             shadows=self.shadows, pbrdf=self.pbrdf, backend=self.backend,
+                             band=self.band, wavelengths=self.wavelengths,
+                             spectral_tolerance=self.spectral_tolerance)
 
 
 @dataclass
@@ -188,7 +208,13 @@ class LightCurve:
     (NaN where S0 = 0). ``projected_area_m2``: the target's visible projected area (module
     docstring, per method); ``lit_area_m2``: the part that is also lit (and faces the Sun).
     ``pixel_size_m`` (N,): the footprint p; ``rays`` (N,): rays cast per epoch (view/primary +
-    shadow). ``info``: method, backend, options, timing.
+    shadow). ``info``: method, backend, options, timing (``info["band"]``,
+    ``info["earthshine"]``: the choices made).
+    With earthshine: ``S`` is the total, ``S_earth`` (N, 4) the Earth's part (per unit solar
+    irradiance, like S; ``S - S_earth`` is the Sun's), ``earth_error`` (N,) its estimated
+    S0 error (quadrature + shadow-ray sampling), ``earth_skipped`` (N,) epochs where the
+    automatic choice left it out. ``range_km``, ``elevation_deg`` (N,), when given, add the
+    magnitude columns (:meth:`magnitude_columns`).
     """
 
     S: NDArray[np.float64]
@@ -200,6 +226,11 @@ class LightCurve:
     pixel_size_m: NDArray[np.float64]
     rays: NDArray[np.int64]
     info: dict[str, Any] = field(default_factory=dict)
+    S_earth: NDArray[np.float64] | None = None
+    earth_error: NDArray[np.float64] | None = None
+    earth_skipped: NDArray[np.bool_] | None = None
+    range_km: NDArray[np.float64] | None = None
+    elevation_deg: NDArray[np.float64] | None = None
 
     def __len__(self) -> int:
         return len(self.S)
@@ -219,9 +250,13 @@ class LightCurve:
                     "seconds_render"):
             if key in info:
                 info[key] = sum(p.info.get(key, 0) for p in parts)
+        extra = {}
+        for f in ("S_earth", "earth_error", "earth_skipped", "range_km", "elevation_deg"):
+            if all(getattr(p, f) is not None for p in parts):
+                extra[f] = np.concatenate([getattr(p, f) for p in parts])
         return cls(*(np.concatenate([getattr(p, f) for p in parts]) for f in (
             "S", "dop", "aop_deg", "sunlit_fraction", "projected_area_m2", "lit_area_m2",
-            "pixel_size_m", "rays")), info=info)
+            "pixel_size_m", "rays")), info=info, **extra)
 
     def columns(self) -> dict[str, NDArray]:
         """Named per-epoch columns (for CSV): S0..S3 in m² sr⁻¹, dop, aop_deg, areas, rays."""
@@ -231,7 +266,12 @@ class LightCurve:
             "sunlit_fraction": self.sunlit_fraction,
             "projected_area_m2": self.projected_area_m2, "lit_area_m2": self.lit_area_m2,
             "pixel_size_m": self.pixel_size_m, "rays": self.rays,
+            **sources.source_columns(self),
         }
+
+    def magnitude_columns(self) -> dict[str, NDArray]:
+        """Band magnitudes per epoch (:func:`.sources.magnitude_columns`; needs range_km)."""
+        return sources.magnitude_columns(self)
 
 
 def _as_vectors(name: str, a: ArrayLike, n: int | None) -> NDArray[np.float64]:
@@ -278,9 +318,12 @@ def triangle_samples(k: int, rng: np.random.Generator | None = None, count: int 
 
 def _faces_epoch(scene: SceneGeometry, caster: RayCaster, ks: NDArray, kv: NDArray,
                  rot: NDArray, pixel: float, radius: float, opt: LightCurveOptions,
-                 rng: np.random.Generator | None) -> tuple[NDArray, float, float, int]:
+                 rng: np.random.Generator | None, spectral: SpectralSampling | None = None,
+                 earth: sources.EarthEpoch | None = None
+                 ) -> tuple[NDArray, float, float, int]:
     """Integrated Stokes (4,), visible projected area, lit-and-visible projected area (m²) and
-    rays of one epoch by face sampling (module docstring)."""
+    rays of one epoch by face sampling (module docstring). ``spectral``: band-integrate;
+    ``earth``: also integrate earthshine into it (:func:`.sources.earthshine_faces`)."""
     normals = scene.face_normals
     areas = scene.face_areas
     cos_r = normals @ kv
@@ -322,19 +365,29 @@ def _faces_epoch(scene: SceneGeometry, caster: RayCaster, ks: NDArray, kv: NDArr
     proj_area = areas * np.clip(cos_r, 0.0, None)
     visible_area = float(np.nansum((proj_area * f_seen)[front]))
     good = np.flatnonzero(np.nan_to_num(f_lit) > 0)
-    if not len(good):
-        return np.zeros(4), visible_area, 0.0, rays
-    weight = proj_area[good] * f_lit[good]
     mats = scene.materials
-    mi = scene.material_index[good]
-    table = np.array([[o.n, o.k, o.sigma, o.diffuse_albedo] for o in mats], dtype=float)[mi]
-    x_cam, y_cam = np.broadcast_to(rot[:, 0], (len(good), 3)), \
-        np.broadcast_to(rot[:, 1], (len(good), 3))
-    st = pbrdf_stokes_unpolarized(
-        np.broadcast_to(ks, (len(good), 3)), np.broadcast_to(kv, (len(good), 3)),
-        normals[good], table[:, 0], table[:, 1], table[:, 2], diffuse_albedo=table[:, 3],
-        options=opt.pbrdf, out_basis=(x_cam, y_cam))
-    total = (st * (cos_i[good] * weight)[:, None]).sum(axis=0)
+    table = np.array([[o.n, o.k, o.sigma, o.diffuse_albedo] for o in mats], dtype=float)
+    total = np.zeros(4)
+    weight = np.zeros(0)
+    if len(good):
+        weight = proj_area[good] * f_lit[good]
+        mi = scene.material_index[good]
+        x_cam, y_cam = np.broadcast_to(rot[:, 0], (len(good), 3)), \
+            np.broadcast_to(rot[:, 1], (len(good), 3))
+
+        def sun(n_m: NDArray, k_m: NDArray) -> NDArray:
+            return pbrdf_stokes_unpolarized(
+                np.broadcast_to(ks, (len(good), 3)), np.broadcast_to(kv, (len(good), 3)),
+                normals[good], n_m[mi], k_m[mi], table[mi, 2],
+                diffuse_albedo=table[mi, 3], options=opt.pbrdf, out_basis=(x_cam, y_cam))
+
+        st = sun(table[:, 0], table[:, 1]) if spectral is None else spectral.integrate(sun)
+        total = (st * (cos_i[good] * weight)[:, None]).sum(axis=0)
+    if earth is not None:
+        seen_faces = np.flatnonzero(np.nan_to_num(f_seen) > 0)
+        rays += sources.earthshine_faces(
+            earth, scene, caster, seen_faces, proj_area[seen_faces] * f_seen[seen_faces],
+            points, face, seen, kv, rot, table, opt, spectral, total, rng)
     return total, visible_area, float(weight.sum()), rays
 
 
@@ -343,7 +396,10 @@ def light_curve(geometry: SceneGeometry | ArticulatedGeometry, k_s: ArrayLike, k
                 hinge_angles: ArrayLike | None = None, options: LightCurveOptions | None = None,
                 progress: Callable[[int, int, str], None] | None = None,
                 on_image: Callable[[int, StokesImage], None] | None = None,
-                camera_rotations: ArrayLike | None = None, first_epoch: int = 0) -> LightCurve:
+                camera_rotations: ArrayLike | None = None, first_epoch: int = 0,
+                nadir: ArrayLike | None = None, distance_km: ArrayLike | None = None,
+                range_km: ArrayLike | None = None, elevation_deg: ArrayLike | None = None
+                ) -> LightCurve:
     """Integrated Stokes light curve of ``geometry`` (body frame, metres) over N epochs.
 
     ``k_s``, ``k_v`` (N, 3): body-frame unit vectors toward the Sun and the observer. ``up``
@@ -354,7 +410,11 @@ def light_curve(geometry: SceneGeometry | ArticulatedGeometry, k_s: ArrayLike, k
     each epoch; ``on_image(i, image)`` receives each epoch's integration-grid image (its S
     scaled by the sunlit fraction) — e.g. to write EXRs. ``first_epoch``: index of the first
     epoch in a longer curve computed piecewise (it seeds the jittered samples, so pieces
-    reproduce the whole). Returns a :class:`LightCurve`.
+    reproduce the whole). Earthshine (``options.earthshine`` not "off") needs ``nadir``
+    (N, 3): body-frame unit vectors toward the Earth's centre, and ``distance_km`` (N,): the
+    satellite's geocentric distance (:func:`.sources.earth_geometry` from a pass).
+    ``range_km``, ``elevation_deg`` (N,): the observer's range and the target's elevation, for
+    the magnitude columns. Returns a :class:`LightCurve`.
     """
     opt = options or LightCurveOptions()
     if not isinstance(opt, LightCurveOptions):
@@ -386,6 +446,14 @@ def light_curve(geometry: SceneGeometry | ArticulatedGeometry, k_s: ArrayLike, k
     else:
         angles = np.asarray(hinge_angles, dtype=float).reshape(n, h)
     render_opt = opt.render_options()
+    earth_geo = sources.check_earth_inputs(opt, n, nadir, distance_km)
+    extra = sources.check_observer_inputs(n, range_km, elevation_deg)
+    band = None if opt.band is None else get_band(opt.band)
+    spectral: SpectralSampling | None = None
+    S_earth = np.zeros((n, 4)) if earth_geo is not None else None
+    earth_err = np.zeros(n) if earth_geo is not None else None
+    earth_skip = np.zeros(n, bool) if earth_geo is not None else None
+    earth_log: list[sources.EarthEpoch] = []
 
     S = np.zeros((n, 4))
     proj = np.zeros(n)
@@ -415,6 +483,8 @@ def light_curve(geometry: SceneGeometry | ArticulatedGeometry, k_s: ArrayLike, k
             if not radius > 0:
                 raise LeopolError("the target has zero size")
             backend = caster.name
+            if band is not None:
+                spectral = sources.sampling_for(band, scene.materials, ks, kv, opt)
         rot = rots[i] if rots is not None else camera_rotation(kv[i], ups[i])[0]
         scale = 2.0 * radius * (1.0 + opt.margin)
         t0 = time.perf_counter()
@@ -436,9 +506,16 @@ def light_curve(geometry: SceneGeometry | ArticulatedGeometry, k_s: ArrayLike, k
         else:
             rng = None if opt.seed is None else np.random.default_rng([opt.seed,
                                                                         first_epoch + i])
+            earth = None
+            if earth_geo is not None:
+                earth = sources.EarthEpoch.make(earth_geo, i, ks[i], band, opt, lit[i])
+                earth_log.append(earth)
             s_i, proj[i], lit_area[i], rays[i] = _faces_epoch(
-                scene, caster, ks[i], kv[i], rot, pix[i], radius, opt, rng)
+                scene, caster, ks[i], kv[i], rot, pix[i], radius, opt, rng, spectral, earth)
             S[i] = s_i * lit[i]
+            if earth is not None:
+                S_earth[i], earth_err[i], earth_skip[i] = earth.S, earth.error, earth.skipped
+                S[i] += earth.S
             if image is not None:  # the EXR's image was rendered on top
                 rays[i] += image.stats.rays_total
         timing["render"] += time.perf_counter() - t0
@@ -467,5 +544,10 @@ def light_curve(geometry: SceneGeometry | ArticulatedGeometry, k_s: ArrayLike, k
         "rays_total": int(rays.sum()), "seconds": time.perf_counter() - start,
         "seconds_build": timing["build"], "seconds_render": timing["render"],
     }
-    return LightCurve(S, dop, aop, lit, proj, lit_area, pix, rays, info)
+    if spectral is not None:
+        info["band"] = spectral.describe()
+    if earth_geo is not None:
+        info["earthshine"] = sources.earth_summary(earth_log, opt)
+    return LightCurve(S, dop, aop, lit, proj, lit_area, pix, rays, info, S_earth, earth_err,
+                      earth_skip, *extra)
 

@@ -44,7 +44,14 @@ class RenderOptions:
     chunk_rays: rays per batch (bounds the memory in flight);
     threads: batches run in this many threads (1 or 2) when the caster releases the GIL
         (Embree); 1 by default (a second thread did not pay end to end where it was
-        measured, a shared 2-core machine).
+        measured, a shared 2-core machine);
+    band: a :class:`~..optics.spectral.Band` or its name (V, B, R, I, U, clear, or a band CSV
+        path): band-integrated Stokes, each face's Stokes integrated over the band's
+        wavelengths once (:mod:`.sources`); None (default): one wavelength, the scene's
+        constants as given;
+    wavelengths: override the automatic wavelength count (None: automatic);
+    spectral_tolerance: largest relative error of the band-averaged Fresnel terms that the
+        automatic count allows.
     """
 
     samples: int = 2
@@ -58,6 +65,9 @@ class RenderOptions:
     memory_limit_mb: float | None = None
     chunk_rays: int = 1 << 16
     threads: int = 1
+    band: Any = None
+    wavelengths: int | None = None
+    spectral_tolerance: float = 1e-3
 
     def __post_init__(self) -> None:
         if int(self.samples) != self.samples or self.samples < 1:
@@ -86,10 +96,21 @@ class RenderOptions:
                               f"{self.chunk_rays})")
         if self.threads not in (1, 2):
             raise LeopolError(f"threads must be 1 or 2 (got {self.threads})")
+        if self.band is not None:
+            from ..optics.spectral import get_band
+            get_band(self.band)
+        if self.wavelengths is not None and (int(self.wavelengths) != self.wavelengths
+                                             or self.wavelengths < 1):
+            raise LeopolError(f"wavelengths must be a whole number >= 1 or None (auto) "
+                              f"(got {self.wavelengths})")
+        if not (math.isfinite(self.spectral_tolerance) and self.spectral_tolerance > 0):
+            raise LeopolError(f"spectral_tolerance must be > 0 (got {self.spectral_tolerance})")
 
     def to_dict(self) -> dict[str, Any]:
         """Flat JSON-able form (the pBRDF options as ``shadowing`` and ``diffuse``)."""
         d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "pbrdf"}
+        if self.band is not None and not isinstance(self.band, str):
+            d["band"] = self.band.name
         d["shadowing"] = self.pbrdf.shadowing
         d["diffuse"] = self.pbrdf.diffuse
         return d

@@ -62,6 +62,8 @@ class RenderRecord:
     ``refined_pixels`` (adaptive pass), ``faces_evaluated`` (per-face table rows).
     ``caster``: the backend that ran; ``threads``: 1 or 2; ``timings``: seconds per stage
     (:data:`STAGES`); ``wall_seconds``: the whole render; ``files``: written outputs.
+    ``spectral``: with a band, its :meth:`~..optics.spectral.SpectralSampling.describe`
+    (band, wavelengths and weights, the automatic choice); None for one wavelength.
     """
 
     width: int
@@ -85,6 +87,7 @@ class RenderRecord:
     timings: dict[str, float] = field(default_factory=lambda: dict.fromkeys(STAGES, 0.0))
     wall_seconds: float = 0.0
     files: list[str] = field(default_factory=list)
+    spectral: dict[str, Any] | None = None
 
     @property
     def rays_total(self) -> int:
@@ -134,6 +137,11 @@ class RenderRecord:
             "files": list(self.files),
         }
         d.update({f"option_{k}": v for k, v in self.options.to_dict().items()})
+        if self.spectral is not None:
+            d.update(band=self.spectral["band"], wavelengths=self.spectral["wavelengths"],
+                     wavelength_nm=self.spectral["wavelength_nm"],
+                     spectral_weights=self.spectral["weights"],
+                     spectral_choice=self.spectral["choice"])
         d.update({f"seconds_{k}": v for k, v in self.timings.items()})
         # The keys earlier EXR headers carried (readers of older files use them).
         d.update(samples_per_pixel_side=self.options.samples, adaptive=self.options.adaptive,

@@ -39,6 +39,7 @@ from numpy.typing import NDArray
 from .. import __version__
 from ..errors import LeopolError
 from ..optics.pbrdf import PBRDFOptions, pbrdf_stokes_unpolarized
+from ..optics.spectral import SpectralSampling
 from .adaptive import refine_mask
 from .camera import Camera
 from .coverage import TILE, Coverage, coverage
@@ -53,6 +54,7 @@ from .scene import SceneGeometry
 from .schedule import run_batches
 from .shade_face import FaceShader
 from .shade_sample import SampleShader, hit_points
+from .sources import render_sampling
 from .tables import SceneTables
 
 __all__ = ["RenderOptions", "RenderRecord", "RenderStats", "STAGES", "TILE",
@@ -158,7 +160,8 @@ class Stages:
 
     def __init__(self, tables: SceneTables, camera: Camera,
                  light: DirectionalLight | PointLight, opt: RenderOptions, caster: RayCaster,
-                 fidelity: str, clock: StageClock) -> None:
+                 fidelity: str, clock: StageClock,
+                 spectral: SpectralSampling | None = None) -> None:
         self.tables, self.light, self.opt, self.caster = tables, light, opt, caster
         self.clock = clock
         self.raygen = RayGenerator(camera, tables, caster.origin)
@@ -166,10 +169,11 @@ class Stages:
         self.sample: SampleShader | None = None
         self._plane: NDArray | None = None
         if fidelity == "per_face":
-            self.face = FaceShader(tables, camera, light, opt.pbrdf)
+            self.face = FaceShader(tables, camera, light, opt.pbrdf, spectral)
         else:
             self.sample = SampleShader(tables, camera, light, opt.pbrdf, caster.origin,
-                                       opt.shadows, opt.smooth_shading, self.occluded)
+                                       opt.shadows, opt.smooth_shading, self.occluded,
+                                       spectral)
 
     def occluded(self, points: NDArray, k_s: NDArray, t_max: NDArray | float
                  ) -> NDArray[np.bool_]:
@@ -345,7 +349,9 @@ def render_stokes(scene: SceneGeometry, camera: Camera, light: DirectionalLight 
         (tuple(tables.lo.tolist()), tuple(tables.hi.tolist())), opt, caster.name,
         choice.fidelity, choice.reason, math.degrees(choice.k_s_spread),
         math.degrees(choice.k_v_spread), window=cov.window, threads=threads)
-    stages = Stages(tables, camera, light, opt, caster, choice.fidelity, clock)
+    spectral = render_sampling(opt, scene, camera, light, choice.fidelity)
+    record.spectral = None if spectral is None else spectral.describe()
+    stages = Stages(tables, camera, light, opt, caster, choice.fidelity, clock, spectral)
     fb = Framebuffer(camera.height, camera.width)
     n = opt.samples
     adaptive = opt.adaptive and n > 1
@@ -360,6 +366,8 @@ def render_stokes(scene: SceneGeometry, camera: Camera, light: DirectionalLight 
     record.faces_evaluated = stages.face.evaluated if stages.face is not None else 0
     with clock.stage("output"):
         image = fb.image(_metadata(scene, camera, light, opt), record)
+        if record.spectral is not None:
+            image.metadata["band"] = record.spectral
     record.timings = dict(clock.seconds)
     record.wall_seconds = time.perf_counter() - start
     image.metadata["render"] = record.to_dict()

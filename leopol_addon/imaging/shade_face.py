@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..optics.pbrdf import PBRDFOptions, pbrdf_stokes_unpolarized
+from ..optics.spectral import SpectralSampling
 from .camera import Camera
 from .lights import DirectionalLight, PointLight
 from .tables import SceneTables
@@ -31,8 +32,10 @@ class FaceShader:
     """
 
     def __init__(self, tables: SceneTables, camera: Camera,
-                 light: DirectionalLight | PointLight, pbrdf: PBRDFOptions) -> None:
+                 light: DirectionalLight | PointLight, pbrdf: PBRDFOptions,
+                 spectral: SpectralSampling | None = None) -> None:
         self.tables, self.camera, self.light, self.pbrdf = tables, camera, light, pbrdf
+        self.spectral = spectral  # band integration: each row integrated over λ once
         scene = tables.scene
         if camera.is_orthographic and light.is_distant:
             g = tables.groups
@@ -75,8 +78,13 @@ class FaceShader:
         mi = self.material[rows]
         t = self.tables
         k_v = self.k_v[rows]
-        s = pbrdf_stokes_unpolarized(
-            self.k_s[rows], k_v, self.normals[rows], t.mat_n[mi], t.mat_k[mi], t.mat_sigma[mi],
-            diffuse_albedo=t.mat_rho[mi], options=self.pbrdf,
-            out_basis=self.camera.stokes_basis(k_v))
+        basis = self.camera.stokes_basis(k_v)
+
+        def stokes(n: NDArray, k: NDArray) -> NDArray:
+            return pbrdf_stokes_unpolarized(
+                self.k_s[rows], k_v, self.normals[rows], n[mi], k[mi], t.mat_sigma[mi],
+                diffuse_albedo=t.mat_rho[mi], options=self.pbrdf, out_basis=basis)
+
+        s = (stokes(t.mat_n, t.mat_k) if self.spectral is None
+             else self.spectral.integrate(stokes))
         self.table[rows] = s * (self.cos_i[rows] * self.irradiance[rows])[:, None]

@@ -14,6 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..optics.pbrdf import PBRDFOptions, pbrdf_stokes_unpolarized
+from ..optics.spectral import SpectralSampling
 from .camera import Camera
 from .lights import DirectionalLight, PointLight
 from .tables import SceneTables
@@ -33,8 +34,10 @@ class SampleShader:
     def __init__(self, tables: SceneTables, camera: Camera,
                  light: DirectionalLight | PointLight, pbrdf: PBRDFOptions, origin: NDArray,
                  shadows: bool, smooth: bool,
-                 occluded: Callable[[NDArray, NDArray, NDArray | float], NDArray]) -> None:
+                 occluded: Callable[[NDArray, NDArray, NDArray | float], NDArray],
+                 spectral: SpectralSampling | None = None) -> None:
         self.tables, self.camera, self.light, self.pbrdf = tables, camera, light, pbrdf
+        self.spectral = spectral  # band integration: each sample integrated over λ once
         self.origin, self.shadows, self.smooth, self.occluded = origin, shadows, smooth, occluded
 
     def shade(self, o: NDArray, d: NDArray, tri: NDArray, t: NDArray
@@ -66,10 +69,15 @@ class SampleShader:
                 # decided visibility above.
                 shade_n = self._smooth_normals(st, p[sel])
                 cos_shade = np.maximum(np.einsum("ij,ij->i", shade_n, ks[sel]), 0.0)
-            s = pbrdf_stokes_unpolarized(
-                ks[sel], kv[sel], shade_n, tab.mat_n[mi], tab.mat_k[mi], tab.mat_sigma[mi],
-                diffuse_albedo=tab.mat_rho[mi], options=self.pbrdf,
-                out_basis=self.camera.stokes_basis(kv[sel]))
+            basis = self.camera.stokes_basis(kv[sel])
+
+            def stokes(n: NDArray, k: NDArray) -> NDArray:
+                return pbrdf_stokes_unpolarized(
+                    ks[sel], kv[sel], shade_n, n[mi], k[mi], tab.mat_sigma[mi],
+                    diffuse_albedo=tab.mat_rho[mi], options=self.pbrdf, out_basis=basis)
+
+            s = (stokes(tab.mat_n, tab.mat_k) if self.spectral is None
+                 else self.spectral.integrate(stokes))
             values[hidx[sel]] = s * (cos_shade * e[sel])[:, None]
         lit = np.zeros(len(tri), bool)
         lit[hidx[sel]] = True

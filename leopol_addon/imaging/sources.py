@@ -1,0 +1,327 @@
+"""The light a light curve integrates: the band (spectral sampling), earthshine, magnitudes.
+
+* **Band** (:mod:`..optics.spectral`): the scene's materials are matched to the library by name
+  (a :class:`~..optics.spec.SurfaceOptics` named like a library material takes that material's
+  n, k(λ); any other keeps its constant n, k, reported); the wavelengths are chosen once per
+  scene from the Fresnel terms at the curve's β (and, with earthshine, at all β) and every
+  face's Stokes vector is integrated over them once.
+* **Earthshine** (:mod:`..orbit.earthshine`): per epoch, the cap quadrature in the body frame;
+  per face the unobstructed earthshine Stokes through the full pBRDF, times the face's visible
+  fraction (the same face samples as the Sun's); self-shadowing toward the Earth from
+  ``earthshine_rays`` rays per visible sample, directions drawn from the face's irradiance
+  weights over the cap (so the face's shadowed fraction is its irradiance-weighted unblocked
+  fraction of the cap, applied to its Stokes vector). Error (reported per epoch): the cap
+  quadrature (fine − coarse rule) plus the shadow rays' binomial standard error. ``"auto"``:
+  an epoch's earthshine is skipped when its unshadowed share of S0 from the coarse rule —
+  shadows only lower it — is below ``earthshine_tolerance``. Epochs in the Earth's umbra are
+  not computed (S = 0, as for the Sun).
+* **Magnitudes** (:mod:`..orbit.magnitudes`): per source, exo-atmospheric, and with the air mass
+  of the target's elevation the extincted total.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..errors import LeopolError
+from ..optics.materials import Material, get_material, list_materials
+from ..optics.spec import SurfaceOptics
+from ..optics.spectral import Band, SpectralSampling, choose_wavelengths, get_band
+from ..orbit import earthshine as es
+from ..orbit import magnitudes as mags
+
+EARTHSHINE_MODES = ("off", "on", "auto")
+
+
+def check_source_options(opt: Any) -> None:
+    """Validate the band and earthshine fields of a LightCurveOptions (LeopolError)."""
+    if opt.band is not None:
+        get_band(opt.band)
+    if not (math.isfinite(opt.spectral_tolerance) and opt.spectral_tolerance > 0):
+        raise LeopolError(f"spectral_tolerance must be > 0 (got {opt.spectral_tolerance})")
+    if opt.wavelengths is not None and (int(opt.wavelengths) != opt.wavelengths
+                                        or opt.wavelengths < 1):
+        raise LeopolError(f"wavelengths must be a whole number >= 1 or None (auto) "
+                          f"(got {opt.wavelengths})")
+    if opt.earthshine not in EARTHSHINE_MODES:
+        raise LeopolError(f"earthshine must be 'off', 'on' or 'auto' (got {opt.earthshine!r})")
+    if opt.earthshine != "off" and opt.method != "faces":
+        raise LeopolError("earthshine needs the light-curve method 'faces'")
+    if not (math.isfinite(opt.earthshine_tolerance) and opt.earthshine_tolerance >= 0):
+        raise LeopolError(f"earthshine_tolerance must be >= 0 (got {opt.earthshine_tolerance})")
+    if opt.earthshine_albedo is not None:
+        es.check_albedo(opt.earthshine_albedo)
+    nt, nph = opt.earthshine_nodes
+    for name, v in (("n_theta", nt), ("n_phi", nph)):
+        if int(v) != v or v < 4:
+            raise LeopolError(f"earthshine_nodes {name} must be a whole number >= 4 (got {v})")
+    if int(opt.earthshine_rays) != opt.earthshine_rays or opt.earthshine_rays < 1:
+        raise LeopolError(f"earthshine_rays must be a whole number >= 1 "
+                          f"(got {opt.earthshine_rays})")
+
+
+# --------------------------------------------------------------------------- band
+def library_materials(materials: Sequence[SurfaceOptics]) -> list[Material]:
+    """The library :class:`Material` of each surface (matched by name, case-insensitive), or a
+    constant-n, k material for a surface that is not in the library."""
+    known = {m.lower() for m in list_materials()}
+    return [get_material(o.name) if o.name.strip().lower() in known
+            else Material.from_nk(o.name, o.n, o.k, sigma=o.sigma,
+                                  diffuse_albedo=o.diffuse_albedo, source="constant (scene)")
+            for o in materials]
+
+
+def sampling_for(band: Band, materials: Sequence[SurfaceOptics], k_s: NDArray, k_v: NDArray,
+                 opt: Any) -> SpectralSampling:
+    """The wavelengths of a light curve: β from each epoch's facet bisector (all β with
+    earthshine, whose light comes from a wide cone)."""
+    mats = library_materials(materials)
+    cos_beta = None
+    if opt.earthshine == "off":
+        cos_beta = np.sqrt(np.clip((1.0 + np.einsum("ij,ij->i", k_s, k_v)) / 2.0, 0.0, 1.0))
+    return choose_wavelengths(band, mats, cos_beta, tolerance=opt.spectral_tolerance,
+                              count=opt.wavelengths)
+
+
+def render_sampling(opt: Any, scene: Any, camera: Any, light: Any, fidelity: str
+                    ) -> SpectralSampling | None:
+    """The wavelengths of a render with ``opt.band`` (None without): one β (the facet
+    bisector of the light and the view) for a per-face render under a distant light and an
+    orthographic camera, else the default spread of β."""
+    if opt.band is None:
+        return None
+    cos_beta = None
+    if fidelity == "per_face" and light.is_distant and camera.is_orthographic:
+        c = float(np.dot(light.direction_to_light, camera.axes[2]))
+        cos_beta = [math.sqrt(max(0.0, (1.0 + c) / 2.0))]
+    return choose_wavelengths(get_band(opt.band), library_materials(scene.materials),
+                              cos_beta, tolerance=opt.spectral_tolerance,
+                              count=opt.wavelengths)
+
+
+# --------------------------------------------------------------------------- earthshine
+@dataclass(frozen=True)
+class EarthGeometry:
+    """Per epoch: ``nadir`` (N, 3) body-frame unit vectors toward the Earth's centre and
+    ``distance_km`` (N,) geocentric distance of the satellite."""
+
+    nadir: NDArray[np.float64]
+    distance_km: NDArray[np.float64]
+
+
+def earth_geometry(geo: Any) -> EarthGeometry:
+    """Body-frame nadir and geocentric distance of a :class:`~..orbit.passes.PassGeometry`."""
+    r = np.asarray(geo.r_sat_teme, dtype=float)
+    d = np.linalg.norm(r, axis=1)
+    nadir_teme = -r / d[:, None]
+    nadir = np.einsum("nji,nj->ni", np.asarray(geo.body_to_teme, dtype=float), nadir_teme)
+    return EarthGeometry(nadir, d)
+
+
+def check_earth_inputs(opt: Any, n: int, nadir: ArrayLike | None,
+                       distance_km: ArrayLike | None) -> EarthGeometry | None:
+    if opt.earthshine == "off":
+        return None
+    if nadir is None or distance_km is None:
+        raise LeopolError("earthshine needs nadir (N, 3) and distance_km (N,) per epoch "
+                          "(sources.earth_geometry(pass_geometry) gives both)")
+    v = np.asarray(nadir, dtype=float).reshape(-1, 3)
+    d = np.asarray(distance_km, dtype=float).reshape(-1)
+    if len(v) != n or len(d) != n:
+        raise LeopolError(f"nadir and distance_km need one value per epoch ({n})")
+    norm = np.linalg.norm(v, axis=1)
+    if not np.all(np.isfinite(norm)) or np.any(norm == 0):
+        raise LeopolError("nadir must be finite non-zero vectors")
+    if not np.all(d > es.R_EARTH_KM):
+        raise LeopolError(f"distance_km must exceed the Earth's radius {es.R_EARTH_KM:g} km")
+    return EarthGeometry(v / norm[:, None], d)
+
+
+def check_observer_inputs(n: int, range_km: ArrayLike | None, elevation_deg: ArrayLike | None
+                          ) -> tuple[NDArray | None, NDArray | None]:
+    out: list[NDArray | None] = []
+    for name, a in (("range_km", range_km), ("elevation_deg", elevation_deg)):
+        if a is None:
+            out.append(None)
+            continue
+        v = np.asarray(a, dtype=float).reshape(-1)
+        if len(v) != n or not np.all(np.isfinite(v)):
+            raise LeopolError(f"{name} needs one finite value per epoch ({n})")
+        out.append(v)
+    if out[0] is not None and np.any(out[0] <= 0):
+        raise LeopolError("range_km must be > 0")
+    return out[0], out[1]
+
+
+@dataclass
+class EarthEpoch:
+    """One epoch's earthshine: the cap, and after :func:`earthshine_faces` its Stokes ``S``
+    (4,), estimated S0 ``error``, unshadowed ``share`` of S0, ``skipped``, ``rays``."""
+
+    cap: es.EarthCap
+    sun_scale: float
+    S: NDArray[np.float64] = field(default_factory=lambda: np.zeros(4))
+    error: float = 0.0
+    share: float = 0.0
+    skipped: bool = False
+    rays: int = 0
+
+    @classmethod
+    def make(cls, geo: EarthGeometry, i: int, k_s: NDArray, band: Band | None, opt: Any,
+             sunlit_fraction: float) -> EarthEpoch:
+        albedo = (opt.earthshine_albedo if opt.earthshine_albedo is not None
+                  else band.earth_albedo if band is not None else es.DEFAULT_ALBEDO)
+        nt, nph = opt.earthshine_nodes
+        cap = es.earth_cap(geo.nadir[i], float(geo.distance_km[i]), k_s, albedo,
+                           n_theta=nt, n_phi=nph)
+        return cls(cap, float(sunlit_fraction))
+
+
+def earthshine_faces(earth: EarthEpoch, scene: Any, caster: Any, faces: NDArray,
+                     weight: NDArray, points: NDArray, face: NDArray, seen: NDArray,
+                     kv: NDArray, rot: NDArray, table: NDArray, opt: Any,
+                     spectral: SpectralSampling | None, sun_total: NDArray,
+                     rng: np.random.Generator | None) -> int:
+    """Fill ``earth`` for the visible ``faces`` (their projected visible areas ``weight``);
+    the face samples ``points``/``face``/``seen`` are the Sun pass's. Returns rays cast."""
+    if not len(faces):
+        return 0
+    normals = scene.face_normals[faces]
+    mi = scene.material_index[faces]
+    basis = (rot[:, 0], rot[:, 1])
+    cap = earth.cap
+
+    def stokes(c: es.EarthCap, n_m: NDArray, k_m: NDArray) -> NDArray:
+        return es.earthshine_stokes(c, normals, kv, n_m[mi], k_m[mi], table[mi, 2],
+                                    table[mi, 3], options=opt.pbrdf, out_basis=basis)
+
+    def band_stokes(c: es.EarthCap) -> NDArray:
+        if spectral is None:
+            return stokes(c, table[:, 0], table[:, 1])
+        return spectral.integrate(lambda n_m, k_m: stokes(c, n_m, k_m))
+
+    sun_s0 = float(sun_total[0]) * earth.sun_scale
+    coarse = cap.coarse if cap.coarse is not None else cap
+    rough = float(weight @ stokes(coarse, table[:, 0], table[:, 1])[:, 0])
+    earth.share = es.share_upper_bound(rough, sun_s0)
+    if opt.earthshine == "auto" and earth.share < opt.earthshine_tolerance:
+        earth.skipped = True
+        return 0
+    per_face = band_stokes(cap)  # (F, 4) unobstructed
+    per_face_coarse = band_stokes(coarse)
+    quad_err = abs(float(weight @ (per_face[:, 0] - per_face_coarse[:, 0])))
+    vis = np.ones(len(faces))
+    samp_err = 0.0
+    rays = 0
+    if opt.shadows:
+        vis, samp_var, rays = _earth_visibility(cap, faces, normals, points, face, seen,
+                                                caster, opt.earthshine_rays, rng)
+        samp_err = math.sqrt(float(np.sum((weight * per_face[:, 0]) ** 2 * samp_var)))
+    earth.S = (per_face * (weight * vis)[:, None]).sum(axis=0)
+    earth.error = quad_err + samp_err
+    earth.rays = rays
+    return rays
+
+
+def _earth_visibility(cap: es.EarthCap, faces: NDArray, normals: NDArray, points: NDArray,
+                      face: NDArray, seen: NDArray, caster: Any, q: int,
+                      rng: np.random.Generator | None) -> tuple[NDArray, NDArray, int]:
+    """Per face: irradiance-weighted unblocked fraction of the cap (estimate), its variance,
+    and the rays cast (``q`` per visible sample, directions drawn from the face's weights)."""
+    lit = cap.weights > 0
+    dirs, w = cap.directions[lit], cap.weights[lit]
+    f_count = len(faces)
+    if not len(w):
+        return np.ones(f_count), np.zeros(f_count), 0
+    p = np.clip(normals @ dirs.T, 0.0, None) * w  # (F, J)
+    tot = p.sum(axis=1)
+    row_of = np.full(int(max(face.max(initial=0), faces.max())) + 1, -1)
+    row_of[faces] = np.arange(f_count)
+    sel = np.flatnonzero(seen & (row_of[face] >= 0))
+    sel = sel[tot[row_of[face[sel]]] > 0]
+    if not len(sel):
+        return np.ones(f_count), np.zeros(f_count), 0
+    cum = np.cumsum(p, axis=1) / np.where(tot > 0, tot, 1.0)[:, None]
+    cum[:, -1] = 1.0
+    j_count = cum.shape[1]
+    flat = (cum + np.arange(f_count)[:, None]).reshape(-1)
+    rows = np.repeat(row_of[face[sel]], q)
+    gen = rng if rng is not None else np.random.default_rng(0)
+    u = gen.random(len(rows))
+    idx = np.searchsorted(flat, rows + u, side="left")
+    j = np.clip(idx - rows * j_count, 0, j_count - 1)
+    origins = np.repeat(points[sel], q, axis=0)
+    blocked = caster.any_hit(origins, dirs[j])
+    m = np.bincount(rows, minlength=f_count).astype(float)
+    ok = np.bincount(rows, weights=~blocked, minlength=f_count)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        vis = np.where(m > 0, ok / m, 1.0)
+        var = np.where(m > 0, vis * (1.0 - vis) / m, 0.0)
+    return vis, var, len(rows)
+
+
+def earth_summary(log: list[EarthEpoch], opt: Any) -> dict[str, Any]:
+    """What the light curve reports about earthshine."""
+    done = [e for e in log if not e.skipped]
+    return {
+        "mode": opt.earthshine, "tolerance": opt.earthshine_tolerance,
+        "model": log[0].cap.describe() if log else {},
+        "nodes": list(opt.earthshine_nodes), "shadow_rays_per_sample": opt.earthshine_rays,
+        "epochs_computed": len(done), "epochs_skipped": len(log) - len(done),
+        "max_share_of_skipped": max((e.share for e in log if e.skipped), default=0.0),
+        "max_relative_error": max((e.error / max(float(e.S[0]), 1e-300) for e in done
+                                   if e.S[0] > 0), default=0.0),
+        "rays": int(sum(e.rays for e in log)),
+        "choice": ("computed in every epoch" if opt.earthshine == "on" else
+                   f"auto: skipped in {len(log) - len(done)} of {len(log)} epochs where its "
+                   f"unshadowed share of S0 was below {opt.earthshine_tolerance:g}"),
+    }
+
+
+# --------------------------------------------------------------------------- columns
+def source_columns(lc: Any) -> dict[str, NDArray]:
+    """Per-source Stokes columns of a light curve with earthshine, and the magnitude columns
+    when it has ``range_km``."""
+    if lc.S_earth is None:
+        return magnitude_columns(lc) if lc.range_km is not None else {}
+    sun = lc.S - lc.S_earth
+    with np.errstate(invalid="ignore", divide="ignore"):
+        share = np.where(lc.S[:, 0] > 0, lc.S_earth[:, 0] / lc.S[:, 0], 0.0)
+    cols = {f"S{i}_sun_m2_sr": sun[:, i] for i in range(4)}
+    cols.update({f"S{i}_earth_m2_sr": lc.S_earth[:, i] for i in range(4)})
+    cols["earth_share"] = share
+    cols["earth_S0_error_m2_sr"] = lc.earth_error
+    cols["earth_skipped"] = lc.earth_skipped
+    if lc.range_km is not None:
+        cols.update(magnitude_columns(lc))
+    return cols
+
+
+def magnitude_columns(lc: Any) -> dict[str, NDArray]:
+    """``mag_<band>`` (total, exo-atmospheric), ``mag_<band>_sun``, ``mag_<band>_earth`` (with
+    earthshine), and with ``elevation_deg``: ``airmass``, ``extinction_mag``,
+    ``mag_<band>_observed``. The band: the light curve's, else V (then the single-wavelength
+    pBRDF stands for the V band: an approximation)."""
+    if lc.range_km is None:
+        raise LeopolError("magnitudes need range_km per epoch")
+    info = lc.info.get("band")
+    band = get_band(info["band"]) if info else get_band("V")
+    tag = band.name if info else "V_mono"
+    out = {f"mag_{tag}": mags.apparent_magnitude(lc.S[:, 0], lc.range_km, band)}
+    if lc.S_earth is not None:
+        out[f"mag_{tag}_sun"] = mags.apparent_magnitude(lc.S[:, 0] - lc.S_earth[:, 0],
+                                                        lc.range_km, band)
+        out[f"mag_{tag}_earth"] = mags.apparent_magnitude(lc.S_earth[:, 0], lc.range_km, band)
+    if lc.elevation_deg is not None:
+        x = mags.airmass_kasten_young(lc.elevation_deg)
+        ext = band.extinction * x
+        out["airmass"] = x
+        out["extinction_mag"] = ext
+        out[f"mag_{tag}_observed"] = out[f"mag_{tag}"] + ext
+    return out

@@ -1,0 +1,139 @@
+"""Earthshine and bands in light curves (issue 13 items 1–3): per-source columns, the
+self-shadowing toward the Earth against an independent ray count, the automatic skip, band
+magnitudes and extinction."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from leopol_addon.errors import LeopolError
+from leopol_addon.imaging.lightcurve import LightCurveOptions, light_curve
+from leopol_addon.imaging.meshes import merge, plate
+from leopol_addon.optics.pbrdf import PBRDFOptions
+from leopol_addon.optics.spec import SurfaceOptics
+from leopol_addon.orbit.earthshine import R_EARTH_KM, earth_cap
+from leopol_addon.orbit.magnitudes import airmass_kasten_young, apparent_magnitude
+
+WHITE = SurfaceOptics("white", 1.0, 0.0, 0.3, 0.9)  # n = 1: diffuse only
+ALT = 500.0
+R = R_EARTH_KM + ALT
+NADIR = np.array([0.0, 0.0, 1.0])  # body +Z toward the Earth (placement.py)
+KS = np.array([[0.0, 0.0, -1.0]])  # Sun at the zenith: the sub-satellite point is lit
+KV = np.array([[0.6, 0.0, 0.8]])  # observer below, seeing the Earth-facing side
+DIFFUSE = PBRDFOptions(diffuse=True)
+
+
+def _opts(**kw):
+    base = dict(pbrdf=DIFFUSE, earthshine="on", pixels_across=32, earthshine_rays=64,
+                earthshine_nodes=(32, 64))
+    base.update(kw)
+    return LightCurveOptions(**base)
+
+
+def test_unshadowed_plate_sees_the_cap_irradiance():
+    """A white plate facing the Earth, lit only by it: S0_earth = ρ/π · E_cap · A cos θr."""
+    scene = merge([plate([0, 0, 0], [1, 0, 0], [0, 1, 0], 2)], [WHITE])
+    lc = light_curve(scene, KS, KV, nadir=[NADIR], distance_km=[R], options=_opts())
+    cap = earth_cap(NADIR, R, KS[0], 0.3, n_theta=32, n_phi=64)
+    want = 0.9 / math.pi * float(cap.irradiance(NADIR)) * 1.0 * 0.8
+    assert lc.S_earth[0, 0] == pytest.approx(want, rel=1e-9)
+    assert lc.S[0, 0] == pytest.approx(want, rel=1e-9)  # the Sun does not light its face
+    cols = lc.columns()
+    assert cols["S0_sun_m2_sr"][0] == pytest.approx(0.0, abs=1e-15)
+    assert cols["earth_share"][0] == pytest.approx(1.0)
+    assert lc.info["earthshine"]["epochs_computed"] == 1
+
+
+def _blocked_reference(cap, n_grid=40):
+    """Independent: the Earth-facing unit plate's mean irradiance with the half-plane blocker
+    z = 1, x in [-50, 0], |y| <= 50, counted analytically node by node on a grid of points."""
+    g = (np.arange(n_grid) + 0.5) / n_grid - 0.5
+    px, py = np.meshgrid(g, g, indexing="ij")
+    d, w = cap.directions, cap.weights
+    cos = np.clip(d @ NADIR, 0.0, None)
+    t = 1.0 / np.where(d[:, 2] > 0, d[:, 2], np.inf)
+    hx = px.reshape(-1, 1) + t * d[:, 0]
+    hy = py.reshape(-1, 1) + t * d[:, 1]
+    blocked = (d[:, 2] > 0) & (hx >= -50) & (hx <= 0) & (np.abs(hy) <= 50)
+    return float(np.mean(((~blocked) * (w * cos)).sum(axis=1)))
+
+
+def test_self_shadowing_toward_the_earth():
+    """A large plate between the target plate and half of the Earth: the earthshine S0 drops
+    to the analytically counted unblocked irradiance (within 4 standard errors of the shadow
+    rays plus the quadrature error)."""
+    target = plate([0, 0, 0], [1, 0, 0], [0, 1, 0], 4)
+    blocker = plate([-25, 0, 1], [0, 100, 0], [50, 0, 0], 1, material=0)  # normal −Z
+    scene = merge([target, blocker], [WHITE])
+    lc = light_curve(scene, KS, KV, nadir=[NADIR], distance_km=[R],
+                     options=_opts(pixels_across=64))
+    cap = earth_cap(NADIR, R, KS[0], 0.3, n_theta=32, n_phi=64)
+    want = 0.9 / math.pi * _blocked_reference(cap) * 0.8
+    free = 0.9 / math.pi * float(cap.irradiance(NADIR)) * 0.8
+    assert want < 0.8 * free  # the blocker matters
+    err = float(lc.earth_error[0])
+    assert abs(lc.S_earth[0, 0] - want) <= 4.0 * err + 1e-3 * want
+    assert err < 0.05 * want  # and the error estimate is informative
+
+
+def test_shadows_off_ignores_the_blocker():
+    target = plate([0, 0, 0], [1, 0, 0], [0, 1, 0], 2)
+    blocker = plate([-25, 0, 1], [0, 100, 0], [50, 0, 0], 1)
+    scene = merge([target, blocker], [WHITE])
+    lc = light_curve(scene, KS, KV, nadir=[NADIR], distance_km=[R],
+                     options=_opts(shadows=False))
+    cap = earth_cap(NADIR, R, KS[0], 0.3, n_theta=32, n_phi=64)
+    assert lc.S_earth[0, 0] == pytest.approx(0.9 / math.pi * float(cap.irradiance(NADIR))
+                                             * 0.8, rel=1e-9)
+
+
+def test_auto_skips_a_negligible_earthshine():
+    """A plate facing the Sun and the observer, edge-on to the Earth: earthshine's share is
+    tiny; "auto" skips it (reported), a zero tolerance computes it."""
+    scene = merge([plate([0, 0, 0], [0, 1, 0], [0, 0, 1], 2)], [WHITE])  # normal +X
+    ks = np.array([[1.0, 0.0, -0.2]]) / math.hypot(1.0, 0.2)
+    kv = np.array([[1.0, 0.0, 0.0]])
+    lc = light_curve(scene, ks, kv, nadir=[NADIR], distance_km=[R],
+                     options=_opts(earthshine="auto", earthshine_tolerance=0.2))
+    assert bool(lc.earth_skipped[0]) and lc.S_earth[0, 0] == 0.0
+    info = lc.info["earthshine"]
+    assert info["epochs_skipped"] == 1 and 0 < info["max_share_of_skipped"] < 0.2
+    lc0 = light_curve(scene, ks, kv, nadir=[NADIR], distance_km=[R],
+                      options=_opts(earthshine="auto", earthshine_tolerance=0.0))
+    assert not lc0.earth_skipped[0] and lc0.S_earth[0, 0] > 0
+
+
+def test_band_light_curve_magnitudes_and_extinction():
+    """A band light curve reports the band, its magnitudes per source and the extincted total
+    separately from the exo-atmospheric one."""
+    gold = SurfaceOptics("Au", 0.4, 2.5, 0.3, 0.0)  # named like the library: takes Au's n, k(λ)
+    scene = merge([plate([0, 0, 0], [0, 1, 0], [0, 0, 1], 2)], [gold])  # normal +X
+    ks = np.array([[0.7, 0.0, -0.7]])  # above the satellite's horizon: the Earth below is lit
+    kv = np.array([[0.7, 0.1, 0.7]])  # the observer below
+    lc = light_curve(scene, ks / np.linalg.norm(ks), kv / np.linalg.norm(kv),
+                     nadir=[NADIR], distance_km=[R], range_km=[800.0], elevation_deg=[40.0],
+                     options=LightCurveOptions(band="V", earthshine="on"))
+    assert lc.info["band"]["band"] == "V" and lc.info["band"]["wavelengths"] >= 1
+    cols = lc.columns()
+    m = cols["mag_V"][0]
+    assert m == pytest.approx(float(apparent_magnitude(lc.S[0, 0], 800.0, "V")))
+    assert cols["mag_V_sun"][0] > m and cols["mag_V_earth"][0] > m
+    assert cols["mag_V_observed"][0] == pytest.approx(
+        m + 0.12 * float(airmass_kasten_young(40.0)), rel=1e-9)
+
+
+def test_bad_input_is_refused():
+    scene = merge([plate([0, 0, 0], [1, 0, 0], [0, 1, 0], 1)], [WHITE])
+    with pytest.raises(LeopolError, match="earthshine needs nadir"):
+        light_curve(scene, KS, KV, options=_opts())
+    with pytest.raises(LeopolError, match="albedo must be in"):
+        LightCurveOptions(earthshine="on", earthshine_albedo=1.5)
+    with pytest.raises(LeopolError, match="earthshine needs the light-curve method"):
+        LightCurveOptions(earthshine="on", method="grid")
+    al = SurfaceOptics("Al", 1.0, 6.6, 0.2)
+    with pytest.raises(LeopolError, match="outside the data of material 'Al'"):
+        light_curve(merge([plate([0, 0, 0], [1, 0, 0], [0, 1, 0], 1)], [al]), KS, KV,
+                    options=LightCurveOptions(band="U"))

@@ -40,7 +40,8 @@ class StokesImage:
     int32 of the sample nearest the pixel centre (−1 for background); metadata: JSON-able dict
     (camera, light, materials, model options; ``metadata["render"]`` = ``stats.to_dict()``);
     stats: the renderer's :class:`~leopol_addon.imaging.record.RenderRecord` (None for images
-    not rendered here).
+    not rendered here); S_earth: (H, W, 4) the earthshine part of S when the render had
+    earthshine (S − S_earth is the Sun's), else None.
     """
 
     S: NDArray
@@ -49,6 +50,7 @@ class StokesImage:
     face_index: NDArray
     metadata: dict[str, Any] = field(default_factory=dict)
     stats: Any = None
+    S_earth: NDArray | None = None
 
     def __post_init__(self) -> None:
         s = np.asarray(self.S)

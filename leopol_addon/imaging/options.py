@@ -51,7 +51,10 @@ class RenderOptions:
         constants as given;
     wavelengths: override the automatic wavelength count (None: automatic);
     spectral_tolerance: largest relative error of the band-averaged Fresnel terms that the
-        automatic count allows.
+        automatic count allows;
+    earthshine: with an Earth cap passed to the render (:mod:`.earthshine`), "on" or "auto"
+        (skipped when its estimated share of S0 is below ``earthshine_tolerance``);
+    earthshine_rays: shadow rays toward the Earth per sample.
     """
 
     samples: int = 2
@@ -68,6 +71,9 @@ class RenderOptions:
     band: Any = None
     wavelengths: int | None = None
     spectral_tolerance: float = 1e-3
+    earthshine: str = "auto"
+    earthshine_tolerance: float = 1e-3
+    earthshine_rays: int = 4
 
     def __post_init__(self) -> None:
         if int(self.samples) != self.samples or self.samples < 1:
@@ -105,6 +111,14 @@ class RenderOptions:
                               f"(got {self.wavelengths})")
         if not (math.isfinite(self.spectral_tolerance) and self.spectral_tolerance > 0):
             raise LeopolError(f"spectral_tolerance must be > 0 (got {self.spectral_tolerance})")
+        if self.earthshine not in ("on", "auto"):
+            raise LeopolError(f"earthshine must be 'on' or 'auto' (got {self.earthshine!r})")
+        if not (math.isfinite(self.earthshine_tolerance) and self.earthshine_tolerance >= 0):
+            raise LeopolError(f"earthshine_tolerance must be >= 0 "
+                              f"(got {self.earthshine_tolerance})")
+        if int(self.earthshine_rays) != self.earthshine_rays or self.earthshine_rays < 1:
+            raise LeopolError(f"earthshine_rays must be a whole number >= 1 "
+                              f"(got {self.earthshine_rays})")
 
     def to_dict(self) -> dict[str, Any]:
         """Flat JSON-able form (the pBRDF options as ``shadowing`` and ``diffuse``)."""

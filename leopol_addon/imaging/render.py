@@ -40,9 +40,11 @@ from .. import __version__
 from ..errors import LeopolError
 from ..optics.pbrdf import PBRDFOptions, pbrdf_stokes_unpolarized
 from ..optics.spectral import SpectralSampling
+from ..orbit.earthshine import EarthCap
 from .adaptive import refine_mask
 from .camera import Camera
 from .coverage import TILE, Coverage, coverage
+from .earthshine import EarthLayer
 from .framebuffer import Framebuffer, centre_sample
 from .image import StokesImage
 from .lights import DirectionalLight, PointLight
@@ -146,6 +148,7 @@ class Traced:
     lit: NDArray[np.bool_]
     S: NDArray | None = None
     codes: NDArray | None = None
+    earth: Any = None
 
 
 def pixel_mean(values: NDArray, p: int) -> NDArray[np.float32]:
@@ -161,16 +164,23 @@ class Stages:
     def __init__(self, tables: SceneTables, camera: Camera,
                  light: DirectionalLight | PointLight, opt: RenderOptions, caster: RayCaster,
                  fidelity: str, clock: StageClock,
-                 spectral: SpectralSampling | None = None) -> None:
+                 spectral: SpectralSampling | None = None,
+                 earth: EarthCap | None = None, size: tuple[int, int] = (0, 0)) -> None:
         self.tables, self.light, self.opt, self.caster = tables, light, opt, caster
         self.clock = clock
         self.raygen = RayGenerator(camera, tables, caster.origin)
         self.face: FaceShader | None = None
         self.sample: SampleShader | None = None
+        self.earth: EarthLayer | None = None
         self._plane: NDArray | None = None
         if fidelity == "per_face":
             self.face = FaceShader(tables, camera, light, opt.pbrdf, spectral)
+            self.earth = None if earth is None else EarthLayer(earth, self.face, opt, *size,
+                                                               spectral)
         else:
+            if earth is not None:
+                raise LeopolError("earthshine needs per-face fidelity (a distant Sun and a "
+                                  "distant or orthographic camera)")
             self.sample = SampleShader(tables, camera, light, opt.pbrdf, caster.origin,
                                        opt.shadows, opt.smooth_shading, self.occluded,
                                        spectral)
@@ -224,6 +234,11 @@ class Stages:
         face = self.face
         with clock.stage("shade"):
             codes = face.codes(tri)
+        earth = None
+        if self.earth is not None and not self.earth.skipped:
+            earth = self.earth.samples(
+                tri, lambda idx: self._surface_points(o, d, idx, tri[idx]),
+                lambda pts, dirs, t_max: self.occluded(pts, dirs, t_max))
         if self.opt.shadows:
             with clock.stage("raygen"):
                 idx = np.flatnonzero(codes != face.dark)
@@ -236,7 +251,7 @@ class Stages:
             blocked = self.occluded(so, ks, t_max)
             codes[idx[blocked]] = face.dark
         lit = codes.reshape(p, s)[:, centre] != face.dark
-        return Traced(rows, cols, coverage, centre_tri, lit, codes=codes)
+        return Traced(rows, cols, coverage, centre_tri, lit, codes=codes, earth=earth)
 
     def _surface_points(self, o: NDArray, d: NDArray, idx: NDArray, tri: NDArray) -> NDArray:
         """(k, 3) float64 points ``eps`` off the hit triangles' planes (caster frame) of rays
@@ -318,14 +333,19 @@ def _batches(rows: NDArray, cols: NDArray, per: int, threads: int) -> list[tuple
 
 def render_stokes(scene: SceneGeometry, camera: Camera, light: DirectionalLight | PointLight,
                   options: RenderOptions | None = None, *, caster: RayCaster | None = None,
-                  metadata: dict[str, Any] | None = None) -> StokesImage:
+                  metadata: dict[str, Any] | None = None,
+                  earthshine: EarthCap | None = None) -> StokesImage:
     """Render the Stokes image of ``scene`` seen by ``camera`` under ``light``.
 
     ``caster``: a prebuilt :class:`RayCaster` for this scene (its build is then not timed; else
     one is built with ``options.backend``). ``metadata``: extra JSON-able entries (e.g.
     ``wavelength_nm``, ``time_utc``) merged into the image's metadata. Returns a
     :class:`StokesImage` whose ``stats`` is the :class:`RenderRecord` and whose
-    ``metadata["render"]`` is ``stats.to_dict()``.
+    ``metadata["render"]`` is ``stats.to_dict()``. ``earthshine``: the Earth's cap seen from
+    the target (:func:`~..orbit.earthshine.earth_cap`, in the scene's world frame, per unit
+    solar irradiance: scaled by ``light.irradiance``) as a second light
+    (:mod:`.earthshine`): then ``image.S`` is Sun + earthshine, ``image.S_earth`` the
+    earthshine part and ``metadata["earthshine"]`` what was done.
     """
     start = time.perf_counter()
     opt = RenderOptions() if options is None else options
@@ -351,7 +371,10 @@ def render_stokes(scene: SceneGeometry, camera: Camera, light: DirectionalLight 
         math.degrees(choice.k_v_spread), window=cov.window, threads=threads)
     spectral = render_sampling(opt, scene, camera, light, choice.fidelity)
     record.spectral = None if spectral is None else spectral.describe()
-    stages = Stages(tables, camera, light, opt, caster, choice.fidelity, clock, spectral)
+    stages = Stages(tables, camera, light, opt, caster, choice.fidelity, clock, spectral,
+                    earthshine, (camera.height, camera.width))
+    if stages.earth is not None:
+        stages.earth.decide()
     fb = Framebuffer(camera.height, camera.width)
     n = opt.samples
     adaptive = opt.adaptive and n > 1
@@ -368,6 +391,13 @@ def render_stokes(scene: SceneGeometry, camera: Camera, light: DirectionalLight 
         image = fb.image(_metadata(scene, camera, light, opt), record)
         if record.spectral is not None:
             image.metadata["band"] = record.spectral
+        if stages.earth is not None:
+            e = stages.earth.S
+            if light.is_distant and light.irradiance != 1.0:
+                e *= np.float32(light.irradiance)
+            image.S += e
+            image.S_earth = e
+            image.metadata["earthshine"] = stages.earth.describe()
     record.timings = dict(clock.seconds)
     record.wall_seconds = time.perf_counter() - start
     image.metadata["render"] = record.to_dict()
@@ -387,11 +417,16 @@ def _pass(stages: Stages, fb: Framebuffer, rows: NDArray, cols: NDArray, off: ND
     if stages.face is not None and traced:
         with stages.clock.stage("shade"):
             stages.face.evaluate(np.concatenate([b.codes for b in traced]))
+            if stages.earth is not None and traced[0].earth is not None:
+                stages.earth.evaluate(np.concatenate([b.earth.codes for b in traced]))
     tab = stages.tables
 
     def write(b: Traced) -> None:
         with stages.clock.stage("output"):
             fb.write(b.rows, b.cols, stages.pixel_stokes(b), b.coverage)
+            if b.earth is not None:
+                stages.earth.write(b.rows, b.cols,  # type: ignore[union-attr]
+                                   stages.earth.pixel_values(b.earth, len(b.rows)))
             if indices:
                 fb.write_indices(b.rows, b.cols, np.take(tab.material_ext, b.centre),
                                  np.take(tab.face_ext, b.centre))

@@ -3,7 +3,8 @@
 Channels (all FLOAT, single part, scanline, ZIP; array row 0 = the top scanline): exactly
 :data:`CHANNELS` — ``Stokes.S0..S3`` (camera basis, physics.md §6), ``DOP.V``, ``AoP.V``
 (degrees, NaN where undefined), ``DoCP.V``, ``Mask.V``, ``MaterialIndex.V``, ``FaceIndex.V``
-(−1 for background; exact up to 2²⁴), ``Polarizer.I0/I45/I90/I135``. Blender loads the file as a
+(−1 for background; exact up to 2²⁴), ``Polarizer.I0/I45/I90/I135``; with earthshine also
+:data:`SOURCE_CHANNELS` (``Sun.S0..S3``, ``Earthshine.S0..S3``). Blender loads the file as a
 multilayer image (layers Stokes, DOP, ...); Nuke reads the layer.channel names.
 
 Header: string attributes ``leopol.version``, ``leopol.fidelity``, ``leopol.wavelength_nm``
@@ -36,6 +37,10 @@ CHANNELS = (
     "DOP.V", "AoP.V", "DoCP.V", "Mask.V", "MaterialIndex.V", "FaceIndex.V",
     "Polarizer.I0", "Polarizer.I45", "Polarizer.I90", "Polarizer.I135",
 )
+#: Extra layers of a render with earthshine (``image.S_earth``): the Sun's part and the
+#: Earth's part of the Stokes vector (``Stokes.*`` is their sum).
+SOURCE_CHANNELS = ("Sun.S0", "Sun.S1", "Sun.S2", "Sun.S3",
+                   "Earthshine.S0", "Earthshine.S1", "Earthshine.S2", "Earthshine.S3")
 
 
 def _openexr():
@@ -87,7 +92,13 @@ def stokes_channels(image: StokesImage, s0_threshold: float | None = None
         "Polarizer.I0": half * (s0 + s1), "Polarizer.I45": half * (s0 + s2),
         "Polarizer.I90": half * (s0 - s1), "Polarizer.I135": half * (s0 - s2),
     }
-    return {name: np.ascontiguousarray(ch[name], dtype=f32) for name in CHANNELS}
+    out = {name: np.ascontiguousarray(ch[name], dtype=f32) for name in CHANNELS}
+    earth = getattr(image, "S_earth", None)
+    if earth is not None:
+        for i in range(4):
+            out[f"Earthshine.S{i}"] = np.ascontiguousarray(earth[..., i], dtype=f32)
+            out[f"Sun.S{i}"] = np.ascontiguousarray(S[..., i] - earth[..., i], dtype=f32)
+    return out
 
 
 def header_attributes(image: StokesImage, s0_threshold: float | None = None
@@ -97,7 +108,10 @@ def header_attributes(image: StokesImage, s0_threshold: float | None = None
     md.setdefault("s0_threshold", image.threshold(s0_threshold))
     render = md.get("render", {})
     wl = md.get("wavelength_nm")
-    return {
+    band = {"leopol.band": _json(md["band"])} if "band" in md else {}
+    if "earthshine" in md:
+        band["leopol.earthshine"] = _json(md["earthshine"])
+    return {**band,
         "leopol.version": str(md.get("leopol_version", _version())),
         "leopol.fidelity": str(render.get("fidelity", "unknown")),
         "leopol.wavelength_nm": "unknown" if wl is None else str(wl),

@@ -30,7 +30,7 @@ import numpy as np
 from bpy.props import StringProperty
 
 from ..leopol_addon.validate import integer_in
-from . import common, orbit_ops, scene_adapter
+from . import common, orbit_ops, properties, scene_adapter
 from .orbit_ops import settings
 
 
@@ -60,6 +60,36 @@ def body_frame_geometry(scene: bpy.types.Scene, inputs: orbit_ops.Inputs):
     return ArticulatedGeometry(base, tuple(hinges)), list(adapted.defaulted)
 
 
+def spectral_materials(scene: bpy.types.Scene, names: list) -> list:
+    """The library Material (n, k(λ)) of each adapted material (Blender material names; None:
+    the default optics): its preset, or constant n, k for CUSTOM."""
+    from ..leopol_addon.optics.materials import Material, get_material
+
+    out = []
+    for name in names:
+        mat = None if name is None else bpy.data.materials.get(name)
+        if mat is None or not mat.leopol.enabled:
+            out.append(get_material(properties.DEFAULT_PRESET))
+        elif mat.leopol.preset == properties.CUSTOM:
+            out.append(Material.from_nk(mat.name, mat.leopol.n, mat.leopol.k))
+        else:
+            out.append(get_material(mat.leopol.preset))
+    return out
+
+
+def light_keywords(scene: bpy.types.Scene, geo, options) -> dict:
+    """light_curve keywords for the band, earthshine and magnitudes of a pass."""
+    from ..leopol_addon.imaging.sources import earth_geometry
+
+    kw: dict = {"range_km": np.asarray(geo.range_km, float),
+                "elevation_deg": (np.asarray(geo.el_deg, float) if scene.leopol.extinction
+                                  else None)}
+    if options.earthshine != "off":
+        eg = earth_geometry(geo)
+        kw.update(nadir=eg.nadir, distance_km=eg.distance_km)
+    return kw
+
+
 def render(context: bpy.types.Context, output_dir: str = "", start: str = "", end: str = "",
            step_s: float = 0.0, stem: str = "lightcurve"):
     """Validate, compute and write the light curve; returns (LightCurve, PassGeometry, paths,
@@ -78,9 +108,15 @@ def render(context: bpy.types.Context, output_dir: str = "", start: str = "", en
     pl = scene_placement(geo, inputs.c, s.world_frame.lower())
     out = common.output_dir(scene, output_dir)
     stem = safe_name(stem or "lightcurve")
+    ls = scene.leopol
     options = LightCurveOptions(method=s.lc_method.lower(), pixels_across=s.lc_pixels_across,
                                 samples=s.lc_samples, shadows=s.lc_shadows,
-                                pbrdf=scene.leopol.options())
+                                pbrdf=ls.options(), band=ls.band_choice(),
+                                wavelengths=ls.spectral_wavelengths or None,
+                                earthshine=ls.earthshine.lower(),
+                                earthshine_albedo=ls.earth_albedo,
+                                extinction=ls.extinction_k or None)
+    light_kw = light_keywords(scene, geo, options)
     frames_dir = out / f"{stem}_frames"
     on_image = None
     if s.lc_write_exr:
@@ -108,9 +144,14 @@ def render(context: bpy.types.Context, output_dir: str = "", start: str = "", en
                 for i, f in enumerate(frames):
                     scene.frame_set(int(f))
                     art, defaulted = body_frame_geometry(scene, inputs)
+                    if options.band is not None:
+                        light_kw["spectral_materials"] = spectral_materials(
+                            scene, [o.name for o in art.base.materials])
                     parts.append(light_curve(
                         art, pl.k_s[i:i + 1], pl.k_v[i:i + 1],
                         sunlit_fraction=geo.sunlit_fraction[i:i + 1], options=options,
+                        **{k: (v if k == "spectral_materials" else v[i:i + 1])
+                           for k, v in light_kw.items() if v is not None},
                         camera_rotations=pl.camera_rotation_body[i:i + 1], first_epoch=i,
                         on_image=None if on_image is None else
                         (lambda _j, im, i=i: on_image(i, im))))
@@ -120,13 +161,17 @@ def render(context: bpy.types.Context, output_dir: str = "", start: str = "", en
             lc = LightCurve.concatenate(parts)
         else:
             art, defaulted = body_frame_geometry(scene, inputs)
+            if options.band is not None:
+                light_kw["spectral_materials"] = spectral_materials(
+                    scene, [o.name for o in art.base.materials])
             angles = None
             if art.hinges and pl.wing_angle_rad is not None:
                 angles = np.stack([pl.wing_angle_rad - w.theta for w in inputs.wings
                                    if w.obj.name in [h.name for h in art.hinges]], axis=1)
             lc = light_curve(art, pl.k_s, pl.k_v, sunlit_fraction=geo.sunlit_fraction,
                              hinge_angles=angles, options=options, progress=step,
-                             on_image=on_image, camera_rotations=pl.camera_rotation_body)
+                             on_image=on_image, camera_rotations=pl.camera_rotation_body,
+                             **light_kw)
         if defaulted:
             warnings.append("default optics (Al, sigma 0.2) for " + ", ".join(defaulted))
         t0 = geo.epochs.utc[0]
@@ -140,13 +185,18 @@ def render(context: bpy.types.Context, output_dir: str = "", start: str = "", en
                          "lon_deg": inputs.site.lon_deg, "height_m": inputs.site.height_m},
                 "attitude": geo.attitude, "world_frame": s.world_frame.lower(),
                 "model_axes": {"nadir": s.nadir_axis, "wing": s.wing_axis},
-                "wavelength_nm": scene.leopol.wavelength_nm, "start_utc": geo.time[0],
+                "wavelength_nm": scene.leopol.wavelength_nm, "band": options.band,
+                "earthshine": lc.info.get("earthshine"), "start_utc": geo.time[0],
                 "end_utc": geo.time[-1], "frames": [int(frames[0]), int(frames[-1])],
                 "camera_basis": "x = image right, y = image up toward the site's zenith "
                                 "(alt-az), propagation toward the observer",
                 "blend_file": bpy.data.filepath or None}
+        light_text = (f"{scene.leopol.wavelength_nm:g} nm" if options.band is None
+                      else f"band {lc.info['band']['band']}")
+        if options.earthshine != "off":
+            light_text += ", earthshine"
         title = (f"{geo.satellite} from {inputs.site.name}, {geo.attitude}, "
-                 f"{scene.leopol.wavelength_nm:g} nm — {s.lc_method.lower()}, "
+                 f"{light_text} — {s.lc_method.lower()}, "
                  f"{s.lc_pixels_across} px across, "
                  f"{lc.rays_total:,} rays")
         paths = write_light_curve(
@@ -216,7 +266,66 @@ def add_cli_command(subparsers) -> None:
     p.add_argument("--samples", type=int, metavar="N", help="n x n samples per grid pixel")
     p.add_argument("--exr", action="store_true", help="also write each epoch's EXR")
     p.add_argument("--no-shadows", action="store_true", help="no shadow rays")
+    add_light_arguments(p)
+    p.add_argument("--earthshine", choices=("off", "auto", "on"), default=None,
+                   help="earthshine from the sunlit Earth (default: the file's setting)")
+    p.add_argument("--earth-albedo", type=float, default=None, metavar="A",
+                   help="Lambertian albedo of the Earth, in [0, 1] (default 0.3)")
+    p.add_argument("--extinction-k", type=float, default=None, metavar="MAG",
+                   help="extinction coefficient, magnitudes per air mass (0: the band's "
+                        "default)")
+    p.add_argument("--no-extinction", action="store_true",
+                   help="no magnitudes through the atmosphere")
     p.set_defaults(run=_run_cli)
+
+
+def add_light_arguments(p) -> None:
+    """``--band`` and ``--wavelengths`` (shared by ``render`` and ``lightcurve``)."""
+    p.add_argument("--band", default=None, metavar="NAME|FILE",
+                   help="spectral band: V, B, R, I, clear, mono (one wavelength) or a band "
+                        "CSV path (default: the file's setting)")
+    p.add_argument("--wavelengths", type=int, default=None, metavar="N",
+                   help="wavelengths across the band (0: automatic)")
+
+
+def apply_light_arguments(scene: bpy.types.Scene, args) -> None:
+    """Set the scene's band (and earthshine/extinction, when given) from the flags; bad
+    values raise LeopolError naming the flag, before anything is computed."""
+    from ..leopol_addon.errors import LeopolError
+    from ..leopol_addon.optics.spectral import get_band
+
+    ls = scene.leopol
+    band = getattr(args, "band", None)
+    if band is not None:
+        key = band.strip().upper()
+        if key == "MONO":
+            ls.band = 'MONO'
+        elif key in ("V", "B", "R", "I", "CLEAR"):
+            ls.band = key
+        else:
+            try:
+                get_band(band)
+            except LeopolError as err:
+                raise LeopolError(f"--band: {err}") from None
+            ls.band, ls.band_file = 'FILE', str(band)
+    if getattr(args, "wavelengths", None) is not None:
+        integer_in("--wavelengths", args.wavelengths, 0, 64, "(0: automatic)")
+        ls.spectral_wavelengths = args.wavelengths
+    if getattr(args, "earthshine", None) is not None:
+        ls.earthshine = args.earthshine.upper()
+    a = getattr(args, "earth_albedo", None)
+    if a is not None:
+        if not 0.0 <= a <= 1.0:
+            raise LeopolError(f"--earth-albedo must be in [0, 1] (got {a})")
+        ls.earth_albedo = a
+    k = getattr(args, "extinction_k", None)
+    if k is not None:
+        if not (k >= 0.0 and k < 10.0):
+            raise LeopolError(f"--extinction-k must be in [0, 10) magnitudes per air mass "
+                              f"(got {k})")
+        ls.extinction_k = k
+    if getattr(args, "no_extinction", False):
+        ls.extinction = False
 
 
 def _run_cli(args) -> int:
@@ -229,6 +338,7 @@ def _run_cli(args) -> int:
         integer_in("--samples", args.samples, 1, 16, "(n for n x n samples per grid pixel)")
     scene = cli.open_blend(args.blend)
     orbit_ops.apply_orbit_arguments(scene, args)
+    apply_light_arguments(scene, args)
     s = settings(scene)
     if args.pixels is not None:
         s.lc_pixels_across = args.pixels

@@ -964,6 +964,14 @@ class LEOPOL_PT_orbit(bpy.types.Panel):
         row = box.row(align=True)
         row.prop(s, "lc_shadows")
         row.prop(s, "lc_write_exr")
+        ls = scene.leopol
+        box.prop(ls, "earthshine")
+        if ls.earthshine != 'OFF':
+            box.prop(ls, "earth_albedo")
+        row = box.row(align=True)
+        row.prop(ls, "extinction")
+        if ls.extinction:
+            row.prop(ls, "extinction_k")
         if hasattr(bpy.types, "LEOPOL_OT_render_light_curve"):
             box.operator("leopol.render_light_curve", icon='RENDER_ANIMATION')
 

@@ -49,7 +49,13 @@ class LEOPOL_PT_scene(_SidebarPanel, bpy.types.Panel):
         if common.MISSING_DEPENDENCIES:
             box = layout.box()
             box.label(text="Missing: " + ", ".join(common.MISSING_DEPENDENCIES), icon='ERROR')
-        layout.prop(s, "wavelength_nm")
+        layout.prop(s, "band")
+        if s.band == 'MONO':
+            layout.prop(s, "wavelength_nm")
+        else:
+            if s.band == 'FILE':
+                layout.prop(s, "band_file")
+            layout.prop(s, "spectral_wavelengths")
         layout.prop(s, "shadowing")
         layout.prop(s, "use_diffuse")
         layout.prop(s, "sun")

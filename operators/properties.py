@@ -153,6 +153,49 @@ class LeopolSceneSettings(bpy.types.PropertyGroup):
         name="Wavelength", default=550.0, min=100.0, max=20000.0, precision=1,
         update=_on_wavelength,
         description="Vacuum wavelength of the simulation, nm; presets take n and k at it")
+    band: EnumProperty(
+        name="Band", default='MONO', items=[
+            ('MONO', "Wavelength", "One wavelength (the Wavelength field): the materials' n, k "
+                                   "there"),
+            ('V', "V (Johnson-Cousins)", "Bessell (1990) V, 470-700 nm, with the E-490 solar "
+                                         "spectrum; magnitudes in the Vega system"),
+            ('B', "B (Johnson-Cousins)", "Bessell (1990) B, 360-560 nm"),
+            ('R', "R (Cousins)", "Bessell (1990) R, 550-900 nm"),
+            ('I', "I (Cousins)", "Bessell (1990) I, 700-920 nm"),
+            ('CLEAR', "Clear (CMOS model)", "Generic CMOS clear band 400-1000 nm (a modelled "
+                                           "silicon QE); AB magnitudes"),
+            ('FILE', "Band file", "A band CSV (wavelength_nm,filter[,qe]) named in Band file"),
+        ],
+        description="Spectral band of the render and light curve: Stokes integrated over "
+                    "filter x detector QE x the solar spectrum, with the materials' n, k(λ)")
+    band_file: StringProperty(
+        name="Band file", default="", subtype='FILE_PATH',
+        description="Band CSV: '# name: ...' header, columns wavelength_nm (nm), filter and "
+                    "optional qe (fractions in [0, 1])")
+    spectral_wavelengths: IntProperty(
+        name="Wavelengths", default=0, min=0, max=64,
+        description="Wavelengths the band is evaluated at (count); 0: automatic, the fewest "
+                    "that keep the band-averaged Fresnel terms within 1e-3")
+    earthshine: EnumProperty(
+        name="Earthshine", default='OFF', items=[
+            ('OFF', "Off", "The Sun only"),
+            ('AUTO', "Auto", "The sunlit Earth as a second light, skipped in epochs where its "
+                             "share of S0 is below 1e-3"),
+            ('ON', "On", "The sunlit Earth as a second light in every epoch"),
+        ],
+        description="Light curve: earthshine from a spherical Lambertian Earth lit by the "
+                    "Sun at each epoch (terminator included), through the full pBRDF")
+    earth_albedo: FloatProperty(
+        name="Earth albedo", default=0.3, min=0.0, max=1.0, precision=3,
+        description="Lambertian albedo of the Earth (dimensionless, in [0, 1])")
+    extinction: BoolProperty(
+        name="Extinction", default=True,
+        description="Light curve: also report magnitudes through the atmosphere (Kasten-Young "
+                    "air mass x the extinction coefficient), beside the exo-atmospheric ones")
+    extinction_k: FloatProperty(
+        name="Extinction coefficient", default=0.0, min=0.0, soft_max=1.0, precision=3,
+        description="Atmospheric extinction, magnitudes per air mass; 0: the band's cited "
+                    "default (La Palma means: B 0.22, V 0.12, R 0.08, I 0.04)")
     shadowing: EnumProperty(
         name="Shadowing", default='NONE', items=[
             ('NONE', "None (paper)", "Pure Priest-Meier: no shadowing-masking"),
@@ -204,6 +247,18 @@ class LeopolSceneSettings(bpy.types.PropertyGroup):
         name="Reference", type=bpy.types.Material,
         description="Material the contrast report compares the others with; empty: the first "
                     "leopol material of the scene")
+
+    def band_choice(self):  # -> str | None
+        """The core's band: None (one wavelength), a built-in name or a band CSV path."""
+        if self.band == 'MONO':
+            return None
+        if self.band == 'FILE':
+            from ..leopol_addon.errors import LeopolError
+
+            if not self.band_file:
+                raise LeopolError("band FILE: set the band file (a CSV)")
+            return bpy.path.abspath(self.band_file)
+        return "clear" if self.band == 'CLEAR' else self.band
 
     def options(self):  # -> PBRDFOptions
         """The core's model options for these settings."""

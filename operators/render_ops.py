@@ -370,7 +370,8 @@ def render(context: bpy.types.Context, options: dict, output_dir: str = "",
         fidelity=options["fidelity"].lower(),
         fidelity_tolerance_deg=float(options["fidelity_tolerance_deg"]),
         shadows=bool(options["shadows"]), pbrdf=settings.options(),
-        backend=options["backend"].lower(), smooth_shading=bool(options["smooth_shading"]))
+        backend=options["backend"].lower(), smooth_shading=bool(options["smooth_shading"]),
+        band=settings.band_choice(), wavelengths=settings.spectral_wavelengths or None)
     depsgraph = context.evaluated_depsgraph_get()
     t_a = time.perf_counter()
     adapted = scene_adapter.adapt_objects(depsgraph, objects, settings.wavelength_nm,
@@ -396,7 +397,13 @@ def render(context: bpy.types.Context, options: dict, output_dir: str = "",
                        "centre: S in sr^-1 per unit irradiance there"),
         "defaulted_material_slots": list(adapted.defaulted),
     }
-    image = render_stokes(geometry, camera, light, opts, metadata=metadata)
+    spectral = None
+    if opts.band is not None:
+        from .lightcurve_ops import spectral_materials
+
+        spectral = spectral_materials(scene, list(adapted.material_names))
+    image = render_stokes(geometry, camera, light, opts, metadata=metadata,
+                          spectral_materials=spectral)
     stats = image.stats
     step(f"rendered {camera.width}x{camera.height}: {stats.rays_total} rays, "
          f"fidelity {stats.fidelity}")
@@ -628,6 +635,9 @@ def add_render_arguments(p) -> None:  # argparse.ArgumentParser
     p.add_argument("--scale", type=float, default=None, metavar="PERCENT",
                    help="percentage of the render resolution (default: the scene's)")
     p.add_argument("--stem", default=None, help="output file stem (default: the scene's)")
+    from .lightcurve_ops import add_light_arguments
+
+    add_light_arguments(p)
 
 
 def attitude_names(scene: bpy.types.Scene, requested: list[str] | None) -> list[str | None]:
@@ -668,9 +678,11 @@ def check_cli_arguments(args) -> None:
 def run_cli(args) -> int:
     """Open the file, then per attitude: set it and run the operator into its folder."""
     from . import cli
+    from .lightcurve_ops import apply_light_arguments
 
     check_cli_arguments(args)
     scene = cli.open_blend(args.blend)
+    apply_light_arguments(scene, args)
     names = attitude_names(scene, args.attitude)
     kwargs: dict[str, object] = {}
     for arg, prop in (("spp", "samples"), ("adaptive", "adaptive"), ("tolerance",

@@ -155,7 +155,8 @@ class LightCurveOptions:
     "on" or "auto" (skipped in an epoch where its share of S0, unshadowed — an upper bound —
     is below ``earthshine_tolerance``); ``earthshine_albedo`` (None: the band's, else 0.3),
     ``earthshine_nodes`` (n_theta, n_phi) of the cap quadrature, ``earthshine_rays``: shadow
-    rays toward the Earth per visible face sample (faces method only)."""
+    rays toward the Earth per visible face sample (faces method only); ``extinction``: mag
+    per air mass for the extincted magnitude column (None: the band's default)."""
 
     method: str = "faces"
     pixels_across: int = 128
@@ -175,6 +176,7 @@ class LightCurveOptions:
     earthshine_albedo: float | None = None
     earthshine_nodes: tuple[int, int] = (24, 48)
     earthshine_rays: int = 4
+    extinction: float | None = None
 
     def __post_init__(self) -> None:
         sources.check_source_options(self)
@@ -398,8 +400,8 @@ def light_curve(geometry: SceneGeometry | ArticulatedGeometry, k_s: ArrayLike, k
                 on_image: Callable[[int, StokesImage], None] | None = None,
                 camera_rotations: ArrayLike | None = None, first_epoch: int = 0,
                 nadir: ArrayLike | None = None, distance_km: ArrayLike | None = None,
-                range_km: ArrayLike | None = None, elevation_deg: ArrayLike | None = None
-                ) -> LightCurve:
+                range_km: ArrayLike | None = None, elevation_deg: ArrayLike | None = None,
+                spectral_materials: Any = None) -> LightCurve:
     """Integrated Stokes light curve of ``geometry`` (body frame, metres) over N epochs.
 
     ``k_s``, ``k_v`` (N, 3): body-frame unit vectors toward the Sun and the observer. ``up``
@@ -414,7 +416,9 @@ def light_curve(geometry: SceneGeometry | ArticulatedGeometry, k_s: ArrayLike, k
     (N, 3): body-frame unit vectors toward the Earth's centre, and ``distance_km`` (N,): the
     satellite's geocentric distance (:func:`.sources.earth_geometry` from a pass).
     ``range_km``, ``elevation_deg`` (N,): the observer's range and the target's elevation, for
-    the magnitude columns. Returns a :class:`LightCurve`.
+    the magnitude columns. ``spectral_materials``: with ``options.band``, the
+    :class:`~..optics.materials.Material` of each scene material (default: matched by name).
+    Returns a :class:`LightCurve`.
     """
     opt = options or LightCurveOptions()
     if not isinstance(opt, LightCurveOptions):
@@ -484,7 +488,8 @@ def light_curve(geometry: SceneGeometry | ArticulatedGeometry, k_s: ArrayLike, k
                 raise LeopolError("the target has zero size")
             backend = caster.name
             if band is not None:
-                spectral = sources.sampling_for(band, scene.materials, ks, kv, opt)
+                spectral = sources.sampling_for(band, scene.materials, ks, kv, opt,
+                                                spectral_materials)
         rot = rots[i] if rots is not None else camera_rotation(kv[i], ups[i])[0]
         scale = 2.0 * radius * (1.0 + opt.margin)
         t0 = time.perf_counter()
@@ -494,7 +499,7 @@ def light_curve(geometry: SceneGeometry | ArticulatedGeometry, k_s: ArrayLike, k
                          width=opt.pixels_across, height=opt.pixels_across,
                          projection="orthographic", ortho_scale=scale, sensor_fit="HORIZONTAL")
             image = render_stokes(scene, cam, DirectionalLight(ks[i], 1.0), render_opt,
-                                  caster=caster)
+                                  caster=caster, spectral_materials=spectral_materials)
         pix[i] = scale / opt.pixels_across
         if opt.method == "grid":
             p2 = pix[i] ** 2
@@ -546,6 +551,8 @@ def light_curve(geometry: SceneGeometry | ArticulatedGeometry, k_s: ArrayLike, k
     }
     if spectral is not None:
         info["band"] = spectral.describe()
+    if opt.extinction is not None:
+        info["extinction_mag_per_airmass"] = opt.extinction
     if earth_geo is not None:
         info["earthshine"] = sources.earth_summary(earth_log, opt)
     return LightCurve(S, dop, aop, lit, proj, lit_area, pix, rays, info, S_earth, earth_err,

@@ -334,7 +334,8 @@ def _batches(rows: NDArray, cols: NDArray, per: int, threads: int) -> list[tuple
 def render_stokes(scene: SceneGeometry, camera: Camera, light: DirectionalLight | PointLight,
                   options: RenderOptions | None = None, *, caster: RayCaster | None = None,
                   metadata: dict[str, Any] | None = None,
-                  earthshine: EarthCap | None = None) -> StokesImage:
+                  earthshine: EarthCap | None = None,
+                  spectral_materials: Any = None) -> StokesImage:
     """Render the Stokes image of ``scene`` seen by ``camera`` under ``light``.
 
     ``caster``: a prebuilt :class:`RayCaster` for this scene (its build is then not timed; else
@@ -345,7 +346,9 @@ def render_stokes(scene: SceneGeometry, camera: Camera, light: DirectionalLight 
     the target (:func:`~..orbit.earthshine.earth_cap`, in the scene's world frame, per unit
     solar irradiance: scaled by ``light.irradiance``) as a second light
     (:mod:`.earthshine`): then ``image.S`` is Sun + earthshine, ``image.S_earth`` the
-    earthshine part and ``metadata["earthshine"]`` what was done.
+    earthshine part and ``metadata["earthshine"]`` what was done. ``spectral_materials``:
+    with ``options.band``, the :class:`~..optics.materials.Material` (n, k(λ)) of each of
+    ``scene.materials`` (default: the library material of the same name, else constant).
     """
     start = time.perf_counter()
     opt = RenderOptions() if options is None else options
@@ -369,7 +372,7 @@ def render_stokes(scene: SceneGeometry, camera: Camera, light: DirectionalLight 
         (tuple(tables.lo.tolist()), tuple(tables.hi.tolist())), opt, caster.name,
         choice.fidelity, choice.reason, math.degrees(choice.k_s_spread),
         math.degrees(choice.k_v_spread), window=cov.window, threads=threads)
-    spectral = render_sampling(opt, scene, camera, light, choice.fidelity)
+    spectral = render_sampling(opt, scene, camera, light, choice.fidelity, spectral_materials)
     record.spectral = None if spectral is None else spectral.describe()
     stages = Stages(tables, camera, light, opt, caster, choice.fidelity, clock, spectral,
                     earthshine, (camera.height, camera.width))

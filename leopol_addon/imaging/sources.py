@@ -61,15 +61,26 @@ def check_source_options(opt: Any) -> None:
     for name, v in (("n_theta", nt), ("n_phi", nph)):
         if int(v) != v or v < 4:
             raise LeopolError(f"earthshine_nodes {name} must be a whole number >= 4 (got {v})")
+    if opt.extinction is not None and not (math.isfinite(opt.extinction)
+                                           and opt.extinction >= 0):
+        raise LeopolError(f"extinction must be >= 0 mag per airmass (got {opt.extinction})")
     if int(opt.earthshine_rays) != opt.earthshine_rays or opt.earthshine_rays < 1:
         raise LeopolError(f"earthshine_rays must be a whole number >= 1 "
                           f"(got {opt.earthshine_rays})")
 
 
 # --------------------------------------------------------------------------- band
-def library_materials(materials: Sequence[SurfaceOptics]) -> list[Material]:
-    """The library :class:`Material` of each surface (matched by name, case-insensitive), or a
-    constant-n, k material for a surface that is not in the library."""
+def library_materials(materials: Sequence[SurfaceOptics],
+                      given: Sequence[Material] | None = None) -> list[Material]:
+    """The :class:`Material` (n, k(λ)) of each surface: ``given`` (one per surface, e.g. the
+    Blender presets), else the library material of the same name (case-insensitive), else a
+    constant-n, k material (the surface's own constants)."""
+    if given is not None:
+        mats = list(given)
+        if len(mats) != len(materials) or not all(isinstance(m, Material) for m in mats):
+            raise LeopolError(f"spectral_materials must be {len(materials)} Material(s), one "
+                              "per scene material")
+        return mats
     known = {m.lower() for m in list_materials()}
     return [get_material(o.name) if o.name.strip().lower() in known
             else Material.from_nk(o.name, o.n, o.k, sigma=o.sigma,
@@ -78,10 +89,10 @@ def library_materials(materials: Sequence[SurfaceOptics]) -> list[Material]:
 
 
 def sampling_for(band: Band, materials: Sequence[SurfaceOptics], k_s: NDArray, k_v: NDArray,
-                 opt: Any) -> SpectralSampling:
+                 opt: Any, given: Sequence[Material] | None = None) -> SpectralSampling:
     """The wavelengths of a light curve: β from each epoch's facet bisector (all β with
     earthshine, whose light comes from a wide cone)."""
-    mats = library_materials(materials)
+    mats = library_materials(materials, given)
     cos_beta = None
     if opt.earthshine == "off":
         cos_beta = np.sqrt(np.clip((1.0 + np.einsum("ij,ij->i", k_s, k_v)) / 2.0, 0.0, 1.0))
@@ -89,8 +100,8 @@ def sampling_for(band: Band, materials: Sequence[SurfaceOptics], k_s: NDArray, k
                               count=opt.wavelengths)
 
 
-def render_sampling(opt: Any, scene: Any, camera: Any, light: Any, fidelity: str
-                    ) -> SpectralSampling | None:
+def render_sampling(opt: Any, scene: Any, camera: Any, light: Any, fidelity: str,
+                    given: Sequence[Material] | None = None) -> SpectralSampling | None:
     """The wavelengths of a render with ``opt.band`` (None without): one β (the facet
     bisector of the light and the view) for a per-face render under a distant light and an
     orthographic camera, else the default spread of β."""
@@ -100,7 +111,7 @@ def render_sampling(opt: Any, scene: Any, camera: Any, light: Any, fidelity: str
     if fidelity == "per_face" and light.is_distant and camera.is_orthographic:
         c = float(np.dot(light.direction_to_light, camera.axes[2]))
         cos_beta = [math.sqrt(max(0.0, (1.0 + c) / 2.0))]
-    return choose_wavelengths(get_band(opt.band), library_materials(scene.materials),
+    return choose_wavelengths(get_band(opt.band), library_materials(scene.materials, given),
                               cos_beta, tolerance=opt.spectral_tolerance,
                               count=opt.wavelengths)
 
@@ -320,7 +331,7 @@ def magnitude_columns(lc: Any) -> dict[str, NDArray]:
         out[f"mag_{tag}_earth"] = mags.apparent_magnitude(lc.S_earth[:, 0], lc.range_km, band)
     if lc.elevation_deg is not None:
         x = mags.airmass_kasten_young(lc.elevation_deg)
-        ext = band.extinction * x
+        ext = lc.info.get("extinction_mag_per_airmass", band.extinction) * x
         out["airmass"] = x
         out["extinction_mag"] = ext
         out[f"mag_{tag}_observed"] = out[f"mag_{tag}"] + ext

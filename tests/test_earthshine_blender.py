@@ -12,7 +12,7 @@ from conftest import require
 bpy = require("bpy")
 mathutils = require("mathutils")
 import addon_env  # noqa: E402
-from test_orbit_blender import ISS, SITE, TLE_FILE, plate_scene  # noqa: E402
+from test_orbit_blender import ISS, SITE, plate_scene  # noqa: E402
 
 from leopol_addon.optics.materials import get_material  # noqa: E402
 from leopol_addon.optics.pbrdf import pbrdf_stokes_unpolarized  # noqa: E402

@@ -1,0 +1,213 @@
+"""Benchmark (issue 13 "Speed"): band integration and earthshine — error against cost.
+
+1. **Wavelengths.** For the generated satellite (:mod:`bench.satellite`: Al bus, Au dish, Si /
+   Kapton wings; the library's n, k(λ) by name) the orthographic per-face 512² render in the
+   V and clear bands with K = 1, 2, 3, 4, 6, 8, 12, 16 wavelengths against K = 64 (the
+   reference: within 1e-5 of the 1 nm quadrature for these materials): the largest S0 error
+   (relative to the image's peak S0) and DOP error (absolute) over lit pixels, and the render
+   time; the automatic choice's K and time beside the monochromatic render.
+2. **Earthshine.** A light curve of the same satellite at 500 km (Sun 60° from the zenith of
+   the sub-satellite point, observer below, 20 epochs of a slow tumble) with earthshine on:
+   the earthshine S0 error against a fine cap (n_theta × n_phi = 96 × 192, 64 shadow rays per
+   sample) for n_theta = 4…48 (n_phi = 2 n_theta), and the time, beside the Sun-only curve;
+   and the default "auto" (1e-3) curve's cost over the Sun-only one.
+
+Writes ``bench/results/spectral.md`` and ``bench/results/spectral.png``. The machine is
+loaded (2 cores shared by several jobs): timings use few repeats (median of ``REPEATS``) and
+are indicative only; it is a measurement, not a test.
+"""
+
+from __future__ import annotations
+
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "bench"))
+
+from satellite import satellite_scene  # noqa: E402
+
+from leopol_addon.imaging.camera import Camera  # noqa: E402
+from leopol_addon.imaging.lightcurve import LightCurveOptions, light_curve  # noqa: E402
+from leopol_addon.imaging.lights import DirectionalLight  # noqa: E402
+from leopol_addon.imaging.raycast import make_caster  # noqa: E402
+from leopol_addon.imaging.render import RenderOptions, render_stokes  # noqa: E402
+from leopol_addon.optics.pbrdf import PBRDFOptions  # noqa: E402
+from leopol_addon.orbit.earthshine import R_EARTH_KM  # noqa: E402
+from leopol_addon.orbit.placement import camera_rotation  # noqa: E402
+
+OUT_MD = ROOT / "bench" / "results" / "spectral.md"
+OUT_PNG = ROOT / "bench" / "results" / "spectral.png"
+REPEATS = 3
+SIZE = 512
+COUNTS = (1, 2, 3, 4, 6, 8, 12, 16)
+KS = np.array([0.45, -0.35, 0.82]) / np.linalg.norm([0.45, -0.35, 0.82])
+KV = np.array([-0.3, 0.25, 0.92]) / np.linalg.norm([-0.3, 0.25, 0.92])
+
+
+def _camera(scene) -> Camera:
+    rot = camera_rotation(KV, np.array([0.0, 0.0, 1.0]))[0]
+    lo, hi = scene.bounds()
+    c = 0.5 * (lo + hi)
+    r = 0.5 * float(np.linalg.norm(hi - lo))
+    return Camera(c + 3 * r * KV, rot, SIZE, SIZE, projection="orthographic",
+                  ortho_scale=2.1 * r)
+
+
+def _median_time(fn, repeats=REPEATS):
+    ts, out = [], None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        out = fn()
+        ts.append(time.perf_counter() - t0)
+    return statistics.median(ts), out
+
+
+def _errors(img, ref):
+    lit = ref.S[..., 0] > 0
+    peak = float(ref.S[..., 0].max())
+    s0 = float(np.max(np.abs(img.S[lit, 0] - ref.S[lit, 0]))) / peak
+    sig = ref.S[..., 0] > 1e-3 * peak
+    dop = float(np.max(np.abs(img.dop()[sig] - ref.dop()[sig])))
+    return s0, dop
+
+
+def wavelengths_part(scene, caster):
+    cam = _camera(scene)
+    light = DirectionalLight(KS)
+    rows = []
+    base = dict(samples=1, adaptive=False)
+    t_mono, _ = _median_time(lambda: render_stokes(scene, cam, light, RenderOptions(**base),
+                                                   caster=caster))
+    for band in ("V", "clear"):
+        ref = render_stokes(scene, cam, light, RenderOptions(band=band, wavelengths=64, **base),
+                            caster=caster)
+        for k in COUNTS:
+            t, img = _median_time(lambda k=k, b=band: render_stokes(
+                scene, cam, light, RenderOptions(band=b, wavelengths=k, **base),
+                caster=caster))
+            rows.append((band, k, *_errors(img, ref), t))
+        t, img = _median_time(lambda b=band: render_stokes(scene, cam, light,
+                                                           RenderOptions(band=b, **base),
+                                                           caster=caster))
+        rows.append((band, f"auto={img.stats.spectral['wavelengths']}", *_errors(img, ref), t))
+    return t_mono, rows
+
+
+def _tumble(n=20):
+    """Epochs: the satellite turning about body x; the Earth along +Z (nadir), the Sun and the
+    observer fixed in the orbit frame, expressed in the body frame."""
+    ang = np.radians(np.linspace(0.0, 90.0, n))
+    nadir0 = np.array([0.0, 0.0, 1.0])
+    sun0 = np.array([np.sin(np.radians(60.0)), 0.0, -np.cos(np.radians(60.0))])
+    obs0 = np.array([0.2, 0.3, 0.93]) / np.linalg.norm([0.2, 0.3, 0.93])
+    out = []
+    for a in ang:
+        c, s = np.cos(a), np.sin(a)
+        rx = np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+        out.append((rx @ sun0, rx @ obs0, rx @ nadir0))
+    ks, kv, nad = (np.array(x) for x in zip(*out, strict=True))
+    return ks, kv, nad
+
+
+def earthshine_part(scene):
+    ks, kv, nad = _tumble()
+    dist = np.full(len(ks), R_EARTH_KM + 500.0)
+    common = dict(pbrdf=PBRDFOptions(diffuse=True), pixels_across=64)
+    kw = dict(nadir=nad, distance_km=dist)
+    t_sun, sun = _median_time(lambda: light_curve(scene, ks, kv,
+                                                  options=LightCurveOptions(**common)))
+    ref = light_curve(scene, ks, kv, options=LightCurveOptions(
+        earthshine="on", earthshine_nodes=(96, 192), earthshine_rays=64, **common), **kw)
+    peak = float(ref.S_earth[:, 0].max())
+    rows = []
+    for nt in (4, 6, 8, 12, 16, 24, 32, 48):
+        t, lc = _median_time(lambda nt=nt: light_curve(scene, ks, kv, options=LightCurveOptions(
+            earthshine="on", earthshine_nodes=(nt, 2 * nt), **common), **kw))
+        e_s0 = float(np.max(np.abs(lc.S_earth[:, 0] - ref.S_earth[:, 0]))) / peak
+        d_lc = np.hypot(lc.S[:, 1], lc.S[:, 2]) / lc.S[:, 0]
+        d_ref = np.hypot(ref.S[:, 1], ref.S[:, 2]) / ref.S[:, 0]
+        e_dop = float(np.max(np.abs(d_lc - d_ref)))
+        est = float(np.max(lc.earth_error / peak))
+        rows.append((nt, 2 * nt * nt, e_s0, e_dop, est, t))
+    t_auto, auto = _median_time(lambda: light_curve(scene, ks, kv, options=LightCurveOptions(
+        earthshine="auto", **common), **kw))
+    share = float(np.max(ref.S_earth[:, 0] / ref.S[:, 0]))
+    return t_sun, t_auto, auto.info["earthshine"], share, rows, sun
+
+
+def main() -> int:
+    scene = satellite_scene()
+    caster = make_caster(scene, "auto")
+    t_mono, wrows = wavelengths_part(scene, caster)
+    t_sun, t_auto, auto_info, share, erows, _ = earthshine_part(scene)
+    lines = ["# Band integration and earthshine: error against cost (bench/bench_spectral.py)",
+             "", f"Generated satellite ({scene.n_triangles} triangles), {caster.name} caster. "
+             f"Loaded shared machine: medians of {REPEATS} runs, indicative only.", "",
+             f"## Wavelengths: {SIZE}² per-face orthographic render",
+             "", f"Monochromatic render: {t_mono * 1e3:.0f} ms. Reference: K = 64.", "",
+             "| band | K | max S0 error / peak | max DOP error | time ms | × mono |",
+             "| --- | --- | --- | --- | --- | --- |"]
+    for band, k, e0, ed, t in wrows:
+        lines.append(f"| {band} | {k} | {e0:.2e} | {ed:.2e} | {t * 1e3:.0f} | "
+                     f"{t / t_mono:.2f} |")
+    lines += ["", "## Earthshine: light curve of 20 epochs, faces method, 64 px across", "",
+              f"Sun only: {t_sun:.2f} s. Earthshine's largest share of S0 here: {share:.3f}. "
+              f"Reference: cap 96 × 192, 64 shadow rays per sample.", "",
+              "| n_theta × n_phi | nodes | max earth-S0 error / peak | max DOP error | "
+              "max estimated error / peak | time s | × Sun only |",
+              "| --- | --- | --- | --- | --- | --- | --- |"]
+    for nt, nodes, e0, ed, est, t in erows:
+        lines.append(f"| {nt} × {2 * nt} | {nodes} | {e0:.2e} | {ed:.2e} | {est:.2e} | "
+                     f"{t:.2f} | {t / t_sun:.2f} |")
+    lines += ["", f"Default (auto, tolerance 1e-3, 24 × 48, 4 rays): {t_auto:.2f} s = "
+              f"{t_auto / t_sun:.2f} × the Sun-only curve; {auto_info['choice']}.", ""]
+    OUT_MD.write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+    try:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        print("matplotlib missing: no chart")
+        return 0
+    fig, ax = plt.subplots(1, 2, figsize=(11, 4.2))
+    for band, mk in (("V", "o"), ("clear", "s")):
+        r = [x for x in wrows if x[0] == band and isinstance(x[1], int)]
+        k = [x[1] for x in r]
+        ax[0].semilogy(k, [max(x[2], 1e-9) for x in r], mk + "-", label=f"{band}: S0")
+        ax[0].semilogy(k, [max(x[3], 1e-9) for x in r], mk + "--", label=f"{band}: DOP")
+    ax[0].axhline(1e-3, color="grey", lw=0.8)
+    ax[0].set_xlabel("wavelengths K")
+    ax[0].set_ylabel("max error (S0 / peak; DOP absolute)")
+    tw = ax[0].twinx()
+    for band, mk in (("V", "o"), ("clear", "s")):
+        r = [x for x in wrows if x[0] == band and isinstance(x[1], int)]
+        tw.plot([x[1] for x in r], [x[4] / t_mono for x in r], mk + ":", color="k", alpha=0.5)
+    tw.set_ylabel("render time / monochromatic (dotted)")
+    ax[0].legend(fontsize=8)
+    ax[0].set_title(f"band integration, {SIZE}² render")
+    nodes = [x[1] for x in erows]
+    ax[1].loglog(nodes, [max(x[2], 1e-9) for x in erows], "o-", label="earth S0 error")
+    ax[1].loglog(nodes, [max(x[3], 1e-9) for x in erows], "s--", label="DOP error")
+    ax[1].loglog(nodes, [max(x[4], 1e-9) for x in erows], "^:", label="estimated error")
+    ax[1].set_xlabel("cap quadrature nodes")
+    ax[1].set_ylabel("max error (/ peak earth S0; DOP absolute)")
+    tw = ax[1].twinx()
+    tw.semilogx(nodes, [x[5] / t_sun for x in erows], "k:", alpha=0.5)
+    tw.set_ylabel("light-curve time / Sun only (dotted)")
+    ax[1].legend(fontsize=8)
+    ax[1].set_title("earthshine, 20-epoch light curve")
+    fig.tight_layout()
+    fig.savefig(OUT_PNG, dpi=110)
+    print(f"wrote {OUT_MD} and {OUT_PNG}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -8,9 +8,10 @@
    time; the automatic choice's K and time beside the monochromatic render.
 2. **Earthshine.** A light curve of the same satellite at 500 km (Sun 60° from the zenith of
    the sub-satellite point, observer below, 20 epochs of a slow tumble) with earthshine on:
-   the earthshine S0 error against a fine cap (n_theta × n_phi = 96 × 192, 64 shadow rays per
-   sample) for n_theta = 4…48 (n_phi = 2 n_theta), and the time, beside the Sun-only curve;
-   and the default "auto" (1e-3) curve's cost over the Sun-only one.
+   (a) the cap quadrature's S0 / DOP error without shadow rays against a 96 × 192 rule for
+   n_theta = 4…32 (n_phi = 2 n_theta), with the reported estimate; (b) the error of the shadow
+   rays toward the Earth against 64 per sample; times relative to the Sun-only curve; and the
+   default "auto" (1e-3) curve's cost over the Sun-only one.
 
 Writes ``bench/results/spectral.md`` and ``bench/results/spectral.png``. The machine is
 loaded (2 cores shared by several jobs): timings use few repeats (median of ``REPEATS``) and
@@ -122,30 +123,47 @@ def earthshine_part(scene):
     kw = dict(nadir=nad, distance_km=dist)
     t_sun, sun = _median_time(lambda: light_curve(scene, ks, kv,
                                                   options=LightCurveOptions(**common)))
+
+    def dop(lc):
+        return np.hypot(lc.S[:, 1], lc.S[:, 2]) / lc.S[:, 0]
+
+    # (a) the cap quadrature alone (no shadow rays): error against a 96 × 192 rule
+    flat = dict(common, shadows=False)
     ref = light_curve(scene, ks, kv, options=LightCurveOptions(
-        earthshine="on", earthshine_nodes=(96, 192), earthshine_rays=64, **common), **kw)
+        earthshine="on", earthshine_nodes=(96, 192), **flat), **kw)
+    t_flat, _ = _median_time(lambda: light_curve(scene, ks, kv,
+                                                 options=LightCurveOptions(**flat)))
     peak = float(ref.S_earth[:, 0].max())
-    rows = []
-    for nt in (4, 6, 8, 12, 16, 24, 32, 48):
+    quad = []
+    for nt in (4, 6, 8, 12, 16, 24, 32):
         t, lc = _median_time(lambda nt=nt: light_curve(scene, ks, kv, options=LightCurveOptions(
-            earthshine="on", earthshine_nodes=(nt, 2 * nt), **common), **kw))
-        e_s0 = float(np.max(np.abs(lc.S_earth[:, 0] - ref.S_earth[:, 0]))) / peak
-        d_lc = np.hypot(lc.S[:, 1], lc.S[:, 2]) / lc.S[:, 0]
-        d_ref = np.hypot(ref.S[:, 1], ref.S[:, 2]) / ref.S[:, 0]
-        e_dop = float(np.max(np.abs(d_lc - d_ref)))
-        est = float(np.max(lc.earth_error / peak))
-        rows.append((nt, 2 * nt * nt, e_s0, e_dop, est, t))
+            earthshine="on", earthshine_nodes=(nt, 2 * nt), **flat), **kw))
+        quad.append((nt, 2 * nt * nt,
+                     float(np.max(np.abs(lc.S_earth[:, 0] - ref.S_earth[:, 0]))) / peak,
+                     float(np.max(np.abs(dop(lc) - dop(ref)))),
+                     float(np.max(lc.earth_error)) / peak, t / t_flat))
+    # (b) the shadow rays toward the Earth: error against 64 rays per sample
+    ref_s = light_curve(scene, ks, kv, options=LightCurveOptions(
+        earthshine="on", earthshine_rays=64, **common), **kw)
+    peak_s = float(ref_s.S_earth[:, 0].max())
+    shadow = []
+    for q in (1, 2, 4, 8, 16):
+        t, lc = _median_time(lambda q=q: light_curve(scene, ks, kv, options=LightCurveOptions(
+            earthshine="on", earthshine_rays=q, **common), **kw))
+        shadow.append((q, float(np.max(np.abs(lc.S_earth[:, 0] - ref_s.S_earth[:, 0])))
+                       / peak_s, float(np.max(np.abs(dop(lc) - dop(ref_s)))),
+                       float(np.max(lc.earth_error)) / peak_s, t / t_sun))
     t_auto, auto = _median_time(lambda: light_curve(scene, ks, kv, options=LightCurveOptions(
         earthshine="auto", **common), **kw))
-    share = float(np.max(ref.S_earth[:, 0] / ref.S[:, 0]))
-    return t_sun, t_auto, auto.info["earthshine"], share, rows, sun
+    share = float(np.max(ref_s.S_earth[:, 0] / ref_s.S[:, 0]))
+    return t_sun, t_flat, t_auto, auto.info["earthshine"], share, quad, shadow
 
 
 def main() -> int:
     scene = satellite_scene()
     caster = make_caster(scene, "auto")
     t_mono, wrows = wavelengths_part(scene, caster)
-    t_sun, t_auto, auto_info, share, erows, _ = earthshine_part(scene)
+    t_sun, t_flat, t_auto, auto_info, share, quad, shadow = earthshine_part(scene)
     lines = ["# Band integration and earthshine: error against cost (bench/bench_spectral.py)",
              "", f"Generated satellite ({scene.n_triangles} triangles), {caster.name} caster. "
              f"Loaded shared machine: medians of {REPEATS} runs, indicative only.", "",
@@ -157,15 +175,24 @@ def main() -> int:
         lines.append(f"| {band} | {k} | {e0:.2e} | {ed:.2e} | {t * 1e3:.0f} | "
                      f"{t / t_mono:.2f} |")
     lines += ["", "## Earthshine: light curve of 20 epochs, faces method, 64 px across", "",
-              f"Sun only: {t_sun:.2f} s. Earthshine's largest share of S0 here: {share:.3f}. "
-              f"Reference: cap 96 × 192, 64 shadow rays per sample.", "",
+              f"Sun only: {t_sun:.2f} s with shadow rays, {t_flat:.2f} s without. "
+              f"Earthshine's largest share of S0 here: {share:.3f} (the satellite faces the "
+              "lit Earth: 'auto' never skips).", "",
+              "(a) The cap quadrature, no shadow rays; reference 96 × 192. The estimated "
+              "error is |rule − half rule|: the half rule's error, so conservative.", "",
               "| n_theta × n_phi | nodes | max earth-S0 error / peak | max DOP error | "
-              "max estimated error / peak | time s | × Sun only |",
-              "| --- | --- | --- | --- | --- | --- | --- |"]
-    for nt, nodes, e0, ed, est, t in erows:
+              "max estimated error / peak | time / Sun only |",
+              "| --- | --- | --- | --- | --- | --- |"]
+    for nt, nodes, e0, ed, est, r in quad:
         lines.append(f"| {nt} × {2 * nt} | {nodes} | {e0:.2e} | {ed:.2e} | {est:.2e} | "
-                     f"{t:.2f} | {t / t_sun:.2f} |")
-    lines += ["", f"Default (auto, tolerance 1e-3, 24 × 48, 4 rays): {t_auto:.2f} s = "
+                     f"{r:.2f} |")
+    lines += ["", "(b) Shadow rays toward the Earth per visible sample (12 × 24 cap); reference "
+              "64 rays.", "",
+              "| rays | max earth-S0 error / peak | max DOP error | max estimated error / peak "
+              "| time / Sun only |", "| --- | --- | --- | --- | --- |"]
+    for q, e0, ed, est, r in shadow:
+        lines.append(f"| {q} | {e0:.2e} | {ed:.2e} | {est:.2e} | {r:.2f} |")
+    lines += ["", f"Default (auto, tolerance 1e-3, 12 × 24, 4 rays): {t_auto:.2f} s = "
               f"{t_auto / t_sun:.2f} × the Sun-only curve; {auto_info['choice']}.", ""]
     OUT_MD.write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
@@ -192,16 +219,20 @@ def main() -> int:
     tw.set_ylabel("render time / monochromatic (dotted)")
     ax[0].legend(fontsize=8)
     ax[0].set_title(f"band integration, {SIZE}² render")
-    nodes = [x[1] for x in erows]
-    ax[1].loglog(nodes, [max(x[2], 1e-9) for x in erows], "o-", label="earth S0 error")
-    ax[1].loglog(nodes, [max(x[3], 1e-9) for x in erows], "s--", label="DOP error")
-    ax[1].loglog(nodes, [max(x[4], 1e-9) for x in erows], "^:", label="estimated error")
-    ax[1].set_xlabel("cap quadrature nodes")
+    nodes = [x[1] for x in quad]
+    ax[1].loglog(nodes, [max(x[2], 1e-9) for x in quad], "o-", label="quadrature: S0 error")
+    ax[1].loglog(nodes, [max(x[3], 1e-9) for x in quad], "s--", label="quadrature: DOP error")
+    ax[1].loglog(nodes, [max(x[4], 1e-9) for x in quad], "^:", label="quadrature: estimate")
+    rays = [x[0] * 100 for x in shadow]
+    ax[1].loglog(rays, [max(x[1], 1e-9) for x in shadow], "D-", label="shadow rays: S0 error "
+                 "(x = 100 × rays)")
+    ax[1].set_xlabel("cap nodes (or 100 × shadow rays per sample)")
     ax[1].set_ylabel("max error (/ peak earth S0; DOP absolute)")
     tw = ax[1].twinx()
-    tw.semilogx(nodes, [x[5] / t_sun for x in erows], "k:", alpha=0.5)
-    tw.set_ylabel("light-curve time / Sun only (dotted)")
-    ax[1].legend(fontsize=8)
+    tw.semilogx(nodes, [x[5] for x in quad], "k:", alpha=0.5)
+    tw.semilogx(rays, [x[4] for x in shadow], "k-.", alpha=0.5)
+    tw.set_ylabel("light-curve time / Sun only (dotted, dash-dot)")
+    ax[1].legend(fontsize=7)
     ax[1].set_title("earthshine, 20-epoch light curve")
     fig.tight_layout()
     fig.savefig(OUT_PNG, dpi=110)

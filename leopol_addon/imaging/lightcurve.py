@@ -174,7 +174,7 @@ class LightCurveOptions:
     earthshine: str = "off"
     earthshine_tolerance: float = 1e-3
     earthshine_albedo: float | None = None
-    earthshine_nodes: tuple[int, int] = (24, 48)
+    earthshine_nodes: tuple[int, int] = (12, 24)
     earthshine_rays: int = 4
     extinction: float | None = None
 

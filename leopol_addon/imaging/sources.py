@@ -207,10 +207,16 @@ def earthshine_faces(earth: EarthEpoch, scene: Any, caster: Any, faces: NDArray,
     mi = scene.material_index[faces]
     basis = (rot[:, 0], rot[:, 1])
     cap = earth.cap
+    # A distant observer: faces of one (normal, material) have the same earthshine Stokes
+    # vector (the cap is one for the whole target), so evaluate each such group once.
+    key = np.column_stack([np.round(normals, 12), mi])
+    _, first, group = np.unique(key, axis=0, return_index=True, return_inverse=True)
+    group = group.reshape(-1)
+    g_normals, g_mi = normals[first], mi[first]
 
     def stokes(c: es.EarthCap, n_m: NDArray, k_m: NDArray) -> NDArray:
-        return es.earthshine_stokes(c, normals, kv, n_m[mi], k_m[mi], table[mi, 2],
-                                    table[mi, 3], options=opt.pbrdf, out_basis=basis)
+        return es.earthshine_stokes(c, g_normals, kv, n_m[g_mi], k_m[g_mi], table[g_mi, 2],
+                                    table[g_mi, 3], options=opt.pbrdf, out_basis=basis)[group]
 
     def band_stokes(c: es.EarthCap) -> NDArray:
         if spectral is None:
@@ -219,13 +225,14 @@ def earthshine_faces(earth: EarthEpoch, scene: Any, caster: Any, faces: NDArray,
 
     sun_s0 = float(sun_total[0]) * earth.sun_scale
     coarse = cap.coarse if cap.coarse is not None else cap
-    rough = float(weight @ stokes(coarse, table[:, 0], table[:, 1])[:, 0])
+    coarse_mono = stokes(coarse, table[:, 0], table[:, 1])
+    rough = float(weight @ coarse_mono[:, 0])
     earth.share = es.share_upper_bound(rough, sun_s0)
     if opt.earthshine == "auto" and earth.share < opt.earthshine_tolerance:
         earth.skipped = True
         return 0
     per_face = band_stokes(cap)  # (F, 4) unobstructed
-    per_face_coarse = band_stokes(coarse)
+    per_face_coarse = coarse_mono if spectral is None else band_stokes(coarse)
     quad_err = abs(float(weight @ (per_face[:, 0] - per_face_coarse[:, 0])))
     vis = np.ones(len(faces))
     samp_err = 0.0

@@ -23,6 +23,7 @@ Frame: whatever frame ``nadir`` and ``k_sun`` are given in (the body frame in li
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -35,9 +36,15 @@ from ..errors import LeopolError
 R_EARTH_KM = 6371.0088
 #: Default Lambertian albedo of the Earth (about its Bond albedo).
 DEFAULT_ALBEDO = 0.3
-#: Default quadrature resolution (nodes in s = the radial variable, and in azimuth).
-DEFAULT_N_THETA = 24
-DEFAULT_N_PHI = 48
+#: Default quadrature resolution (nodes in s = the radial variable, and in azimuth):
+#: bench/bench_spectral.py measures 5e-6 of the peak against a 96 × 192 rule.
+DEFAULT_N_THETA = 12
+DEFAULT_N_PHI = 24
+
+
+@functools.cache
+def _gauss_legendre(n: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    return np.polynomial.legendre.leggauss(n)
 
 
 def _unit(name: str, v: ArrayLike) -> NDArray[np.float64]:
@@ -131,7 +138,7 @@ def earth_cap(nadir: ArrayLike, distance_km: float, k_sun: ArrayLike | None,
     rho = math.asin(radius_km / r)
     c = math.cos(rho)
     x, y = _frame(z)
-    sg, wg = np.polynomial.legendre.leggauss(int(n_theta))
+    sg, wg = _gauss_legendre(int(n_theta))
     s = 0.5 * (sg + 1.0)
     ws = 0.5 * wg
     u = c + (1.0 - c) * s * s

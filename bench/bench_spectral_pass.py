@@ -1,0 +1,108 @@
+"""The sample pass in V magnitudes: the Sun's and the earthshine's contributions, with and
+without extinction (issue 13 "Done when").
+
+Runs with the ``bpy`` module (``.venv/bin/python bench/bench_spectral_pass.py``): opens
+``sample_scenes/sample_satellite.blend``, the ISS TLE over Siding Spring (2024-10-07
+18:44:00-18:53:59 UTC, 5 s steps, Sun-pointing wings), band V, earthshine on, extinction on, and
+runs the add-on's light-curve operator; then plots ``mag_V_sun``, ``mag_V_earth``, ``mag_V``
+(exo-atmospheric) and ``mag_V_observed`` (Kasten–Young air mass × 0.12 mag) from its CSV, and
+the earthshine's share of S0 and the DOP with and without it. Writes
+``bench/results/spectral_pass.png`` and ``bench/results/spectral_pass.md``. Timings are
+indicative (a loaded, shared 2-core machine).
+"""
+
+from __future__ import annotations
+
+import csv
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tools"))
+import leopol_bpy  # noqa: E402
+
+START, END, STEP = "2024-10-07T18:44:00Z", "2024-10-07T18:53:59Z", 5.0
+OUT_PNG = ROOT / "bench" / "results" / "spectral_pass.png"
+OUT_MD = ROOT / "bench" / "results" / "spectral_pass.md"
+
+
+def _run(bpy, ops, tmp: str, earthshine: str) -> tuple[list[dict], float, dict]:
+    scene = bpy.context.scene
+    scene.leopol.band, scene.leopol.earthshine, scene.leopol.extinction = 'V', earthshine, True
+    t0 = time.perf_counter()
+    lc, _geo, paths, _ = ops.lightcurve_ops.render(bpy.context, tmp, stem=earthshine.lower())
+    wall = time.perf_counter() - t0
+    rows = list(csv.DictReader(open(paths["csv"], newline="")))
+    return rows, wall, lc.info
+
+
+def main() -> int:
+    import bpy
+
+    addon = leopol_bpy.load_addon()
+    ops = addon.operators
+    bpy.ops.wm.open_mainfile(filepath=str(ROOT / "sample_scenes" / "sample_satellite.blend"))
+    scene = bpy.context.scene
+    o = scene.leopol.orbit
+    o.tle_source, o.tle_file = 'FILE', str(ROOT / "sample_scenes" / "tles" / "leo_2024-10.tle")
+    o.satellite_name, o.site_preset = "ISS (ZARYA)", "Siding Spring"
+    o.pass_start, o.pass_end, o.pass_step_s = START, END, STEP
+    o.attitude_mode = 'SUN_POINTING'
+    tmp = tempfile.mkdtemp(prefix="leopol_bench_spectral_pass_")
+    rows_off, t_off, _ = _run(bpy, ops, tmp, 'OFF')
+    rows, t_on, info = _run(bpy, ops, tmp, 'ON')
+
+    def col(rs, key):
+        return np.array([float(r[key]) if r[key] not in ("", "nan") else np.nan for r in rs])
+
+    t = col(rows, "seconds")
+    m_sun, m_earth = col(rows, "mag_V_sun"), col(rows, "mag_V_earth")
+    m_tot, m_obs = col(rows, "mag_V"), col(rows, "mag_V_observed")
+    share = col(rows, "earth_share")
+    dop_on, dop_off = col(rows, "dop"), col(rows_off, "dop")
+    lines = ["# The sample pass in V magnitudes: Sun and earthshine (bench/bench_spectral_pass.py)",
+             "", f"ISS TLE over Siding Spring, {START} to {END}, {STEP:g} s steps, Sun-pointing "
+             f"wings, band V ({info['band']['wavelengths']} wavelength(s): "
+             f"{info['band']['choice']}).", "",
+             f"- light curve, Sun only: {t_off:.1f} s; with earthshine: {t_on:.1f} s "
+             f"({t_on / t_off:.2f} x); loaded shared machine, one run",
+             f"- earthshine share of S0: median {np.nanmedian(share):.3f}, "
+             f"max {np.nanmax(share):.3f}",
+             f"- V (exo-atmospheric): {np.nanmin(m_tot):.2f} to {np.nanmax(m_tot):.2f} mag; "
+             f"observed (extinction 0.12 mag per air mass): {np.nanmin(m_obs):.2f} to "
+             f"{np.nanmax(m_obs):.2f}",
+             f"- largest DOP change from earthshine: {np.nanmax(np.abs(dop_on - dop_off)):.4f}",
+             f"- earthshine: {info['earthshine']['choice']}; largest relative S0 error "
+             f"estimate {info['earthshine']['max_relative_error']:.2e}", ""]
+    OUT_MD.write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True)
+    ax[0].plot(t, m_sun, label="Sun (exo-atmospheric)")
+    ax[0].plot(t, m_earth, label="earthshine (exo-atmospheric)")
+    ax[0].plot(t, m_tot, "k", lw=1.8, label="total (exo-atmospheric)")
+    ax[0].plot(t, m_obs, "k--", label="total, with extinction")
+    ax[0].invert_yaxis()
+    ax[0].set_ylabel("V magnitude")
+    ax[0].legend(fontsize=8)
+    ax[0].set_title("sample satellite, ISS pass over Siding Spring, V band")
+    ax[1].plot(t, dop_off, label="DOP, Sun only")
+    ax[1].plot(t, dop_on, label="DOP, Sun + earthshine")
+    ax[1].plot(t, share, ":", label="earthshine share of S0")
+    ax[1].set_xlabel(f"seconds after {START}")
+    ax[1].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(OUT_PNG, dpi=110)
+    print(f"wrote {OUT_PNG}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

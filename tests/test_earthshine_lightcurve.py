@@ -137,3 +137,26 @@ def test_bad_input_is_refused():
     with pytest.raises(LeopolError, match="outside the data of material 'Al'"):
         light_curve(merge([plate([0, 0, 0], [1, 0, 0], [0, 1, 0], 1)], [al]), KS, KV,
                     options=LightCurveOptions(band="U"))
+
+
+def test_pieces_concatenate_to_the_whole():
+    """A curve computed epoch by epoch (as the Blender operator does) equals the whole one,
+    columns and earthshine summary included."""
+    from leopol_addon.imaging.lightcurve import LightCurve
+
+    scene = merge([plate([0, 0, 0], [0, 1, 0], [0, 0, 1], 2)], [WHITE])  # normal +X
+    ks = np.array([[0.7, 0.0, -0.7], [0.6, 0.0, -0.8]])
+    kv = np.array([[0.7, 0.1, 0.7], [0.8, 0.1, 0.6]])
+    kv /= np.linalg.norm(kv, axis=1)[:, None]
+    ks /= np.linalg.norm(ks, axis=1)[:, None]
+    kw = dict(nadir=[NADIR, NADIR], distance_km=[R, R], range_km=[700.0, 800.0])
+    opts = _opts(earthshine="auto", earthshine_tolerance=0.0)
+    whole = light_curve(scene, ks, kv, options=opts, **kw)
+    parts = [light_curve(scene, ks[i:i + 1], kv[i:i + 1], options=opts, first_epoch=i,
+                         **{k: v[i:i + 1] for k, v in kw.items()}) for i in range(2)]
+    joined = LightCurve.concatenate(parts)
+    np.testing.assert_allclose(joined.S, whole.S, rtol=1e-12)
+    assert joined.info["earthshine"]["epochs_computed"] == 2
+    for key, col in whole.columns().items():
+        np.testing.assert_allclose(joined.columns()[key].astype(float), col.astype(float),
+                                   rtol=1e-12, err_msg=key)

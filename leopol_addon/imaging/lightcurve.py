@@ -252,6 +252,9 @@ class LightCurve:
                     "seconds_render"):
             if key in info:
                 info[key] = sum(p.info.get(key, 0) for p in parts)
+        if "earthshine" in info:
+            info["earthshine"] = sources.merge_earth_summaries(
+                [p.info["earthshine"] for p in parts if "earthshine" in p.info])
         extra = {}
         for f in ("S_earth", "earth_error", "earth_skipped", "range_km", "elevation_deg"):
             if all(getattr(p, f) is not None for p in parts):

@@ -302,6 +302,20 @@ def earth_summary(log: list[EarthEpoch], opt: Any) -> dict[str, Any]:
     }
 
 
+def merge_earth_summaries(parts: list[dict[str, Any]]) -> dict[str, Any]:
+    """One :func:`earth_summary` of consecutive light-curve pieces."""
+    out = dict(parts[0])
+    for key in ("epochs_computed", "epochs_skipped", "rays"):
+        out[key] = sum(p[key] for p in parts)
+    for key in ("max_share_of_skipped", "max_relative_error"):
+        out[key] = max(p[key] for p in parts)
+    n = out["epochs_computed"] + out["epochs_skipped"]
+    if out["mode"] == "auto":
+        out["choice"] = (f"auto: skipped in {out['epochs_skipped']} of {n} epochs where its "
+                         f"unshadowed share of S0 was below {out['tolerance']:g}")
+    return out
+
+
 # --------------------------------------------------------------------------- columns
 def source_columns(lc: Any) -> dict[str, NDArray]:
     """Per-source Stokes columns of a light curve with earthshine, and the magnitude columns

@@ -14,8 +14,9 @@
    default "auto" (1e-3) curve's cost over the Sun-only one.
 
 Writes ``bench/results/spectral.md`` and ``bench/results/spectral.png``. The machine is
-loaded (2 cores shared by several jobs): timings use few repeats (median of ``REPEATS``) and
-are indicative only; it is a measurement, not a test.
+loaded (2 cores shared by several jobs), so times are this process's CPU time
+(``time.process_time``, less sensitive to the other jobs than wall time), medians of
+``REPEATS`` runs, indicative only; it is a measurement, not a test.
 """
 
 from __future__ import annotations
@@ -63,9 +64,9 @@ def _camera(scene) -> Camera:
 def _median_time(fn, repeats=REPEATS):
     ts, out = [], None
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         out = fn()
-        ts.append(time.perf_counter() - t0)
+        ts.append(time.process_time() - t0)
     return statistics.median(ts), out
 
 
@@ -166,7 +167,8 @@ def main() -> int:
     t_sun, t_flat, t_auto, auto_info, share, quad, shadow = earthshine_part(scene)
     lines = ["# Band integration and earthshine: error against cost (bench/bench_spectral.py)",
              "", f"Generated satellite ({scene.n_triangles} triangles), {caster.name} caster. "
-             f"Loaded shared machine: medians of {REPEATS} runs, indicative only.", "",
+             f"Loaded shared machine: process CPU time, medians of {REPEATS} runs, indicative "
+             "only.", "",
              f"## Wavelengths: {SIZE}² per-face orthographic render",
              "", f"Monochromatic render: {t_mono * 1e3:.0f} ms. Reference: K = 64.", "",
              "| band | K | max S0 error / peak | max DOP error | time ms | × mono |",

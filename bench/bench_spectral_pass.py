@@ -76,8 +76,9 @@ def main() -> int:
              f"observed (extinction 0.12 mag per air mass): {np.nanmin(m_obs):.2f} to "
              f"{np.nanmax(m_obs):.2f}",
              f"- largest DOP change from earthshine: {np.nanmax(np.abs(dop_on - dop_off)):.4f}",
-             f"- earthshine: {info['earthshine']['choice']}; largest relative S0 error "
-             f"estimate {info['earthshine']['max_relative_error']:.2e}", ""]
+             f"- earthshine: {info['earthshine']['choice']}; largest estimated earthshine S0 "
+             f"error as a share of the total S0: "
+             f"{info['earthshine']['max_error_of_total_s0']:.2e}", ""]
     OUT_MD.write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
     import matplotlib

@@ -173,7 +173,8 @@ def check_observer_inputs(n: int, range_km: ArrayLike | None, elevation_deg: Arr
 @dataclass
 class EarthEpoch:
     """One epoch's earthshine: the cap, and after :func:`earthshine_faces` its Stokes ``S``
-    (4,), estimated S0 ``error``, unshadowed ``share`` of S0, ``skipped``, ``rays``."""
+    (4,), estimated S0 ``error``, unshadowed ``share`` of S0, ``skipped``, ``rays``, and
+    ``total_s0`` (Sun + earthshine, for the error's share)."""
 
     cap: es.EarthCap
     sun_scale: float
@@ -182,6 +183,7 @@ class EarthEpoch:
     share: float = 0.0
     skipped: bool = False
     rays: int = 0
+    total_s0: float = 0.0
 
     @classmethod
     def make(cls, geo: EarthGeometry, i: int, k_s: NDArray, band: Band | None, opt: Any,
@@ -243,6 +245,7 @@ def earthshine_faces(earth: EarthEpoch, scene: Any, caster: Any, faces: NDArray,
         samp_err = math.sqrt(float(np.sum((weight * per_face[:, 0]) ** 2 * samp_var)))
     earth.S = (per_face * (weight * vis)[:, None]).sum(axis=0)
     earth.error = quad_err + samp_err
+    earth.total_s0 = float(earth.S[0]) + sun_s0
     earth.rays = rays
     return rays
 
@@ -293,8 +296,8 @@ def earth_summary(log: list[EarthEpoch], opt: Any) -> dict[str, Any]:
         "nodes": list(opt.earthshine_nodes), "shadow_rays_per_sample": opt.earthshine_rays,
         "epochs_computed": len(done), "epochs_skipped": len(log) - len(done),
         "max_share_of_skipped": max((e.share for e in log if e.skipped), default=0.0),
-        "max_relative_error": max((e.error / max(float(e.S[0]), 1e-300) for e in done
-                                   if e.S[0] > 0), default=0.0),
+        "max_error_of_total_s0": max((e.error / e.total_s0 for e in done
+                                      if e.total_s0 > 0), default=0.0),
         "rays": int(sum(e.rays for e in log)),
         "choice": ("computed in every epoch" if opt.earthshine == "on" else
                    f"auto: skipped in {len(log) - len(done)} of {len(log)} epochs where its "
@@ -307,7 +310,7 @@ def merge_earth_summaries(parts: list[dict[str, Any]]) -> dict[str, Any]:
     out = dict(parts[0])
     for key in ("epochs_computed", "epochs_skipped", "rays"):
         out[key] = sum(p[key] for p in parts)
-    for key in ("max_share_of_skipped", "max_relative_error"):
+    for key in ("max_share_of_skipped", "max_error_of_total_s0"):
         out[key] = max(p[key] for p in parts)
     n = out["epochs_computed"] + out["epochs_skipped"]
     if out["mode"] == "auto":

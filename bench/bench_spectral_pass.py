@@ -3,12 +3,14 @@ without extinction (issue 13 "Done when").
 
 Runs with the ``bpy`` module (``.venv/bin/python bench/bench_spectral_pass.py``): opens
 ``sample_scenes/sample_satellite.blend``, the ISS TLE over Siding Spring (2024-10-07
-18:44:00-18:53:59 UTC, 5 s steps, Sun-pointing wings), band V, earthshine on, extinction on, and
-runs the add-on's light-curve operator; then plots ``mag_V_sun``, ``mag_V_earth``, ``mag_V``
+18:44:00-18:53:59 UTC, 5 s steps, Sun-pointing wings), band V, extinction on, and
+runs the add-on's light-curve operator (earthshine off, then "auto" at its default
+tolerance); then plots ``mag_V_sun``, ``mag_V_earth``, ``mag_V``
 (exo-atmospheric) and ``mag_V_observed`` (Kasten–Young air mass × 0.12 mag) from its CSV, and
 the earthshine's share of S0 and the DOP with and without it. Writes
 ``bench/results/spectral_pass.png`` and ``bench/results/spectral_pass.md``. Timings are
-indicative (a loaded, shared 2-core machine).
+this process's CPU time (a loaded, shared 2-core machine: wall time swings with the other
+jobs), indicative only.
 """
 
 from __future__ import annotations
@@ -33,9 +35,9 @@ OUT_MD = ROOT / "bench" / "results" / "spectral_pass.md"
 def _run(bpy, ops, tmp: str, earthshine: str) -> tuple[list[dict], float, dict]:
     scene = bpy.context.scene
     scene.leopol.band, scene.leopol.earthshine, scene.leopol.extinction = 'V', earthshine, True
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     lc, _geo, paths, _ = ops.lightcurve_ops.render(bpy.context, tmp, stem=earthshine.lower())
-    wall = time.perf_counter() - t0
+    wall = time.process_time() - t0
     rows = list(csv.DictReader(open(paths["csv"], newline="")))
     return rows, wall, lc.info
 
@@ -54,7 +56,7 @@ def main() -> int:
     o.attitude_mode = 'SUN_POINTING'
     tmp = tempfile.mkdtemp(prefix="leopol_bench_spectral_pass_")
     rows_off, t_off, _ = _run(bpy, ops, tmp, 'OFF')
-    rows, t_on, info = _run(bpy, ops, tmp, 'ON')
+    rows, t_on, info = _run(bpy, ops, tmp, 'AUTO')
 
     def col(rs, key):
         return np.array([float(r[key]) if r[key] not in ("", "nan") else np.nan for r in rs])
@@ -68,8 +70,9 @@ def main() -> int:
              "", f"ISS TLE over Siding Spring, {START} to {END}, {STEP:g} s steps, Sun-pointing "
              f"wings, band V ({info['band']['wavelengths']} wavelength(s): "
              f"{info['band']['choice']}).", "",
-             f"- light curve, Sun only: {t_off:.1f} s; with earthshine: {t_on:.1f} s "
-             f"({t_on / t_off:.2f} x); loaded shared machine, one run",
+             f"- light-curve operator (process CPU time, one run, loaded shared machine), Sun "
+             f"only: {t_off:.1f} s; with earthshine at its default (auto, tolerance 1e-3): "
+             f"{t_on:.1f} s ({t_on / t_off:.2f} x)",
              f"- earthshine share of S0: median {np.nanmedian(share):.3f}, "
              f"max {np.nanmax(share):.3f}",
              f"- V (exo-atmospheric): {np.nanmin(m_tot):.2f} to {np.nanmax(m_tot):.2f} mag; "
@@ -78,7 +81,11 @@ def main() -> int:
              f"- largest DOP change from earthshine: {np.nanmax(np.abs(dop_on - dop_off)):.4f}",
              f"- earthshine: {info['earthshine']['choice']}; largest estimated earthshine S0 "
              f"error as a share of the total S0: "
-             f"{info['earthshine']['max_error_of_total_s0']:.2e}", ""]
+             f"{info['earthshine']['max_error_of_total_s0']:.2e} (cap quadrature "
+             f"{info['earthshine']['max_quadrature_error_of_total_s0']:.2e}, conservative: the "
+             f"half rule's error; shadow rays "
+             f"{info['earthshine']['max_shadow_ray_error_of_total_s0']:.2e}, one standard "
+             "error)", ""]
     OUT_MD.write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
     import matplotlib

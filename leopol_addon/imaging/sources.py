@@ -184,6 +184,7 @@ class EarthEpoch:
     skipped: bool = False
     rays: int = 0
     total_s0: float = 0.0
+    error_parts: tuple[float, float] = (0.0, 0.0)
 
     @classmethod
     def make(cls, geo: EarthGeometry, i: int, k_s: NDArray, band: Band | None, opt: Any,
@@ -245,6 +246,7 @@ def earthshine_faces(earth: EarthEpoch, scene: Any, caster: Any, faces: NDArray,
         samp_err = math.sqrt(float(np.sum((weight * per_face[:, 0]) ** 2 * samp_var)))
     earth.S = (per_face * (weight * vis)[:, None]).sum(axis=0)
     earth.error = quad_err + samp_err
+    earth.error_parts = (quad_err, samp_err)
     earth.total_s0 = float(earth.S[0]) + sun_s0
     earth.rays = rays
     return rays
@@ -298,6 +300,10 @@ def earth_summary(log: list[EarthEpoch], opt: Any) -> dict[str, Any]:
         "max_share_of_skipped": max((e.share for e in log if e.skipped), default=0.0),
         "max_error_of_total_s0": max((e.error / e.total_s0 for e in done
                                       if e.total_s0 > 0), default=0.0),
+        "max_quadrature_error_of_total_s0": max((e.error_parts[0] / e.total_s0 for e in done
+                                                 if e.total_s0 > 0), default=0.0),
+        "max_shadow_ray_error_of_total_s0": max((e.error_parts[1] / e.total_s0 for e in done
+                                                 if e.total_s0 > 0), default=0.0),
         "rays": int(sum(e.rays for e in log)),
         "choice": ("computed in every epoch" if opt.earthshine == "on" else
                    f"auto: skipped in {len(log) - len(done)} of {len(log)} epochs where its "
@@ -310,7 +316,8 @@ def merge_earth_summaries(parts: list[dict[str, Any]]) -> dict[str, Any]:
     out = dict(parts[0])
     for key in ("epochs_computed", "epochs_skipped", "rays"):
         out[key] = sum(p[key] for p in parts)
-    for key in ("max_share_of_skipped", "max_error_of_total_s0"):
+    for key in ("max_share_of_skipped", "max_error_of_total_s0",
+                "max_quadrature_error_of_total_s0", "max_shadow_ray_error_of_total_s0"):
         out[key] = max(p[key] for p in parts)
     n = out["epochs_computed"] + out["epochs_skipped"]
     if out["mode"] == "auto":

@@ -160,3 +160,29 @@ def test_pieces_concatenate_to_the_whole():
     for key, col in whole.columns().items():
         np.testing.assert_allclose(joined.columns()[key].astype(float), col.astype(float),
                                    rtol=1e-12, err_msg=key)
+
+
+def test_cap_refines_for_a_glossy_plate():
+    """A smooth dielectric plate (σ = 0.02) mirroring the lit Earth: the starting 12 × 24 cap
+    cannot resolve the lobe; the automatic refinement reaches the 96 × 192 result within the
+    tolerance's share of S0, and reports the nodes it used."""
+    from leopol_addon.orbit.earthshine import earthshine_stokes
+
+    glossy = SurfaceOptics("glossy", 1.5, 0.0, 0.02, 0.0)
+    scene = merge([plate([0, 0, 0], [1, 0, 0], [0, 1, 0], 1)], [glossy])  # +Z: the Earth
+    kv = np.array([[0.5, 0.2, 0.84]])
+    kv /= np.linalg.norm(kv)
+    ks = np.array([[0.3, 0.0, -0.95]])
+    ks /= np.linalg.norm(ks)
+    lc = light_curve(scene, ks, kv, nadir=[NADIR], distance_km=[R], options=LightCurveOptions(
+        earthshine="on", earthshine_tolerance=1e-4, shadows=False))
+    cap = earth_cap(NADIR, R, ks[0], 0.3, n_theta=96, n_phi=192)
+    # S0 = Σ f cos θ W · A cos θr (unit area; the camera basis does not matter for S0)
+    ref = earthshine_stokes(cap, [NADIR], kv[0], 1.5, 0.0, 0.02, 0.0)[0, 0] * float(
+        NADIR @ kv[0])
+    assert lc.info["earthshine"]["max_nodes_used"][0] > 12
+    assert lc.S_earth[0, 0] == pytest.approx(ref, rel=1e-3)
+    coarse = earth_cap(NADIR, R, ks[0], 0.3, n_theta=12, n_phi=24)
+    start = earthshine_stokes(coarse, [NADIR], kv[0], 1.5, 0.0, 0.02, 0.0)[0, 0] * float(
+        NADIR @ kv[0])
+    assert abs(start / ref - 1.0) > 1e-3  # the refinement was needed

@@ -153,8 +153,10 @@ class LightCurveOptions:
     the materials' constants as given, one wavelength), ``spectral_tolerance`` and
     ``wavelengths`` (override) of the automatic wavelength count; ``earthshine``: "off",
     "on" or "auto" (skipped in an epoch where its share of S0, unshadowed — an upper bound —
-    is below ``earthshine_tolerance``); ``earthshine_albedo`` (None: the band's, else 0.3),
-    ``earthshine_nodes`` (n_theta, n_phi) of the cap quadrature, ``earthshine_rays``: shadow
+    is below ``earthshine_tolerance``, which is also the cap quadrature's error target as a
+    share of S0); ``earthshine_albedo`` (None: the band's, else 0.3),
+    ``earthshine_nodes`` (n_theta, n_phi) of the cap quadrature to start from (refined
+    automatically, :mod:`.sources`), ``earthshine_rays``: shadow
     rays toward the Earth per visible face sample (faces method only); ``extinction``: mag
     per air mass for the extincted magnitude column (None: the band's default)."""
 

@@ -11,7 +11,9 @@
   ``earthshine_rays`` rays per visible sample, directions drawn from the face's irradiance
   weights over the cap (so the face's shadowed fraction is its irradiance-weighted unblocked
   fraction of the cap, applied to its Stokes vector). Error (reported per epoch): the cap
-  quadrature (fine − coarse rule) plus the shadow rays' binomial standard error. ``"auto"``:
+  quadrature (|rule − half rule|: conservative) plus the shadow rays' binomial standard error;
+  the cap is refined (n_theta, n_phi doubled, up to :data:`MAX_EARTH_N_THETA`) while the
+  quadrature part exceeds ``earthshine_tolerance`` × the epoch's S0. ``"auto"``:
   an epoch's earthshine is skipped when its unshadowed share of S0 from the coarse rule —
   shadows only lower it — is below ``earthshine_tolerance``. Epochs in the Earth's umbra are
   not computed (S = 0, as for the Sun).
@@ -37,6 +39,8 @@ from ..orbit import earthshine as es
 from ..orbit import magnitudes as mags
 
 EARTHSHINE_MODES = ("off", "on", "auto")
+#: Largest n_theta the automatic refinement of the cap goes to (n_phi = 2 n_theta).
+MAX_EARTH_N_THETA = 48
 
 
 def check_source_options(opt: Any) -> None:
@@ -185,6 +189,8 @@ class EarthEpoch:
     rays: int = 0
     total_s0: float = 0.0
     error_parts: tuple[float, float] = (0.0, 0.0)
+    refine: Any = None  # (n_theta, n_phi) -> a finer cap of the same epoch
+    nodes: tuple[int, int] = (0, 0)
 
     @classmethod
     def make(cls, geo: EarthGeometry, i: int, k_s: NDArray, band: Band | None, opt: Any,
@@ -192,9 +198,13 @@ class EarthEpoch:
         albedo = (opt.earthshine_albedo if opt.earthshine_albedo is not None
                   else band.earth_albedo if band is not None else es.DEFAULT_ALBEDO)
         nt, nph = opt.earthshine_nodes
-        cap = es.earth_cap(geo.nadir[i], float(geo.distance_km[i]), k_s, albedo,
-                           n_theta=nt, n_phi=nph)
-        return cls(cap, float(sunlit_fraction))
+        nadir, dist = geo.nadir[i], float(geo.distance_km[i])
+        cap = es.earth_cap(nadir, dist, k_s, albedo, n_theta=nt, n_phi=nph)
+
+        def refine(n_theta: int, n_phi: int) -> es.EarthCap:
+            return es.earth_cap(nadir, dist, k_s, albedo, n_theta=n_theta, n_phi=n_phi,
+                                with_error=False)
+        return cls(cap, float(sunlit_fraction), refine=refine, nodes=(nt, nph))
 
 
 def earthshine_faces(earth: EarthEpoch, scene: Any, caster: Any, faces: NDArray,
@@ -237,6 +247,18 @@ def earthshine_faces(earth: EarthEpoch, scene: Any, caster: Any, faces: NDArray,
     per_face = band_stokes(cap)  # (F, 4) unobstructed
     per_face_coarse = coarse_mono if spectral is None else band_stokes(coarse)
     quad_err = abs(float(weight @ (per_face[:, 0] - per_face_coarse[:, 0])))
+    # Refine the cap (doubling n_theta and n_phi, the previous rule as the half rule) while
+    # its estimated error exceeds the tolerance's share of the unshadowed total S0: narrow
+    # specular lobes reflecting the Earth need more nodes than diffuse or rough faces.
+    nt, nph = earth.nodes
+    tol = max(opt.earthshine_tolerance, 1e-6)
+    while (earth.refine is not None and 2 * nt <= MAX_EARTH_N_THETA
+           and quad_err > tol * (float(weight @ per_face[:, 0]) + sun_s0)):
+        nt, nph = 2 * nt, 2 * nph
+        cap = earth.refine(nt, nph)
+        per_face_coarse, per_face = per_face, band_stokes(cap)
+        quad_err = abs(float(weight @ (per_face[:, 0] - per_face_coarse[:, 0])))
+    earth.cap, earth.nodes = cap, (nt, nph)
     vis = np.ones(len(faces))
     samp_err = 0.0
     rays = 0
@@ -305,6 +327,7 @@ def earth_summary(log: list[EarthEpoch], opt: Any) -> dict[str, Any]:
         "max_shadow_ray_error_of_total_s0": max((e.error_parts[1] / e.total_s0 for e in done
                                                  if e.total_s0 > 0), default=0.0),
         "rays": int(sum(e.rays for e in log)),
+        "max_nodes_used": list(max((e.nodes for e in done), default=(0, 0))),
         "choice": ("computed in every epoch" if opt.earthshine == "on" else
                    f"auto: skipped in {len(log) - len(done)} of {len(log)} epochs where its "
                    f"unshadowed share of S0 was below {opt.earthshine_tolerance:g}"),
@@ -317,7 +340,8 @@ def merge_earth_summaries(parts: list[dict[str, Any]]) -> dict[str, Any]:
     for key in ("epochs_computed", "epochs_skipped", "rays"):
         out[key] = sum(p[key] for p in parts)
     for key in ("max_share_of_skipped", "max_error_of_total_s0",
-                "max_quadrature_error_of_total_s0", "max_shadow_ray_error_of_total_s0"):
+                "max_quadrature_error_of_total_s0", "max_shadow_ray_error_of_total_s0",
+                "max_nodes_used"):
         out[key] = max(p[key] for p in parts)
     n = out["epochs_computed"] + out["epochs_skipped"]
     if out["mode"] == "auto":

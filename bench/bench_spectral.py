@@ -128,8 +128,9 @@ def earthshine_part(scene):
     def dop(lc):
         return np.hypot(lc.S[:, 1], lc.S[:, 2]) / lc.S[:, 0]
 
-    # (a) the cap quadrature alone (no shadow rays): error against a 96 × 192 rule
-    flat = dict(common, shadows=False)
+    # (a) the cap quadrature alone (no shadow rays): error against a 96 × 192 rule; fixed
+    # rules (an error target of 1 turns the automatic refinement off)
+    flat = dict(common, shadows=False, earthshine_error=1.0)
     ref = light_curve(scene, ks, kv, options=LightCurveOptions(
         earthshine="on", earthshine_nodes=(96, 192), **flat), **kw)
     t_flat, _ = _median_time(lambda: light_curve(scene, ks, kv,
@@ -144,27 +145,29 @@ def earthshine_part(scene):
                      float(np.max(np.abs(dop(lc) - dop(ref)))),
                      float(np.max(lc.earth_error)) / peak, t / t_flat))
     # (b) the shadow rays toward the Earth: error against 64 rays per sample
+    fixed = dict(common, earthshine_error=1.0)
     ref_s = light_curve(scene, ks, kv, options=LightCurveOptions(
-        earthshine="on", earthshine_rays=64, **common), **kw)
+        earthshine="on", earthshine_rays=64, **fixed), **kw)
     peak_s = float(ref_s.S_earth[:, 0].max())
     shadow = []
     for q in (1, 2, 4, 8, 16):
         t, lc = _median_time(lambda q=q: light_curve(scene, ks, kv, options=LightCurveOptions(
-            earthshine="on", earthshine_rays=q, **common), **kw))
+            earthshine="on", earthshine_rays=q, **fixed), **kw))
         shadow.append((q, float(np.max(np.abs(lc.S_earth[:, 0] - ref_s.S_earth[:, 0])))
                        / peak_s, float(np.max(np.abs(dop(lc) - dop(ref_s)))),
                        float(np.max(lc.earth_error)) / peak_s, t / t_sun))
     t_auto, auto = _median_time(lambda: light_curve(scene, ks, kv, options=LightCurveOptions(
         earthshine="auto", **common), **kw))
+    ref_auto = float(np.max(np.abs(auto.S_earth[:, 0] - ref_s.S_earth[:, 0]))) / peak_s
     share = float(np.max(ref_s.S_earth[:, 0] / ref_s.S[:, 0]))
-    return t_sun, t_flat, t_auto, auto.info["earthshine"], share, quad, shadow
+    return t_sun, t_flat, t_auto, auto.info["earthshine"], share, quad, shadow, ref_auto
 
 
 def main() -> int:
     scene = satellite_scene()
     caster = make_caster(scene, "auto")
     t_mono, wrows = wavelengths_part(scene, caster)
-    t_sun, t_flat, t_auto, auto_info, share, quad, shadow = earthshine_part(scene)
+    t_sun, t_flat, t_auto, auto_info, share, quad, shadow, e_auto = earthshine_part(scene)
     lines = ["# Band integration and earthshine: error against cost (bench/bench_spectral.py)",
              "", f"Generated satellite ({scene.n_triangles} triangles), {caster.name} caster. "
              f"Loaded shared machine: process CPU time, medians of {REPEATS} runs, indicative "
@@ -194,8 +197,12 @@ def main() -> int:
               "| time / Sun only |", "| --- | --- | --- | --- | --- |"]
     for q, e0, ed, est, r in shadow:
         lines.append(f"| {q} | {e0:.2e} | {ed:.2e} | {est:.2e} | {r:.2f} |")
-    lines += ["", f"Default (auto, tolerance 1e-3, 12 × 24, 4 rays): {t_auto:.2f} s = "
-              f"{t_auto / t_sun:.2f} × the Sun-only curve; {auto_info['choice']}.", ""]
+    lines += ["", f"Default (auto, tolerance 1e-3, cap from 12 × 24 refined to an estimated "
+              f"1e-2 of S0 — used "
+              f"up to {auto_info['max_nodes_used']} — 4 rays): {t_auto:.2f} s = "
+              f"{t_auto / t_sun:.2f} × the Sun-only curve; {auto_info['choice']}; largest "
+              f"earth-S0 difference from the 64-ray reference of (b) {e_auto:.2e} of its "
+              "peak.", ""]
     OUT_MD.write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
     try:

@@ -175,7 +175,7 @@ def test_cap_refines_for_a_glossy_plate():
     ks = np.array([[0.3, 0.0, -0.95]])
     ks /= np.linalg.norm(ks)
     lc = light_curve(scene, ks, kv, nadir=[NADIR], distance_km=[R], options=LightCurveOptions(
-        earthshine="on", earthshine_tolerance=1e-4, shadows=False))
+        earthshine="on", earthshine_error=1e-4, shadows=False))
     cap = earth_cap(NADIR, R, ks[0], 0.3, n_theta=96, n_phi=192)
     # S0 = Σ f cos θ W · A cos θr (unit area; the camera basis does not matter for S0)
     ref = earthshine_stokes(cap, [NADIR], kv[0], 1.5, 0.0, 0.02, 0.0)[0, 0] * float(

@@ -153,8 +153,9 @@ class LightCurveOptions:
     the materials' constants as given, one wavelength), ``spectral_tolerance`` and
     ``wavelengths`` (override) of the automatic wavelength count; ``earthshine``: "off",
     "on" or "auto" (skipped in an epoch where its share of S0, unshadowed — an upper bound —
-    is below ``earthshine_tolerance``, which is also the cap quadrature's error target as a
-    share of S0); ``earthshine_albedo`` (None: the band's, else 0.3),
+    is below ``earthshine_tolerance``); ``earthshine_error``: the cap quadrature's estimated
+    error allowed as a share of the epoch's S0 (the cap is refined until it is met, or at
+    48 × 96); ``earthshine_albedo`` (None: the band's, else 0.3),
     ``earthshine_nodes`` (n_theta, n_phi) of the cap quadrature to start from (refined
     automatically, :mod:`.sources`), ``earthshine_rays``: shadow
     rays toward the Earth per visible face sample (faces method only); ``extinction``: mag
@@ -178,6 +179,7 @@ class LightCurveOptions:
     earthshine_albedo: float | None = None
     earthshine_nodes: tuple[int, int] = (12, 24)
     earthshine_rays: int = 4
+    earthshine_error: float = 1e-2
     extinction: float | None = None
 
     def __post_init__(self) -> None:

@@ -13,7 +13,7 @@
   fraction of the cap, applied to its Stokes vector). Error (reported per epoch): the cap
   quadrature (|rule − half rule|: conservative) plus the shadow rays' binomial standard error;
   the cap is refined (n_theta, n_phi doubled, up to :data:`MAX_EARTH_N_THETA`) while the
-  quadrature part exceeds ``earthshine_tolerance`` × the epoch's S0. ``"auto"``:
+  quadrature part exceeds ``earthshine_error`` × the epoch's S0. ``"auto"``:
   an epoch's earthshine is skipped when its unshadowed share of S0 from the coarse rule —
   shadows only lower it — is below ``earthshine_tolerance``. Epochs in the Earth's umbra are
   not computed (S = 0, as for the Sun).
@@ -68,6 +68,8 @@ def check_source_options(opt: Any) -> None:
     if opt.extinction is not None and not (math.isfinite(opt.extinction)
                                            and opt.extinction >= 0):
         raise LeopolError(f"extinction must be >= 0 mag per airmass (got {opt.extinction})")
+    if not (math.isfinite(opt.earthshine_error) and opt.earthshine_error > 0):
+        raise LeopolError(f"earthshine_error must be > 0 (got {opt.earthshine_error})")
     if int(opt.earthshine_rays) != opt.earthshine_rays or opt.earthshine_rays < 1:
         raise LeopolError(f"earthshine_rays must be a whole number >= 1 "
                           f"(got {opt.earthshine_rays})")
@@ -251,7 +253,7 @@ def earthshine_faces(earth: EarthEpoch, scene: Any, caster: Any, faces: NDArray,
     # its estimated error exceeds the tolerance's share of the unshadowed total S0: narrow
     # specular lobes reflecting the Earth need more nodes than diffuse or rough faces.
     nt, nph = earth.nodes
-    tol = max(opt.earthshine_tolerance, 1e-6)
+    tol = opt.earthshine_error
     while (earth.refine is not None and 2 * nt <= MAX_EARTH_N_THETA
            and quad_err > tol * (float(weight @ per_face[:, 0]) + sun_s0)):
         nt, nph = 2 * nt, 2 * nph
@@ -316,6 +318,7 @@ def earth_summary(log: list[EarthEpoch], opt: Any) -> dict[str, Any]:
     done = [e for e in log if not e.skipped]
     return {
         "mode": opt.earthshine, "tolerance": opt.earthshine_tolerance,
+        "error_target": opt.earthshine_error,
         "model": log[0].cap.describe() if log else {},
         "nodes": list(opt.earthshine_nodes), "shadow_rays_per_sample": opt.earthshine_rays,
         "epochs_computed": len(done), "epochs_skipped": len(log) - len(done),

@@ -31,6 +31,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import LeopolError
+from ..optics.spectral import check_albedo as _check_albedo
 
 #: Mean radius of the Earth (IUGG R1 = (2a + b)/3 of WGS84), km.
 R_EARTH_KM = 6371.0088
@@ -55,15 +56,9 @@ def _unit(name: str, v: ArrayLike) -> NDArray[np.float64]:
 
 
 def check_albedo(albedo: float) -> float:
-    """The Earth's albedo as a float in [0, 1], else LeopolError."""
-    try:
-        a = float(albedo)
-    except (TypeError, ValueError):
-        raise LeopolError(f"earthshine albedo must be a number in [0, 1] "
-                          f"(got {albedo!r})") from None
-    if not (math.isfinite(a) and 0.0 <= a <= 1.0):
-        raise LeopolError(f"earthshine albedo must be in [0, 1] (got {albedo})")
-    return a
+    """The Earth's albedo as a float in [0, 1], else LeopolError
+    (:func:`..optics.spectral.check_albedo`)."""
+    return _check_albedo(albedo, "earthshine albedo")
 
 
 @dataclass(frozen=True)

@@ -304,6 +304,39 @@ def _check_writers() -> None:
         raise LeopolError(f"the PNG previews need matplotlib: {err}") from None
 
 
+#: Cap quadrature of a render's earthshine (n_theta, n_phi; no automatic refinement in renders).
+RENDER_EARTH_NODES = (24, 48)
+
+
+def earthshine_cap(scene: bpy.types.Scene, light):  # -> EarthCap
+    """The Earth's cap for a render: the orbit settings' satellite position at the frame's
+    epoch of the keyframed pass (else the Orbit time), in the placement's world frame; the
+    Sun direction of the scene's Sun light (a distant Sun is needed). LeopolError if the orbit
+    settings are incomplete."""
+    from ..leopol_addon.orbit.earthshine import earth_cap
+    from ..leopol_addon.orbit.placement import scene_placement
+    from . import orbit_ops
+
+    if not light.is_distant:
+        raise LeopolError("earthshine needs a SUN light (a distant Sun), not a lamp")
+    s = orbit_ops.settings(scene)
+    try:
+        inputs = orbit_ops.gather(scene, need_sun=False, need_camera=False)
+    except LeopolError as err:
+        raise LeopolError(f"earthshine in a render needs the Orbit settings (TLE, site, "
+                          f"satellite): {err}") from None
+    when = orbit_ops.frame_epoch(scene) or s.time_utc
+    t = orbit_ops.parse_time(when, "time")
+    b2w = orbit_ops.blender_body_to_world(inputs) if inputs.mode == "blender" else None
+    geo = orbit_ops.geometry(inputs, [t], b2w)
+    pl = scene_placement(geo, inputs.c, s.world_frame.lower())
+    r = np.asarray(geo.r_sat_teme[0], dtype=float)
+    nadir = pl.teme_to_world[0] @ (-r / np.linalg.norm(r))
+    return earth_cap(nadir, float(np.linalg.norm(r)), light.direction_to_light,
+                     scene.leopol.earth_albedo, n_theta=RENDER_EARTH_NODES[0],
+                     n_phi=RENDER_EARTH_NODES[1])
+
+
 def _options(op: bpy.types.Operator | None, scene: bpy.types.Scene, overrides: dict) -> dict:
     """Effective options: the operator's explicitly set ones, else the scene's."""
     s = scene.leopol_render
@@ -371,7 +404,8 @@ def render(context: bpy.types.Context, options: dict, output_dir: str = "",
         fidelity_tolerance_deg=float(options["fidelity_tolerance_deg"]),
         shadows=bool(options["shadows"]), pbrdf=settings.options(),
         backend=options["backend"].lower(), smooth_shading=bool(options["smooth_shading"]),
-        band=settings.band_choice(), wavelengths=settings.spectral_wavelengths or None)
+        band=settings.band_choice(), wavelengths=settings.spectral_wavelengths or None,
+        earthshine="on" if settings.earthshine == 'ON' else "auto")
     depsgraph = context.evaluated_depsgraph_get()
     t_a = time.perf_counter()
     adapted = scene_adapter.adapt_objects(depsgraph, objects, settings.wavelength_nm,
@@ -402,8 +436,13 @@ def render(context: bpy.types.Context, options: dict, output_dir: str = "",
         from .lightcurve_ops import spectral_materials
 
         spectral = spectral_materials(scene, list(adapted.material_names))
+    cap = None
+    if settings.earthshine != 'OFF':
+        cap = earthshine_cap(scene, light)
+        step(f"earthshine: Earth's cap at {cap.distance_km:.0f} km from its centre, "
+             f"{int(cap.lit.sum())} lit nodes")
     image = render_stokes(geometry, camera, light, opts, metadata=metadata,
-                          spectral_materials=spectral)
+                          spectral_materials=spectral, earthshine=cap)
     stats = image.stats
     step(f"rendered {camera.width}x{camera.height}: {stats.rays_total} rays, "
          f"fidelity {stats.fidelity}")

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import csv
+import json
 
 import numpy as np
 import pytest
@@ -12,7 +13,7 @@ from conftest import require
 bpy = require("bpy")
 mathutils = require("mathutils")
 import addon_env  # noqa: E402
-from test_orbit_blender import ISS, SITE, plate_scene  # noqa: E402
+from test_orbit_blender import ISS, SITE, plate_scene, sample  # noqa: E402, F401
 
 from leopol_addon.optics.materials import get_material  # noqa: E402
 from leopol_addon.optics.pbrdf import pbrdf_stokes_unpolarized  # noqa: E402
@@ -77,3 +78,46 @@ def test_cli_band_flags_and_bad_input(addon, tmp_path, capfd):
     err = capfd.readouterr().err
     assert "--earth-albedo must be in [0, 1]" in err
     assert "outside the data of material 'Al'" in err
+
+
+def test_render_with_earthshine_layers(addon, sample, tmp_path):  # noqa: F811
+    """The sample satellite placed from orbit (nadir attitude), rendered with earthshine: the
+    EXR has Sun and Earthshine layers that add up to Stokes, equal to the core render with the
+    operator's Earth cap, and the Earth-facing side gets earthshine."""
+    sc = sample
+    sc.leopol.orbit.attitude_mode = 'NADIR'
+    assert bpy.ops.leopol.place_from_orbit() == {'FINISHED'}
+    sc.render.resolution_x, sc.render.resolution_y, sc.render.resolution_percentage = 64, 64, 100
+    sc.leopol.earthshine = 'ON'
+    assert bpy.ops.leopol.render_polarization(output_dir=str(tmp_path)) == {'FINISHED'}
+    from leopol_addon.io.exr import read_stokes_exr
+
+    ch, header = read_stokes_exr(tmp_path / "render.exr")
+    for i in range(4):
+        np.testing.assert_allclose(ch[f"Sun.S{i}"] + ch[f"Earthshine.S{i}"], ch[f"Stokes.S{i}"],
+                                   rtol=1e-6, atol=1e-12)
+    assert ch["Earthshine.S0"].max() > 0
+    info = json.loads(header["leopol.earthshine"])
+    assert info["mode"] == "on" and info["albedo"] == pytest.approx(0.3)
+    # the same render from the core with the operator's cap
+    ops = addon_env.submodule("operators.render_ops")
+    adapter = addon_env.submodule("operators.scene_adapter")
+    core = addon_env.submodule("leopol_addon.imaging.render")
+    pbrdf = addon_env.submodule("leopol_addon.optics.pbrdf")
+    objects = adapter.scene_mesh_objects(sc, bpy.context.view_layer)
+    geometry = adapter.adapt_objects(bpy.context.evaluated_depsgraph_get(), objects,
+                                     sc.leopol.wavelength_nm).geometry
+    lo, hi = geometry.bounds()
+    light = ops.core_light(sc.leopol.sun, 0.5 * (lo + hi))
+    cap = ops.earthshine_cap(sc, light)
+    s = sc.leopol_render
+    want = core.render_stokes(geometry, ops.core_camera(sc, sc.camera), light,
+                              core.RenderOptions(samples=s.samples, adaptive=s.adaptive,
+                                                 pbrdf=pbrdf.PBRDFOptions(
+                                                     shadowing=sc.leopol.shadowing.lower(),
+                                                     diffuse=sc.leopol.use_diffuse),
+                                                 earthshine="on"), earthshine=cap)
+    # shadow rays toward the Earth are random: compare the Sun part exactly, the Earth's in sum
+    np.testing.assert_array_equal(ch["Sun.S0"], (want.S - want.S_earth)[..., 0])
+    assert float(ch["Earthshine.S0"].sum()) == pytest.approx(float(want.S_earth[..., 0].sum()),
+                                                               rel=0.05)

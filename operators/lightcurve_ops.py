@@ -267,10 +267,6 @@ def add_cli_command(subparsers) -> None:
     p.add_argument("--exr", action="store_true", help="also write each epoch's EXR")
     p.add_argument("--no-shadows", action="store_true", help="no shadow rays")
     add_light_arguments(p)
-    p.add_argument("--earthshine", choices=("off", "auto", "on"), default=None,
-                   help="earthshine from the sunlit Earth (default: the file's setting)")
-    p.add_argument("--earth-albedo", type=float, default=None, metavar="A",
-                   help="Lambertian albedo of the Earth, in [0, 1] (default 0.3)")
     p.add_argument("--extinction-k", type=float, default=None, metavar="MAG",
                    help="extinction coefficient, magnitudes per air mass (0: the band's "
                         "default)")
@@ -280,12 +276,18 @@ def add_cli_command(subparsers) -> None:
 
 
 def add_light_arguments(p) -> None:
-    """``--band`` and ``--wavelengths`` (shared by ``render`` and ``lightcurve``)."""
+    """``--band``, ``--wavelengths``, ``--earthshine``, ``--earth-albedo`` (shared by
+    ``render`` and ``lightcurve``)."""
     p.add_argument("--band", default=None, metavar="NAME|FILE",
                    help="spectral band: V, B, R, I, clear, mono (one wavelength) or a band "
                         "CSV path (default: the file's setting)")
     p.add_argument("--wavelengths", type=int, default=None, metavar="N",
                    help="wavelengths across the band (0: automatic)")
+    p.add_argument("--earthshine", choices=("off", "auto", "on"), default=None,
+                   help="earthshine from the sunlit Earth (default: the file's setting; a "
+                        "render takes the Earth's position from the Orbit settings)")
+    p.add_argument("--earth-albedo", type=float, default=None, metavar="A",
+                   help="Lambertian albedo of the Earth, in [0, 1] (default 0.3)")
 
 
 def apply_light_arguments(scene: bpy.types.Scene, args) -> None:

@@ -965,9 +965,10 @@ class LEOPOL_PT_orbit(bpy.types.Panel):
         row.prop(s, "lc_shadows")
         row.prop(s, "lc_write_exr")
         ls = scene.leopol
-        box.prop(ls, "earthshine")
+        row = box.row(align=True)
+        row.prop(ls, "earthshine")
         if ls.earthshine != 'OFF':
-            box.prop(ls, "earth_albedo")
+            row.prop(ls, "earth_albedo")
         row = box.row(align=True)
         row.prop(ls, "extinction")
         if ls.extinction:

@@ -56,6 +56,9 @@ class LEOPOL_PT_scene(_SidebarPanel, bpy.types.Panel):
             if s.band == 'FILE':
                 layout.prop(s, "band_file")
             layout.prop(s, "spectral_wavelengths")
+        layout.prop(s, "earthshine")
+        if s.earthshine != 'OFF':
+            layout.prop(s, "earth_albedo")
         layout.prop(s, "shadowing")
         layout.prop(s, "use_diffuse")
         layout.prop(s, "sun")

@@ -183,8 +183,10 @@ class LeopolSceneSettings(bpy.types.PropertyGroup):
                              "share of S0 is below 1e-3"),
             ('ON', "On", "The sunlit Earth as a second light in every epoch"),
         ],
-        description="Light curve: earthshine from a spherical Lambertian Earth lit by the "
-                    "Sun at each epoch (terminator included), through the full pBRDF")
+        description="Earthshine from a spherical Lambertian Earth lit by the Sun (terminator "
+                    "included), through the full pBRDF: light curves (each epoch) and renders "
+                    "(the Orbit settings' satellite position at the frame's epoch; Sun and "
+                    "Earthshine EXR layers)")
     earth_albedo: FloatProperty(
         name="Earth albedo", default=0.3, min=0.0, max=1.0, precision=3,
         description="Lambertian albedo of the Earth (dimensionless, in [0, 1])")

@@ -16,8 +16,9 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from ..optics.models import surface_stokes_unpolarized
+from ..optics.models import surface_stokes_unpolarized, with_constants
 from ..optics.pbrdf import PBRDFOptions
+from ..optics.spectral import SpectralSampling
 from .camera import Camera
 from .lights import DirectionalLight, PointLight
 from .tables import SceneTables
@@ -32,8 +33,10 @@ class FaceShader:
     """
 
     def __init__(self, tables: SceneTables, camera: Camera,
-                 light: DirectionalLight | PointLight, pbrdf: PBRDFOptions) -> None:
+                 light: DirectionalLight | PointLight, pbrdf: PBRDFOptions,
+                 spectral: SpectralSampling | None = None) -> None:
         self.tables, self.camera, self.light, self.pbrdf = tables, camera, light, pbrdf
+        self.spectral = spectral  # band integration: each row integrated over λ once
         scene = tables.scene
         if camera.is_orthographic and light.is_distant:
             g = tables.groups
@@ -74,7 +77,16 @@ class FaceShader:
         if not len(rows):
             return
         k_v = self.k_v[rows]
-        s = surface_stokes_unpolarized(  # each material with its own model
-            self.k_s[rows], k_v, self.normals[rows], self.tables.scene.materials,
-            self.material[rows], options=self.pbrdf, out_basis=self.camera.stokes_basis(k_v))
+        basis = self.camera.stokes_basis(k_v)
+        materials = self.tables.scene.materials
+
+        def stokes(n: NDArray | None, k: NDArray | None) -> NDArray:
+            """Each material with its own model, at one wavelength's (M,) n, k (None: the
+            scene's own constants)."""
+            mats = materials if n is None else with_constants(materials, n, k)
+            return surface_stokes_unpolarized(self.k_s[rows], k_v, self.normals[rows], mats,
+                                              self.material[rows], options=self.pbrdf,
+                                              out_basis=basis)
+
+        s = stokes(None, None) if self.spectral is None else self.spectral.integrate(stokes)
         self.table[rows] = s * (self.cos_i[rows] * self.irradiance[rows])[:, None]

@@ -36,6 +36,7 @@ Units sr⁻¹.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import replace
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -227,6 +228,18 @@ def _table(materials: Sequence[SurfaceOptics]) -> tuple[NDArray, ...]:
                     dtype=float)
     model = np.array([MODELS.index(m.model) for m in mats], dtype=np.int64)
     return (*cols.T, model)
+
+
+def with_constants(materials: Sequence[SurfaceOptics], n: ArrayLike, k: ArrayLike
+                   ) -> tuple[SurfaceOptics, ...]:
+    """``materials`` with their n, k replaced by the (M,) arrays ``n``, ``k`` (one wavelength
+    of a band: :meth:`~.spectral.SpectralSampling.integrate`), every other setting kept."""
+    n, k = np.asarray(n, dtype=float).reshape(-1), np.asarray(k, dtype=float).reshape(-1)
+    if n.shape != (len(materials),) or k.shape != n.shape:
+        raise LeopolError(f"n and k need one value per material ({len(materials)}; got "
+                          f"{n.shape}, {k.shape})")
+    return tuple(replace(m, n=float(a), k=float(b))
+                 for m, a, b in zip(materials, n, k, strict=True))
 
 
 def surface_stokes_unpolarized(

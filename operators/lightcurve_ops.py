@@ -130,6 +130,9 @@ def render(context: bpy.types.Context, output_dir: str = "", start: str = "", en
 CHECKPOINT_EPOCHS = 16
 _FIELDS = ("S", "dop", "aop_deg", "sunlit_fraction", "projected_area_m2", "lit_area_m2",
            "pixel_size_m", "rays")
+#: The LightCurve's optional per-epoch fields (earthshine, range and elevation for the
+#: magnitudes), checkpointed where present.
+_OPTIONAL = ("S_earth", "earth_error", "earth_skipped", "range_km", "elevation_deg")
 
 
 def _options(scene: bpy.types.Scene, s):
@@ -183,19 +186,23 @@ def _resumed_parts(tx, n: int, frame_path, sunlit) -> list:
             np.shape(arrays[f]) == (done,) for f in _FIELDS[1:])
         if ok and frame_path is not None:  # every lit epoch's frame EXR is there
             ok = all(frame_path(i).is_file() for i in range(done) if sunlit[i] > 0)
+        ok = ok and all(len(arrays[f]) == done for f in _OPTIONAL if f in arrays)
     except KeyError:
         ok = False
     if not ok:
         tx.reset()
         return []
-    return [LightCurve(*(np.asarray(arrays[f]) for f in _FIELDS), info=info)]
+    return [LightCurve(*(np.asarray(arrays[f]) for f in _FIELDS), info=info,
+                       **{f: np.asarray(arrays[f]) for f in _OPTIONAL if f in arrays})]
 
 
 def _checkpoint(tx, parts: list) -> None:
     from ..leopol_addon.imaging.lightcurve import LightCurve
 
     lc = LightCurve.concatenate(parts)
-    tx.save_checkpoint({f: getattr(lc, f) for f in _FIELDS}, lc.info)
+    tx.save_checkpoint({**{f: getattr(lc, f) for f in _FIELDS},
+                        **{f: getattr(lc, f) for f in _OPTIONAL
+                           if getattr(lc, f) is not None}}, lc.info)
 
 
 def _compute_and_write(context, tx, scene, s, inputs, geo, frames, pl, stem: str, art,

@@ -23,6 +23,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     ".optics.cli",
     ".orbit.cli",
     ".imaging.cli",
+    ".campaign.cli",
 )
 
 

@@ -205,17 +205,19 @@ class MaterialVariant:
     def optics(self, scene: PortableScene, wavelength_nm: float) -> tuple[SurfaceOptics, ...]:
         """The scene's optics with this variant applied at ``wavelength_nm`` (nm).
 
-        Materials without an override keep their exported values, except that a preset
-        material at another wavelength than the export's re-reads n and k from its preset."""
+        A material keeps its exported values, except that a preset material at another
+        wavelength than the export's re-reads n and k from its preset; then the override's
+        preset (n, k at the wavelength, its sigma and albedo), then its explicit values."""
         by_name = {o.material: o for o in self.overrides}
         out = []
         for entry in scene.materials:
             o = entry.optics
             ov = by_name.get(entry.name)
+            if entry.preset and not math.isclose(wavelength_nm, scene.wavelength_nm) and (
+                    ov is None or ov.preset is None):
+                n, k = get_material(entry.preset).nk(wavelength_nm)
+                o = dataclasses.replace(o, n=float(n), k=float(k))
             if ov is None:
-                if entry.preset and not math.isclose(wavelength_nm, scene.wavelength_nm):
-                    n, k = get_material(entry.preset).nk(wavelength_nm)
-                    o = dataclasses.replace(o, n=float(n), k=float(k))
                 out.append(o)
                 continue
             if ov.preset is not None:
@@ -430,7 +432,7 @@ def _attitudes(where: _Where, data: dict) -> tuple[AttitudeVariant, ...]:
         q = e.get("quaternion_wxyz")
         if mode == "inertial" and q is None:
             raise where.error(f"attitudes[{i + 1}]: mode 'inertial' needs quaternion_wxyz",
-                              *key)
+                              *key, "mode")
         if q is not None and mode != "inertial":
             raise where.error(f"attitudes[{i + 1}]: quaternion_wxyz is only for mode "
                               "'inertial'", *key, "quaternion_wxyz")
@@ -483,7 +485,14 @@ def _override(where: _Where, scene: PortableScene, key: tuple, material: str, va
 def _materials(where: _Where, data: dict, scene: PortableScene,
                wavelengths: tuple[float, ...]) -> tuple[MaterialVariant, ...]:
     if "materials" not in data:
-        return (MaterialVariant("as_exported"),)
+        default = MaterialVariant("as_exported")
+        for wl in wavelengths:
+            try:
+                default.optics(scene, wl)
+            except LeopolError as err:
+                raise where.error(f"wavelengths_nm: {wl:g} nm for the scene's materials: "
+                                  f"{err}", "wavelengths_nm") from None
+        return (default,)
     out: list[MaterialVariant] = []
     for i, entry in enumerate(_list(where, data, "materials")):
         key = ("materials", i)
@@ -532,8 +541,9 @@ def _materials(where: _Where, data: dict, scene: PortableScene,
             except (LeopolError, TypeError) as err:
                 entry = next((j for j, e in enumerate(data["materials"])
                               if e.get("name") == v.name.split("[")[0]), i)
+                part = "grid" if "[" in v.name else "set"
                 raise where.error(f"materials: variant {v.name!r} at {wl:g} nm: {err}",
-                                  "materials", entry) from None
+                                  "materials", entry, part) from None
     return tuple(out)
 
 

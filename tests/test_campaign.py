@@ -1,0 +1,308 @@
+"""Campaigns: the portable scene, the spec's errors, serial = Dask row for row, killed workers,
+interrupt and resume, failures (issue 15). Small scenes and few epochs: the machine is shared."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import re
+import signal
+from pathlib import Path
+
+import numpy as np
+import pytest
+from campaign_scenes import SPEC, TLE_FILE, small_satellite, write_campaign
+from conftest import require, run_cli
+
+from leopol_addon.campaign import scene_file
+from leopol_addon.campaign.scene_file import load_scene, save_scene
+from leopol_addon.campaign.spec import load_spec
+from leopol_addon.campaign.tasks import expand, run_task
+from leopol_addon.errors import LeopolError
+from leopol_addon.imaging.lightcurve import light_curve
+from leopol_addon.optics.materials import get_material
+from leopol_addon.orbit.passes import pass_geometry
+from leopol_addon.orbit.placement import scene_placement
+from leopol_addon.orbit.tle import load_tle_file, select_tle
+
+
+# ---------------------------------------------------------------------------- scene file
+def test_scene_file_round_trip_and_checksum(tmp_path):
+    sc = small_satellite()
+    path = tmp_path / "s.leopol-scene.npz"
+    digest = save_scene(sc, path)
+    back = load_scene(path)
+    assert back.sha256 == digest and len(digest) == 64
+    b0, b1 = sc.geometry.base, back.geometry.base
+    for name in ("vertices", "triangles", "material_index", "face_index", "object_index"):
+        np.testing.assert_array_equal(getattr(b0, name), getattr(b1, name))
+    assert b1.materials == b0.materials and back.materials[1].preset == "Si"
+    assert [h.name for h in back.geometry.hinges] == ["Wing+", "Wing-"]
+    np.testing.assert_array_equal(back.geometry.hinges[1].vertices, sc.geometry.hinges[1].vertices)
+    assert back.tles == sc.tles and back.observatories == sc.observatories
+    # the same content gives the same digest; one changed vertex byte is refused
+    assert save_scene(back, tmp_path / "again.leopol-scene.npz") == digest
+    header, arrays = scene_file.scene_content(sc)
+    arrays["vertices"] = arrays["vertices"].copy()
+    arrays["vertices"][3, 1] += 1e-9
+    header["sha256"] = digest  # a damaged file keeps its recorded digest
+    blob = np.frombuffer(__import__("json").dumps(header).encode(), np.uint8)
+    bad = tmp_path / "bad.leopol-scene.npz"
+    np.savez(bad, header=blob, **arrays)
+    with pytest.raises(LeopolError, match="checksum mismatch"):
+        load_scene(bad)
+    header["version"] = 99
+    blob = np.frombuffer(__import__("json").dumps(header).encode(), np.uint8)
+    np.savez(bad, header=blob, **arrays)
+    with pytest.raises(LeopolError, match="version 99 is not supported"):
+        load_scene(bad)
+    with pytest.raises(LeopolError, match="no such file"):
+        load_scene(tmp_path / "missing.npz")
+
+
+# ---------------------------------------------------------------------------- the task
+def test_task_is_the_light_curve_of_its_pass(tmp_path):
+    """A task's rows are the core light curve of the pass under the attitude (independent
+    call chain: pass_geometry → scene_placement → wing hinge angles → light_curve)."""
+    spec = load_spec(write_campaign(tmp_path))
+    scene = load_scene(spec.scene_path)
+    tasks = expand(spec, scene.sha256)
+    task = next(t for t in tasks if t.attitude.mode == "sun_pointing" and t.epochs >= 4)
+    got = run_task(scene, task)
+    iss = select_tle(load_tle_file(TLE_FILE), "ISS (ZARYA)")
+    geo = pass_geometry(iss, task.pass_.site, task.pass_.times, attitude="sun_pointing",
+                        min_el_deg=10.0)
+    pl = scene_placement(geo)
+    wing = np.deg2rad(geo.wing_angle_deg)
+    ref = light_curve(scene.geometry, pl.k_s, pl.k_v, sunlit_fraction=geo.sunlit_fraction,
+                      hinge_angles=np.stack([wing, wing], axis=1), options=spec.lightcurve,
+                      camera_rotations=pl.camera_rotation_body)
+    np.testing.assert_array_equal(got.columns["S0_m2_sr"], ref.S[:, 0])
+    np.testing.assert_array_equal(got.columns["dop"], ref.dop)
+    assert got.columns["task_id"] == [task.task_id] * task.epochs
+    np.testing.assert_allclose(got.columns["el_deg"], geo.el_deg)
+
+
+def test_material_variants_and_wavelengths(tmp_path):
+    extra = """
+[[materials]]
+name = "as_built"
+
+[[materials]]
+name = "gold_bus"
+set = { Bus = "Au", Cells = { sigma = 0.3 } }
+
+[[materials]]
+name = "rough"
+grid = { material = "Bus", sigma = [0.05, 0.4] }
+"""
+    path = write_campaign(tmp_path, extra=extra)
+    path.write_text(path.read_text().replace("wavelengths_nm = [550.0]",
+                                             "wavelengths_nm = [550.0, 700.0]"))
+    spec = load_spec(path)
+    scene = load_scene(spec.scene_path)
+    names = [m.name for m in spec.materials]
+    assert names == ["as_built", "gold_bus", "rough[sigma=0.05]", "rough[sigma=0.4]"]
+    gold = spec.materials[1].optics(scene, 700.0)
+    n, k = get_material("Au").nk(700.0)
+    assert (gold[0].n, gold[0].k) == (pytest.approx(n), pytest.approx(k))
+    assert gold[1].sigma == 0.3 and gold[1].n == pytest.approx(get_material("Si").nk(700.0)[0])
+    # a preset material not overridden follows the task's wavelength; typed values stay
+    as_built = spec.materials[0].optics(scene, 700.0)
+    assert as_built[0].k == pytest.approx(get_material("Al").nk(700.0)[1])
+    assert spec.materials[0].optics(scene, 550.0) == scene.geometry.base.materials
+    assert [o.sigma for o in (spec.materials[2].optics(scene, 550.0)[0],
+                              spec.materials[3].optics(scene, 550.0)[0])] == [0.05, 0.4]
+    tasks = expand(spec, scene.sha256)
+    n_pass = len({(t.pass_.site.name, t.pass_.index) for t in tasks})
+    assert len(tasks) == n_pass * 2 * 4 * 2 and len({t.task_id for t in tasks}) == len(tasks)
+
+
+# ---------------------------------------------------------------------------- bad specs
+def _line_of(text: str, needle: str) -> int:
+    return next(i for i, line in enumerate(text.splitlines(), 1) if needle in line)
+
+
+BAD = [
+    ("unknown key", lambda s: s.replace("step_s = 90.0", "step_s = 90.0\nstep = 3"),
+     "step = 3", r"unknown key 'step' in \[window\]"),
+    ("unreadable TLE", lambda s: s.replace(str(TLE_FILE), "missing.tle"),
+     "missing.tle", r"satellites\[1\]\.tle"),
+    ("empty window", lambda s: s.replace('end = "2024-10-09T00:00:00Z"',
+                                         'end = "2024-10-06T00:00:00Z"'),
+     'end = "2024-10-06', r"\[window\] is empty"),
+    ("window without passes", lambda s: s.replace('end = "2024-10-09T00:00:00Z"',
+                                                  'end = "2024-10-07T00:05:00Z"'),
+     "[window]", r"holds no pass"),
+    ("unknown preset", lambda s: s + '\n[[materials]]\nname = "x"\nset = { Bus = "Unobtainium" }\n',
+     "Unobtainium", r"unknown preset 'Unobtainium'"),
+    ("material not in the scene", lambda s: s + '\n[[materials]]\nname = "x"\nset = { Hull = "Au" }\n',
+     "Hull", r"material 'Hull' is not in the scene"),
+    ("inertial without quaternion", lambda s: s + '\n[[attitudes]]\nname = "q"\nmode = "inertial"\n',
+     'mode = "inertial"', r"needs quaternion_wxyz"),
+    ("wavelength outside a preset", lambda s: s.replace("[550.0]", "[550.0, 90000.0]"),
+     "wavelengths_nm", r"90000 nm.*outside"),
+    ("negative n", lambda s: s + '\n[[materials]]\nname = "neg"\nset = { Bus = { n = -1.0 } }\n',
+     "set = { Bus = { n", r"n for Bus must be > 0"),
+]
+
+
+@pytest.mark.parametrize("case", BAD, ids=[c[0] for c in BAD])
+def test_bad_spec_names_the_line_exits_2_and_starts_nothing(tmp_path, capsys, case):
+    _, edit, needle, pattern = case
+    text = edit(SPEC.format(step_s=90.0, tle=TLE_FILE))
+    path = write_campaign(tmp_path, spec_text=text)
+    for action in ("plan", "run"):
+        rc, out, err = run_cli(capsys, "campaign", action, str(path))
+        assert rc == 2, (out, err)
+        m = re.search(r"spec\.toml:(\d+): (.*)", err)
+        assert m, err
+        assert int(m.group(1)) == _line_of(text, needle), err
+        assert re.search(pattern, m.group(2)), err
+        assert len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "out").exists()  # nothing started
+
+
+# ---------------------------------------------------------------------------- execution
+def _spec(tmp_path: Path, output: str, step_s: float = 90.0):
+    text = SPEC.format(step_s=step_s, tle=TLE_FILE).replace('output = "out"',
+                                                            f'output = "{output}"')
+    path = tmp_path / f"{output}.toml"
+    if not (tmp_path / "sat.leopol-scene.npz").exists():
+        write_campaign(tmp_path, spec_text=text)
+    path.write_text(text)
+    spec = load_spec(path)
+    return spec, expand(spec, load_scene(spec.scene_path).sha256)
+
+
+def _rows(out: Path):
+    from leopol_addon.campaign.run import read_results
+
+    t = read_results(out)
+    cols = {c: t.column(c).to_numpy(zero_copy_only=False) for c in t.column_names}
+    order = np.lexsort((cols["epoch"], cols["task_index"]))
+    return {c: v[order] for c, v in cols.items()}
+
+
+def _assert_each_task_once(out: Path, tasks) -> None:
+    rows = _rows(out)
+    ids, counts = np.unique(rows["task_id"], return_counts=True)
+    expect = {t.task_id: t.epochs for t in tasks}
+    assert dict(zip(ids.tolist(), counts.tolist(), strict=True)) == expect
+    for t in tasks:  # every epoch once, in order
+        sel = rows["task_id"] == t.task_id
+        np.testing.assert_array_equal(rows["epoch"][sel], np.arange(t.epochs))
+
+
+def test_dask_campaign_equals_serial_row_for_row(tmp_path):
+    require("distributed")
+    from leopol_addon.campaign.run import run_campaign
+
+    spec_s, tasks = _spec(tmp_path, "serial")
+    spec_d, tasks_d = _spec(tmp_path, "dask")
+    assert len(tasks) >= 20 and [t.task_id for t in tasks] == [t.task_id for t in tasks_d]
+    rep_s = run_campaign(spec_s, tasks, load_scene(spec_s.scene_path).sha256, serial=True,
+                         echo=None)
+    lines: list[str] = []
+    rep_d = run_campaign(spec_d, tasks_d, load_scene(spec_d.scene_path).sha256, workers=2,
+                         echo=lines.append)
+    assert rep_s.done == rep_d.done == len(tasks) and rep_d.workers == 2
+    assert len({o.worker_pid for o in rep_d.outcomes}) == 2  # both workers took tasks
+    a, b = _rows(spec_s.output), _rows(spec_d.output)
+    assert a.keys() == b.keys() and len(a["epoch"]) == sum(t.epochs for t in tasks)
+    for c in a:
+        np.testing.assert_array_equal(a[c], b[c], err_msg=c)
+    assert np.any(a["S0_m2_sr"] > 0)
+    progress = [ln for ln in lines if ln.startswith("[")]
+    assert len(progress) == len(tasks) and "ETA" in progress[-1]
+    assert progress[-1].startswith(f"[{len(tasks)}/{len(tasks)}]")
+
+
+def test_killed_worker_task_is_retried_once_and_rows_are_whole(tmp_path):
+    require("distributed")
+    from leopol_addon.campaign.run import run_campaign
+
+    spec, tasks = _spec(tmp_path, "killed", step_s=30.0)
+    killed: list[int] = []
+
+    def kill_one(outcome, report, client) -> None:
+        if killed:
+            return
+        busy = [w for w, keys in client.processing().items() if keys]
+        pids = client.run(os.getpid)
+        target = pids[busy[0]] if busy else next(iter(pids.values()))
+        os.kill(target, signal.SIGKILL)
+        killed.append(target)
+
+    rep = run_campaign(spec, tasks, load_scene(spec.scene_path).sha256, workers=2, echo=None,
+                       on_outcome=kill_one)
+    assert killed  # a worker died mid-campaign (its in-flight task went to another)
+    assert rep.failed == 0 and rep.done == len(tasks)
+    _assert_each_task_once(spec.output, tasks)
+
+
+def test_interrupted_campaign_resumes_without_duplicates(tmp_path):
+    require("distributed")
+    from leopol_addon.campaign.run import completed, run_campaign
+
+    spec, tasks = _spec(tmp_path, "resume")
+    sha = load_scene(spec.scene_path).sha256
+
+    def stop(outcome, report, client) -> None:
+        if report.done >= 6:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_campaign(spec, tasks, sha, workers=2, echo=None, on_outcome=stop)
+    finished = [t for t in tasks if completed(spec.output, t)]
+    assert 6 <= len(finished) < len(tasks)
+    # a damaged finished file (truncated: what a non-atomic writer would leave) is redone
+    victim = finished[0]
+    from leopol_addon.campaign.run import task_file
+
+    p = task_file(spec.output, victim)
+    p.write_bytes(p.read_bytes()[:100])
+    assert not completed(spec.output, victim)
+    rep = run_campaign(spec, tasks, sha, workers=2, echo=None)
+    assert rep.skipped == len(finished) - 1 and rep.done == len(tasks) - rep.skipped
+    _assert_each_task_once(spec.output, tasks)
+    again = run_campaign(spec, tasks, sha, serial=True, echo=None)
+    assert again.skipped == len(tasks) and again.done == 0
+
+
+def test_a_failing_task_is_recorded_and_the_campaign_goes_on(tmp_path, monkeypatch):
+    require("pyarrow")
+    from leopol_addon.campaign import run as run_mod
+
+    spec, tasks = _spec(tmp_path, "failing")
+    sha = load_scene(spec.scene_path).sha256
+    real = run_mod.run_task
+
+    def flaky(scene, task):
+        if task.index == 3:
+            raise LeopolError("synthetic failure of task 3")
+        return real(scene, task)
+
+    monkeypatch.setattr(run_mod, "run_task", flaky)
+    rep = run_mod.run_campaign(spec, tasks, sha, serial=True, echo=None)
+    assert rep.failed == 1 and rep.done == len(tasks) - 1
+    fails = run_mod.read_failures(spec.output)
+    assert fails.column("task_index").to_pylist() == [3]
+    assert "synthetic failure of task 3" in fails.column("error")[0].as_py()
+    monkeypatch.setattr(run_mod, "run_task", real)
+    rep = run_mod.run_campaign(spec, tasks, sha, serial=True, echo=None)
+    assert rep.done == 1 and rep.skipped == len(tasks) - 1
+    assert run_mod.read_failures(spec.output).num_rows == 0
+    _assert_each_task_once(spec.output, tasks)
+
+
+def test_another_campaigns_files_are_refused(tmp_path):
+    require("pyarrow")
+    from leopol_addon.campaign.run import run_campaign
+
+    spec, tasks = _spec(tmp_path, "shared")
+    sha = load_scene(spec.scene_path).sha256
+    run_campaign(spec, tasks[:2], sha, serial=True, echo=None)
+    changed = [dataclasses.replace(t, task_id="0" * 16) for t in tasks[:2]]
+    with pytest.raises(LeopolError, match="another campaign"):
+        run_campaign(spec, changed, sha, serial=True, echo=None)

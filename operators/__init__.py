@@ -12,6 +12,7 @@ from __future__ import annotations
 from . import (
     analysis_ops,
     attitude_ops,
+    campaign_ops,
     cli,
     common,
     detector,
@@ -26,7 +27,7 @@ from . import (
 )
 
 _MODULES = (properties, detector, material_ops, analysis_ops, face_ops, attitude_ops, panels,
-            render_ops, orbit_props, orbit_ops, lightcurve_ops, cli)
+            render_ops, orbit_props, orbit_ops, lightcurve_ops, campaign_ops, cli)
 
 
 def register(missing_dependencies: list[str] | None = None) -> None:

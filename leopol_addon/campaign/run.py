@@ -103,7 +103,9 @@ def _write_parquet(table, path: Path) -> None:
 
 @dataclass(frozen=True)
 class TaskOutcome:
-    """What a worker reports for one task: ``status`` "done" or "failed"."""
+    """What a worker reports for one task: ``status`` "done" or "failed"; ``seconds``: the
+    whole task on the worker (scene cache, compute, Parquet write), ``compute_seconds``: the
+    light curve alone (tasks.run_task)."""
 
     index: int
     task_id: str
@@ -113,6 +115,7 @@ class TaskOutcome:
     seconds: float = 0.0
     error: str = ""
     worker_pid: int = 0
+    compute_seconds: float = 0.0
 
 
 def execute_task(scene_path: str, scene_sha256: str, task: Task, out: str) -> TaskOutcome:
@@ -127,7 +130,8 @@ def execute_task(scene_path: str, scene_sha256: str, task: Task, out: str) -> Ta
         with suppress(FileNotFoundError):
             task_file(out_p, task, "failures").unlink()
         return TaskOutcome(task.index, task.task_id, "done", result.rows, result.rays,
-                           time.perf_counter() - t0, worker_pid=os.getpid())
+                           time.perf_counter() - t0, worker_pid=os.getpid(),
+                           compute_seconds=result.seconds)
     except Exception as err:  # a failing task is recorded, the campaign goes on
         import pyarrow as pa
 
@@ -233,12 +237,13 @@ def run_campaign(spec: CampaignSpec, tasks: list[Task], scene_sha256: str, *,
     start = time.perf_counter()
     total_epochs = sum(t.epochs for t in todo)
     epochs_done = 0
+    by_index = {t.index: t for t in tasks}
 
     def record(o: TaskOutcome, client: Any) -> None:
         nonlocal epochs_done
         report.outcomes.append(o)
         report.task_seconds += o.seconds
-        task = tasks[o.index]
+        task = by_index[o.index]
         epochs_done += task.epochs
         if o.status == "done":
             report.done += 1

@@ -133,16 +133,22 @@ def execute_task(scene_path: str, scene_sha256: str, task: Task, out: str) -> Ta
                            time.perf_counter() - t0, worker_pid=os.getpid(),
                            compute_seconds=result.seconds)
     except Exception as err:  # a failing task is recorded, the campaign goes on
-        import pyarrow as pa
-
         text = f"{type(err).__name__}: {err}"
-        row = pa.table({"task_id": [task.task_id], "task_index": [task.index],
-                        "task": [task.describe()], "error": [text],
-                        "traceback": [traceback.format_exc()],
-                        "time_utc": [time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())]})
-        _write_parquet(row, task_file(out_p, task, "failures"))
+        record_failure(out_p, task, text, traceback.format_exc())
         return TaskOutcome(task.index, task.task_id, "failed", seconds=time.perf_counter() - t0,
                            error=text, worker_pid=os.getpid())
+
+
+def record_failure(out: Path, task: Task, error: str, trace: str = "") -> Path:
+    """Write the task's row of the failures table (atomically)."""
+    import pyarrow as pa
+
+    row = pa.table({"task_id": [task.task_id], "task_index": [task.index],
+                    "task": [task.describe()], "error": [error], "traceback": [trace],
+                    "time_utc": [time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())]})
+    path = task_file(out, task, "failures")
+    _write_parquet(row, path)
+    return path
 
 
 # --------------------------------------------------------------------------- the client side
@@ -309,14 +315,15 @@ def _run_dask(todo: list[Task], scene_path: str, sha: str, out: str, scheduler: 
                 say(f"dashboard: {client.dashboard_link}")
         futures = [client.submit(execute_task, scene_path, sha, t, out, pure=False,
                                  key=f"leopol-task-{t.index:06d}-{t.task_id}") for t in todo]
+        by_key = {f.key: t for f, t in zip(futures, todo, strict=True)}
         for fut in as_completed(futures):
             try:
                 outcome = fut.result()
-            except Exception as err:  # e.g. KilledWorker after repeated worker deaths
-                idx = futures.index(fut)
-                t = todo[idx]
-                outcome = TaskOutcome(t.index, t.task_id, "failed",
-                                      error=f"{type(err).__name__}: {err}")
+            except Exception as err:  # e.g. KilledWorker: the task killed every worker
+                t = by_key[fut.key]
+                text = f"{type(err).__name__}: {err}"
+                record_failure(Path(out), t, text)
+                outcome = TaskOutcome(t.index, t.task_id, "failed", error=text)
             record(outcome, client)
     finally:
         client.close()

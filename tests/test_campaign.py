@@ -308,3 +308,39 @@ def test_another_campaigns_files_are_refused(tmp_path):
     changed = [dataclasses.replace(t, task_id="0" * 16) for t in tasks[:2]]
     with pytest.raises(LeopolError, match="another campaign"):
         run_campaign(spec, changed, sha, serial=True, echo=None)
+
+
+def test_images_at_chosen_epochs(tmp_path):
+    """``[outputs] image_epochs``: one Stokes EXR per chosen epoch of each task, whose integral
+    (Σ S · p²) is that epoch's light-curve row (grid integration of the same geometry)."""
+    require("pyarrow")
+    from leopol_addon.campaign.run import image_folder, run_campaign
+    from leopol_addon.io.exr import image_from_exr
+
+    text = SPEC.format(step_s=90.0, tle=TLE_FILE).replace(
+        "pixels_across = 16", 'pixels_across = 16\nmethod = "grid"') + \
+        '\n[outputs]\nimage_epochs = [0, "culmination", -1, 99]\n'
+    spec = load_spec(write_campaign(tmp_path, spec_text=text))
+    tasks = expand(spec, load_scene(spec.scene_path).sha256)
+    run_campaign(spec, tasks, load_scene(spec.scene_path).sha256, serial=True, echo=None)
+    rows = _rows(spec.output)
+    n_images = 0
+    for t in tasks:
+        sel = rows["task_id"] == t.task_id
+        el, s0, lit = rows["el_deg"][sel], rows["S0_m2_sr"][sel], rows["sunlit_fraction"][sel]
+        want = sorted({0, int(np.argmax(el)), t.epochs - 1} | ({99} if t.epochs > 99 else set()))
+        want = [e for e in want if lit[e] > 0]  # no image in the Earth's shadow
+        files = sorted(image_folder(spec.output, t).glob("epoch_*.exr")) if want else []
+        assert [int(f.stem.split("_")[1]) for f in files] == want
+        n_images += len(files)
+        for f in files:
+            e = int(f.stem.split("_")[1])
+            img = image_from_exr(f)
+            s = np.asarray(img.S, dtype=float)
+            assert img.metadata["task_id"] == t.task_id and img.metadata["epoch"] == e
+            p = rows["pixel_size_m"][sel][e]
+            assert s[..., 0].sum() * p * p == pytest.approx(s0[e], rel=1e-5)
+    assert n_images >= 10
+    with pytest.raises(LeopolError, match=r"spec\.toml:\d+: outputs\.image_epochs"):
+        load_spec(write_campaign(tmp_path / "bad", spec_text=text.replace(
+            '"culmination"', '"noon"')))

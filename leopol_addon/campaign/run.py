@@ -5,6 +5,7 @@ Output folder (``output`` of the spec; docs/campaigns.md)::
     campaign.json                         the plan: spec and scene digests, one entry per task
     lightcurves/task-NNNNNN-<id>.parquet  one file per finished task, one row per epoch
     failures/task-NNNNNN-<id>.parquet     one file (one row) per task that raised
+    images/task-NNNNNN-<id>/epoch_EEEEE.exr  Stokes images at the spec's image_epochs
 
 ``lightcurves/`` is one Parquet dataset (``pyarrow.dataset.dataset(out / "lightcurves")``):
 the task's parameters are columns of every row (tasks.py ``TASK_COLUMNS``). Each file is
@@ -55,6 +56,11 @@ def require_dependencies(dask: bool = True) -> None:
 
 def task_file(out: Path, task: Task, kind: str = "lightcurves") -> Path:
     return Path(out) / kind / f"task-{task.index:06d}-{task.task_id}.parquet"
+
+
+def image_folder(out: Path, task: Task) -> Path:
+    """``images/task-NNNNNN-<id>/`` (``epoch_EEEEE.exr`` per chosen epoch)."""
+    return Path(out) / "images" / f"task-{task.index:06d}-{task.task_id}"
 
 
 # --------------------------------------------------------------------------- the worker side
@@ -126,6 +132,12 @@ def execute_task(scene_path: str, scene_sha256: str, task: Task, out: str) -> Ta
     try:
         scene = cached_scene(scene_path, scene_sha256)
         result = run_task(scene, task)
+        if result.images:  # before the rows: a finished task has its images
+            from ..io.exr import write_stokes_exr
+
+            folder = image_folder(out_p, task)
+            for epoch, image in result.images:
+                write_stokes_exr(image, folder / f"epoch_{epoch:05d}.exr")
         _write_parquet(result_table(result, task), task_file(out_p, task))
         with suppress(FileNotFoundError):
             task_file(out_p, task, "failures").unlink()

@@ -25,6 +25,8 @@ Every problem is a :class:`LeopolError` that names the spec file and line
                     per combination); no set/grid: the scene as exported
     [lightcurve]    method, pixels_across, samples, max_face_samples, seed, shadows, smith,
                     diffuse (imaging/lightcurve.py LightCurveOptions)
+    [outputs]       image_epochs: Stokes EXR images at these epochs of every task (indices in
+                    the pass, negative from its end, or "culmination"); default none
 
 Variants are attitudes × materials × wavelengths; a task is one pass × one variant.
 """
@@ -61,13 +63,14 @@ OPTICS_FIELDS = tuple(f.name for f in dataclasses.fields(SurfaceOptics) if f.nam
 CAMPAIGN_MODES = ("nadir", "sun_pointing", "inertial")
 
 _TOP = {"version", "name", "scene", "output", "wavelengths_nm", "window", "satellites",
-        "sites", "attitudes", "materials", "lightcurve"}
+        "sites", "attitudes", "materials", "lightcurve", "outputs"}
 _WINDOW = {"start", "end", "step_s", "min_el_deg", "visible_only", "max_sun_el_deg",
            "search_step_s", "dut1_s", "max_epoch_age_days"}
 _SAT = {"tle", "names"}
 _SITE = {"preset", "name", "lat_deg", "lon_deg", "height_m"}
 _ATT = {"name", "mode", "quaternion_wxyz", "wing_limit_deg"}
 _MAT = {"name", "set", "grid"}
+_OUT = {"image_epochs"}
 _LC = {"method", "pixels_across", "samples", "max_face_samples", "seed", "shadows", "smith",
        "diffuse", "margin"}
 
@@ -247,6 +250,7 @@ class CampaignSpec:
     wavelengths_nm: tuple[float, ...]
     lightcurve: LightCurveOptions
     digest: str
+    image_epochs: tuple[int | str, ...] = ()
     where: _Where = dataclasses.field(repr=False, compare=False, default=None)  # type: ignore
 
     def error(self, message: str, *key: Any) -> LeopolError:
@@ -573,6 +577,18 @@ def _lightcurve(where: _Where, data: dict) -> LightCurveOptions:
         raise where.error(f"[lightcurve] {err}", *key) from None
 
 
+def _outputs(where: _Where, data: dict) -> tuple[int | str, ...]:
+    key = ("outputs",)
+    t = _check_keys(where, data.get("outputs", {}), _OUT, key)
+    v = t.get("image_epochs", [])
+    if not isinstance(v, list) or not all(
+            (isinstance(x, int) and not isinstance(x, bool)) or x == "culmination" for x in v):
+        raise where.error(f"outputs.image_epochs must be a list of epoch indices (negative: "
+                          f"from the pass's end) or \"culmination\" (got {v!r})",
+                          *key, "image_epochs")
+    return tuple(dict.fromkeys(v))
+
+
 def _wavelengths(where: _Where, data: dict, scene: PortableScene) -> tuple[float, ...]:
     v = data.get("wavelengths_nm", [scene.wavelength_nm])
     if not isinstance(v, list) or not v or not all(
@@ -621,4 +637,4 @@ def load_spec(path: str | Path) -> CampaignSpec:
         sites=_sites(where, data), attitudes=_attitudes(where, data),
         materials=_materials(where, data, scene, wavelengths), wavelengths_nm=wavelengths,
         lightcurve=_lightcurve(where, data), digest=hashlib.sha256(raw).hexdigest(),
-        where=where)
+        image_epochs=_outputs(where, data), where=where)

@@ -74,6 +74,7 @@ class Task:
     min_el_deg: float
     max_sun_el_deg: float
     max_epoch_age_days: float | None
+    image_epochs: tuple[int | str, ...] = ()
 
     @property
     def epochs(self) -> int:
@@ -144,10 +145,12 @@ def expand(spec: CampaignSpec, scene_sha256: str) -> list[Task]:
                            "attitude": dataclasses.asdict(att), "material":
                            dataclasses.asdict(mat), "wavelength_nm": wl, "lightcurve": lc,
                            "scene": scene_sha256, "dut1_s": w.dut1_s,
-                           "max_sun_el_deg": w.max_sun_el_deg, "min_el_deg": w.min_el_deg}
+                           "max_sun_el_deg": w.max_sun_el_deg, "min_el_deg": w.min_el_deg,
+                           "images": list(spec.image_epochs)}
                     tasks.append(Task(len(tasks), _digest(key), p, att, mat, wl,
                                       spec.lightcurve, w.dut1_s, w.min_el_deg,
-                                      w.max_sun_el_deg, w.max_epoch_age_days))
+                                      w.max_sun_el_deg, w.max_epoch_age_days,
+                                      spec.image_epochs))
     ids = [t.task_id for t in tasks]
     if len(set(ids)) != len(ids):
         raise spec.error("two tasks are identical (a variant listed twice?)", "materials")
@@ -156,11 +159,14 @@ def expand(spec: CampaignSpec, scene_sha256: str) -> list[Task]:
 
 @dataclass
 class TaskResult:
-    """One task's rows as named columns (equal length), with its rays and compute seconds."""
+    """One task's rows as named columns (equal length), with its rays and compute seconds;
+    ``images``: (epoch, StokesImage) at the spec's ``image_epochs`` (orthographic
+    integration-grid images, camera basis, S scaled by the sunlit fraction)."""
 
     columns: dict[str, NDArray | list]
     rays: int
     seconds: float
+    images: list = dataclasses.field(default_factory=list)
 
     @property
     def rows(self) -> int:
@@ -184,6 +190,21 @@ def run_task(scene: PortableScene, task: Task) -> TaskResult:
                      hinge_angles=angles, options=task.lightcurve,
                      camera_rotations=pl.camera_rotation_body)
     n = len(lc)
+    images = []
+    for e in image_epoch_indices(task.image_epochs, geo.el_deg):
+        got = []
+        light_curve(art, pl.k_s[e:e + 1], pl.k_v[e:e + 1],
+                    sunlit_fraction=geo.sunlit_fraction[e:e + 1],
+                    hinge_angles=None if angles is None else angles[e:e + 1],
+                    options=task.lightcurve, camera_rotations=pl.camera_rotation_body[e:e + 1],
+                    first_epoch=e, on_image=lambda _i, im, got=got: got.append(im))
+        for im in got:
+            im.metadata.update(time_utc=geo.time[e], epoch=e, satellite=p.satellite,
+                               site=p.site.name, attitude=task.attitude.name,
+                               material_variant=task.material.name,
+                               wavelength_nm=task.wavelength_nm, task_id=task.task_id,
+                               k_s_body=pl.k_s[e].tolist(), k_v_body=pl.k_v[e].tolist())
+            images.append((e, im))
     seconds = (np.asarray(geo.epochs.utc) - p.times[0]).astype(np.int64) / 1e9
     cols: dict[str, NDArray | list] = {
         "task_id": [task.task_id] * n, "task_index": np.full(n, task.index, np.int32),
@@ -204,7 +225,21 @@ def run_task(scene: PortableScene, task: Task) -> TaskResult:
         if name in cols:
             raise LeopolError(f"light-curve column {name!r} clashes with a task column")
         cols[name] = values
-    return TaskResult(cols, lc.rays_total, time.perf_counter() - t_start)
+    return TaskResult(cols, lc.rays_total, time.perf_counter() - t_start, images)
+
+
+def image_epoch_indices(selection: tuple[int | str, ...], el_deg: NDArray) -> list[int]:
+    """Epoch indices of ``image_epochs`` in a pass of ``len(el_deg)`` epochs: integers
+    (negative from the end; out of range: skipped) and "culmination" (highest elevation),
+    sorted, each once."""
+    n = len(el_deg)
+    out = set()
+    for s in selection:
+        if s == "culmination":
+            out.add(int(np.argmax(el_deg)))
+        elif -n <= int(s) < n:
+            out.add(int(s) % n)
+    return sorted(out)
 
 
 def plan_rows(tasks: list[Task]) -> dict[str, Any]:

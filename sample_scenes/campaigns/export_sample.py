@@ -18,9 +18,8 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
 sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
 
-import bpy  # noqa: E402
-
 import addon_env  # noqa: E402
+import bpy  # noqa: E402
 
 
 def main() -> None:

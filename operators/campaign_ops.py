@@ -221,6 +221,7 @@ def spec_text(scene: bpy.types.Scene, inputs, stem: str) -> str:
 
 def export(context: bpy.types.Context) -> tuple[Path, Path]:
     """Write scene, TLE and spec into the campaign folder; returns (spec path, scene path)."""
+    from ..leopol_addon.campaign import spec as spec_module
     from ..leopol_addon.campaign.spec import load_spec
     from ..leopol_addon.io.reports import safe_name
 
@@ -235,7 +236,8 @@ def export(context: bpy.types.Context) -> tuple[Path, Path]:
                                         encoding="utf-8")
     spec_path = folder / f"{stem}.toml"
     spec_path.write_text(spec_text(scene, inputs, stem), encoding="utf-8")
-    load_spec(spec_path)  # the spec we wrote must be valid: say so now, not in the run
+    if spec_module.tomllib is not None:  # Blender's Python < 3.11 has no TOML reader
+        load_spec(spec_path)  # the spec we wrote must be valid: say so now, not in the run
     return spec_path, scene_path
 
 
@@ -322,10 +324,9 @@ class LEOPOL_OT_campaign_run(bpy.types.Operator):
     bl_label = "Run Campaign"
     bl_options = {'REGISTER'}
 
-    _proc: subprocess.Popen | None = None
+    # run state (plain attributes set in _start: no annotations, which Blender would read as
+    # properties): _proc (subprocess.Popen), _lines (queue of output lines), _log, _spec
     _timer = None
-    _lines: queue.Queue | None = None
-    _log: list[str]
 
     @classmethod
     def poll(cls, context: bpy.types.Context) -> bool:

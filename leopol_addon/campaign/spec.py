@@ -38,7 +38,6 @@ import hashlib
 import itertools
 import math
 import re
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -55,6 +54,14 @@ from ..orbit.passes import Observatory, get_observatory
 from ..orbit.timescales import parse_utc
 from ..orbit.tle import TLE, load_tle_file, parse_tle, select_tle
 from .scene_file import PortableScene, load_scene
+
+try:  # Python >= 3.11; Blender 3.4-4.0 bundle 3.10 (the campaign runner needs 3.11 or tomli)
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover - depends on the interpreter
+    try:
+        import tomli as tomllib  # type: ignore[no-redef]
+    except ModuleNotFoundError:
+        tomllib = None  # type: ignore[assignment]
 
 SPEC_VERSION = 1
 #: Fields of the core's optics type a material variant may set (generic: fields added to
@@ -603,6 +610,8 @@ def _wavelengths(where: _Where, data: dict, scene: PortableScene) -> tuple[float
 def load_spec(path: str | Path) -> CampaignSpec:
     """Read and validate a campaign spec (module docstring); LeopolError naming the line."""
     path = Path(path).resolve()
+    if tomllib is None:
+        raise LeopolError("campaign specs need Python 3.11+ (tomllib) or the tomli package")
     try:
         raw = path.read_bytes()
     except OSError as err:

@@ -220,9 +220,15 @@ def test_dask_campaign_equals_serial_row_for_row(tmp_path):
     assert progress[-1].startswith(f"[{len(tasks)}/{len(tasks)}]")
 
 
-def test_killed_worker_task_is_retried_once_and_rows_are_whole(tmp_path):
+def test_killed_worker_task_is_retried_once_and_rows_are_whole(tmp_path, monkeypatch):
     require("distributed")
+    from leopol_addon.campaign import run as run_mod
     from leopol_addon.campaign.run import run_campaign
+
+    # a small window of tasks in flight, so that tasks are still being submitted (refilled)
+    # while the worker dies
+    monkeypatch.setattr(run_mod, "IN_FLIGHT_MIN", 3)
+    monkeypatch.setattr(run_mod, "IN_FLIGHT_PER_WORKER", 1)
 
     spec, tasks = _spec(tmp_path, "killed", step_s=30.0)
     killed: list[int] = []

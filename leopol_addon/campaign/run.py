@@ -22,6 +22,7 @@ dependencies (:func:`require_dependencies`).
 
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import time
@@ -39,6 +40,9 @@ from .spec import CampaignSpec
 from .tasks import Task, TaskResult, run_task
 
 ROWS_FORMAT = "leopol-campaign-rows 1"
+#: Tasks kept in flight on a Dask cluster: this many per worker, at least IN_FLIGHT_MIN.
+IN_FLIGHT_PER_WORKER = 4
+IN_FLIGHT_MIN = 64
 INSTALL_HINT = ("campaigns need dask[distributed] and pyarrow: "
                 "pip install \"dask[distributed]\" pyarrow")
 
@@ -325,17 +329,31 @@ def _run_dask(todo: list[Task], scene_path: str, sha: str, out: str, scheduler: 
         if cluster is None or dashboard:
             with suppress(Exception):  # no dashboard (bokeh missing): no link
                 say(f"dashboard: {client.dashboard_link}")
-        futures = [client.submit(execute_task, scene_path, sha, t, out, pure=False,
-                                 key=f"leopol-task-{t.index:06d}-{t.task_id}") for t in todo]
-        by_key = {f.key: t for f, t in zip(futures, todo, strict=True)}
-        for fut in as_completed(futures):
+        # A bounded window of tasks in flight (refilled as they finish): the scheduler and
+        # the client hold O(window) state however large the campaign is.
+        window = max(IN_FLIGHT_MIN, IN_FLIGHT_PER_WORKER * max(report.workers, 1))
+        pending = iter(todo)
+        by_key: dict[str, Task] = {}
+
+        def submit(t: Task):
+            fut = client.submit(execute_task, scene_path, sha, t, out, pure=False,
+                                key=f"leopol-task-{t.index:06d}-{t.task_id}")
+            by_key[fut.key] = t
+            return fut
+
+        queue = as_completed([submit(t) for t in itertools.islice(pending, window)])
+        for fut in queue:
+            t = by_key.pop(fut.key)
             try:
                 outcome = fut.result()
             except Exception as err:  # e.g. KilledWorker: the task killed every worker
-                t = by_key[fut.key]
                 text = f"{type(err).__name__}: {err}"
                 record_failure(Path(out), t, text)
                 outcome = TaskOutcome(t.index, t.task_id, "failed", error=text)
+            fut.release()
+            nxt = next(pending, None)
+            if nxt is not None:
+                queue.add(submit(nxt))
             record(outcome, client)
     finally:
         client.close()

@@ -350,3 +350,15 @@ def test_images_at_chosen_epochs(tmp_path):
     with pytest.raises(LeopolError, match=r"spec\.toml:\d+: outputs\.image_epochs"):
         load_spec(write_campaign(tmp_path / "bad", spec_text=text.replace(
             '"culmination"', '"noon"')))
+
+
+def test_missing_dask_is_a_clear_error(tmp_path, capsys, monkeypatch):
+    import sys
+
+    path = write_campaign(tmp_path)
+    monkeypatch.setitem(sys.modules, "distributed", None)  # import distributed -> ImportError
+    rc, _out, err = run_cli(capsys, "campaign", "run", str(path))
+    assert rc == 2 and 'pip install "dask[distributed]" pyarrow' in err
+    assert not (tmp_path / "out").exists()
+    rc, out, _err = run_cli(capsys, "campaign", "plan", str(path), "--no-calibrate")
+    assert rc == 0 and re.search(r"campaign test: \d+ tasks", out)  # planning needs neither

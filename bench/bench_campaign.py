@@ -128,6 +128,7 @@ def throughput(folder: Path, n_tasks: int = 40, rounds: int = 2) -> dict:
             _equal(a.column(c).to_numpy(zero_copy_only=False),
                    b.column(c).to_numpy(zero_copy_only=False)) for c in a.column_names)
         runs.append({"load": load0, "serial_s": serial, "dask_s": dask, "control_s": control,
+                     "cluster_s": rep_d.cluster_seconds,
                      "serial_task_s": rep_s.task_seconds, "dask_task_s": rep_d.task_seconds,
                      "rows_equal": same})
     storage = sum(p.stat().st_size for p in (spec_d.output / "lightcurves").glob("*.parquet"))
@@ -191,13 +192,16 @@ def main() -> None:
         "Interleaved rounds (serial, Dask, control); the control runs the same tasks as two "
         "plain serial processes (half each, no Dask): its ratio is what two processes can "
         "gain on this machine at that moment, Dask or not.", "",
-        "| round | load avg | serial s | 2 workers s (cluster start+stop incl.) | control s "
-        "| Dask / serial | control / serial | task s serial / Dask | rows equal |",
-        "|---|---|---|---|---|---|---|---|---|"]
+        "| round | load avg | serial s | 2 workers s (of which cluster start+stop) | control s "
+        "| Dask / serial | Dask without start+stop / serial | control / serial "
+        "| task s serial / Dask | rows equal |",
+        "|---|---|---|---|---|---|---|---|---|---|"]
     for i, r in enumerate(th["runs"]):
         lines.append(
-            f"| {i + 1} | {r['load']:.1f} | {r['serial_s']:.1f} | {r['dask_s']:.1f} | "
+            f"| {i + 1} | {r['load']:.1f} | {r['serial_s']:.1f} | {r['dask_s']:.1f} "
+            f"({r['cluster_s']:.1f}) | "
             f"{r['control_s']:.1f} | **{r['dask_s'] / r['serial_s']:.2f}** | "
+            f"{(r['dask_s'] - r['cluster_s']) / r['serial_s']:.2f} | "
             f"{r['control_s'] / r['serial_s']:.2f} | {r['serial_task_s']:.1f} / "
             f"{r['dask_task_s']:.1f} | {r['rows_equal']} |")
     lines += [

@@ -197,7 +197,8 @@ def write_plan(spec: CampaignSpec, scene_sha256: str, tasks: list[Task]) -> Path
 @dataclass
 class CampaignReport:
     """Totals of a run: tasks done now, skipped (already complete), failed; rows; rays;
-    wall seconds; compute seconds summed over tasks; the outcomes."""
+    wall seconds; compute seconds summed over tasks; seconds spent starting and stopping the
+    embedded cluster (included in the wall time); the outcomes."""
 
     tasks: int
     done: int = 0
@@ -208,6 +209,7 @@ class CampaignReport:
     wall_seconds: float = 0.0
     task_seconds: float = 0.0
     workers: int = 1
+    cluster_seconds: float = 0.0
     outcomes: list[TaskOutcome] = field(default_factory=list)
 
     def summary(self) -> str:
@@ -309,6 +311,7 @@ def _run_dask(todo: list[Task], scene_path: str, sha: str, out: str, scheduler: 
 
     cluster = None
     dashboard: str | None = None
+    t_start = time.perf_counter()
     if scheduler:
         try:
             client = Client(scheduler, timeout="20s")
@@ -324,6 +327,7 @@ def _run_dask(todo: list[Task], scene_path: str, sha: str, out: str, scheduler: 
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                dashboard_address=dashboard, silence_logs=logging.ERROR)
         client = Client(cluster)
+    report.cluster_seconds = time.perf_counter() - t_start
     try:
         report.workers = len(client.scheduler_info().get("workers", {})) or (workers or 1)
         if cluster is None or dashboard:
@@ -356,9 +360,11 @@ def _run_dask(todo: list[Task], scene_path: str, sha: str, out: str, scheduler: 
                 queue.add(submit(nxt))
             record(outcome, client)
     finally:
+        t_stop = time.perf_counter()
         client.close()
         if cluster is not None:
             cluster.close()
+        report.cluster_seconds += time.perf_counter() - t_stop
 
 
 # --------------------------------------------------------------------------- reading back

@@ -362,3 +362,18 @@ def test_missing_dask_is_a_clear_error(tmp_path, capsys, monkeypatch):
     assert not (tmp_path / "out").exists()
     rc, out, _err = run_cli(capsys, "campaign", "plan", str(path), "--no-calibrate")
     assert rc == 0 and re.search(r"campaign test: \d+ tasks", out)  # planning needs neither
+
+
+@pytest.mark.parametrize("line, pattern", [
+    ("pixels_across = 2", r"pixels_across must be a whole number in \[4, 4096\]"),
+    ("pixels_across = 16.5", r"lightcurve\.pixels_across must be a whole number"),
+    ('method = "mesh"', r"method must be 'faces' or 'grid'"),
+    ("shadows = 1", r"lightcurve\.shadows must be true or false"),
+])
+def test_bad_lightcurve_option_names_its_line(tmp_path, line, pattern):
+    text = SPEC.format(step_s=90.0, tle=TLE_FILE).replace("pixels_across = 16", line)
+    with pytest.raises(LeopolError) as err:
+        load_spec(write_campaign(tmp_path, spec_text=text))
+    m = re.match(r"spec\.toml:(\d+): (.*)", str(err.value))
+    assert m and int(m.group(1)) == _line_of(text, line), str(err.value)
+    assert re.search(pattern, m.group(2)), str(err.value)

@@ -78,8 +78,8 @@ _SITE = {"preset", "name", "lat_deg", "lon_deg", "height_m"}
 _ATT = {"name", "mode", "quaternion_wxyz", "wing_limit_deg"}
 _MAT = {"name", "set", "grid"}
 _OUT = {"image_epochs"}
-_LC = {"method", "pixels_across", "samples", "max_face_samples", "seed", "shadows", "smith",
-       "diffuse", "margin"}
+_LC = {f.name for f in dataclasses.fields(LightCurveOptions) if f.name != "pbrdf"} | {
+    "smith", "diffuse"}
 
 
 # --------------------------------------------------------------------------- line numbers
@@ -559,29 +559,36 @@ def _materials(where: _Where, data: dict, scene: PortableScene,
 
 
 def _lightcurve(where: _Where, data: dict) -> LightCurveOptions:
+    """LightCurveOptions from [lightcurve]: every field of the dataclass except ``pbrdf``
+    (generic, so options added to the core later are settable without a change here; a value
+    must have its default's type), plus ``smith`` and ``diffuse`` for the pBRDF options."""
     key = ("lightcurve",)
     t = _check_keys(where, data.get("lightcurve", {}), _LC, key)
     d = LightCurveOptions()
+    values: dict[str, Any] = {}
+    for name, v in t.items():
+        if name in ("smith", "diffuse"):
+            continue
+        default = getattr(d, name)
+        kind = type(default) if default is not None else int
+        ok = (isinstance(v, bool) if kind is bool else
+              (isinstance(v, (int, float)) and not isinstance(v, bool)
+               and (kind is float or float(v).is_integer()))
+              if kind in (int, float) else isinstance(v, kind))
+        if not ok:
+            what = {bool: "true or false", int: "a whole number", float: "a number",
+                    str: "a string"}.get(kind, kind.__name__)
+            raise where.error(f"lightcurve.{name} must be {what} (got {v!r})", *key, name)
+        values[name] = int(v) if kind is int else float(v) if kind is float else v
     try:
-        seed = t.get("seed", d.seed)
-        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int)):
-            raise where.error(f"lightcurve.seed must be a whole number (got {seed!r})",
-                              *key, "seed")
-        return LightCurveOptions(
-            method=_string(where, t, key, "method", d.method),
-            pixels_across=_number(where, t, key, "pixels_across", d.pixels_across, lo=4,
-                                  hi=4096, integer=True),
-            margin=_number(where, t, key, "margin", d.margin, lo=0.0, hi=1.0),
-            samples=_number(where, t, key, "samples", d.samples, lo=1, hi=16, integer=True),
-            max_face_samples=_number(where, t, key, "max_face_samples", d.max_face_samples,
-                                     lo=1, integer=True),
-            seed=seed, shadows=_bool(where, t, key, "shadows", d.shadows),
-            pbrdf=PBRDFOptions(shadowing="smith" if _bool(where, t, key, "smith", False)
-                               else "none", diffuse=_bool(where, t, key, "diffuse", False)))
+        return LightCurveOptions(**values, pbrdf=PBRDFOptions(
+            shadowing="smith" if _bool(where, t, key, "smith", False) else "none",
+            diffuse=_bool(where, t, key, "diffuse", False)))
     except LeopolError as err:
         if str(err).startswith(where.path.name):
             raise
-        raise where.error(f"[lightcurve] {err}", *key) from None
+        bad = next((k for k in values if k in str(err)), None)
+        raise where.error(f"[lightcurve] {err}", *key, *((bad,) if bad else ())) from None
 
 
 def _outputs(where: _Where, data: dict) -> tuple[int | str, ...]:

@@ -53,6 +53,7 @@ bench: $(STAMP)
 	$(PY) bench/bench_render.py
 	$(PY) bench/bench_speed_accuracy.py
 	$(PY) bench/bench_lightcurve.py
+	$(PY) bench/bench_campaign.py
 
 clean:
 	rm -rf $(OUT) dist build .pytest_cache .ruff_cache

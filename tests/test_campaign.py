@@ -377,3 +377,26 @@ def test_bad_lightcurve_option_names_its_line(tmp_path, line, pattern):
     m = re.match(r"spec\.toml:(\d+): (.*)", str(err.value))
     assert m and int(m.group(1)) == _line_of(text, line), str(err.value)
     assert re.search(pattern, m.group(2)), str(err.value)
+
+
+def test_external_scheduler_and_worker_file_check(tmp_path):
+    """``scheduler=`` connects to a running cluster (here a LocalCluster started apart, as
+    ``dask scheduler`` + ``dask worker`` would be); the workers' view of the scene and output
+    is checked first."""
+    require("distributed")
+    from distributed import LocalCluster
+
+    from leopol_addon.campaign.run import _worker_sees, run_campaign
+
+    assert "no scene file" in _worker_sees(str(tmp_path / "none.npz"), str(tmp_path))
+    assert "cannot write" in _worker_sees(__file__, str(tmp_path / "missing" / "dir"))
+    spec, tasks = _spec(tmp_path, "external")
+    (spec.output / "lightcurves").mkdir(parents=True)
+    assert _worker_sees(str(spec.scene_path), str(spec.output)) == ""
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                      dashboard_address=None) as cluster:
+        rep = run_campaign(spec, tasks[:5], load_scene(spec.scene_path).sha256,
+                           scheduler=cluster.scheduler_address, echo=None)
+        assert rep.done == 5 and rep.workers == 1 and rep.cluster_seconds >= 0
+        assert len(cluster.scheduler_info["workers"]) == 1  # the cluster outlives the run
+    _assert_each_task_once(spec.output, tasks[:5])

@@ -34,7 +34,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import LeopolError
-from ._atomic import remove_stale_temporaries, write_atomic, write_text_atomic
+from ._atomic import TMP_SUFFIX, remove_stale_temporaries, write_atomic, write_text_atomic
 from .scene_file import PortableScene, load_scene
 from .spec import CampaignSpec
 from .tasks import Task, TaskResult, run_task
@@ -126,6 +126,19 @@ class TaskOutcome:
     error: str = ""
     worker_pid: int = 0
     compute_seconds: float = 0.0
+
+
+def _worker_sees(scene_path: str, out: str) -> str:
+    """'' if this process can read the scene and write into the output folder, else why."""
+    if not os.path.isfile(scene_path):
+        return f"no scene file {scene_path}"
+    probe = Path(out) / "lightcurves" / f".probe-{os.getpid()}{TMP_SUFFIX}"
+    try:
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as err:
+        return f"cannot write in {out} ({err.strerror})"
+    return ""
 
 
 def execute_task(scene_path: str, scene_sha256: str, task: Task, out: str) -> TaskOutcome:
@@ -333,6 +346,15 @@ def _run_dask(todo: list[Task], scene_path: str, sha: str, out: str, scheduler: 
         if cluster is None or dashboard:
             with suppress(Exception):  # no dashboard (bokeh missing): no link
                 say(f"dashboard: {client.dashboard_link}")
+        if cluster is None:  # a remote cluster: do its workers see the scene and the output?
+            blind = {w: why for w, why in client.run(_worker_sees, scene_path, out).items()
+                     if why}
+            if blind:
+                w, why = next(iter(blind.items()))
+                raise LeopolError(f"{len(blind)} worker(s) cannot use the campaign's files "
+                                  f"(e.g. {w}: {why}): the scene and the output folder must "
+                                  "be on a filesystem shared under the same path "
+                                  "(docs/campaigns.md)")
         # A bounded window of tasks in flight (refilled as they finish): the scheduler and
         # the client hold O(window) state however large the campaign is.
         window = max(IN_FLIGHT_MIN, IN_FLIGHT_PER_WORKER * max(report.workers, 1))

@@ -29,7 +29,6 @@ from pathlib import Path
 
 import bpy
 from bpy.props import (
-    BoolProperty,
     EnumProperty,
     FloatProperty,
     IntProperty,
@@ -79,8 +78,13 @@ class LeopolCampaignSettings(bpy.types.PropertyGroup):
     scheduler: StringProperty(name="Scheduler", default="",
                               description="Dask scheduler address (tcp://host:8786); empty: "
                                           "an embedded local cluster")
-    status: StringProperty(name="Status", default="", options={'SKIP_SAVE'})
-    running: BoolProperty(default=False, options={'SKIP_SAVE'})
+    status: StringProperty(name="Status", default="",
+                           description="The last line of the last campaign run")
+
+
+#: Scenes (by name) with a campaign running in this Blender session: not a property, so a
+#: file saved during a run does not reopen "running".
+RUNNING: set[str] = set()
 
 
 def campaign_settings(scene: bpy.types.Scene) -> LeopolCampaignSettings:
@@ -331,7 +335,7 @@ class LEOPOL_OT_campaign_run(bpy.types.Operator):
     @classmethod
     def poll(cls, context: bpy.types.Context) -> bool:
         return hasattr(context.scene, "leopol_campaign") and \
-            not context.scene.leopol_campaign.running
+            context.scene.name not in RUNNING
 
     def _start(self, context: bpy.types.Context) -> Path:
         scene = context.scene
@@ -377,7 +381,8 @@ class LEOPOL_OT_campaign_run(bpy.types.Operator):
         def body() -> set[str]:
             self._start(context)
             c = campaign_settings(context.scene)
-            c.running, c.status = True, "starting"
+            RUNNING.add(context.scene.name)
+            c.status = "starting"
             wm = context.window_manager
             self._timer = wm.event_timer_add(0.5, window=context.window)
             wm.modal_handler_add(self)
@@ -418,12 +423,12 @@ class LEOPOL_OT_campaign_run(bpy.types.Operator):
             self._timer = None
         if context.workspace is not None:
             context.workspace.status_text_set(None)
-        campaign_settings(context.scene).running = False
+        RUNNING.discard(context.scene.name)
 
     def _finish(self, context: bpy.types.Context) -> set[str]:
         rc = self._proc.wait()
         c = campaign_settings(context.scene)
-        c.running = False
+        RUNNING.discard(context.scene.name)
         last = next((ln for ln in reversed(self._log) if ln.startswith("campaign ")), "")
         if rc == 2 or rc not in (0, 1):
             err = next((ln for ln in reversed(self._log) if "error" in ln), f"exit status {rc}")

@@ -400,3 +400,38 @@ def test_external_scheduler_and_worker_file_check(tmp_path):
         assert rep.done == 5 and rep.workers == 1 and rep.cluster_seconds >= 0
         assert len(cluster.scheduler_info["workers"]) == 1  # the cluster outlives the run
     _assert_each_task_once(spec.output, tasks[:5])
+
+
+def test_sigterm_stops_the_cli_and_its_cluster_then_resume(tmp_path):
+    """What Blender's Esc does: SIGTERM to ``campaign run`` ends it with status 130, its
+    worker processes go with it, and the next run completes the rest."""
+    require("distributed")
+    psutil = require("psutil")
+    import subprocess
+    import sys
+    import time
+
+    spec, tasks = _spec(tmp_path, "term", step_s=20.0)
+    root = Path(__file__).resolve().parents[1]
+    env = dict(os.environ, PYTHONPATH=str(root))
+    cmd = [sys.executable, "-m", "leopol_addon", "campaign", "run", str(spec.path),
+           "--workers", "2", "--no-summary"]
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True)
+    for line in proc.stdout:
+        if line.startswith("[1/"):
+            break
+    children = psutil.Process(proc.pid).children(recursive=True)
+    assert children  # the LocalCluster's worker processes
+    proc.terminate()
+    rest = proc.stdout.read()
+    assert proc.wait(timeout=60) == 130, rest
+    deadline = time.time() + 20
+    while time.time() < deadline and any(c.is_running() and c.status() != "zombie"
+                                         for c in children):
+        time.sleep(0.2)
+    assert not any(c.is_running() and c.status() != "zombie" for c in children)
+    done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "already complete" in done.stdout
+    _assert_each_task_once(spec.output, tasks)

@@ -135,6 +135,14 @@ def _run(args: argparse.Namespace) -> int:
     def echo(line: str) -> None:
         print(line, flush=True)
 
+    import signal
+    import threading
+
+    def terminate(_signum, _frame):  # SIGTERM (e.g. Blender's Cancel): stop like Ctrl-C,
+        raise KeyboardInterrupt      # so the embedded cluster is shut down, not orphaned
+
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, terminate) if main else None
     try:
         report = run_campaign(spec, tasks, scene.sha256, scheduler=args.scheduler,
                               workers=args.workers, serial=args.serial,
@@ -143,6 +151,9 @@ def _run(args: argparse.Namespace) -> int:
         print("leopol: campaign interrupted; finished tasks are kept: run again to resume",
               file=sys.stderr)
         return 130
+    finally:
+        if main:
+            signal.signal(signal.SIGTERM, previous)
     print(f"campaign {spec.name}: {report.summary()}", flush=True)
     if not args.no_summary and report.done + report.skipped:
         from .results import write_summary

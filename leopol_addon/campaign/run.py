@@ -338,7 +338,7 @@ def _run_dask(todo: list[Task], scene_path: str, sha: str, out: str, scheduler: 
         except ImportError:
             dashboard = None
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                               dashboard_address=dashboard, silence_logs=logging.ERROR)
+                               dashboard_address=dashboard, silence_logs=logging.CRITICAL)
         client = Client(cluster)
     report.cluster_seconds = time.perf_counter() - t_start
     try:

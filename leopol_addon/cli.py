@@ -26,6 +26,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     ".orbit.cli",
     ".imaging.cli",
     ".imaging.instrument.cli",
+    ".campaign.cli",
 )
 
 

@@ -202,3 +202,39 @@ def test_observe_writes_all_files_or_none(tmp_path, capsys, monkeypatch):
         err = capsys.readouterr().err
         assert rc == 2 and err.count("\n") == 1 and "Traceback" not in err
     assert not (tmp_path.parent / "x.json").exists()
+
+
+def test_radiometry_from_the_spectral_band_matches_its_photon_integrals():
+    """Issue 13's V band wired into the instrument: Φ☉ is the band's photon integral before QE
+    (E-490 × Bessell V), within 5 % of the 550 nm × 88 nm monochromatic approximation; the
+    Sun's magnitude is the band's; a magnitude-0 source gives the band's zero-point photons."""
+    from leopol_addon.imaging.instrument.radiometry import monochromatic_v, radiometry_from_band
+    from leopol_addon.optics.spectral import GRID_NM, get_band
+
+    band = get_band("V")
+    r = radiometry_from_band(band, wavelengths=3)
+    assert r.solar_photon_irradiance_per_m2_s == pytest.approx(
+        band.photon_irradiance_sun() / r.qe, rel=1e-12)
+    assert r.solar_photon_irradiance_per_m2_s == pytest.approx(
+        monochromatic_v().solar_photon_irradiance_per_m2_s, rel=0.05)
+    assert r.sun_magnitude == pytest.approx(-26.76, abs=0.03)
+    assert len(r.wavelengths_nm) == 3 and sum(r.weights) == pytest.approx(1.0)
+    assert 500 < r.effective_wavelength_nm < 580
+    # magnitude 0: the zero point's photons through the filter (the same f_λ weighting)
+    zp = band.zero_point_mean_flambda()
+    wl_m = band.wavelength_nm * 1e-9
+    photons0 = float(np.sum(zp * wl_m / (6.62607015e-34 * 299792458.0) * band.filter)
+                     * GRID_NM)
+    assert r.magnitude_photon_flux(0.0) == pytest.approx(photons0, rel=0.02)
+
+
+def test_observe_command_takes_a_band(tmp_path, capsys):
+    path = _write_exr(tmp_path)
+    out = tmp_path / "band"
+    assert main(["observe", "--exr", str(path), "--band", "V", "--out", str(out),
+                 "--exposure", "0.05", "--seeing", "good"]) == 0
+    summary = json.loads((out / "observed.json").read_text())
+    assert "V" in json.dumps(summary["observation"])
+    rc = main(["observe", "--exr", str(path), "--band", "nosuch", "--out", str(tmp_path / "b2")])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and not (tmp_path / "b2").exists()

@@ -71,6 +71,11 @@ def observation_from_args(args: argparse.Namespace):
         positive("--range-km", args.range_km, "km")
     non_negative("--snr-min", args.snr_min, maximum=1e9)
     integer_in("--seed", args.seed, 0, 2**32 - 1)
+    radiometry = None
+    if getattr(args, "band", None):
+        from .radiometry import radiometry_from_band
+
+        radiometry = radiometry_from_band(args.band)
     return make_observation(
         args.telescope, args.camera, args.polarimeter, aperture_m=args.aperture,
         focal_length_m=args.focal_length, obscuration=args.obscuration, seeing_arcsec=seeing,
@@ -78,7 +83,7 @@ def observation_from_args(args: argparse.Namespace):
         read_noise_e=args.read_noise, full_well_e=args.full_well, qe=args.qe,
         extinction_ratio=args.extinction_ratio, demosaic=args.demosaic,
         cadence_s=args.cadence, calibrated=not args.uncalibrated, psf=not args.no_psf,
-        noise=not args.no_noise, snr_min=args.snr_min, seed=args.seed)
+        noise=not args.no_noise, snr_min=args.snr_min, seed=args.seed, radiometry=radiometry)
 
 
 def image_summary(obs_img: ObservedImage) -> dict:
@@ -305,6 +310,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     o.add_argument("--read-noise", type=float, metavar="E")
     o.add_argument("--full-well", type=float, metavar="E")
     o.add_argument("--qe", type=float, help="override the QE (default: the camera preset)")
+    o.add_argument("--band", default=None, metavar="NAME|FILE.csv",
+                   help="spectral band of the photon counts (V, B, R, I, clear or a filter "
+                        "CSV; default: V as one wavelength, 550 nm x 88 nm)")
     o.add_argument("--no-psf", action="store_true")
     o.add_argument("--no-noise", action="store_true")
     o.add_argument("--snr-min", type=float, default=3.0)

@@ -93,3 +93,21 @@ def monochromatic_v(qe: float = 1.0) -> Radiometry:
     """The default band (module docstring): Φ☉ = E_λ(550) · Δλ / (h c / λ)."""
     phi = SOLAR_SPECTRAL_IRRADIANCE_550 * V_BANDWIDTH_NM / photon_energy_j(550.0)
     return Radiometry(phi, (550.0,), (1.0,), qe, SUN_V_MAG)
+
+
+def radiometry_from_band(band, wavelengths: int = 3) -> Radiometry:
+    """The :class:`Radiometry` of a spectral band (:class:`~...optics.spectral.Band`, or its
+    name / CSV path for :func:`~...optics.spectral.get_band`): Φ☉ = ∫ F☉ λ/(hc) · filter dλ
+    (photons through the filter at 1 au, before QE), the band's own QE averaged over those
+    photons (1 for a passband given as one system response, as Bessell's), ``wavelengths``
+    PSF nodes with their photon weights (:meth:`~...optics.spectral.Band.quadrature`) and
+    the Sun's magnitude in the band from the shipped solar spectrum and its zero point."""
+    from ...optics.spectral import GRID_NM, Band, get_band
+
+    b = band if isinstance(band, Band) else get_band(band)
+    photons = b.solar_photon_spectral_irradiance() * b.filter  # per nm, before QE
+    phi = float(np.sum(photons) * GRID_NM)
+    qe = float(np.sum(photons * b.qe) / np.sum(photons))
+    nodes, weights = b.quadrature(wavelengths)
+    return Radiometry(phi, tuple(float(x) for x in nodes), tuple(float(w) for w in weights),
+                      qe, float(b.sun_magnitude()), b.name)

@@ -62,6 +62,8 @@ SAMPLINGS = {
     "uniform 2x2": {"samples": 2, "adaptive": False},
     "uniform 1x1": {"samples": 1, "adaptive": False},
     "uniform 4x4": {"samples": 4, "adaptive": False},
+    "adaptive 2x2": {"samples": 2, "adaptive": True},
+    "adaptive 3x3": {"samples": 3, "adaptive": True},
     "adaptive 4x4": {"samples": 4, "adaptive": True},
 }
 REFERENCE = ("reference 8x8", {"samples": 8, "adaptive": False})

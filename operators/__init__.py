@@ -9,6 +9,10 @@ and its ``blender -c leopol`` sub-command to :data:`cli.CLI_MODULES`.
 
 from __future__ import annotations
 
+import importlib
+import os
+import threading
+
 from . import (
     analysis_ops,
     attitude_ops,
@@ -32,9 +36,50 @@ _MODULES = (properties, detector, material_ops, analysis_ops, face_ops, attitude
             cli)
 
 
+#: The core modules a render needs, imported in a background thread when the add-on registers
+#: (~0.2 s of imports, and embreex): the first render in a fresh Blender then costs what a warm
+#: one does instead of paying them (bench/results/e2e.md). ``LEOPOL_PRELOAD=0`` turns it off.
+PRELOAD = ("..leopol_addon.imaging.render", "..leopol_addon.imaging.raycast",
+           "..leopol_addon.io.render_files", "..leopol_addon.io.previews",
+           "..leopol_addon.io.render_report")
+_preload: threading.Thread | None = None
+
+
+def _import_core() -> None:
+    # Pure-Python modules over numpy (already loaded): no extension module is loaded here, so
+    # nothing races with embreex's import, which changes the process's dlopen flags
+    # (imaging.raycast) and runs in the main thread after wait_for_preload().
+    for name in PRELOAD:
+        try:
+            importlib.import_module(name, __package__)
+        except Exception:  # the render imports it again and reports the error itself
+            return
+
+
+def preload_core() -> threading.Thread | None:
+    """Start (once per process) the background import of :data:`PRELOAD`; the thread (None
+    when turned off). Imports hold Python's per-module locks, so a render that starts before
+    the thread is done waits for the module it needs, never imports it twice."""
+    global _preload
+    if os.environ.get("LEOPOL_PRELOAD", "1") == "0":
+        return None
+    if _preload is None:
+        _preload = threading.Thread(target=_import_core, name="leopol-preload", daemon=True)
+        _preload.start()
+    return _preload
+
+
+def wait_for_preload() -> None:
+    """Block until :func:`preload_core`'s thread is done (a job calls it before it starts)."""
+    if _preload is not None:
+        _preload.join()
+
+
 def register(missing_dependencies: list[str] | None = None) -> None:
-    """Register every class, property and CLI command; ``missing_dependencies``: for the UI."""
+    """Register every class, property and CLI command; ``missing_dependencies``: for the UI.
+    Starts :func:`preload_core`."""
     common.MISSING_DEPENDENCIES[:] = list(missing_dependencies or [])
+    preload_core()
     done = []
     try:
         for module in _MODULES:

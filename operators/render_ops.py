@@ -407,7 +407,10 @@ def render(context: bpy.types.Context, options: dict, output_dir: str = "",
         if progress is not None:
             progress.step(message)
 
+    from . import wait_for_preload
+
     t_start = time.perf_counter()
+    wait_for_preload()  # the core's modules, imported in the background at registration
     check_options(options)
     scene = context.scene
     settings = scene.leopol

@@ -34,6 +34,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from leopol_addon.campaign.run import (  # noqa: E402
+    SINGLE_THREADED_ENV,
     execute_task,
     read_results,
     run_campaign,
@@ -117,7 +118,9 @@ def throughput(folder: Path, n_tasks: int = 40, rounds: int = 2) -> dict:
         # parallel capacity this (shared) machine gives two processes right now
         t0 = time.perf_counter()
         procs = [subprocess.Popen([sys.executable, __file__, "--half", str(k), str(folder),
-                                   str(n_tasks), f"control{r}"]) for k in (0, 1)]
+                                   str(n_tasks), f"control{r}"],
+                                  env={**os.environ, **SINGLE_THREADED_ENV})  # as the workers
+                 for k in (0, 1)]
         if any(p.wait() for p in procs):
             raise SystemExit("control run failed")
         control = time.perf_counter() - t0

@@ -240,6 +240,13 @@ def _eta(seconds: float) -> str:
 ProgressHook = Callable[[TaskOutcome, "CampaignReport", Any], None]
 
 
+#: Worker processes run one task at a time on one core: numpy's BLAS (OpenBLAS/MKL) and OpenMP
+#: pools left at their default (a thread per core in every worker) oversubscribe the machine
+#: (bench/bench_campaign.py measures both).
+SINGLE_THREADED_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
+                       "MKL_NUM_THREADS": "1"}
+
+
 def run_campaign(spec: CampaignSpec, tasks: list[Task], scene_sha256: str, *,
                  scheduler: str | None = None, workers: int | None = None,
                  serial: bool = False, echo: Callable[[str], None] | None = print,
@@ -338,7 +345,8 @@ def _run_dask(todo: list[Task], scene_path: str, sha: str, out: str, scheduler: 
         except ImportError:
             dashboard = None
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                               dashboard_address=dashboard, silence_logs=logging.CRITICAL)
+                               dashboard_address=dashboard, silence_logs=logging.CRITICAL,
+                               env=dict(SINGLE_THREADED_ENV))
         client = Client(cluster)
     report.cluster_seconds = time.perf_counter() - t_start
     try:

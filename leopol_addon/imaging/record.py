@@ -94,6 +94,11 @@ class RenderRecord:
         return self.rays_primary + self.rays_shadow
 
     @property
+    def cast_seconds(self) -> float:
+        """Time spent in the caster (primary + shadow rays), s."""
+        return float(self.timings.get("cast_primary", 0.0) + self.timings.get("cast_shadow", 0.0))
+
+    @property
     def total_seconds(self) -> float:
         """Wall time of the render (the stage sums overlap with two threads)."""
         return self.wall_seconds or float(sum(self.timings.values()))

@@ -144,3 +144,332 @@ def console(message: str) -> None:
     if bpy.app.background:
         print(f"leopol: {message}", file=sys.stdout, flush=True)
 
+
+
+# --------------------------------------------------------------------------- long jobs
+class JobCancelled(Exception):
+    """Raised inside a job the user cancelled (Esc): its output transaction aborts, so nothing
+    of the job is written."""
+
+
+class Total:
+    """Yielded by a job generator: the number of steps it will report (progress bar range)."""
+
+    def __init__(self, steps: int) -> None:
+        self.steps = max(int(steps), 1)
+
+
+class Background:
+    """Yielded by a job generator for a heavy, **bpy-free** step (``fn(*args, **kw)``): a modal
+    run computes it in a worker thread while the UI stays responsive, a straight run inline;
+    the generator receives its return value (or its exception) at the ``yield``."""
+
+    def __init__(self, fn: Callable, *args: object, **kw: object) -> None:
+        self.fn, self.args, self.kw = fn, args, kw
+
+    def run(self) -> object:
+        return self.fn(*self.args, **self.kw)
+
+
+class JobRunner:
+    """Drives a job generator: ``job(runner)`` yields step messages (``str``: one step done),
+    :class:`Total` and :class:`Background` items and returns its result.
+
+    :meth:`run_all` runs it straight through (scripts, ``EXEC_DEFAULT``, background mode); a
+    modal operator calls :meth:`tick` on each timer event. In background mode every step
+    prints ``leopol: <task> [done/total] message``, the batch progress lines.
+    """
+
+    def __init__(self, task: str, job: Callable[[JobRunner], object]) -> None:
+        self.task, self.total, self.done, self.message = task, 1, 0, ""
+        self.gen = job(self)
+        self.finished, self.result = False, None
+        self.cancel_requested = False
+        self._thread = None
+        self._outcome: tuple[object, BaseException | None] | None = None
+        self._pending: tuple[object, BaseException | None] = (None, None)
+
+    # -- called from the job (also from a Background step's thread)
+    def note(self, message: str) -> None:
+        """A status message inside a step (no step counted); raises :class:`JobCancelled`
+        when the user cancelled, so a Background step stops at its next note."""
+        self.message = message
+        if self.cancel_requested:
+            raise JobCancelled(f"{self.task} cancelled")
+
+    @property
+    def fraction(self) -> float:
+        return min(self.done / self.total, 1.0)
+
+    def status(self) -> str:
+        return (f"leopol {self.task}: {100 * self.fraction:.0f} % — {self.message} "
+                "(Esc: cancel)")
+
+    def _handle(self, item: object) -> Background | None:
+        if isinstance(item, Total):
+            self.total = item.steps
+        elif isinstance(item, Background):
+            return item
+        else:
+            self.done = min(self.done + 1, self.total)
+            self.message = str(item)
+            if bpy.app.background:
+                print(f"leopol: {self.task} [{self.done}/{self.total}] {self.message}".rstrip(),
+                      flush=True)
+        return None
+
+    def _send(self, value: object, error: BaseException | None) -> Background | None:
+        try:
+            item = self.gen.throw(error) if error is not None else self.gen.send(value)
+        except StopIteration as stop:
+            self.finished, self.result = True, stop.value
+            return None
+        return self._handle(item)
+
+    def run_all(self) -> object:
+        """Run every step here and now; returns the job's result."""
+        value, error = None, None
+        while not self.finished:
+            bg = self._send(value, error)
+            value, error = None, None
+            if bg is not None:
+                try:
+                    value = bg.run()
+                except BaseException as err:  # noqa: BLE001 - handed back to the job
+                    error = err
+        return self.result
+
+    def tick(self) -> bool:
+        """One step of a modal run (a Background step in a thread); True when finished."""
+        import threading
+
+        if self._thread is not None:
+            if self._thread.is_alive():
+                return False
+            self._thread = None
+            self._pending = self._outcome or (None, None)
+        value, error = self._pending
+        self._pending = (None, None)
+        bg = self._send(value, error)
+        if bg is not None:
+            def work(bg: Background = bg) -> None:
+                try:
+                    self._outcome = (bg.run(), None)
+                except BaseException as err:  # noqa: BLE001 - handed back to the job
+                    self._outcome = (None, err)
+
+            self._outcome = None
+            self._thread = threading.Thread(target=work, name=f"leopol-{self.task}",
+                                            daemon=True)
+            self._thread.start()
+        return self.finished
+
+    def cancel(self) -> None:
+        """Stop the job: the generator gets :class:`JobCancelled` at its current ``yield`` (its
+        transaction aborts). A Background step still running is stopped at its next
+        :meth:`note`, or left to end in a timer, after which the job is closed the same way."""
+        self.cancel_requested = True
+        if self._thread is not None and self._thread.is_alive():
+            def later() -> float | None:
+                if self._thread is not None and self._thread.is_alive():
+                    return 0.2
+                self._close()
+                return None
+
+            bpy.app.timers.register(later, first_interval=0.2)
+        else:
+            self._close()
+
+    def _close(self) -> None:
+        self._thread = None
+        if self.finished:
+            return
+        try:
+            self.gen.throw(JobCancelled(f"{self.task} cancelled"))
+        except (JobCancelled, StopIteration):
+            pass
+        except LeopolError:
+            pass
+        finally:
+            self.gen.close()
+            self.finished = True
+
+
+#: The running modal job (one at a time), for the panels and :func:`job_running`.
+_ACTIVE_JOB: list[JobRunner] = []
+
+
+def job_running() -> JobRunner | None:
+    return _ACTIVE_JOB[0] if _ACTIVE_JOB else None
+
+
+def run_straight(op: bpy.types.Operator, context: bpy.types.Context, cls: type) -> set[str]:
+    """Run the job of operator class ``cls`` for ``op`` (an instance, or anything with the
+    operator's properties and ``report``) straight through, guarded (:func:`run_guarded`)."""
+    def body() -> set[str]:
+        runner = JobRunner(cls.job_task, lambda r: cls.job(op, context, r))
+        return cls.finish(op, context, runner.run_all())
+
+    return run_guarded(op, body)
+
+
+class JobOperator:
+    """Mixin for operators whose work is a job generator (:class:`JobRunner`).
+
+    Subclasses define ``job_task`` (a word for the progress lines), ``job(context, runner)``
+    (the generator, validating first) and ``finish(context, result) -> set[str]`` (reports,
+    results shown). ``INVOKE_DEFAULT`` (a click) runs modally: progress bar, status-bar text,
+    wait cursor, Esc cancels with nothing written; ``EXEC_DEFAULT`` (scripts, tests) and
+    background mode run straight through with the same steps.
+    """
+
+    job_task = "job"
+
+    def job(self, context: bpy.types.Context, runner: JobRunner):  # pragma: no cover
+        raise NotImplementedError
+
+    def finish(self, context: bpy.types.Context, result: object) -> set[str]:
+        return {'FINISHED'}
+
+    def execute(self, context: bpy.types.Context) -> set[str]:
+        return run_straight(self, context, type(self))
+
+    def invoke(self, context: bpy.types.Context, event: bpy.types.Event) -> set[str]:
+        if bpy.app.background or context.window is None:
+            return self.execute(context)
+        if job_running() is not None:
+            self.report({'ERROR'}, f"leopol: a {job_running().task} job is running: wait for "
+                        "it or press Esc")
+            return {'CANCELLED'}
+        self._runner = JobRunner(self.job_task, lambda r: self.job(context, r))
+        wm = context.window_manager
+        self._timer = wm.event_timer_add(0.05, window=context.window)
+        wm.modal_handler_add(self)
+        wm.progress_begin(0, 1000)
+        context.window.cursor_modal_set('WAIT')
+        _ACTIVE_JOB[:] = [self._runner]
+        self._status(context)
+        return {'RUNNING_MODAL'}
+
+    def _status(self, context: bpy.types.Context, text: str | None = "") -> None:
+        runner = self._runner
+        context.window_manager.progress_update(int(1000 * runner.fraction))
+        if context.workspace is not None:
+            context.workspace.status_text_set(runner.status() if text == "" else text)
+
+    def _end(self, context: bpy.types.Context) -> None:
+        wm = context.window_manager
+        wm.event_timer_remove(self._timer)
+        wm.progress_end()
+        if context.window is not None:
+            context.window.cursor_modal_restore()
+        if context.workspace is not None:
+            context.workspace.status_text_set(None)
+        _ACTIVE_JOB[:] = []
+        for area in context.screen.areas if context.screen else ():
+            area.tag_redraw()
+
+    def modal(self, context: bpy.types.Context, event: bpy.types.Event) -> set[str]:
+        runner = self._runner
+        if event.type == 'ESC' and event.value == 'PRESS':
+            self._end(context)
+            runner.cancel()
+            self.report({'WARNING'}, f"leopol: {runner.task} cancelled (nothing written)")
+            console(f"{runner.task} cancelled")
+            return {'CANCELLED'}
+        if event.type != 'TIMER' or event.timer is not self._timer:
+            return {'PASS_THROUGH'}
+        try:
+            done = runner.tick()
+        except LeopolError as err:
+            self._end(context)
+            self.report({'ERROR'}, f"leopol: {err}")
+            return {'CANCELLED'}
+        except Exception:
+            self._end(context)
+            raise
+        if not done:
+            self._status(context)
+            return {'PASS_THROUGH'}
+        self._end(context)
+        return run_guarded(self, lambda: self.finish(context, runner.result))
+
+
+# --------------------------------------------------------------------------- results shown
+def image_editor_area(context: bpy.types.Context, new_window: bool = True):
+    """An Image Editor area of the current screen; else (``new_window``) a new window turned
+    into one (``wm.window_new``); None when there is no window (background mode)."""
+    screen = context.screen
+    if screen is None or context.window is None:
+        return None
+    for area in screen.areas:
+        if area.type == 'IMAGE_EDITOR':
+            return area
+    if not new_window:
+        return None
+    before = set(context.window_manager.windows[:])
+    try:
+        bpy.ops.wm.window_new()
+    except RuntimeError:
+        return None
+    new = [w for w in context.window_manager.windows if w not in before]
+    if not new:
+        return None
+    area = new[0].screen.areas[0]
+    area.type = 'IMAGE_EDITOR'
+    return area
+
+
+def show_image(context: bpy.types.Context, image: bpy.types.Image,
+               new_window: bool = True) -> bool:
+    """Show ``image`` in an Image Editor (:func:`image_editor_area`); False where there is
+    none (background mode). The image gets a fake user-free view: it stays listed."""
+    area = image_editor_area(context, new_window)
+    if area is None:
+        return False
+    space = area.spaces.active
+    space.image = image
+    area.tag_redraw()
+    return True
+
+
+#: Files and images of the last result per kind ("render", "analyse", "lightcurve"), shown
+#: in the panels' "Last result" boxes: {kind: LastResult}.
+LAST_RESULTS: dict = {}
+
+
+class LastResult:
+    """A finished job's files and the images loaded from them (image names)."""
+
+    def __init__(self, kind: str, files: list[Path], images: list[str], main: str = "") -> None:
+        self.kind, self.files, self.images = kind, [Path(f) for f in files], list(images)
+        self.main = main or (self.images[0] if self.images else "")
+
+
+def remember_result(kind: str, files: list[Path], images: list[bpy.types.Image],
+                    main: bpy.types.Image | None = None) -> LastResult:
+    result = LastResult(kind, files, [i.name for i in images], main.name if main else "")
+    LAST_RESULTS[kind] = result
+    return result
+
+
+def draw_last_result(layout: bpy.types.UILayout, kind: str) -> None:
+    """The "Last result" box: a button per image (shows it in the Image Editor) and per file
+    (opens it with the system's viewer), and the output folder."""
+    result = LAST_RESULTS.get(kind)
+    if result is None:
+        return
+    box = layout.box()
+    box.label(text="Last result", icon='FILE_TICK')
+    col = box.column(align=True)
+    for name in result.images:
+        if name in bpy.data.images:
+            op = col.operator("leopol.show_image", text=name, icon='IMAGE_DATA')
+            op.image = name
+    files = [f for f in result.files if f.suffix.lower() not in (".png",)]
+    for f in files[:6]:
+        op = col.operator("leopol.open_path", text=f.name, icon='FILE')
+        op.path = str(f)
+    if result.files:
+        op = box.operator("leopol.open_path", text="Open folder", icon='FILE_FOLDER')
+        op.path = str(result.files[0].parent)

@@ -32,6 +32,27 @@ def draw_material_settings(layout: bpy.types.UILayout, material: bpy.types.Mater
         layout.label(text="Not modelled: default Al, sigma 0.2", icon='INFO')
 
 
+def split_layout(layout: bpy.types.UILayout) -> bpy.types.UILayout:
+    """``layout`` with labels left of the fields (``use_property_split``), no animation
+    decorators: short labels fit the default sidebar width."""
+    layout.use_property_split = True
+    layout.use_property_decorate = False
+    return layout
+
+
+def scene_camera_label(scene: bpy.types.Scene) -> tuple[str, str]:
+    """(text, icon) saying which camera observes when the Observer field is empty: the scene
+    camera, or that there is none (also when the scene camera was deleted from the scene)."""
+    cam = scene.camera
+    if cam is None:
+        return "No scene camera: set an Observer", 'ERROR'
+    if cam.name not in scene.objects:
+        return f"Scene camera {cam.name!r} is not in the scene", 'ERROR'
+    if cam.type != 'CAMERA':
+        return f"Scene camera {cam.name!r} is a {cam.type}", 'ERROR'
+    return f"Scene camera: {cam.name}", 'CAMERA_DATA'
+
+
 class _SidebarPanel:
     bl_space_type = 'VIEW_3D'
     bl_region_type = 'UI'
@@ -44,24 +65,37 @@ class LEOPOL_PT_scene(_SidebarPanel, bpy.types.Panel):
     bl_order = PANEL_ORDER["scene"]
 
     def draw(self, context: bpy.types.Context) -> None:
-        layout = self.layout
+        layout = split_layout(self.layout)
         s = context.scene.leopol
         if common.MISSING_DEPENDENCIES:
             box = layout.box()
             box.label(text="Missing: " + ", ".join(common.MISSING_DEPENDENCIES), icon='ERROR')
-        layout.prop(s, "wavelength_nm")
-        layout.prop(s, "shadowing")
-        layout.prop(s, "use_diffuse")
         layout.prop(s, "sun")
         layout.prop(s, "observer")
         if s.observer is None:
-            cam = context.scene.camera
-            layout.label(text=f"Using scene camera: {cam.name if cam else 'none'}",
-                         icon='CAMERA_DATA')
-        layout.prop(s, "output_dir")
+            text, icon = scene_camera_label(context.scene)
+            layout.label(text=text, icon=icon)
+        layout.prop(s, "output_dir", text="Folder")
         objs = attitude_ops.attitude_objects(context.scene)
         if objs:
             layout.operator_menu_enum("leopol.set_attitude", "attitude", icon='ORIENTATION_GIMBAL')
+        job = common.job_running()
+        if job is not None:
+            layout.label(text=f"Running: {job.task} {100 * job.fraction:.0f} % (Esc)",
+                         icon='SORTTIME')
+
+
+class LEOPOL_PT_model(_SidebarPanel, bpy.types.Panel):
+    bl_idname = "LEOPOL_PT_model"
+    bl_label = "Model"
+    bl_parent_id = "LEOPOL_PT_scene"
+
+    def draw(self, context: bpy.types.Context) -> None:
+        layout = split_layout(self.layout)
+        s = context.scene.leopol
+        layout.prop(s, "wavelength_nm", text="λ (nm)")
+        layout.prop(s, "shadowing", text="Shadowing")
+        layout.prop(s, "use_diffuse", text="Diffuse")
 
 
 class LEOPOL_PT_detector(_SidebarPanel, bpy.types.Panel):
@@ -71,14 +105,14 @@ class LEOPOL_PT_detector(_SidebarPanel, bpy.types.Panel):
     bl_options = {'DEFAULT_CLOSED'}
 
     def draw(self, context: bpy.types.Context) -> None:
-        layout = self.layout
+        layout = split_layout(self.layout)
         s = context.scene.leopol
         col = layout.column(align=True)
-        col.prop(s, "pixels_x")
-        col.prop(s, "pixels_y")
-        layout.prop(s, "pixel_pitch_um")
-        layout.prop(s, "focal_length_mm")
-        layout.prop(s, "drive_camera")
+        col.prop(s, "pixels_x", text="Pixels M")
+        col.prop(s, "pixels_y", text="N")
+        layout.prop(s, "pixel_pitch_um", text="Pitch (µm)")
+        layout.prop(s, "focal_length_mm", text="Focal (mm)")
+        layout.prop(s, "drive_camera", text="Drive camera")
         layout.operator("leopol.apply_detector", icon='CAMERA_DATA')
 
 
@@ -125,18 +159,20 @@ class LEOPOL_PT_analyses(_SidebarPanel, bpy.types.Panel):
     bl_idname = "LEOPOL_PT_analyses"
     bl_label = "Analyses"
     bl_order = PANEL_ORDER["analyses"]
+    bl_options = {'DEFAULT_CLOSED'}
 
     def draw(self, context: bpy.types.Context) -> None:
-        layout = self.layout
+        layout = split_layout(self.layout)
         s = context.scene.leopol
         layout.label(text="Hemisphere maps (Figs. 2-3)")
-        layout.prop(s, "hemisphere_theta_i")
+        layout.prop(s, "hemisphere_theta_i", text="θi (°)")
         layout.label(text="Material contrast (Figs. 4-5)")
-        layout.prop(s, "contrast_reference")
+        layout.prop(s, "contrast_reference", text="Reference")
         col = layout.column(align=True)
-        col.prop(s, "contrast_theta_r_deg")
-        col.prop(s, "contrast_phi_r_deg")
+        col.prop(s, "contrast_theta_r_deg", text="Observer θr")
+        col.prop(s, "contrast_phi_r_deg", text="φr")
         layout.operator("leopol.analyse_materials", icon='GRAPH')
+        common.draw_last_result(layout, "analyse")
         layout.separator()
         layout.label(text="Selected meshes, current Sun and observer")
         layout.operator("leopol.face_polarization", icon='MOD_VERTEX_WEIGHT')
@@ -162,7 +198,47 @@ class LEOPOL_PT_material(bpy.types.Panel):
         draw_material_settings(layout, context.material)
 
 
-CLASSES = (LEOPOL_PT_scene, LEOPOL_PT_detector, LEOPOL_UL_material_slots, LEOPOL_PT_materials,
+class LEOPOL_OT_show_image(bpy.types.Operator):
+    """Show this image in an Image Editor (a new window when the screen has none)"""
+
+    bl_idname = "leopol.show_image"
+    bl_label = "Show Image"
+    bl_options = {'INTERNAL'}
+
+    image: bpy.props.StringProperty(name="Image", description="Image datablock name")
+
+    def execute(self, context: bpy.types.Context) -> set[str]:
+        image = bpy.data.images.get(self.image)
+        if image is None:
+            self.report({'ERROR'}, f"leopol: no image {self.image!r} (removed?)")
+            return {'CANCELLED'}
+        if not common.show_image(context, image):
+            self.report({'WARNING'}, "leopol: no window to show the image in")
+            return {'CANCELLED'}
+        return {'FINISHED'}
+
+
+class LEOPOL_OT_open_path(bpy.types.Operator):
+    """Open this file or folder with the system's viewer / file browser"""
+
+    bl_idname = "leopol.open_path"
+    bl_label = "Open File"
+    bl_options = {'INTERNAL'}
+
+    path: bpy.props.StringProperty(name="Path", subtype='FILE_PATH',
+                                   description="File or folder to open")
+
+    def execute(self, _context: bpy.types.Context) -> set[str]:
+        import os
+
+        if not os.path.exists(self.path):
+            self.report({'ERROR'}, f"leopol: {self.path!r} does not exist (moved or deleted?)")
+            return {'CANCELLED'}
+        return bpy.ops.wm.path_open(filepath=self.path)
+
+
+CLASSES = (LEOPOL_OT_show_image, LEOPOL_OT_open_path, LEOPOL_PT_scene, LEOPOL_PT_model,
+           LEOPOL_PT_detector, LEOPOL_UL_material_slots, LEOPOL_PT_materials,
            LEOPOL_PT_analyses, LEOPOL_PT_material)
 register, unregister = bpy.utils.register_classes_factory(CLASSES)
 

@@ -133,6 +133,10 @@ def _settings_props(owner_is_operator: bool) -> dict:
             options=skip,
             description="Percentage of the render resolution to render (percent; 0 = the "
                         "scene's Resolution %). The field of view does not change"),
+        "frame_in_name": BoolProperty(
+            name="Frame in name", default=False, options=skip,
+            description="Add the frame number to the file name (<stem>_0042): renders of an "
+                        "animation's frames keep one file set per frame"),
         "file_stem": StringProperty(
             name="File name", default="render", options=skip,
             description="Stem of the output files: <stem>.exr and <stem>_<preview>.png"),
@@ -354,16 +358,39 @@ def check_options(options: dict) -> None:
 def render(context: bpy.types.Context, options: dict, output_dir: str = "",
            progress: common.Progress | None = None, overwrite: bool = False) -> dict:
     """Validate, render, write and load (module docstring); returns the summary dict.
-    Raises :class:`LeopolError` for bad input with nothing written and the scene untouched."""
+    Raises :class:`LeopolError` for bad input with nothing written and the scene untouched.
+    Runs :func:`render_job` straight through (``progress``: its steps counted there too)."""
+    def job(runner: common.JobRunner):
+        gen = render_job(context, options, output_dir, overwrite)
+        value = None
+        while True:
+            try:
+                item = gen.send(value)
+            except StopIteration as stop:
+                return stop.value
+            value = item.run() if isinstance(item, common.Background) else None
+            if isinstance(item, str) and progress is not None:
+                progress.step(item)
+            yield item if not isinstance(item, common.Background) else "computed"
+
+    return common.JobRunner("render", job).run_all()
+
+
+#: Steps :func:`render_job` reports (the progress bar's range).
+RENDER_STEPS = 5
+
+
+def render_job(context: bpy.types.Context, options: dict, output_dir: str = "",
+               overwrite: bool = False):
+    """The render as a job generator (:class:`.common.JobRunner`): validation and the scene
+    read here, the core render as a :class:`.common.Background` step (bpy-free), the files
+    in one transaction, the EXR loaded; returns the summary dict."""
     from ..leopol_addon.imaging.render import RenderOptions, render_stokes, scene_bounds
     from ..leopol_addon.io.exr import CHANNELS
     from ..leopol_addon.io.metadata import image_record
     from ..leopol_addon.io.render_files import write_render_files
 
-    def step(message: str) -> None:
-        if progress is not None:
-            progress.step(message)
-
+    yield common.Total(RENDER_STEPS)
     t_start = time.perf_counter()
     check_options(options)
     scene = context.scene
@@ -374,6 +401,8 @@ def render(context: bpy.types.Context, options: dict, output_dir: str = "",
     light_obj = common.sun_light(scene)
     camera = core_camera(scene, cam_obj, options["resolution_scale"])
     stem = _stem(options["file_stem"])
+    if options.get("frame_in_name"):
+        stem = _stem(f"{stem}_{scene.frame_current:04d}")
     out_dir = _planned_output_dir(scene, output_dir)
     _check_writers()
     companion = not blender_reads_leopol_channels()
@@ -396,7 +425,7 @@ def render(context: bpy.types.Context, options: dict, output_dir: str = "",
     lo, hi = scene_bounds(geometry)
     light = core_light(light_obj, 0.5 * (lo + hi))
     t_adapt = time.perf_counter() - t_a
-    step(f"read {len(objects)} mesh object(s), {geometry.n_triangles} triangles")
+    yield (f"read {len(objects)} mesh object(s), {geometry.n_triangles} triangles")
     attitude = next((o.get("leopol_attitude") for o in scene.objects
                      if "leopol_attitude" in o.keys()), None)
     metadata = {
@@ -411,9 +440,10 @@ def render(context: bpy.types.Context, options: dict, output_dir: str = "",
                        "centre: S in sr^-1 per unit irradiance there"),
         "defaulted_material_slots": list(adapted.defaulted),
     }
-    image = render_stokes(geometry, camera, light, opts, metadata=metadata)
+    image = yield common.Background(render_stokes, geometry, camera, light, opts,
+                                    metadata=metadata)
     stats = image.stats
-    step(f"rendered {camera.width}x{camera.height}: {stats.rays_total} rays, "
+    yield (f"rendered {camera.width}x{camera.height}: {stats.rays_total} rays, "
          f"fidelity {stats.fidelity}")
     # One output transaction (io.render_files): all files or none, distinct names unless
     # overwriting, the EXR writer chosen once in io (recorded in the metadata).
@@ -424,8 +454,8 @@ def render(context: bpy.types.Context, options: dict, output_dir: str = "",
         companion_names={c: blender_channel_name(c) for c in CHANNELS} if companion else None,
         overwrite=overwrite)
     image.metadata["exr_writer"] = written.exr_writer
-    step(f"wrote {written.exr.name} ({written.exr_writer})")
-    step(f"wrote {len(written.previews)} previews and the report")
+    yield (f"wrote {written.exr.name} ({written.exr_writer})")
+    yield (f"wrote {len(written.previews)} previews and the report")
     t_write = time.perf_counter() - t_w
     files = written.files
     t_l = time.perf_counter()
@@ -436,7 +466,7 @@ def render(context: bpy.types.Context, options: dict, output_dir: str = "",
     for key, text in written.metadata.blender.items():  # the record, as the EXR header has it
         blender_image[key] = text
     t_load = time.perf_counter() - t_l
-    step(f"loaded {shown.name} as image {blender_image.name!r}")
+    yield (f"loaded {shown.name} as image {blender_image.name!r}")
     timings = dict(stats.timings)
     summary = {
         "leopol_version": __version__, "time_unix": time.time(),
@@ -455,8 +485,28 @@ def render(context: bpy.types.Context, options: dict, output_dir: str = "",
         "output_dir": str(out_dir),
         "defaulted_material_slots": list(adapted.defaulted),
     }
+    hit = image.mask > 0
+    summary["target_pixels"] = int(hit.sum())
+    summary["lit_pixels"] = int((hit & (image.S[..., 0] > 0)).sum())
+    summary["previews"] = {k: str(v) for k, v in written.previews.items()}
     blender_image[SUMMARY_KEY] = json.dumps(summary)
     return summary
+
+
+#: A render whose lit target pixels are fewer than this fraction of its target pixels (hit
+#: by a camera ray) is reported as mostly dark.
+LIT_WARN_FRACTION = 0.05
+
+
+def lit_warning(target_pixels: int, lit_pixels: int, what: str = "the target") -> str | None:
+    """The "mostly dark" warning text, or None (:data:`LIT_WARN_FRACTION`)."""
+    if target_pixels == 0:
+        return f"{what} covers no pixel: the camera does not see it"
+    if lit_pixels < LIT_WARN_FRACTION * target_pixels:
+        return (f"{what} is mostly dark: {lit_pixels:,} of {target_pixels:,} target pixels "
+                f"lit ({100 * lit_pixels / target_pixels:.1f} % < "
+                f"{100 * LIT_WARN_FRACTION:g} %): the Sun is behind it or it is in shadow")
+    return None
 
 
 def check_loaded(summary: dict) -> list[str]:
@@ -514,13 +564,14 @@ def latest_summary() -> tuple[bpy.types.Image, dict] | None:
     return best
 
 
-class LEOPOL_OT_render_polarization(bpy.types.Operator):
+class LEOPOL_OT_render_polarization(common.JobOperator, bpy.types.Operator):
     """Render the Stokes image of the scene as the observer camera sees it (multilayer EXR +
-    intensity, DOP, AoP and fusion PNGs; the EXR opens in the Image Editor)"""
+    intensity, DOP, AoP and fusion PNGs, shown in the Image Editor; Esc cancels)"""
 
     bl_idname = "leopol.render_polarization"
     bl_label = "Render Polarization"
     bl_options = {'REGISTER'}  # no scene data change (an image datablock only): no UNDO
+    job_task = "render"
 
     __annotations__ = {
         **_settings_props(True),
@@ -538,22 +589,51 @@ class LEOPOL_OT_render_polarization(bpy.types.Operator):
         return context.scene is not None
 
     def execute(self, context: bpy.types.Context) -> set[str]:
-        def body() -> set[str]:
-            opts = _options(self, context.scene, {})
-            with common.Progress(context, "render", 5) as progress:
-                summary = render(context, opts, self.output_dir, progress,
-                                 overwrite=bool(getattr(self, "overwrite", False)))
-            for line in summary_lines(summary):
-                self.report({'INFO'}, f"leopol: {line}")
-            common.report_warnings(self, check_loaded(summary))
-            if summary["defaulted_material_slots"]:
-                d = summary["defaulted_material_slots"]
-                self.report({'WARNING'}, f"leopol: {len(d)} material slot(s) without leopol "
-                            "settings use the default (Al, sigma 0.2): " + "; ".join(d[:5])
-                            + (" ..." if len(d) > 5 else ""))
-            return {'FINISHED'}
+        return common.run_straight(self, context, LEOPOL_OT_render_polarization)
 
-        return common.run_guarded(self, body)
+    def job(self, context: bpy.types.Context, runner: common.JobRunner):
+        opts = _options(self, context.scene, {})
+        return (yield from render_job(context, opts, self.output_dir,
+                                      overwrite=bool(getattr(self, "overwrite", False))))
+
+    def finish(self, context: bpy.types.Context, summary: dict) -> set[str]:
+        for line in summary_lines(summary):
+            self.report({'INFO'}, f"leopol: {line}")
+        common.report_warnings(self, check_loaded(summary))
+        dark = lit_warning(summary["target_pixels"], summary["lit_pixels"])
+        if dark:
+            self.report({'WARNING'}, f"leopol: {dark}")
+        if summary["defaulted_material_slots"]:
+            d = summary["defaulted_material_slots"]
+            self.report({'WARNING'}, f"leopol: {len(d)} material slot(s) without leopol "
+                        "settings use the default (Al, sigma 0.2): " + "; ".join(d[:5])
+                        + (" ..." if len(d) > 5 else ""))
+        show_render(context, summary)
+        return {'FINISHED'}
+
+
+#: The previews shown beside the EXR (false colour with their colour bars drawn in).
+SHOWN_PREVIEWS = ("dop", "aop", "fusion", "intensity")
+
+
+def show_render(context: bpy.types.Context, summary: dict,
+                load_previews: bool | None = None) -> list[bpy.types.Image]:
+    """Load the render's false-colour previews (DOP, AoP with its cyclic map, unpolarized
+    pixels marked, colour bars drawn in) as images, remember the result for the panel's "Last
+    result" box and show the DOP preview in an Image Editor (a new window where the screen has
+    none; nothing in background mode). ``load_previews``: default only with a UI (batch
+    runs load the EXR alone). Returns the loaded images (EXR image first)."""
+    exr = bpy.data.images.get(summary["image"])
+    previews = summary.get("previews", {})
+    if load_previews is None:
+        load_previews = not bpy.app.background
+    pngs = [Path(previews[k]) for k in SHOWN_PREVIEWS if k in previews and load_previews]
+    images = ([exr] if exr is not None else []) + common.load_images(pngs)
+    main = images[1] if len(images) > 1 else (images[0] if images else None)
+    common.remember_result("render", [Path(f) for f in summary["files"]], images, main)
+    if main is not None and not bpy.app.background:
+        common.show_image(context, main)
+    return images
 
 
 # --------------------------------------------------------------------------- panel
@@ -563,21 +643,19 @@ class LEOPOL_PT_render(panels._SidebarPanel, bpy.types.Panel):
     bl_order = panels.PANEL_ORDER["render"]
 
     def draw(self, context: bpy.types.Context) -> None:
-        layout = self.layout
+        layout = panels.split_layout(self.layout)
         s = context.scene.leopol_render
-        col = layout.column(align=True)
-        col.prop(s, "samples")
-        col.prop(s, "adaptive")
-        layout.prop(s, "fidelity")
-        row = layout.row()
-        row.active = s.fidelity == 'AUTO'
-        row.prop(s, "fidelity_tolerance_deg")
-        layout.prop(s, "shadows")
-        layout.prop(s, "smooth_shading")
-        layout.prop(s, "backend")
-        layout.prop(s, "resolution_scale")
-        layout.prop(s, "file_stem")
-        layout.prop(context.scene.leopol, "output_dir")
+        layout.prop(s, "samples", text="Samples (n×n)")
+        layout.prop(s, "adaptive")
+        if s.resolution_scale > 0:
+            layout.prop(s, "resolution_scale", text="Scale")
+        else:
+            row = layout.row(align=True)
+            row.prop(s, "resolution_scale", text="Scale")
+            row.label(text=f"Auto ({context.scene.render.resolution_percentage} %)")
+        layout.prop(s, "file_stem", text="File")
+        layout.prop(s, "frame_in_name")
+        layout.prop(context.scene.leopol, "output_dir", text="Folder")
         layout.operator("leopol.render_polarization", icon='RENDER_STILL')
         last = latest_summary()
         if last is not None:
@@ -588,9 +666,35 @@ class LEOPOL_PT_render(panels._SidebarPanel, bpy.types.Panel):
             box.label(text=f"Fidelity: {summary['fidelity'].replace('_', ' ')}")
             box.label(text=f"Rays: {summary['rays_total']:,}")
             box.label(text=f"Time: {summary['total_seconds']:.2f} s")
+            if "target_pixels" in summary:
+                dark = lit_warning(summary["target_pixels"], summary["lit_pixels"])
+                if dark:
+                    box.label(text="Mostly dark: "
+                              f"{summary['lit_pixels']}/{summary['target_pixels']} lit",
+                              icon='ERROR')
+        common.draw_last_result(layout, "render")
 
 
-CLASSES = (LeopolRenderSettings, LEOPOL_OT_render_polarization, LEOPOL_PT_render)
+class LEOPOL_PT_render_options(panels._SidebarPanel, bpy.types.Panel):
+    bl_idname = "LEOPOL_PT_render_options"
+    bl_label = "Sampling and Shading"
+    bl_parent_id = "LEOPOL_PT_render"
+    bl_options = {'DEFAULT_CLOSED'}
+
+    def draw(self, context: bpy.types.Context) -> None:
+        layout = panels.split_layout(self.layout)
+        s = context.scene.leopol_render
+        layout.prop(s, "fidelity")
+        row = layout.row()
+        row.active = s.fidelity == 'AUTO'
+        row.prop(s, "fidelity_tolerance_deg")
+        layout.prop(s, "shadows")
+        layout.prop(s, "smooth_shading", text="Smooth")
+        layout.prop(s, "backend")
+
+
+CLASSES = (LeopolRenderSettings, LEOPOL_OT_render_polarization, LEOPOL_PT_render,
+           LEOPOL_PT_render_options)
 
 
 def register() -> None:

@@ -577,8 +577,10 @@ def test_undo_flag_panel_and_summary(box_scene, tmp_path):
 
         def operator(self, idname, **_k):
             drawn.append(idname)
+            return SimpleNamespace()  # the operator's properties
 
-    panel.draw(SimpleNamespace(layout=Layout()), bpy.context)
+    for cls in (panel, bpy.types.LEOPOL_PT_render_options):  # the panel and its sub-panel
+        cls.draw(SimpleNamespace(layout=Layout()), bpy.context)
     assert set(ops().OPTION_NAMES) <= set(drawn) and "leopol.render_polarization" in drawn
     assert f"Rays: {summary['rays_total']:,}" in drawn
     lines = ops().summary_lines(summary)

@@ -47,7 +47,15 @@ def scene_leopol_materials(scene: bpy.types.Scene) -> list[bpy.types.Material]:
 
 def analyse(scene: bpy.types.Scene, context: bpy.types.Context, out_override: str = ""
             ) -> tuple[list[Path], list[str]]:
-    """Validate, write both reports, return (files, warnings). Raises :class:`LeopolError`."""
+    """Validate, write both reports, return (files, warnings). Raises :class:`LeopolError`.
+    Runs :func:`analyse_job` straight through."""
+    return common.JobRunner("analyse", lambda r: analyse_job(scene, out_override)).run_all()
+
+
+def analyse_job(scene: bpy.types.Scene, out_override: str = ""):
+    """The analysis as a job generator (:class:`.common.JobRunner`): validation here, each
+    report a bpy-free :class:`.common.Background` step into one output transaction (a cancel
+    aborts it: nothing written), the PNGs loaded; returns (files, warnings)."""
     from ..leopol_addon.io.reports import write_contrast_report, write_hemisphere_report
     from ..leopol_addon.io.transaction import OutputTransaction
 
@@ -68,35 +76,47 @@ def analyse(scene: bpy.types.Scene, context: bpy.types.Context, out_override: st
     options = s.options()
     warnings = []
     staged: list[Path] = []
-    with common.Progress(context, "analyse", 2) as progress, \
-            OutputTransaction(out, param="output folder", kind="analyse") as tx:
+    yield common.Total(2)
+    with OutputTransaction(out, param="output folder", kind="analyse") as tx:
         # both reports in one transaction: all their files appear together, or none
-        staged = write_hemisphere_report(optics, thetas, tx.staging, options=options,
-                                         wavelength_nm=s.wavelength_nm)
-        progress.step(f"hemisphere maps of {len(optics)} material(s) at "
-                      f"theta_i = {', '.join(f'{t:g}' for t in thetas)} deg")
+        staged = yield common.Background(write_hemisphere_report, optics, thetas, tx.staging,
+                                         options=options, wavelength_nm=s.wavelength_nm)
+        yield (f"hemisphere maps of {len(optics)} material(s) at "
+               f"theta_i = {', '.join(f'{t:g}' for t in thetas)} deg")
         if len(optics) > 1:
-            staged += write_contrast_report(optics, ref_name, tx.staging,
-                                            theta_r_deg=s.contrast_theta_r_deg,
-                                            phi_r_deg=s.contrast_phi_r_deg, options=options,
-                                            wavelength_nm=s.wavelength_nm)
-            progress.step(f"contrast report against {ref_name}")
+            staged += yield common.Background(
+                write_contrast_report, optics, ref_name, tx.staging,
+                theta_r_deg=s.contrast_theta_r_deg, phi_r_deg=s.contrast_phi_r_deg,
+                options=options, wavelength_nm=s.wavelength_nm)
+            yield f"contrast report against {ref_name}"
         else:
             warnings.append("contrast report needs two or more leopol materials: skipped")
-            progress.step("contrast report skipped")
+            yield "contrast report skipped"
     files = [tx.final(p) for p in staged]
     common.load_images([p for p in files if p.suffix.lower() == ".png"])
     common.console(f"analyse: {len(files)} file(s) in {out}")
     return files, warnings
 
 
-class LEOPOL_OT_analyse_materials(bpy.types.Operator):
+#: The figure shown after an analysis: the contrast plot (Fig. 5), else the first DOP map.
+def main_figure(files: list[Path]) -> Path | None:
+    pngs = [p for p in files if p.suffix.lower() == ".png"]
+    for key in ("fig5", "contrast", "dop"):
+        hit = [p for p in pngs if key in p.name]
+        if hit:
+            return hit[0]
+    return pngs[0] if pngs else None
+
+
+class LEOPOL_OT_analyse_materials(common.JobOperator, bpy.types.Operator):
     """Hemisphere DOP/BRDF maps and the material-contrast report of the scene's leopol
-    materials (paper Figs. 2-5), as PNG + CSV in the output folder, loaded as images"""
+    materials (paper Figs. 2-5), as PNG + CSV in the output folder, shown in the Image
+    Editor (Esc cancels)"""
 
     bl_idname = "leopol.analyse_materials"
     bl_label = "Analyse Materials"
     bl_options = {'REGISTER'}
+    job_task = "analyse"
 
     output_dir: StringProperty(
         name="Output folder", default="", subtype='DIR_PATH', options={'SKIP_SAVE'},
@@ -106,16 +126,22 @@ class LEOPOL_OT_analyse_materials(bpy.types.Operator):
     def poll(cls, context: bpy.types.Context) -> bool:
         return context.scene is not None
 
-    def execute(self, context: bpy.types.Context) -> set[str]:
-        def body() -> set[str]:
-            files, warnings = analyse(context.scene, context, self.output_dir)
-            common.report_warnings(self, warnings)
-            pngs = sum(p.suffix == ".png" for p in files)
-            self.report({'INFO'}, f"leopol: wrote {len(files)} files ({pngs} PNG loaded as "
-                        f"images) to {files[0].parent}")
-            return {'FINISHED'}
+    def job(self, context: bpy.types.Context, runner: common.JobRunner):
+        return (yield from analyse_job(context.scene, self.output_dir))
 
-        return common.run_guarded(self, body)
+    def finish(self, context: bpy.types.Context, result) -> set[str]:
+        files, warnings = result
+        common.report_warnings(self, warnings)
+        pngs = [p for p in files if p.suffix == ".png"]
+        self.report({'INFO'}, f"leopol: wrote {len(files)} files ({len(pngs)} PNG loaded as "
+                    f"images) to {files[0].parent}")
+        images = common.images_of(pngs)
+        main = main_figure(files)
+        shown = common.images_of([main])[0] if main else None
+        common.remember_result("analyse", files, images, shown)
+        if shown is not None and not bpy.app.background:
+            common.show_image(context, shown)
+        return {'FINISHED'}
 
 
 CLASSES = (LEOPOL_OT_analyse_materials,)

@@ -139,6 +139,17 @@ def load_images(paths: list[Path]) -> list[bpy.types.Image]:
     return images
 
 
+def images_of(paths: list[Path]) -> list[bpy.types.Image]:
+    """The loaded images of these files (loading those not loaded yet), in order."""
+    out = []
+    for path in paths:
+        want = str(Path(path).resolve())
+        found = next((i for i in bpy.data.images if i.filepath and
+                      str(Path(bpy.path.abspath(i.filepath)).resolve()) == want), None)
+        out.append(found if found is not None else load_images([Path(path)])[0])
+    return out
+
+
 def console(message: str) -> None:
     """A line on stdout in background mode (batch logs), nothing in the UI."""
     if bpy.app.background:

@@ -21,7 +21,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.colors import LogNorm, Normalize
 from matplotlib.figure import Figure
 
-from ..optics.analysis import ContrastResult, HemisphereMap
+from ..optics.analysis import BRDF_FLOOR_REL, ContrastResult, HemisphereMap
 from ..optics.spec import SurfaceOptics
 from .atomic import atomic_write
 
@@ -165,7 +165,7 @@ def plot_contrast_curves(
         ax.set_xlabel("incident zenith angle θi (deg)")
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=8)
-    fig.suptitle(_contrast_title(result, wavelength_nm), fontsize=10)
+    fig.suptitle(_wrap(_contrast_title(result, wavelength_nm), 90), fontsize=9)
     return save_figure(fig, path)
 
 
@@ -185,18 +185,36 @@ def plot_contrasts(
         (line,) = ax_d.plot(result.theta_i_deg, result.delta_pct[name], label=label_d)
         if math.isfinite(peak):
             ax_d.plot([where], [peak], "o", ms=4, color=line.get_color())
-    ax_b.set_title(f"(a) BRDF contrast C_B = |B_{ref} − B_i| / B_i")
-    ax_p.set_title(f"(b) DOP contrast C_P = |P_{ref} − P_i| / P_i")
-    ax_d.set_title("(c) Δ = (C_P − C_B) × 100 %")
+    ax_b.set_title(f"(a) C_B = |B_{ref} − B_i| / B_i", fontsize=10)
+    ax_p.set_title(f"(b) C_P = |P_{ref} − P_i| / P_i", fontsize=10)
+    ax_d.set_title("(c) Δ = (C_P − C_B) × 100 %", fontsize=10)
     ax_d.axhline(0.0, color="black", lw=0.6)
-    ax_d.set_ylabel("Δ (%)")
+    # symmetric-log axes: every curve visible whatever its range (linear within ±linthresh)
+    for ax, name, lin in ((ax_b, "C_B", CONTRAST_LINTHRESH), (ax_p, "C_P", CONTRAST_LINTHRESH),
+                          (ax_d, "Δ (%)", 100.0 * CONTRAST_LINTHRESH)):
+        ax.set_yscale("symlog", linthresh=lin)
+        ax.set_ylabel(f"{name} (symlog, linear within ±{lin:g})")
     for ax in (ax_b, ax_p, ax_d):
         ax.set_xlabel("incident zenith angle θi (deg)")
         ax.grid(True, alpha=0.3)
         if result.others:
             ax.legend(fontsize=8)
-    fig.suptitle(_contrast_title(result, wavelength_nm), fontsize=10)
+    masked = sum(int(np.sum(m)) for m in result.masked.values())
+    note = (f"\ngaps: {masked} masked θi (B_i ≤ {BRDF_FLOOR_REL:g} × max B_i or "
+            f"P_i < {result.dop_floor:g})" if masked else "")
+    fig.suptitle(_wrap(_contrast_title(result, wavelength_nm)) + note, fontsize=9)
     return save_figure(fig, path)
+
+
+#: Linear range of the contrast axes' symmetric-log scale (dimensionless ratio).
+CONTRAST_LINTHRESH = 1.0
+
+
+def _wrap(text: str, width: int = 110) -> str:
+    """A long title over several lines so it fits the figure."""
+    import textwrap
+
+    return "\n".join(textwrap.wrap(text, width))
 
 
 def _contrast_title(result: ContrastResult, wavelength_nm: float | None) -> str:

@@ -33,6 +33,7 @@ from .. import __version__
 from ..errors import LeopolError
 from ..optics.analysis import (
     BRDF_FLOOR,
+    BRDF_FLOOR_REL,
     DOP_FLOOR,
     S0_FLOOR,
     ContrastResult,
@@ -53,7 +54,9 @@ _FLOAT = "%.10g"
 
 CONTRAST_MASK_RULE = (
     f"C_P (Eq. 8) is null where P_i < {DOP_FLOOR:g} (material i reflects unpolarized light, "
-    f"the ratio is undefined); C_B (Eq. 7) is null where B_i <= {BRDF_FLOOR:g} sr^-1; "
+    f"the ratio is undefined); C_B (Eq. 7) is null where B_i <= brdf_floors_sr[i] = "
+    f"{BRDF_FLOOR_REL:g} x material i's largest BRDF over theta_i (sr^-1, at least "
+    f"{BRDF_FLOOR:g}); "
     "delta_pct (Eq. 9) is null where either is. The reference material has no contrasts.")
 
 
@@ -337,6 +340,7 @@ def contrast_record(result: ContrastResult, wavelength_nm: float | None = None) 
         "delta_pct": dict(result.delta_pct),
         "masked": dict(result.masked),
         "mask_rule": CONTRAST_MASK_RULE,
+        "brdf_floors_sr": dict(result.brdf_floors), "dop_floor": result.dop_floor,
         "max_delta": {name: dict(zip(("delta_pct", "theta_i_deg"), result.max_delta(name),
                                      strict=True)) for name in result.others},
         "csv_columns": CONTRAST_CSV_COLUMNS,

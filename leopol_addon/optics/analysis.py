@@ -38,6 +38,10 @@ AOP_DOP_FLOOR = 1e-9
 #: B_i → 0 (a beam at grazing incidence, f = 0).
 DOP_FLOOR = 1e-6
 BRDF_FLOOR = 1e-300
+#: C_B's denominator floor relative to material i's own largest BRDF over θi: B_i below
+#: BRDF_FLOOR_REL × max B_i is numerically zero for the ratio (a mirror-like OSR's 1e-15 sr⁻¹
+#: off its specular peak would give C_B ~ 1e14).
+BRDF_FLOOR_REL = 1e-6
 
 _Z = np.array([0.0, 0.0, 1.0])
 
@@ -250,7 +254,9 @@ class ContrastResult:
     - ``delta_pct[i] = (C_P − C_B) · 100`` in percent (Eq. 9).
 
     Masking: C_P is NaN where P_i < DOP_FLOOR (the material reflects unpolarized light there, so
-    the ratio is undefined), C_B is NaN where B_i <= BRDF_FLOOR, Δ is NaN where either is;
+    the ratio is undefined), C_B is NaN where B_i <= ``brdf_floors[i]`` (BRDF_FLOOR_REL × the
+    largest B_i over θi, sr⁻¹, at least BRDF_FLOOR; ``brdf_floor`` is the largest of them),
+    Δ is NaN where either is;
     ``masked[i]`` is True exactly where Δ is NaN. Never inf.
     """
 
@@ -270,6 +276,7 @@ class ContrastResult:
     masked: Mapping[str, NDArray[np.bool_]]
     dop_floor: float = DOP_FLOOR
     brdf_floor: float = BRDF_FLOOR
+    brdf_floors: Mapping[str, float] = field(default_factory=dict)
     others: tuple[str, ...] = field(init=False)
 
     def __post_init__(self) -> None:
@@ -343,10 +350,14 @@ def material_contrast(
     c_p: dict[str, NDArray[np.float64]] = {}
     delta: dict[str, NDArray[np.float64]] = {}
     masked: dict[str, NDArray[np.bool_]] = {}
+    floors: dict[str, float] = {}
     for name in names:
         if name == reference:
             continue
-        c_b[name], ok_b = contrast(brdf[reference], brdf[name], BRDF_FLOOR)
+        b = brdf[name]
+        peak = float(np.nanmax(b)) if np.isfinite(b).any() else 0.0
+        floors[name] = max(BRDF_FLOOR, BRDF_FLOOR_REL * peak)
+        c_b[name], ok_b = contrast(brdf[reference], b, floors[name])
         c_p[name], ok_p = contrast(dop[reference], dop[name], DOP_FLOOR)
         ok = ok_b & ok_p
         delta[name] = np.where(ok, (c_p[name] - c_b[name]) * 100.0, np.nan)
@@ -355,4 +366,5 @@ def material_contrast(
         names=names, reference=reference, optics=optics_list, options=options,
         theta_i_deg=ti, theta_r_deg=tr, phi_r_deg=pr, phi_i_deg=pi_,
         brdf=brdf, dop=dop, c_b=c_b, c_p=c_p, delta_pct=delta, masked=masked,
+        brdf_floor=max(floors.values(), default=BRDF_FLOOR), brdf_floors=floors,
     )

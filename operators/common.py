@@ -170,6 +170,13 @@ class Total:
         self.steps = max(int(steps), 1)
 
 
+class Done:
+    """Yielded by a job generator: ``count`` steps done at once, with a message."""
+
+    def __init__(self, count: int, message: str = "") -> None:
+        self.count, self.message = max(int(count), 0), message
+
+
 class Background:
     """Yielded by a job generator for a heavy, **bpy-free** step (``fn(*args, **kw)``): a modal
     run computes it in a worker thread while the UI stays responsive, a straight run inline;
@@ -222,8 +229,9 @@ class JobRunner:
         elif isinstance(item, Background):
             return item
         else:
-            self.done = min(self.done + 1, self.total)
-            self.message = str(item)
+            count = item.count if isinstance(item, Done) else 1
+            self.done = min(self.done + count, self.total)
+            self.message = item.message if isinstance(item, Done) else str(item)
             if bpy.app.background:
                 print(f"leopol: {self.task} [{self.done}/{self.total}] {self.message}".rstrip(),
                       flush=True)

@@ -66,7 +66,18 @@ def body_frame_geometry(scene: bpy.types.Scene, inputs: orbit_ops.Inputs):
 def render(context: bpy.types.Context, output_dir: str = "", start: str = "", end: str = "",
            step_s: float = 0.0, stem: str = "lightcurve"):
     """Validate, compute and write the light curve; returns (LightCurve, PassGeometry, paths,
-    warnings)."""
+    warnings). Runs :func:`render_job` straight through."""
+    return common.JobRunner("lightcurve", lambda r: render_job(
+        context, r, output_dir, start, end, step_s, stem)).run_all()
+
+
+def render_job(context: bpy.types.Context, runner: common.JobRunner, output_dir: str = "",
+               start: str = "", end: str = "", step_s: float = 0.0, stem: str = "lightcurve"):
+    """The light curve as a job generator (:class:`.common.JobRunner`): validation here, each
+    piece of :data:`CHECKPOINT_EPOCHS` epochs a bpy-free :class:`.common.Background` step
+    (the BLENDER attitude mode: one epoch per step on the main thread, the scene evaluated on
+    its frame), all files in one transaction (a cancel aborts it); returns what
+    :func:`render` does."""
     from ..leopol_addon.io.transaction import OutputTransaction, check_name, check_output_dir
     from ..leopol_addon.orbit.placement import scene_placement
 
@@ -88,8 +99,8 @@ def render(context: bpy.types.Context, output_dir: str = "", start: str = "", en
     key = _resume_key(scene, s, geo, frames, pl, art, options, stem)
     with OutputTransaction(out, param="output folder", kind="lightcurve",
                            resume_key=key) as tx:
-        paths, lc, warnings = _compute_and_write(context, tx, scene, s, inputs, geo, frames,
-                                                 pl, stem, art, defaulted, options)
+        paths, lc, warnings = yield from _compute_and_write(
+            runner, tx, scene, s, inputs, geo, frames, pl, stem, art, defaulted, options)
     paths = {k: tx.final(v) for k, v in paths.items()}
     return lc, geo, paths, warnings
 
@@ -162,7 +173,7 @@ def _checkpoint(tx, parts: list) -> None:
     tx.save_checkpoint({f: getattr(lc, f) for f in _FIELDS}, lc.info)
 
 
-def _compute_and_write(context, tx, scene, s, inputs, geo, frames, pl, stem: str, art,
+def _compute_and_write(runner, tx, scene, s, inputs, geo, frames, pl, stem: str, art,
                        defaulted, options):
     """The epochs (frame EXRs into the staging folder as they come, a checkpoint every
     :data:`CHECKPOINT_EPOCHS`), then the CSV/JSON/PNG; returns (staged paths, LightCurve,
@@ -194,90 +205,117 @@ def _compute_and_write(context, tx, scene, s, inputs, geo, frames, pl, stem: str
             write_stokes_exr_any(image, frame_path(i))
 
     warnings: list[str] = []
-    with common.Progress(context, "lightcurve", n + 1) as progress:
-        def step(i: int, total: int, text: str) -> None:
-            progress.step(f"{geo.time[i - 1]} {text}")
+    yield common.Total(n + 1)
 
-        if done:
-            progress.skip(done, f"resumed {done} of {n} epochs from the checkpoint of an "
+    def note(i: int, _total: int, text: str) -> None:
+        runner.note(f"{geo.time[i - 1]} {text}")  # raises JobCancelled on Esc
+
+    if done:
+        yield common.Done(done, f"resumed {done} of {n} epochs from the checkpoint of an "
                           "interrupted run")
-        if inputs.mode == "blender":
-            current = (scene.frame_current, scene.frame_subframe)
-            try:
-                for i in range(done, n):
-                    scene.frame_set(int(frames[i]))
-                    art, defaulted = body_frame_geometry(scene, inputs)
-                    parts.append(light_curve(
-                        art, pl.k_s[i:i + 1], pl.k_v[i:i + 1],
-                        sunlit_fraction=geo.sunlit_fraction[i:i + 1], options=options,
-                        camera_rotations=pl.camera_rotation_body[i:i + 1], first_epoch=i,
-                        on_image=None if on_image is None else
-                        (lambda _j, im, i=i: on_image(i, im))))
-                    step(i + 1, n, f"S0 {parts[-1].S[0, 0]:.4g} m2/sr")
-                    if (i + 1) % CHECKPOINT_EPOCHS == 0 and i + 1 < n:
-                        _checkpoint(tx, parts)
-            finally:
-                scene.frame_set(current[0], subframe=current[1])
-        else:
-            angles = None
-            if art.hinges and pl.wing_angle_rad is not None:
-                angles = np.stack([pl.wing_angle_rad - w.theta for w in inputs.wings
-                                   if w.obj.name in [h.name for h in art.hinges]], axis=1)
-            for a in range(done, n, CHECKPOINT_EPOCHS):  # pieces: the same epochs' results
-                b = min(a + CHECKPOINT_EPOCHS, n)      # (seeds per epoch: first_epoch)
+    if inputs.mode == "blender":
+        current = (scene.frame_current, scene.frame_subframe)
+        try:
+            for i in range(done, n):
+                scene.frame_set(int(frames[i]))
+                art, defaulted = body_frame_geometry(scene, inputs)
                 parts.append(light_curve(
-                    art, pl.k_s[a:b], pl.k_v[a:b], sunlit_fraction=geo.sunlit_fraction[a:b],
-                    hinge_angles=None if angles is None else angles[a:b], options=options,
-                    progress=lambda i, _n, text, a=a: step(a + i, n, text),
+                    art, pl.k_s[i:i + 1], pl.k_v[i:i + 1],
+                    sunlit_fraction=geo.sunlit_fraction[i:i + 1], options=options,
+                    camera_rotations=pl.camera_rotation_body[i:i + 1], first_epoch=i,
                     on_image=None if on_image is None else
-                    (lambda j, im, a=a: on_image(a + j, im)),
-                    camera_rotations=pl.camera_rotation_body[a:b], first_epoch=a))
-                if b < n:
+                    (lambda _j, im, i=i: on_image(i, im))))
+                if (i + 1) % CHECKPOINT_EPOCHS == 0 and i + 1 < n:
                     _checkpoint(tx, parts)
-        lc = LightCurve.concatenate(parts)
-        lc.info["backend"] = next((p.info.get("backend") for p in parts
-                                   if p.info.get("backend")), lc.info.get("backend", ""))
-        lc.info["resumed_epochs"] = done
-        if defaulted:
-            warnings.append("default optics (Al, sigma 0.2) for " + ", ".join(defaulted))
-        t0 = geo.epochs.utc[0]
-        seconds = (np.asarray(geo.epochs.utc) - t0).astype(np.int64) / 1e9
-        leading = {"frame": [int(f) for f in frames], "time_utc": geo.time,
-                   "seconds": seconds, "az_deg": geo.az_deg, "el_deg": geo.el_deg,
-                   "range_km": geo.range_km, "phase_angle_deg": geo.phase_angle_deg,
-                   "sun_el_deg": geo.sun_el_deg, "visible": geo.visible}
-        meta = {"satellite": geo.satellite, "tle": [inputs.tle.line1, inputs.tle.line2],
-                "site": {"name": inputs.site.name, "lat_deg": inputs.site.lat_deg,
-                         "lon_deg": inputs.site.lon_deg, "height_m": inputs.site.height_m},
-                "attitude": geo.attitude, "world_frame": s.world_frame.lower(),
-                "model_axes": {"nadir": s.nadir_axis, "wing": s.wing_axis},
-                "wavelength_nm": scene.leopol.wavelength_nm, "start_utc": geo.time[0],
-                "end_utc": geo.time[-1], "frames": [int(frames[0]), int(frames[-1])],
-                "camera_basis": "x = image right, y = image up toward the site's zenith "
-                                "(alt-az), propagation toward the observer",
-                "blend_file": bpy.data.filepath or None,
-                "frame_exrs": None if frames_dir is None else
-                {"folder": frames_dir.name, "exr_writer": exr_writer()}}
-        title = (f"{geo.satellite} from {inputs.site.name}, {geo.attitude}, "
-                 f"{scene.leopol.wavelength_nm:g} nm — {s.lc_method.lower()}, "
-                 f"{s.lc_pixels_across} px across, "
-                 f"{lc.rays_total:,} rays")
-        paths = write_light_curve(
-            lc, tx.staging, stem=stem, leading=leading, seconds=seconds, visible=geo.visible,
-            title=title, time_label=f"seconds after {geo.time[0]} (UTC)", metadata=meta)
-        progress.step(f"wrote {', '.join(p.name for p in paths.values())}")
+                yield f"{geo.time[i]} S0 {parts[-1].S[0, 0]:.4g} m2/sr"
+        finally:
+            scene.frame_set(current[0], subframe=current[1])
+    else:
+        angles = None
+        if art.hinges and pl.wing_angle_rad is not None:
+            angles = np.stack([pl.wing_angle_rad - w.theta for w in inputs.wings
+                               if w.obj.name in [h.name for h in art.hinges]], axis=1)
+        for a in range(done, n, CHECKPOINT_EPOCHS):  # pieces: the same epochs' results
+            b = min(a + CHECKPOINT_EPOCHS, n)      # (seeds per epoch: first_epoch)
+            parts.append((yield common.Background(
+                light_curve,
+                art, pl.k_s[a:b], pl.k_v[a:b], sunlit_fraction=geo.sunlit_fraction[a:b],
+                hinge_angles=None if angles is None else angles[a:b], options=options,
+                progress=lambda i, _n, text, a=a: note(a + i, n, text),
+                on_image=None if on_image is None else
+                (lambda j, im, a=a: on_image(a + j, im)),
+                camera_rotations=pl.camera_rotation_body[a:b], first_epoch=a)))
+            if b < n:
+                _checkpoint(tx, parts)
+            yield common.Done(b - a, f"{geo.time[b - 1]} epochs {a + 1}-{b} of {n}: "
+                              f"S0 {parts[-1].S[-1, 0]:.4g} m2/sr")
+    lc = LightCurve.concatenate(parts)
+    lc.info["backend"] = next((p.info.get("backend") for p in parts
+                               if p.info.get("backend")), lc.info.get("backend", ""))
+    lc.info["resumed_epochs"] = done
+    if defaulted:
+        warnings.append("default optics (Al, sigma 0.2) for " + ", ".join(defaulted))
+    dark = dark_epochs(lc, frames)
+    if dark:
+        warnings.append(dark)
+    t0 = geo.epochs.utc[0]
+    seconds = (np.asarray(geo.epochs.utc) - t0).astype(np.int64) / 1e9
+    leading = {"frame": [int(f) for f in frames], "time_utc": geo.time,
+               "seconds": seconds, "az_deg": geo.az_deg, "el_deg": geo.el_deg,
+               "range_km": geo.range_km, "phase_angle_deg": geo.phase_angle_deg,
+               "sun_el_deg": geo.sun_el_deg, "visible": geo.visible}
+    meta = {"satellite": geo.satellite, "tle": [inputs.tle.line1, inputs.tle.line2],
+            "site": {"name": inputs.site.name, "lat_deg": inputs.site.lat_deg,
+                     "lon_deg": inputs.site.lon_deg, "height_m": inputs.site.height_m},
+            "attitude": geo.attitude, "world_frame": s.world_frame.lower(),
+            "model_axes": {"nadir": s.nadir_axis, "wing": s.wing_axis},
+            "wavelength_nm": scene.leopol.wavelength_nm, "start_utc": geo.time[0],
+            "end_utc": geo.time[-1], "frames": [int(frames[0]), int(frames[-1])],
+            "camera_basis": "x = image right, y = image up toward the site's zenith "
+                            "(alt-az), propagation toward the observer",
+            "blend_file": bpy.data.filepath or None,
+            "frame_exrs": None if frames_dir is None else
+            {"folder": frames_dir.name, "exr_writer": exr_writer()}}
+    title = (f"{geo.satellite} from {inputs.site.name}, {geo.attitude}, "
+             f"{scene.leopol.wavelength_nm:g} nm — {s.lc_method.lower()}, "
+             f"{s.lc_pixels_across} px across, "
+             f"{lc.rays_total:,} rays")
+    paths = write_light_curve(
+        lc, tx.staging, stem=stem, leading=leading, seconds=seconds, visible=geo.visible,
+        title=title, time_label=f"seconds after {geo.time[0]} (UTC)", metadata=meta)
+    yield f"wrote {', '.join(p.name for p in paths.values())}"
     if frames_dir is not None:
         paths["exr_dir"] = frames_dir
     return paths, lc, warnings
 
 
-class LEOPOL_OT_render_light_curve(orbit_ops.PassRangeProperties, bpy.types.Operator):
+def dark_epochs(lc, frames) -> str | None:
+    """A warning naming the epochs whose visible area is mostly unlit (lit area below
+    :data:`.render_ops.LIT_WARN_FRACTION` of the projected area: the Sun behind the satellite,
+    Earth shadow or self-shadow), or None."""
+    from .render_ops import LIT_WARN_FRACTION
+
+    area = np.asarray(lc.projected_area_m2, float)
+    lit = np.asarray(lc.lit_area_m2, float) * np.asarray(lc.sunlit_fraction, float)
+    dark = (area > 0) & (lit < LIT_WARN_FRACTION * area)
+    if not dark.any():
+        return None
+    where = [int(f) for f in np.asarray(frames)[dark]]
+    return (f"{int(dark.sum())} of {len(area)} epochs are mostly dark (lit area < "
+            f"{100 * LIT_WARN_FRACTION:g} % of the visible area), frames "
+            + ", ".join(map(str, where[:8])) + (" ..." if len(where) > 8 else ""))
+
+
+class LEOPOL_OT_render_light_curve(common.JobOperator, orbit_ops.PassRangeProperties,
+                                   bpy.types.Operator):
     """Render the pass (leopol > Orbit > Pass) as a polarimetric light curve of the whole
-    satellite: integrated S0, S1, S2, DOP and AoP versus time, CSV + plot PNG"""
+    satellite: integrated S0, S1, S2, DOP and AoP versus time, CSV + plot PNG (shown in the
+    Image Editor; Esc cancels)"""
 
     bl_idname = "leopol.render_light_curve"
     bl_label = "Render Light Curve"
     bl_options = {'REGISTER'}
+    job_task = "lightcurve"
 
     output_dir: StringProperty(
         name="Output folder", default="", subtype='DIR_PATH', options={'SKIP_SAVE'},
@@ -289,27 +327,30 @@ class LEOPOL_OT_render_light_curve(orbit_ops.PassRangeProperties, bpy.types.Oper
     def poll(cls, context: bpy.types.Context) -> bool:
         return orbit_ops.has_settings(context)
 
-    def execute(self, context: bpy.types.Context) -> set[str]:
-        def body() -> set[str]:
-            lc, geo, paths, warnings = render(context, self.output_dir, self.start, self.end,
-                                              self.step_s, self.stem)
-            if "png" in paths:
-                common.load_images([paths["png"]])
-            common.report_warnings(self, warnings)
-            lit = lc.S[:, 0] > 0
-            s0 = (f"S0 {lc.S[lit, 0].min():.4g}-{lc.S[lit, 0].max():.4g} m2/sr, DOP "
-                  f"{lc.dop[lit].min():.3f}-{lc.dop[lit].max():.3f}" if lit.any()
-                  else "the satellite is dark at every epoch")
-            self.report({'INFO'}, (
-                f"leopol: light curve of {geo.satellite}: {len(lc)} epochs, "
-                f"{lc.rays_total} rays in {lc.info['seconds']:.1f} s ({lc.info['backend']}); "
-                f"{s0}; wrote {paths['csv']}"))
-            common.console(f"lightcurve: {len(lc)} epochs, {lc.rays_total} rays, "
-                           f"{lc.info['seconds']:.2f} s; files: "
-                           + ", ".join(str(p) for p in paths.values()))
-            return {'FINISHED'}
+    def job(self, context: bpy.types.Context, runner: common.JobRunner):
+        return (yield from render_job(context, runner, self.output_dir, self.start, self.end,
+                                      self.step_s, self.stem))
 
-        return common.run_guarded(self, body)
+    def finish(self, context: bpy.types.Context, result) -> set[str]:
+        lc, geo, paths, warnings = result
+        images = common.load_images([paths["png"]]) if "png" in paths else []
+        common.report_warnings(self, warnings)
+        lit = lc.S[:, 0] > 0
+        s0 = (f"S0 {lc.S[lit, 0].min():.4g}-{lc.S[lit, 0].max():.4g} m2/sr, DOP "
+              f"{lc.dop[lit].min():.3f}-{lc.dop[lit].max():.3f}" if lit.any()
+              else "the satellite is dark at every epoch")
+        self.report({'INFO'}, (
+            f"leopol: light curve of {geo.satellite}: {len(lc)} epochs, "
+            f"{lc.rays_total} rays in {lc.info['seconds']:.1f} s ({lc.info['backend']}); "
+            f"{s0}; wrote {paths['csv']}"))
+        common.console(f"lightcurve: {len(lc)} epochs, {lc.rays_total} rays, "
+                       f"{lc.info['seconds']:.2f} s; files: "
+                       + ", ".join(str(p) for p in paths.values()))
+        files = [p for k, p in paths.items() if k != "exr_dir"]
+        common.remember_result("lightcurve", files, images, images[0] if images else None)
+        if images and not bpy.app.background:
+            common.show_image(context, images[0])
+        return {'FINISHED'}
 
 
 CLASSES = (LEOPOL_OT_render_light_curve,)

@@ -1,0 +1,276 @@
+"""Issue 12 in the ``bpy`` module: jobs (straight run, cancel = nothing written), results
+remembered for the panel, warnings for dark renders, the scene-camera label, presets on
+shared materials, the panels' structure and labels.
+
+The modal path itself (timer events, Esc) needs a window: the Xvfb test in
+``test_addon_blender_binary.py`` drives it in Blender 3.4's GUI.
+"""
+
+from __future__ import annotations
+
+import math
+from types import SimpleNamespace
+
+import pytest
+from conftest import require
+
+bpy = require("bpy")
+import addon_env  # noqa: E402  (needs bpy)
+
+pytestmark = pytest.mark.bpy
+
+
+@pytest.fixture(scope="module")
+def addon():
+    with addon_env.enabled(bpy) as mod:
+        yield mod
+
+
+def common():
+    return addon_env.submodule("operators.common")
+
+
+@pytest.fixture()
+def scene(addon, tmp_path):
+    """A 2 m cube (Al), a Sun shining on the camera's side, a camera looking at the cube."""
+    bpy.ops.wm.read_homefile(use_empty=True)
+    sc = bpy.context.scene
+    mesh = bpy.data.meshes.new("Box")
+    v = [(x, y, z) for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]
+    faces = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
+    mesh.from_pydata(v, [], faces)
+    box = bpy.data.objects.new("Box", mesh)
+    sc.collection.objects.link(box)
+    mat = bpy.data.materials.new("Body_Al")
+    mat.leopol.enabled = True
+    mesh.materials.append(mat)
+    sun = bpy.data.objects.new("Sun", bpy.data.lights.new("Sun", 'SUN'))
+    sc.collection.objects.link(sun)
+    cam = bpy.data.objects.new("Camera", bpy.data.cameras.new("Camera"))
+    sc.collection.objects.link(cam)
+    cam.location = (0.0, -8.0, 0.0)
+    cam.rotation_euler = (math.pi / 2, 0.0, 0.0)  # looking along +Y at the cube
+    sun.rotation_euler = (math.pi / 2 - 0.3, 0.0, 0.0)  # +Z toward -Y: lights the front
+    sc.camera = cam
+    sc.leopol.sun = sun
+    sc.leopol.output_dir = str(tmp_path / "out")
+    sc.render.resolution_x, sc.render.resolution_y = 48, 36
+    sc.render.resolution_percentage = 100
+    bpy.context.view_layer.update()
+    for obj in sc.objects:
+        obj.select_set(obj is box)
+    bpy.context.view_layer.objects.active = box
+    return sc
+
+
+def _files(folder):
+    return sorted(p.name for p in folder.rglob("*")) if folder.exists() else []
+
+
+def test_job_runs_straight_and_cancel_leaves_nothing(scene, tmp_path):
+    render_ops = addon_env.submodule("operators.render_ops")
+    out = tmp_path / "out"
+    opts = render_ops._options(None, scene, {})
+    # straight through: the same steps as the modal run, then the files
+    runner = common().JobRunner("render", lambda r: render_ops.render_job(
+        bpy.context, opts, str(out)))
+    summary = runner.run_all()
+    assert runner.done == runner.total == render_ops.RENDER_STEPS
+    assert sorted(_files(out)) == sorted(p.split("/")[-1] for p in summary["files"])
+    # step by step (as the timer does), cancelled after the core render: nothing new
+    before = _files(out)
+    runner = common().JobRunner("render", lambda r: render_ops.render_job(
+        bpy.context, opts, str(out)))
+    steps = []
+    while runner.done < 2:  # validated and rendered (Background steps run in a thread)
+        runner.tick()
+        steps.append(runner.done)
+        if runner._thread is not None:
+            runner._thread.join()
+    runner.cancel()
+    assert runner.finished and runner.result is None
+    assert _files(out) == before  # no render_0001.*, no staging folder
+    with pytest.raises(StopIteration):
+        next(runner.gen)
+
+
+def test_cancel_inside_the_transaction_aborts_it(scene, tmp_path):
+    """A job cancelled between two files of one transaction leaves neither."""
+    from leopol_addon.io.transaction import OutputTransaction
+
+    out = tmp_path / "tx"
+
+    def job(_runner):
+        with OutputTransaction(out, param="out", kind="test") as tx:
+            (tx.staging / "a.txt").write_text("a")
+            yield "a"
+            (tx.staging / "b.txt").write_text("b")
+            yield "b"
+        return "done"
+
+    runner = common().JobRunner("test", job)
+    runner.tick()
+    assert runner.done == 1
+    runner.cancel()
+    assert not out.exists() or _files(out) == []
+    runner = common().JobRunner("test", job)
+    assert runner.run_all() == "done" and _files(out) == ["a.txt", "b.txt"]
+
+
+def test_background_step_note_stops_at_cancel(addon):
+    seen = []
+
+    def slow(runner):
+        for i in range(100):
+            runner.note(f"item {i}")
+            seen.append(i)
+        return "all"
+
+    def job(runner):
+        result = yield common().Background(slow, runner)
+        yield "never"
+        return result
+
+    runner = common().JobRunner("test", job)
+    runner.cancel_requested = True
+    with pytest.raises(common().JobCancelled):
+        runner.run_all()
+    assert seen == []
+
+
+def test_render_operator_remembers_result_and_warns_when_dark(scene, tmp_path):
+    render_ops = addon_env.submodule("operators.render_ops")
+    reports = []
+    assert bpy.ops.leopol.render_polarization() == {'FINISHED'}
+    last = common().LAST_RESULTS["render"]
+    assert last.files and all(f.exists() for f in last.files)
+    _, summary = render_ops.latest_summary()
+    assert summary["target_pixels"] > 0 and summary["lit_pixels"] > 0.5 * summary[
+        "target_pixels"]
+    assert render_ops.lit_warning(summary["target_pixels"], summary["lit_pixels"]) is None
+    # a second render: a distinct name, the first one's files kept
+    assert bpy.ops.leopol.render_polarization() == {'FINISHED'}
+    names = _files(tmp_path / "out")
+    assert "render.exr" in names and "render_0001.exr" in names
+    # frame in the name
+    scene.frame_set(42)
+    assert bpy.ops.leopol.render_polarization(frame_in_name=True) == {'FINISHED'}
+    assert "render_0042.exr" in _files(tmp_path / "out")
+    # the Sun behind the cube (shining away from the camera): the visible faces are dark
+    scene.leopol.sun.rotation_euler = (-(math.pi / 2 - 0.3), 0.0, 0.0)
+    bpy.context.view_layer.update()
+    stub = SimpleNamespace(output_dir="", overwrite=False,
+                           properties=SimpleNamespace(is_property_set=lambda n: False),
+                           report=lambda kind, text: reports.append((kind, text)))
+    cls = bpy.types.LEOPOL_OT_render_polarization
+    assert common().run_straight(stub, bpy.context, cls) == {'FINISHED'}
+    dark = [t for k, t in reports if k == {'WARNING'} and "mostly dark" in t]
+    assert dark, reports
+    _, summary = render_ops.latest_summary()
+    assert summary["lit_pixels"] < 0.05 * summary["target_pixels"]
+    # the previews are loaded and remembered when asked (with a UI they are by default)
+    images = render_ops.show_render(bpy.context, summary, load_previews=True)
+    assert {i.name for i in images[1:]} == {bpy.path.basename(summary["previews"][k])
+                                            for k in render_ops.SHOWN_PREVIEWS}
+    assert common().LAST_RESULTS["render"].main == images[1].name
+
+
+def test_lit_warning_threshold(addon):
+    render_ops = addon_env.submodule("operators.render_ops")
+    assert render_ops.lit_warning(25727, 213) is not None  # the issue's pass frame
+    assert "0.8 %" in render_ops.lit_warning(25727, 213)
+    assert render_ops.lit_warning(1000, 50) is None
+    assert render_ops.lit_warning(1000, 49) is not None
+    assert "covers no pixel" in render_ops.lit_warning(0, 0)
+
+
+def test_scene_camera_label_after_the_camera_is_deleted(scene):
+    panels = addon_env.submodule("operators.panels")
+    assert panels.scene_camera_label(scene) == ("Scene camera: Camera", 'CAMERA_DATA')
+    cam = scene.camera
+    scene.collection.objects.unlink(cam)  # what Delete does to the scene's link
+    text, icon = panels.scene_camera_label(scene)
+    assert icon == 'ERROR' and ("not in the scene" in text or "No scene camera" in text), text
+    assert "Scene camera: Camera" not in text
+    with pytest.raises(RuntimeError, match="camera"):
+        bpy.ops.leopol.render_polarization()
+
+
+def test_preset_on_a_shared_material(scene):
+    box = scene.objects["Box"]
+    other_mesh = box.data.copy()  # its own mesh, the same material
+    other = bpy.data.objects.new("Other", other_mesh)
+    scene.collection.objects.link(other)
+    mat = box.data.materials[0]
+    mo = addon_env.submodule("operators.material_ops")
+    assert mo.shared_outside(bpy.context, [mat], False) == {"Body_Al": ["Other"]}
+    # this object only: the box gets a copy, the other keeps Al
+    assert bpy.ops.leopol.apply_material_preset(preset="Si", shared='COPY') == {'FINISHED'}
+    assert box.material_slots[0].material is not mat
+    assert box.material_slots[0].material.leopol.preset == "Si"
+    assert other.material_slots[0].material is mat and mat.leopol.preset == "Al"
+    # every user (the default for scripts): the shared material changes, with a warning
+    box.material_slots[0].material = mat
+    assert bpy.ops.leopol.apply_material_preset(preset="Au") == {'FINISHED'}
+    assert mat.leopol.preset == "Au" and other.material_slots[0].material.leopol.preset == "Au"
+
+
+def test_panels_split_into_sub_panels_with_short_labels(addon):
+    panels = addon_env.submodule("operators.panels")
+    children = {c.bl_idname: c.bl_parent_id for c in (
+        bpy.types.LEOPOL_PT_model, bpy.types.LEOPOL_PT_detector,
+        bpy.types.LEOPOL_PT_render_options)}
+    assert children == {"LEOPOL_PT_model": "LEOPOL_PT_scene",
+                        "LEOPOL_PT_detector": "LEOPOL_PT_scene",
+                        "LEOPOL_PT_render_options": "LEOPOL_PT_render"}
+    assert 'DEFAULT_CLOSED' in bpy.types.LEOPOL_PT_render_options.bl_options
+    assert 'DEFAULT_CLOSED' in bpy.types.LEOPOL_PT_analyses.bl_options
+    labels = []
+
+    class Layout:
+        active = True
+        use_property_split = False
+        use_property_decorate = True
+
+        def __getattr__(self, name):
+            return lambda *a, **k: self
+
+        def prop(self, data, name, text=None, **_k):
+            assert hasattr(data, name), name
+            labels.append(text if text is not None else data.bl_rna.properties[name].name)
+
+        def operator(self, *_a, **_k):
+            return SimpleNamespace()
+
+    bpy.ops.wm.read_homefile(use_empty=True)
+    for cls in (bpy.types.LEOPOL_PT_scene, panels.LEOPOL_PT_model, panels.LEOPOL_PT_detector,
+                bpy.types.LEOPOL_PT_render, bpy.types.LEOPOL_PT_render_options,
+                bpy.types.LEOPOL_PT_analyses):
+        layout = Layout()
+        cls.draw(SimpleNamespace(layout=layout), bpy.context)
+        assert layout.use_property_split is True, cls.__name__
+    # split labels take ~40 % of the default 20-unit sidebar: about 13 characters fit
+    assert max(len(t) for t in labels if t) <= 14, sorted(labels, key=len)[-3:]
+
+
+def test_last_result_box_draws_links(scene, tmp_path):
+    assert bpy.ops.leopol.render_polarization() == {'FINISHED'}
+    ops_drawn = []
+
+    class Layout:
+        def __getattr__(self, name):
+            return lambda *a, **k: self
+
+        def operator(self, idname, text="", **_k):
+            ops_drawn.append((idname, text))
+            return SimpleNamespace()
+
+    common().draw_last_result(Layout(), "render")
+    names = {t for _i, t in ops_drawn}
+    assert ("leopol.open_path", "Open folder") in ops_drawn
+    assert "render.exr" in names and "render_report.json" in names
+    # the operators refuse a missing file / image with a message
+    with pytest.raises(RuntimeError, match="does not exist"):
+        bpy.ops.leopol.open_path(path=str(tmp_path / "nope.txt"))
+    with pytest.raises(RuntimeError, match="no image"):
+        bpy.ops.leopol.show_image(image="nope")

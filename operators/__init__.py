@@ -17,6 +17,7 @@ from . import (
     detector,
     face_ops,
     lightcurve_ops,
+    live_view,
     material_ops,
     orbit_ops,
     orbit_props,
@@ -26,7 +27,7 @@ from . import (
 )
 
 _MODULES = (properties, detector, material_ops, analysis_ops, face_ops, attitude_ops, panels,
-            render_ops, orbit_props, orbit_ops, lightcurve_ops, cli)
+            live_view, render_ops, orbit_props, orbit_ops, lightcurve_ops, cli)
 
 
 def register(missing_dependencies: list[str] | None = None) -> None:

@@ -274,3 +274,92 @@ def test_last_result_box_draws_links(scene, tmp_path):
         bpy.ops.leopol.open_path(path=str(tmp_path / "nope.txt"))
     with pytest.raises(RuntimeError, match="no image"):
         bpy.ops.leopol.show_image(image="nope")
+
+
+def _live_colors(mesh):
+    lv = addon_env.submodule("operators.live_view")
+    attr = mesh.color_attributes[lv.COLOR_ATTRIBUTE]
+    import numpy as np
+
+    rgba = np.empty(len(mesh.loops) * 4, np.float32)
+    attr.data.foreach_get("color", rgba)
+    per_loop = rgba.reshape(-1, 4)
+    starts = np.empty(len(mesh.polygons), np.int64)
+    mesh.polygons.foreach_get("loop_start", starts)
+    return per_loop[starts, :3], attr
+
+
+def test_live_view_follows_the_sun_and_restores_shading(scene):
+    import numpy as np
+
+    lv = addon_env.submodule("operators.live_view")
+    face_ops = addon_env.submodule("operators.face_ops")
+    sa = addon_env.submodule("operators.scene_adapter")
+    views = list(lv._views())
+    for _k, space in views:
+        space.shading.type, space.shading.color_type = 'WIREFRAME', 'MATERIAL'
+    box = scene.objects["Box"]
+    box.data.materials[0].leopol.preset = "Si"  # a dielectric: strong DOP off backscatter
+    scene.leopol_live.enabled = True
+    try:
+        assert lv.handlers_installed()
+        for _k, space in views:
+            assert (space.shading.type, space.shading.color_type) == ('SOLID', 'VERTEX')
+        colors, attr = _live_colors(box.data)
+        assert attr.domain == 'CORNER' and attr.data_type == 'BYTE_COLOR'
+        assert box.data.color_attributes.active_color.name == lv.COLOR_ATTRIBUTE
+        # the colours are the core's per-face DOP through viridis (independent: face_ops)
+        dg = bpy.context.evaluated_depsgraph_get()
+        adapted = sa.adapt_objects(dg, [box], scene.leopol.wavelength_nm, evaluated=True)
+        dop, brdf = face_ops.face_values(adapted, scene.leopol.sun, scene.camera,
+                                         scene.leopol.options())
+        lit = brdf > 0
+        assert lit.any() and (~lit).any()
+        from leopol_addon.io.colormaps import apply_linear
+
+        want = lv._srgb_to_linear(apply_linear(dop, "viridis", 0.0, 1.0))
+        np.testing.assert_allclose(colors[lit], want[lit], atol=1.5 / 255)
+        unlit = lv._srgb_to_linear(np.array([lv.UNLIT_RGB], np.uint8))
+        np.testing.assert_allclose(colors[~lit], np.broadcast_to(unlit, colors[~lit].shape),
+                                   atol=1.5 / 255)
+        assert lv.STATE.legend[:3] == ("DOP", 0.0, 1.0)
+        # nothing changed: no recompute; the Sun turns: recomputed (rate bound lifted)
+        assert lv.refresh(scene) is False
+        scene.leopol_live.max_rate_hz = 60.0
+        lv.STATE.last = 0.0
+        scene.leopol.sun.rotation_euler = (math.pi / 2 - 0.3, 0.0, 1.2)  # oblique now
+        bpy.context.view_layer.update()  # the depsgraph handler runs here
+        assert lv.STATE.key == lv.view_key(scene, sa.scene_mesh_objects(scene))
+        after, _ = _live_colors(box.data)
+        dop2, brdf2 = face_ops.face_values(adapted, scene.leopol.sun, scene.camera,
+                                           scene.leopol.options())
+        lit2 = brdf2 > 0
+        assert np.max(np.abs(dop2 - dop)[lit & lit2]) > 0.05  # the view really changed
+        want2 = lv._srgb_to_linear(apply_linear(dop2, "viridis", 0.0, 1.0))
+        np.testing.assert_allclose(after[lit2], want2[lit2], atol=1.5 / 255)
+        # AoP: cyclic map, unpolarized faces grey; S0 range from the faces
+        scene.leopol_live.quantity = 'S0'
+        assert lv.STATE.legend[0] == "S0" and lv.STATE.legend[2] > 0
+        # the triangle limit skips the cube, with its name in the message
+        scene.leopol_live.max_triangles = 4
+        assert lv.STATE.skipped == ["Box"]
+    finally:
+        scene.leopol_live.enabled = False
+    assert not lv.handlers_installed()
+    for _k, space in views:
+        assert (space.shading.type, space.shading.color_type) == ('WIREFRAME', 'MATERIAL')
+
+
+def test_live_view_rate_bound_defers(scene):
+    lv = addon_env.submodule("operators.live_view")
+    scene.leopol_live.enabled = True
+    try:
+        scene.leopol_live.max_rate_hz = 0.2  # at most one computation per 5 s
+        lv.refresh(scene, force=True)
+        scene.leopol.sun.rotation_euler = (0.1, 0.2, 0.3)
+        bpy.context.view_layer.update()
+        assert lv.STATE.key != lv.view_key(scene, addon_env.submodule(
+            "operators.scene_adapter").scene_mesh_objects(scene))  # not yet
+        assert lv.STATE.timer_pending  # ... picked up by the one-shot timer
+    finally:
+        scene.leopol_live.enabled = False

@@ -262,6 +262,8 @@ class JobRunner:
         """One step of a modal run (a Background step in a thread); True when finished."""
         import threading
 
+        if self.finished:
+            return True
         if self._thread is not None:
             if self._thread.is_alive():
                 return False
@@ -377,6 +379,7 @@ class JobOperator:
             context.workspace.status_text_set(runner.status() if text == "" else text)
 
     def _end(self, context: bpy.types.Context) -> None:
+        self._ended = True
         wm = context.window_manager
         wm.event_timer_remove(self._timer)
         wm.progress_end()
@@ -390,13 +393,16 @@ class JobOperator:
 
     def modal(self, context: bpy.types.Context, event: bpy.types.Event) -> set[str]:
         runner = self._runner
+        if getattr(self, "_ended", False):  # an event queued before the end (re-entrant)
+            return {'FINISHED'}
         if event.type == 'ESC' and event.value == 'PRESS':
             self._end(context)
             runner.cancel()
             self.report({'WARNING'}, f"leopol: {runner.task} cancelled (nothing written)")
-            console(f"{runner.task} cancelled")
+            print(f"leopol: {runner.task} cancelled (Esc) at {100 * runner.fraction:.0f} %",
+                  flush=True)
             return {'CANCELLED'}
-        if event.type != 'TIMER' or event.timer is not self._timer:
+        if event.type != 'TIMER':
             return {'PASS_THROUGH'}
         try:
             done = runner.tick()
@@ -426,17 +432,29 @@ def image_editor_area(context: bpy.types.Context, new_window: bool = True):
             return area
     if not new_window:
         return None
-    before = set(context.window_manager.windows[:])
-    try:
-        bpy.ops.wm.window_new()
-    except RuntimeError:
-        return None
-    new = [w for w in context.window_manager.windows if w not in before]
-    if not new:
-        return None
-    area = new[0].screen.areas[0]
-    area.type = 'IMAGE_EDITOR'
-    return area
+    wm = context.window_manager
+    for window in wm.windows:  # another window's Image Editor (e.g. one opened before)
+        for area in window.screen.areas:
+            if area.type == 'IMAGE_EDITOR':
+                return area
+    before = {w.as_pointer() for w in wm.windows}
+    # Render > View Render's window: one Image Editor in a new window; else a new window
+    # whose largest area becomes one
+    for op in (bpy.ops.render.view_show, bpy.ops.wm.window_new):
+        try:
+            op('INVOKE_DEFAULT') if op is bpy.ops.render.view_show else op()
+        except RuntimeError:
+            continue
+        new = [w for w in wm.windows if w.as_pointer() not in before]
+        for window in new:
+            areas = [a for a in window.screen.areas if a.type == 'IMAGE_EDITOR']
+            if areas:
+                return areas[0]
+        if new:
+            area = max(new[0].screen.areas, key=lambda a: a.width * a.height)
+            area.type = 'IMAGE_EDITOR'
+            return area
+    return None
 
 
 def show_image(context: bpy.types.Context, image: bpy.types.Image,
@@ -449,6 +467,22 @@ def show_image(context: bpy.types.Context, image: bpy.types.Image,
     space = area.spaces.active
     space.image = image
     area.tag_redraw()
+    window = next((w for w in context.window_manager.windows
+                   if any(a == area for a in w.screen.areas)), context.window)
+
+    def fit() -> None:  # once the (maybe new) window has its size: fit the image in view
+        region = next((r for r in area.regions if r.type == 'WINDOW'), None)
+        if region is None or region.width < 2:
+            return 0.1
+        try:
+            with context.temp_override(window=window, screen=window.screen, area=area,
+                                       region=region):
+                bpy.ops.image.view_all(fit_view=True)
+        except (RuntimeError, TypeError, ReferenceError):
+            pass
+        return None
+
+    bpy.app.timers.register(fit, first_interval=0.05)
     return True
 
 

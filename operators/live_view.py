@@ -366,7 +366,8 @@ def draw_legend() -> None:
     w, h = LEGEND_SIZE[0] * scale, LEGEND_SIZE[1] * scale
     x0 = y0 = LEGEND_MARGIN * scale
     y0 += 16 * scale
-    colours = _srgb_to_linear(lut(cmap))[::8]  # 32 stops
+    # POST_PIXEL draws straight into the display buffer: sRGB values, no linearisation
+    colours = (lut(cmap)[::8] / 255.0).astype(np.float32)  # 32 stops
     n = len(colours)
     pos, col, idx = [], [], []
     for i, c in enumerate(colours):

@@ -645,7 +645,7 @@ class LEOPOL_PT_render(panels._SidebarPanel, bpy.types.Panel):
     def draw(self, context: bpy.types.Context) -> None:
         layout = panels.split_layout(self.layout)
         s = context.scene.leopol_render
-        layout.prop(s, "samples", text="Samples (n×n)")
+        layout.prop(s, "samples", text="Samples")
         layout.prop(s, "adaptive")
         if s.resolution_scale > 0:
             layout.prop(s, "resolution_scale", text="Scale")

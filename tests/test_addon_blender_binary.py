@@ -29,6 +29,8 @@ pytestmark = pytest.mark.blender
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLE = ROOT / "sample_scenes" / "sample_satellite.blend"
 DOC_IMAGE = ROOT / "docs" / "img" / "panel.png"
+DOC_LIVE = ROOT / "docs" / "img" / "live_view.png"
+DOC_EDITOR = ROOT / "docs" / "img" / "image_editor.png"
 
 
 @pytest.fixture(scope="module")
@@ -146,23 +148,60 @@ def test_batch_analyse_materials_from_legacy_zip(blender, user_scripts, tmp_path
     assert bad.returncode == 1 and "must be in [0, 90) degrees" in bad.stdout + bad.stderr
 
 
-def test_gui_screenshot_of_the_leopol_panel(blender, user_scripts, tmp_path):
+def test_gui_session_panel_live_view_modal_render_and_cancel(blender, user_scripts, tmp_path):
+    """One Blender 3.4 GUI session under Xvfb (tests/blender_scripts/gui_ui.py): the panel at
+    the default sidebar width, the live DOP view with its legend, a modal render whose result
+    an Image Editor shows (a new window when the screen has none; the screen's own Image
+    Editor when it has one), an analysis cancelled by an injected Esc leaving no file."""
     require_binary("xvfb-run")
-    shot = tmp_path / "panel.png"
     run = blender_run(blender, user_scripts, [
-        str(SAMPLE), "--python", str(ROOT / "tests" / "blender_scripts" / "gui_screenshot.py"),
-        "--", str(shot)], gui=True, timeout=240)
-    assert shot.is_file(), run.stdout[-3000:] + run.stderr[-3000:]
-    assert "gui_screenshot: set up" in run.stdout
+        str(SAMPLE), "--python", str(ROOT / "tests" / "blender_scripts" / "gui_ui.py"),
+        "--", str(tmp_path)], gui=True, timeout=300)
+    checks_file = tmp_path / "checks.json"
+    assert checks_file.is_file(), run.stdout[-3000:] + run.stderr[-3000:]
+    checks = json.loads(checks_file.read_text())
+    assert checks["errors"] == [], checks["errors"]
     from PIL import Image
 
-    pixels = np.asarray(Image.open(shot).convert("RGB"), dtype=float)
-    assert pixels.shape[0] >= 800 and pixels.shape[1] >= 1200
-    assert pixels.std() > 10.0  # not blank
-    # the sidebar (right part of the 3D viewport) holds drawn widgets, not a flat colour
-    sidebar = pixels[100:700, int(pixels.shape[1] * 0.68):int(pixels.shape[1] * 0.80)]
-    assert sidebar.std() > 10.0
-    if os.environ.get("LEOPOL_UPDATE_SCREENSHOT") == "1" or (not DOC_IMAGE.exists()
-                                                             and not IN_CI):
-        DOC_IMAGE.parent.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(shot, DOC_IMAGE)
+    shots = {}
+    for name in ("panel.png", "live_view.png", "image_editor.png"):
+        path = tmp_path / name
+        assert path.is_file(), name
+        shots[name] = np.asarray(Image.open(path).convert("RGB"), dtype=float)
+        assert shots[name].shape[0] >= 800 and shots[name].std() > 10.0, name
+    # the panel: the sidebar (right part of the 3D viewport) holds drawn widgets
+    panel = shots["panel.png"]
+    assert panel[100:700, int(panel.shape[1] * 0.68):int(panel.shape[1] * 0.80)].std() > 10.0
+    # live view: handlers on, Solid > Attribute, the legend bar drawn with viridis' ends
+    live = checks["live"]
+    assert live["handlers"] and live["shading"] == ["SOLID", "VERTEX"] and live["faces"] > 0
+    assert live["legend"][:3] == ["DOP", 0.0, 1.0] and not live["error"]
+    img = shots["live_view.png"]
+    x, y, w, h = checks["legend_box"]
+    row = int(round(img.shape[0] - (y + h / 2)))
+    left = img[row, int(x + 3)]
+    right = img[row, int(x + w - 3)]
+    assert np.abs(left - [68, 1, 84]).max() < 40, left  # viridis at DOP 0
+    assert np.abs(right - [253, 231, 37]).max() < 40, right  # viridis at DOP 1
+    # the modal render: the UI's own timer ran during the job and saw the progress grow
+    r = checks["render"]
+    assert r["invoke"] == ["RUNNING_MODAL"] and r["invoke_seconds"] < 0.5
+    assert r["ticks_during_job"] >= 2 and r["progress"] == sorted(r["progress"])
+    assert r["progress"][-1] > r["progress"][0]
+    assert r["main"] == "render_dop.png" and r["image_editors"] == ["render_dop.png"]
+    assert r["windows"] == 2  # no Image Editor in the screen: a new window shows it
+    assert r["main_window_editor"] == "render_dop.png" and r["windows_after_show"] == 0
+    editor = shots["image_editor.png"]
+    assert editor[100:800, 150:1100].std() > 20.0  # the DOP preview, not an empty editor
+    # Esc cancels the analysis: nothing of it written, no staging folder left
+    a = checks["analyse"]
+    assert a["running"] and a["esc_sent"] and not a["running_after"] and a["closed"]
+    assert "leopol: analyse cancelled (Esc)" in run.stdout
+    assert not any(n.startswith(("hemisphere", "contrast", ".leopol-staging"))
+                   for n in a["files_after_cancel"]), a["files_after_cancel"]
+    update = os.environ.get("LEOPOL_UPDATE_SCREENSHOT") == "1"
+    for name, doc in (("panel.png", DOC_IMAGE), ("live_view.png", DOC_LIVE),
+                      ("image_editor.png", DOC_EDITOR)):
+        if update or (not doc.exists() and not IN_CI):
+            doc.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(tmp_path / name, doc)

@@ -64,7 +64,7 @@ from mathutils import Matrix
 from numpy.typing import NDArray
 
 from ..leopol_addon.errors import LeopolError
-from . import attitude_ops, common, orbit_props, scene_adapter
+from . import attitude_ops, common, orbit_props, panels, scene_adapter
 from .panels import CATEGORY, PANEL_ORDER
 
 WING_KEY = "leopol_wing"
@@ -639,18 +639,39 @@ def unix_seconds(geo) -> list[float]:
 
 def keyframe(scene: bpy.types.Scene, start: str = "", end: str = "", step_s: float = 0.0,
              progress: common.Progress | None = None) -> tuple[Any, NDArray, list[str]]:
-    """Keyframe the pass (validated first); returns (PassGeometry, frames, warnings)."""
+    """Keyframe the pass (validated first); returns (PassGeometry, frames, warnings).
+    Runs :func:`keyframe_job` straight through."""
+    def job(_runner):
+        gen = keyframe_job(scene, start, end, step_s)
+        value = None
+        while True:
+            try:
+                item = gen.send(value)
+            except StopIteration as stop:
+                return stop.value
+            value = item.run() if isinstance(item, common.Background) else None
+            if isinstance(item, str) and progress is not None:
+                progress.step(item)
+            yield item if not isinstance(item, common.Background) else "computed"
+
+    return common.JobRunner("pass", job).run_all()
+
+
+def keyframe_job(scene: bpy.types.Scene, start: str = "", end: str = "", step_s: float = 0.0):
+    """The keyframing as a job generator (:class:`.common.JobRunner`): the pass geometry and
+    poses first (a cancel up to there changes nothing), then every key in one step (not
+    cancellable: the scene is never left half-keyframed)."""
     from ..leopol_addon.orbit.placement import scene_placement
 
     s = settings(scene)
     inputs = gather(scene)
     times = pass_times(scene, start, end, step_s)
+    yield common.Total(3)
     geo, frames = pass_geometry_for_frames(inputs, times, s.visible_only, scene.frame_start)
     pl = scene_placement(geo, inputs.c, s.world_frame.lower())
     poses = compute_poses(inputs, geo, pl)
-    if progress:
-        progress.step(f"{len(geo)} epochs computed")
-    # --- validation passed: change the scene
+    yield f"{len(geo)} epochs computed"
+    # --- validation passed: change the scene (no yield until every key is written)
     warnings = []
     muted = mute_constraints([inputs.sat, inputs.sun, inputs.camera]
                              + [w.obj for w in inputs.wings])
@@ -669,8 +690,6 @@ def keyframe(scene: bpy.types.Scene, start: str = "", end: str = "", step_s: flo
         obj.rotation_mode = 'QUATERNION'
         write_keys(obj, "location", frames, locs)
         write_keys(obj, "rotation_quaternion", frames, q)
-    if progress:
-        progress.step("poses keyframed")
     cam = inputs.camera.data
     _set_camera_data(cam, poses)
     write_keys(cam, "clip_start", frames, poses.clip[:, :1])
@@ -693,8 +712,8 @@ def keyframe(scene: bpy.types.Scene, start: str = "", end: str = "", step_s: flo
     text.clear()
     text.write(records_csv(geo, frames))
     scene.frame_set(int(frames[0]))
-    if progress:
-        progress.step(f"frames {frames[0]}-{frames[-1]}")
+    yield "poses keyframed"
+    yield f"frames {frames[0]}-{frames[-1]}"
     return geo, frames, warnings
 
 
@@ -757,39 +776,38 @@ class PassRangeProperties:
                           description="Step in seconds; 0: the scene's pass step")
 
 
-class LEOPOL_OT_keyframe_pass(PassRangeProperties, bpy.types.Operator):
+class LEOPOL_OT_keyframe_pass(common.JobOperator, PassRangeProperties, bpy.types.Operator):
     """Keyframe the whole pass (leopol > Orbit > Pass) on scene frames, one frame per step:
-    Sun, camera, satellite attitude and wings, so the timeline scrubs through it"""
+    Sun, camera, satellite attitude and wings, so the timeline scrubs through it (Esc
+    cancels while the pass is computed, before any key is written)"""
 
     bl_idname = "leopol.keyframe_pass"
     bl_label = "Keyframe Pass"
     bl_options = {'REGISTER', 'UNDO'}
+    job_task = "pass"
 
     @classmethod
     def poll(cls, context: bpy.types.Context) -> bool:
         return has_settings(context)
 
-    def execute(self, context: bpy.types.Context) -> set[str]:
-        def body() -> set[str]:
-            scene = context.scene
-            with common.Progress(context, "pass", 3) as progress:
-                geo, frames, warnings = keyframe(scene, self.start, self.end, self.step_s,
-                                                 progress)
-            s = settings(scene)
-            if self.start:
-                s.pass_start = self.start
-            if self.end:
-                s.pass_end = self.end
-            if self.step_s > 0:
-                s.pass_step_s = self.step_s
-            common.report_warnings(self, warnings)
-            vis = int(np.count_nonzero(geo.visible))
-            self.report({'INFO'}, f"leopol: {geo.satellite}: {len(frames)} frames "
-                                  f"{frames[0]}-{frames[-1]} ({geo.time[0]} .. {geo.time[-1]}), "
-                                  f"{vis} visible; max el {np.max(geo.el_deg):.2f} deg")
-            return {'FINISHED'}
+    def job(self, context: bpy.types.Context, runner: common.JobRunner):
+        return (yield from keyframe_job(context.scene, self.start, self.end, self.step_s))
 
-        return common.run_guarded(self, body)
+    def finish(self, context: bpy.types.Context, result) -> set[str]:
+        geo, frames, warnings = result
+        s = settings(context.scene)
+        if self.start:
+            s.pass_start = self.start
+        if self.end:
+            s.pass_end = self.end
+        if self.step_s > 0:
+            s.pass_step_s = self.step_s
+        common.report_warnings(self, warnings)
+        vis = int(np.count_nonzero(geo.visible))
+        self.report({'INFO'}, f"leopol: {geo.satellite}: {len(frames)} frames "
+                              f"{frames[0]}-{frames[-1]} ({geo.time[0]} .. {geo.time[-1]}), "
+                              f"{vis} visible; max el {np.max(geo.el_deg):.2f} deg")
+        return {'FINISHED'}
 
 
 class LEOPOL_OT_orbit_time_now(bpy.types.Operator):
@@ -878,7 +896,8 @@ class LEOPOL_OT_orbit_pick_satellite(bpy.types.Operator):
 
 
 class LEOPOL_PT_orbit(bpy.types.Panel):
-    """Sidebar > leopol > Orbit: TLE, site, time, attitude, placement, pass, light curve."""
+    """Sidebar > leopol > Orbit: the TLE and satellite; sub-panels for the site, time,
+    attitude, placement, pass and light curve (the rarely changed ones closed)."""
 
     bl_idname = "LEOPOL_PT_orbit"
     bl_label = "Orbit"
@@ -886,90 +905,149 @@ class LEOPOL_PT_orbit(bpy.types.Panel):
     bl_region_type = 'UI'
     bl_category = CATEGORY
     bl_order = PANEL_ORDER["orbit"]
+    bl_options = {'DEFAULT_CLOSED'}
+
+    def draw(self, context: bpy.types.Context) -> None:
+        layout = panels.split_layout(self.layout)
+        s = settings(context.scene)
+        if "sgp4" in common.MISSING_DEPENDENCIES:
+            layout.label(text="sgp4 is missing: orbit tools disabled", icon='ERROR')
+        layout.row(align=True).prop(s, "tle_source", expand=True)
+        layout.prop(s, "tle_text" if s.tle_source == 'TEXT' else "tle_file", text="TLE")
+        row = layout.row(align=True)
+        row.prop(s, "satellite_name", text="Satellite")
+        row.operator("leopol.orbit_pick_satellite", text="", icon='VIEWZOOM')
+        layout.prop(s, "max_epoch_age_days", text="Max age (d)")
+
+
+class _OrbitChild:
+    bl_space_type = 'VIEW_3D'
+    bl_region_type = 'UI'
+    bl_category = CATEGORY
+    bl_parent_id = "LEOPOL_PT_orbit"
+
+
+class LEOPOL_PT_orbit_site(_OrbitChild, bpy.types.Panel):
+    bl_idname = "LEOPOL_PT_orbit_site"
+    bl_label = "Site"
+    bl_options = {'DEFAULT_CLOSED'}
+
+    def draw(self, context: bpy.types.Context) -> None:
+        layout = panels.split_layout(self.layout)
+        s = settings(context.scene)
+        layout.prop(s, "site_preset", text="Preset")
+        col = layout.column(align=True)
+        col.prop(s, "site_name", text="Name")
+        col.prop(s, "site_lat_deg", text="Lat (°N)")
+        col.prop(s, "site_lon_deg", text="Lon (°E)")
+        col.prop(s, "site_height_m", text="Height (m)")
+
+
+class LEOPOL_PT_orbit_time(_OrbitChild, bpy.types.Panel):
+    bl_idname = "LEOPOL_PT_orbit_time"
+    bl_label = "Time"
 
     def draw(self, context: bpy.types.Context) -> None:
         layout = self.layout
+        s = settings(context.scene)
+        layout.prop(s, "time_utc", text="UTC")
+        row = layout.row(align=True)
+        row.operator("leopol.orbit_time_now", text="Now")
+        row.operator("leopol.orbit_time_from_frame", text="From Frame", icon='KEYFRAME')
+        panels.split_layout(layout.column()).prop(s, "dut1_s", text="ΔUT1 (s)")
+
+
+class LEOPOL_PT_orbit_attitude(_OrbitChild, bpy.types.Panel):
+    bl_idname = "LEOPOL_PT_orbit_attitude"
+    bl_label = "Attitude"
+    bl_options = {'DEFAULT_CLOSED'}
+
+    def draw(self, context: bpy.types.Context) -> None:
+        layout = panels.split_layout(self.layout)
         scene = context.scene
         s = settings(scene)
-        if "sgp4" in common.MISSING_DEPENDENCIES:
-            layout.label(text="sgp4 is missing: orbit tools disabled", icon='ERROR')
-        box = layout.box()
-        box.label(text="TLE", icon='TEXT')
-        box.row(align=True).prop(s, "tle_source", expand=True)
-        box.prop(s, "tle_text" if s.tle_source == 'TEXT' else "tle_file")
-        row = box.row(align=True)
-        row.prop(s, "satellite_name")
-        row.operator("leopol.orbit_pick_satellite", text="", icon='VIEWZOOM')
-        box = layout.box()
-        box.label(text="Site", icon='WORLD')
-        box.prop(s, "site_preset")
-        col = box.column(align=True)
-        col.prop(s, "site_name")
-        col.prop(s, "site_lat_deg")
-        col.prop(s, "site_lon_deg")
-        col.prop(s, "site_height_m")
-        box = layout.box()
-        box.label(text="Time", icon='TIME')
-        row = box.row(align=True)
-        row.prop(s, "time_utc", text="")
-        row.operator("leopol.orbit_time_now", text="Now")
-        row.operator("leopol.orbit_time_from_frame", text="", icon='KEYFRAME')
-        box.prop(s, "dut1_s")
-        box = layout.box()
-        box.label(text="Attitude", icon='ORIENTATION_GIMBAL')
-        box.prop(s, "attitude_mode", text="")
+        layout.prop(s, "attitude_mode", text="Mode")
         if s.attitude_mode == 'INERTIAL':
-            box.prop(s, "attitude_quaternion")
+            layout.prop(s, "attitude_quaternion", text="Quaternion")
         if s.attitude_mode == 'SUN_POINTING':
-            box.prop(s, "wing_limit_deg")
-            box.prop(s, "wing_normal_axis")
-        row = box.row(align=True)
-        row.prop(s, "nadir_axis")
-        row.prop(s, "wing_axis")
-        box.prop(s, "world_frame")
-        box.prop(s, "satellite")
+            layout.prop(s, "wing_limit_deg", text="Wing travel (°)")
+            layout.prop(s, "wing_normal_axis", text="Cell side")
+        layout.prop(s, "nadir_axis", text="Nadir axis")
+        layout.prop(s, "wing_axis", text="Wing axis")
+        layout.prop(s, "world_frame", text="World frame")
+        layout.prop(s, "satellite", text="Object")
         if s.satellite is None:
             found = attitude_ops.attitude_objects(scene)
-            box.label(text=f"Using {found[0].name}" if len(found) == 1 else
-                      "Choose the satellite object", icon='INFO')
-        box = layout.box()
-        box.label(text="Place", icon='CAMERA_DATA')
-        box.prop(s, "camera_mode", text="")
+            layout.label(text=f"Using {found[0].name}" if len(found) == 1 else
+                         "Choose the satellite object", icon='INFO')
+
+
+class LEOPOL_PT_orbit_place(_OrbitChild, bpy.types.Panel):
+    bl_idname = "LEOPOL_PT_orbit_place"
+    bl_label = "Place"
+
+    def draw(self, context: bpy.types.Context) -> None:
+        layout = panels.split_layout(self.layout)
+        s = settings(context.scene)
+        layout.prop(s, "camera_mode", text="Camera")
         if s.camera_mode == 'ORTHO':
-            box.prop(s, "working_distance_m")
-        box.operator("leopol.place_from_orbit", icon='LIGHT_SUN')
-        box = layout.box()
-        box.label(text="Pass", icon='ANIM')
-        col = box.column(align=True)
-        col.prop(s, "pass_start")
-        col.prop(s, "pass_end")
-        col.prop(s, "pass_step_s")
-        box.prop(s, "visible_only")
-        box.operator("leopol.keyframe_pass", icon='KEYINGSET')
+            row = layout.row(align=True)
+            row.prop(s, "working_distance_m", text="Distance (m)")
+            if s.working_distance_m <= 0:
+                row.label(text="Auto")
+        layout.operator("leopol.place_from_orbit", icon='LIGHT_SUN')
+
+
+class LEOPOL_PT_orbit_pass(_OrbitChild, bpy.types.Panel):
+    bl_idname = "LEOPOL_PT_orbit_pass"
+    bl_label = "Pass"
+
+    def draw(self, context: bpy.types.Context) -> None:
+        layout = panels.split_layout(self.layout)
+        scene = context.scene
+        s = settings(scene)
+        col = layout.column(align=True)
+        col.prop(s, "pass_start", text="Start (UTC)")
+        col.prop(s, "pass_end", text="End (UTC)")
+        col.prop(s, "pass_step_s", text="Step (s)")
+        layout.prop(s, "visible_only", text="Visible only")
+        layout.operator("leopol.keyframe_pass", icon='KEYINGSET')
         epoch = frame_epoch(scene)
         if epoch:
-            box.label(text=f"Frame {scene.frame_current}: {epoch}", icon='INFO')
+            layout.label(text=f"Frame {scene.frame_current}: {epoch}", icon='INFO')
         sat = s.satellite or next(iter(attitude_ops.attitude_objects(scene)), None)
         if sat is not None and "leopol_el_deg" in sat.keys():
-            col = box.column(align=True)
-            col.label(text=f"el {sat['leopol_el_deg']:.2f} deg, range "
+            col = layout.column(align=True)
+            col.label(text=f"el {sat['leopol_el_deg']:.2f}°, range "
                            f"{sat['leopol_range_km']:.1f} km")
-            col.label(text=f"phase {sat['leopol_phase_angle_deg']:.2f} deg, sunlit "
+            col.label(text=f"phase {sat['leopol_phase_angle_deg']:.2f}°, sunlit "
                            f"{sat['leopol_sunlit_fraction']:.3f}")
-        box = layout.box()
-        box.label(text="Light curve", icon='GRAPH')
-        row = box.row(align=True)
-        row.prop(s, "lc_pixels_across")
-        row.prop(s, "lc_samples")
-        row = box.row(align=True)
-        row.prop(s, "lc_shadows")
-        row.prop(s, "lc_write_exr")
+
+
+class LEOPOL_PT_orbit_light_curve(_OrbitChild, bpy.types.Panel):
+    bl_idname = "LEOPOL_PT_orbit_light_curve"
+    bl_label = "Light Curve"
+
+    def draw(self, context: bpy.types.Context) -> None:
+        layout = panels.split_layout(self.layout)
+        s = settings(context.scene)
+        col = layout.column(align=True)
+        col.prop(s, "lc_pixels_across", text="Pixels across")
+        col.prop(s, "lc_samples", text="Samples")
+        layout.prop(s, "lc_shadows", text="Shadows")
+        layout.prop(s, "lc_write_exr", text="Frame EXRs")
         if hasattr(bpy.types, "LEOPOL_OT_render_light_curve"):
-            box.operator("leopol.render_light_curve", icon='RENDER_ANIMATION')
+            layout.operator("leopol.render_light_curve", icon='RENDER_ANIMATION')
+        common.draw_last_result(layout, "lightcurve")
+
+
+ORBIT_PANELS = (LEOPOL_PT_orbit, LEOPOL_PT_orbit_site, LEOPOL_PT_orbit_time,
+                LEOPOL_PT_orbit_attitude, LEOPOL_PT_orbit_place, LEOPOL_PT_orbit_pass,
+                LEOPOL_PT_orbit_light_curve)
 
 
 CLASSES = (LEOPOL_OT_place_from_orbit, LEOPOL_OT_keyframe_pass, LEOPOL_OT_orbit_time_now,
-           LEOPOL_OT_orbit_time_from_frame, LEOPOL_OT_orbit_pick_satellite, LEOPOL_PT_orbit)
+           LEOPOL_OT_orbit_time_from_frame, LEOPOL_OT_orbit_pick_satellite, *ORBIT_PANELS)
 register, unregister = bpy.utils.register_classes_factory(CLASSES)
 
 

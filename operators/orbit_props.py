@@ -118,7 +118,7 @@ class LeopolOrbitSettings(bpy.types.PropertyGroup):
         description="Satellite name (case-insensitive, exact or a unique part) or catalog "
                     "number; empty: the TLE must hold exactly one set")
     max_epoch_age_days: FloatProperty(
-        name="Max TLE age", default=30.0, min=0.0, soft_max=365.0, precision=1,
+        name="Max TLE age (days)", default=30.0, min=0.0, soft_max=365.0, precision=1,
         description="Refuse times farther than this from the TLE epoch, days (SGP4 errors "
                     "grow by ~1-3 km per day)")
 
@@ -129,16 +129,16 @@ class LeopolOrbitSettings(bpy.types.PropertyGroup):
                               update=_on_site_typed,
                               description="Name of the observing site (for reports)")
     site_lat_deg: FloatProperty(
-        name="Latitude", default=DEFAULT_SITE["lat_deg"], min=-90.0, max=90.0, precision=6,
+        name="Latitude (°N)", default=DEFAULT_SITE["lat_deg"], min=-90.0, max=90.0, precision=6,
         update=_on_site_typed,
         description="Geodetic latitude of the site (WGS84), degrees north")
     site_lon_deg: FloatProperty(
-        name="Longitude", default=DEFAULT_SITE["lon_deg"], min=-180.0, max=360.0, precision=6,
+        name="Longitude (°E)", default=DEFAULT_SITE["lon_deg"], min=-180.0, max=360.0, precision=6,
         update=_on_site_typed,
         description="Longitude of the site, degrees east (typed values are stored in single "
                     "precision, ~1 m; a preset's values are used exactly)")
     site_height_m: FloatProperty(
-        name="Height", default=float(DEFAULT_SITE.get("height_m", 0.0)), min=-500.0,
+        name="Height (m)", default=float(DEFAULT_SITE.get("height_m", 0.0)), min=-500.0,
         max=10000.0, precision=1, update=_on_site_typed,
         description="Height of the site above the WGS84 ellipsoid, metres (m)")
 
@@ -147,7 +147,7 @@ class LeopolOrbitSettings(bpy.types.PropertyGroup):
         description="Scene time, ISO 8601 UTC (e.g. 2024-10-07T18:49:00Z; an offset such as "
                     "+02:00 is converted)")
     dut1_s: FloatProperty(
-        name="ΔUT1", default=0.0, min=-1.0, max=1.0, precision=4,
+        name="ΔUT1 (s)", default=0.0, min=-1.0, max=1.0, precision=4,
         description="UT1 - UTC, seconds (IERS Bulletin A); enters Earth rotation")
 
     attitude_mode: EnumProperty(
@@ -165,7 +165,7 @@ class LeopolOrbitSettings(bpy.types.PropertyGroup):
         description="Inertial attitude: body -> TEME rotation (w, x, y, z), dimensionless "
                     "(normalised)")
     wing_limit_deg: FloatProperty(
-        name="Wing travel", default=180.0, min=0.0, max=180.0, precision=1,
+        name="Wing travel (°)", default=180.0, min=0.0, max=180.0, precision=1,
         description="Largest wing rotation from zenith-facing, degrees (Sun-pointing)")
     nadir_axis: EnumProperty(
         name="Nadir axis", items=_AXIS_ITEMS, default='NEG_Z',
@@ -199,7 +199,7 @@ class LeopolOrbitSettings(bpy.types.PropertyGroup):
              "the same direction, framing the satellite"),
         ], description="How the observer camera is placed")
     working_distance_m: FloatProperty(
-        name="Working distance", default=0.0, min=0.0, soft_max=10000.0, precision=2,
+        name="Working distance (m)", default=0.0, min=0.0, soft_max=10000.0, precision=2,
         description="Orthographic camera's distance from the satellite, metres; 0: 10 times "
                     "the satellite's radius")
 
@@ -208,7 +208,7 @@ class LeopolOrbitSettings(bpy.types.PropertyGroup):
     pass_end: StringProperty(name="End (UTC)", default="2024-10-07T18:55:00Z",
                              description="Last epoch of the pass (inclusive), ISO 8601 UTC")
     pass_step_s: FloatProperty(
-        name="Step", default=10.0, min=0.001, soft_max=600.0, precision=3,
+        name="Step (s)", default=10.0, min=0.001, soft_max=600.0, precision=3,
         description="Time step of the pass, seconds; one scene frame per step")
     visible_only: BoolProperty(
         name="Visible part only", default=False,

@@ -150,7 +150,7 @@ class LeopolSceneSettings(bpy.types.PropertyGroup):
     """Scene-wide leopol settings (``scene.leopol``)."""
 
     wavelength_nm: FloatProperty(
-        name="Wavelength", default=550.0, min=100.0, max=20000.0, precision=1,
+        name="Wavelength (nm)", default=550.0, min=100.0, max=20000.0, precision=1,
         update=_on_wavelength,
         description="Vacuum wavelength of the simulation, nm; presets take n and k at it")
     shadowing: EnumProperty(
@@ -181,23 +181,23 @@ class LeopolSceneSettings(bpy.types.PropertyGroup):
         name="N (pixels)", default=512, min=1, soft_max=8192, update=_on_detector,
         description="Detector pixels vertically, N (count)")
     pixel_pitch_um: FloatProperty(
-        name="Pixel pitch", default=6.5, min=0.01, soft_max=100.0, precision=2,
+        name="Pixel pitch (µm)", default=6.5, min=0.01, soft_max=100.0, precision=2,
         update=_on_detector, description="Detector pixel size d, micrometres (µm)")
     focal_length_mm: FloatProperty(
-        name="Focal length", default=50.0, min=0.01, soft_max=20000.0, precision=2,
+        name="Focal length (mm)", default=50.0, min=0.01, soft_max=20000.0, precision=2,
         update=_on_detector, description="Focal length f of the optics, millimetres (mm)")
     output_dir: StringProperty(
         name="Output folder", default="//leopol_out/", subtype='DIR_PATH',
         description="Folder for maps, reports and images ('//' = the .blend file's folder)")
     hemisphere_theta_i: StringProperty(
-        name="Incidence angles", default="15, 30, 45, 60",
+        name="Incidence angles (°)", default="15, 30, 45, 60",
         description="Sun incidence angles theta_i for the hemisphere maps, degrees, "
                     "comma-separated")
     contrast_theta_r_deg: FloatProperty(
-        name="Observer zenith", default=45.0, min=0.0, max=89.9, precision=1,
+        name="Observer zenith (°)", default=45.0, min=0.0, max=89.9, precision=1,
         description="Observer zenith angle theta_r of the contrast report, degrees (paper: 45)")
     contrast_phi_r_deg: FloatProperty(
-        name="Observer azimuth", default=180.0, min=0.0, max=360.0, precision=1,
+        name="Observer azimuth (°)", default=180.0, min=0.0, max=360.0, precision=1,
         description="Observer azimuth phi_r of the contrast report, degrees from the Sun's "
                     "azimuth plane (paper: 180, the forward specular plane)")
     contrast_reference: PointerProperty(

@@ -970,7 +970,7 @@ class LEOPOL_PT_orbit_attitude(_OrbitChild, bpy.types.Panel):
         if s.attitude_mode == 'INERTIAL':
             layout.prop(s, "attitude_quaternion", text="Quaternion")
         if s.attitude_mode == 'SUN_POINTING':
-            layout.prop(s, "wing_limit_deg", text="Wing travel (°)")
+            layout.prop(s, "wing_limit_deg", text="Wing limit (°)")
             layout.prop(s, "wing_normal_axis", text="Cell side")
         layout.prop(s, "nadir_axis", text="Nadir axis")
         layout.prop(s, "wing_axis", text="Wing axis")

@@ -243,14 +243,24 @@ def test_panels_split_into_sub_panels_with_short_labels(addon):
             return SimpleNamespace()
 
     bpy.ops.wm.read_homefile(use_empty=True)
-    for cls in (bpy.types.LEOPOL_PT_scene, panels.LEOPOL_PT_model, panels.LEOPOL_PT_detector,
-                bpy.types.LEOPOL_PT_render, bpy.types.LEOPOL_PT_render_options,
-                bpy.types.LEOPOL_PT_analyses):
+    sidebar = [cls for cls in bpy.types.Panel.__subclasses__()
+               if getattr(cls, "bl_category", "") == panels.CATEGORY
+               and cls.__module__.startswith(addon_env.MODULE)]
+    names = {cls.bl_idname for cls in sidebar}
+    assert {"LEOPOL_PT_scene", "LEOPOL_PT_model", "LEOPOL_PT_detector", "LEOPOL_PT_live_view",
+            "LEOPOL_PT_render", "LEOPOL_PT_render_options", "LEOPOL_PT_analyses",
+            "LEOPOL_PT_orbit", "LEOPOL_PT_orbit_site", "LEOPOL_PT_orbit_pass"} <= names
+    split = 0
+    for cls in sidebar:
         layout = Layout()
+        labels.clear()
         cls.draw(SimpleNamespace(layout=layout), bpy.context)
-        assert layout.use_property_split is True, cls.__name__
-    # split labels take ~40 % of the default 20-unit sidebar: about 13 characters fit
-    assert max(len(t) for t in labels if t) <= 14, sorted(labels, key=len)[-3:]
+        if layout.use_property_split is True:  # labels left of the fields
+            split += 1
+            # split labels get ~40 % of the default sidebar (~230 px): about 14 characters
+            assert max((len(t) for t in labels if t), default=0) <= 14, (
+                cls.__name__, sorted(labels, key=len)[-3:])
+    assert split >= 10
 
 
 def test_last_result_box_draws_links(scene, tmp_path):

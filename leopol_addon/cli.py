@@ -25,6 +25,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     ".optics.cli",
     ".orbit.cli",
     ".imaging.cli",
+    ".imaging.instrument.cli",
 )
 
 

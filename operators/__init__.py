@@ -19,6 +19,7 @@ from . import (
     lightcurve_ops,
     live_view,
     material_ops,
+    observation_ops,
     orbit_ops,
     orbit_props,
     panels,
@@ -27,7 +28,7 @@ from . import (
 )
 
 _MODULES = (properties, detector, material_ops, analysis_ops, face_ops, attitude_ops, panels,
-            live_view, render_ops, orbit_props, orbit_ops, lightcurve_ops, cli)
+            live_view, render_ops, orbit_props, orbit_ops, lightcurve_ops, observation_ops, cli)
 
 
 def register(missing_dependencies: list[str] | None = None) -> None:

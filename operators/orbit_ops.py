@@ -1036,6 +1036,16 @@ class LEOPOL_PT_orbit_light_curve(_OrbitChild, bpy.types.Panel):
         col.prop(s, "lc_samples", text="Samples")
         layout.prop(s, "lc_shadows", text="Shadows")
         layout.prop(s, "lc_write_exr", text="Frame EXRs")
+        ls = context.scene.leopol
+        layout.prop(ls, "earthshine", text="Earthshine")
+        if ls.earthshine != 'OFF':
+            layout.prop(ls, "earth_albedo", text="Earth albedo")
+        layout.prop(ls, "extinction", text="Extinction")
+        if ls.extinction:
+            row = layout.row(align=True)
+            row.prop(ls, "extinction_k", text="k (mag/airm.)")
+            if ls.extinction_k <= 0:
+                row.label(text="Auto")
         if hasattr(bpy.types, "LEOPOL_OT_render_light_curve"):
             layout.operator("leopol.render_light_curve", icon='RENDER_ANIMATION')
         common.draw_last_result(layout, "lightcurve")

@@ -26,8 +26,11 @@ def draw_material_settings(layout: bpy.types.UILayout, material: bpy.types.Mater
     sub = col.column(align=True)
     sub.prop(s, "n")
     sub.prop(s, "k")
+    col.prop(s, "model")
     col.prop(s, "sigma")
     col.prop(s, "diffuse_albedo")
+    if s.model == 'MAXWELL_BEARD':
+        col.prop(s, "volume_albedo")
     if not s.enabled:
         layout.label(text="Not modelled: default Al, sigma 0.2", icon='INFO')
 
@@ -93,7 +96,19 @@ class LEOPOL_PT_model(_SidebarPanel, bpy.types.Panel):
     def draw(self, context: bpy.types.Context) -> None:
         layout = split_layout(self.layout)
         s = context.scene.leopol
-        layout.prop(s, "wavelength_nm", text="λ (nm)")
+        layout.prop(s, "band", text="Band")
+        if s.band == 'MONO':
+            layout.prop(s, "wavelength_nm", text="λ (nm)")
+        else:
+            if s.band == 'FILE':
+                layout.prop(s, "band_file", text="Band file")
+            row = layout.row(align=True)
+            row.prop(s, "spectral_wavelengths", text="Samples")
+            if s.spectral_wavelengths == 0:
+                row.label(text="Auto")
+        layout.prop(s, "earthshine", text="Earthshine")
+        if s.earthshine != 'OFF':
+            layout.prop(s, "earth_albedo", text="Earth albedo")
         layout.prop(s, "shadowing", text="Shadowing")
         layout.prop(s, "use_diffuse", text="Diffuse")
 

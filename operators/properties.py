@@ -1,9 +1,11 @@
 """leopol's settings stored in the .blend file: ``material.leopol`` and ``scene.leopol``.
 
 Per material (:class:`LeopolMaterialSettings`): whether leopol models it, a preset from the
-material library, and the constants n, k (n + ik as tabulated, k >= 0), sigma (rms facet slope)
-and diffuse_albedo. A preset fills all four for the scene wavelength; afterwards the preset's
-n and k follow the scene wavelength, while sigma and diffuse_albedo stay as the user set them.
+material library, its scattering model (Priest–Meier, Maxwell–Beard, polarized diffuse base)
+and the constants n, k (n + ik as tabulated, k >= 0), sigma (rms facet slope), diffuse_albedo
+and volume_albedo (Maxwell–Beard ρv). A preset fills them all for the scene wavelength;
+afterwards the preset's n and k follow the scene wavelength, while the model, sigma and the
+albedos stay as the user set them.
 Typing n or k by hand switches the preset to CUSTOM (then n and k are used as typed).
 
 A material whose ``enabled`` is off (or an empty slot) is modelled with :data:`DEFAULT_PRESET`
@@ -26,7 +28,9 @@ from bpy.props import (
 )
 
 from ..leopol_addon.errors import LeopolError
+from ..leopol_addon.imaging.options import option_default
 from ..leopol_addon.optics.materials import get_material, list_materials
+from ..leopol_addon.optics.spec import VOLUME_ALBEDO_MAX
 from . import common
 
 #: The optics given to materials without leopol settings: generic aluminium, sigma 0.2.
@@ -44,13 +48,29 @@ def _preset_items() -> list[tuple[str, str, str, int]]:
     items = []  # the library's entries, then CUSTOM
     for key in list_materials():
         mat = get_material(key)
-        items.append((key, key, f"{mat.label} (sigma {mat.sigma:g}, diffuse albedo "
-                                f"{mat.diffuse_albedo:g}; data: {mat.source})", _enum_number(key)))
-    items.append((CUSTOM, "Custom", "n, k, sigma and diffuse albedo as typed", 0))
+        items.append((key, key, f"{mat.label} (model {mat.model}, sigma {mat.sigma:g}, "
+                                f"diffuse albedo {mat.diffuse_albedo:g}"
+                                + (f", volume albedo {mat.volume_albedo:g}"
+                                   if mat.volume_albedo else "")
+                                + f"; data: {mat.source})", _enum_number(key)))
+    items.append((CUSTOM, "Custom", "n, k, sigma and the albedos as typed", 0))
     return items
 
 
 PRESET_ITEMS = _preset_items()
+#: The scattering models (optics.spec.MODELS) as enum items: identifier = the model in capitals.
+MODEL_ITEMS = [
+    ('PRIEST_MEIER', "Priest-Meier", "The paper's microfacet pBRDF; its diffuse term is "
+     "Lambertian and depolarizing, rho_d/pi (can exceed energy at grazing incidence for a "
+     "large rho_d)", 0),
+    ('MAXWELL_BEARD', "Maxwell-Beard", "Specular microfacet term + Beard-Maxwell's "
+     "depolarizing volumetric term 2 rho_v/(cos theta_i + cos theta_r) and Lambertian rho_d, "
+     "through the binder's Fresnel transmittance (Maxwell et al. 1973, DIRSIG form; coated "
+     "and painted surfaces)", 1),
+    ('PPLASTIC', "Polarized diffuse base", "Specular microfacet term + a diffuse base seen "
+     "through the binder's Fresnel transmission in and out, polarized by the exit refraction "
+     "(Mitsuba 3 pplastic, after Baek et al. 2018; glass over a diffuse base)", 2),
+]
 LIBRARY_PRESET_ITEMS = PRESET_ITEMS[:-1]  # without CUSTOM
 _filling = False  # True while code (not the user) writes n/k: keeps the preset as it is
 
@@ -68,6 +88,8 @@ def fill_from_preset(settings: "LeopolMaterialSettings", wavelength_nm: float,
         settings.n, settings.k = n, k
         if not nk_only:
             settings.sigma, settings.diffuse_albedo = mat.sigma, mat.diffuse_albedo
+            settings.model = mat.model.upper()
+            settings.volume_albedo = mat.volume_albedo
     finally:
         _filling = False
 
@@ -125,9 +147,24 @@ class LeopolMaterialSettings(bpy.types.PropertyGroup):
         description="RMS facet slope per axis (dimensionless; Beckmann roughness = sqrt(2) "
                     "sigma); 0.005 is the floor set by the Sun's 0.27 deg radius")
     diffuse_albedo: FloatProperty(
-        name="Diffuse albedo", default=0.0, min=0.0, max=1.0, precision=3,
-        description="Lambertian depolarizing albedo rho_d in [0, 1] (dimensionless); used "
-                    "when the scene's diffuse term is on")
+        name="Diffuse albedo", default=0.0, min=0.0, max=1.0, precision=4,
+        description="Albedo rho_d in [0, 1] (dimensionless) of the depolarizing diffuse "
+                    "term (Priest-Meier: Lambertian; Maxwell-Beard: its Lambertian rho_D; "
+                    "polarized diffuse base: the base's albedo); used when the scene's "
+                    "diffuse term is on")
+    model: EnumProperty(
+        name="Model", items=MODEL_ITEMS, default='PRIEST_MEIER',
+        description="Scattering model of this material (outside paper mode; with shadowing "
+                    "off and the diffuse term off every model is pure Priest-Meier)")
+    volume_albedo: FloatProperty(
+        name="Volume albedo", default=0.0, min=0.0, max=VOLUME_ALBEDO_MAX, precision=4,
+        description="Maxwell-Beard volumetric albedo rho_v in [0, 1/(4 pi)] (dimensionless); "
+                    "rho_d + 4 pi rho_v must be <= 1 (energy); only the Maxwell-Beard model "
+                    "uses it")
+
+    def model_name(self) -> str:
+        """The core's model name (optics.spec.MODELS) of the ``model`` enum."""
+        return self.model.lower()
 
 
 def _poll_light(_self: object, obj: bpy.types.Object) -> bool:
@@ -153,16 +190,62 @@ class LeopolSceneSettings(bpy.types.PropertyGroup):
         name="Wavelength (nm)", default=550.0, min=100.0, max=20000.0, precision=1,
         update=_on_wavelength,
         description="Vacuum wavelength of the simulation, nm; presets take n and k at it")
+    band: EnumProperty(
+        name="Band", default='MONO', items=[
+            ('MONO', "Wavelength", "One wavelength (the Wavelength field): the materials' n, k "
+                                   "there"),
+            ('V', "V (Johnson-Cousins)", "Bessell (1990) V, 470-700 nm, with the E-490 solar "
+                                         "spectrum; magnitudes in the Vega system"),
+            ('B', "B (Johnson-Cousins)", "Bessell (1990) B, 360-560 nm"),
+            ('R', "R (Cousins)", "Bessell (1990) R, 550-900 nm"),
+            ('I', "I (Cousins)", "Bessell (1990) I, 700-920 nm"),
+            ('CLEAR', "Clear (CMOS model)", "Generic CMOS clear band 400-1000 nm (a modelled "
+                                           "silicon QE); AB magnitudes"),
+            ('FILE', "Band file", "A band CSV (wavelength_nm,filter[,qe]) named in Band file"),
+        ],
+        description="Spectral band of the render and light curve: Stokes integrated over "
+                    "filter x detector QE x the solar spectrum, with the materials' n, k(λ)")
+    band_file: StringProperty(
+        name="Band file", default="", subtype='FILE_PATH',
+        description="Band CSV: '# name: ...' header, columns wavelength_nm (nm), filter and "
+                    "optional qe (fractions in [0, 1])")
+    spectral_wavelengths: IntProperty(
+        name="Wavelengths", default=0, min=0, max=64,
+        description="Wavelengths the band is evaluated at (count); 0: automatic, the fewest "
+                    "that keep the band-averaged Fresnel terms within 1e-3")
+    earthshine: EnumProperty(
+        name="Earthshine", default='OFF', items=[
+            ('OFF', "Off", "The Sun only"),
+            ('AUTO', "Auto", "The sunlit Earth as a second light, skipped in epochs where its "
+                             "share of S0 is below 1e-3"),
+            ('ON', "On", "The sunlit Earth as a second light in every epoch"),
+        ],
+        description="Earthshine from a spherical Lambertian Earth lit by the Sun (terminator "
+                    "included), through the full pBRDF: light curves (each epoch) and renders "
+                    "(the Orbit settings' satellite position at the frame's epoch; Sun and "
+                    "Earthshine EXR layers)")
+    earth_albedo: FloatProperty(
+        name="Earth albedo", default=0.3, min=0.0, max=1.0, precision=3,
+        description="Lambertian albedo of the Earth (dimensionless, in [0, 1])")
+    extinction: BoolProperty(
+        name="Extinction", default=True,
+        description="Light curve: also report magnitudes through the atmosphere (Kasten-Young "
+                    "air mass x the extinction coefficient), beside the exo-atmospheric ones")
+    extinction_k: FloatProperty(
+        name="Extinction coefficient", default=0.0, min=0.0, soft_max=1.0, precision=3,
+        description="Atmospheric extinction, magnitudes per air mass; 0: the band's cited "
+                    "default (La Palma means: B 0.22, V 0.12, R 0.08, I 0.04)")
     shadowing: EnumProperty(
-        name="Shadowing", default='NONE', items=[
+        name="Shadowing", default=option_default("pbrdf").shadowing.upper(), items=[
             ('NONE', "None (paper)", "Pure Priest-Meier: no shadowing-masking"),
             ('SMITH', "Smith", "Smith shadowing-masking for the Beckmann facet distribution"),
         ],
         description="Facet shadowing-masking model (dimensionless factor on the pBRDF)")
     use_diffuse: BoolProperty(
-        name="Diffuse term", default=False,
-        description="Add each material's Lambertian depolarizing term diffuse_albedo/pi "
-                    "(sr^-1) to the pBRDF; off is the paper's model")
+        name="Diffuse term", default=bool(option_default("pbrdf").diffuse),
+        description="Add each material's diffuse/sub-surface term (its model's: Lambertian, "
+                    "Maxwell-Beard volume, polarized diffuse base; sr^-1) to the pBRDF. With "
+                    "shadowing None and this off: the paper's pure Priest-Meier model")
     sun: PointerProperty(
         name="Sun", type=bpy.types.Object, poll=_poll_light,
         description="Light object for the Sun: a SUN light (distant, direction along its -Z "
@@ -204,6 +287,18 @@ class LeopolSceneSettings(bpy.types.PropertyGroup):
         name="Reference", type=bpy.types.Material,
         description="Material the contrast report compares the others with; empty: the first "
                     "leopol material of the scene")
+
+    def band_choice(self):  # -> str | None
+        """The core's band: None (one wavelength), a built-in name or a band CSV path."""
+        if self.band == 'MONO':
+            return None
+        if self.band == 'FILE':
+            from ..leopol_addon.errors import LeopolError
+
+            if not self.band_file:
+                raise LeopolError("band FILE: set the band file (a CSV)")
+            return bpy.path.abspath(self.band_file)
+        return "clear" if self.band == 'CLEAR' else self.band
 
     def options(self):  # -> PBRDFOptions
         """The core's model options for these settings."""

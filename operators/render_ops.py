@@ -225,7 +225,6 @@ def _stem(text: str) -> str:
 
 
 # --------------------------------------------------------------------------- Blender's EXR reader
-_reads_leopol_channels: bool | None = None
 
 
 def image_passes(image: bpy.types.Image) -> dict[str, list[str]]:
@@ -259,28 +258,41 @@ def blender_channel_name(name: str) -> str:
     return f"leopol.{layer}.V" if chan == "V" else f"{layer}.{chan}.V"
 
 
-def blender_reads_leopol_channels() -> bool:
-    """Whether this Blender's EXR reader shows leopol's ``Stokes.S0`` channels (probed once
-    per session on a 2×2 file in a temporary folder; nothing stays in ``bpy.data``)."""
-    global _reads_leopol_channels
-    if _reads_leopol_channels is None:
+#: {companion?: (passes, image type)} as this Blender reads leopol's channel names, probed
+#: once per session on a 2×2 file (:func:`scheme_passes`).
+_passes_seen: dict[bool, tuple[dict[str, list[str]], str]] = {}
+
+
+def scheme_passes(companion: bool) -> tuple[dict[str, list[str]], str]:
+    """({layer: passes}, image type) that this Blender shows for a file with leopol's
+    channels (:data:`~..leopol_addon.io.exr.CHANNELS`), named as the main EXR or (``companion``)
+    as the companion: probed once per session on a 2×2 file with exactly those names in a
+    temporary folder (nothing stays in ``bpy.data``). A render's own file has the same names,
+    so it need not be read at render time (Blender reads it when it is first shown)."""
+    if companion not in _passes_seen:
+        from ..leopol_addon.io.exr import CHANNELS
         from ..leopol_addon.io.exr_numpy import write_exr
 
         folder = tempfile.mkdtemp(prefix="leopol_exr_probe_")
         try:
             px = np.ones((2, 2), np.float32)
-            path = write_exr(os.path.join(folder, "probe.exr"),
-                             {"Stokes.S0": px, "Stokes.S1": px, "DOP.V": px})
+            names = [blender_channel_name(c) if companion else c for c in CHANNELS]
+            path = write_exr(os.path.join(folder, "probe.exr"), {n: px for n in names})
             image = bpy.data.images.load(str(path))
             try:
-                found = image_passes(image)
+                _passes_seen[companion] = (image_passes(image), image.type)
             finally:
                 bpy.data.images.remove(image)
-            _reads_leopol_channels = ("Stokes" in found.get("", [])
-                                      or "S0" in found.get("Stokes", []))
         finally:
             shutil.rmtree(folder, ignore_errors=True)
-    return _reads_leopol_channels
+    return _passes_seen[companion]
+
+
+def blender_reads_leopol_channels() -> bool:
+    """Whether this Blender's EXR reader shows leopol's ``Stokes.S0`` channels (the probe of
+    :func:`scheme_passes`)."""
+    found = scheme_passes(False)[0]
+    return "Stokes" in found.get("", []) or "S0" in found.get("Stokes", [])
 
 
 def _previous_image(stem: str, requested: str, folder: Path) -> bpy.types.Image | None:
@@ -300,28 +312,59 @@ def _previous_image(stem: str, requested: str, folder: Path) -> bpy.types.Image 
     return None
 
 
-def load_multilayer(path: Path, reuse: bpy.types.Image | None = None
-                    ) -> tuple[bpy.types.Image, dict[str, list[str]]]:
+def load_multilayer(path: Path, reuse: bpy.types.Image | None = None,
+                    scheme: bool | None = None
+                    ) -> tuple[bpy.types.Image, dict[str, list[str]], str]:
     """Load (or reload) an EXR as a Blender image — into ``reuse`` if given (an earlier
-    render's datablock); ({layer: passes}) as Blender reads it."""
+    render's datablock); ({layer: passes}) as Blender reads it, and the image type.
+    ``scheme`` (the operator's: companion file or not): the passes and type are those of the
+    session's probe of that naming scheme (:func:`scheme_passes`), the file itself is not read."""
     if reuse is not None:
         reuse.filepath = str(path)
         reuse.reload()
         image = reuse
     else:
         (image,) = common.load_images([path])
-    passes = image_passes(image)  # also makes Blender read the file (type becomes known)
-    return image, passes
+    # The compositor probe makes Blender read the file (~40 ms at 512², ~0.5 s the first time
+    # in Blender 3.4); the passes of leopol's files depend only on their channel names.
+    if scheme is None:
+        return image, image_passes(image), image.type
+    passes, kind = scheme_passes(scheme)
+    return image, passes, kind
 
 
 # --------------------------------------------------------------------------- the job
-def _check_writers() -> None:
-    """matplotlib (previews) must import before a render is started (EXR files are written
-    with OpenEXR where it can write, else with leopol's numpy writer)."""
+#: Cap quadrature of a render's earthshine (n_theta, n_phi; no automatic refinement in renders).
+RENDER_EARTH_NODES = (24, 48)
+
+
+def earthshine_cap(scene: bpy.types.Scene, light):  # -> EarthCap
+    """The Earth's cap for a render: the orbit settings' satellite position at the frame's
+    epoch of the keyframed pass (else the Orbit time), in the placement's world frame; the
+    Sun direction of the scene's Sun light (a distant Sun is needed). LeopolError if the orbit
+    settings are incomplete."""
+    from ..leopol_addon.orbit.earthshine import earth_cap
+    from ..leopol_addon.orbit.placement import scene_placement
+    from . import orbit_ops
+
+    if not light.is_distant:
+        raise LeopolError("earthshine needs a SUN light (a distant Sun), not a lamp")
+    s = orbit_ops.settings(scene)
     try:
-        import matplotlib  # noqa: F401
-    except ImportError as err:
-        raise LeopolError(f"the PNG previews need matplotlib: {err}") from None
+        inputs = orbit_ops.gather(scene, need_sun=False, need_camera=False)
+    except LeopolError as err:
+        raise LeopolError(f"earthshine in a render needs the Orbit settings (TLE, site, "
+                          f"satellite): {err}") from None
+    when = orbit_ops.frame_epoch(scene) or s.time_utc
+    t = orbit_ops.parse_time(when, "time")
+    b2w = orbit_ops.blender_body_to_world(inputs) if inputs.mode == "blender" else None
+    geo = orbit_ops.geometry(inputs, [t], b2w)
+    pl = scene_placement(geo, inputs.c, s.world_frame.lower())
+    r = np.asarray(geo.r_sat_teme[0], dtype=float)
+    nadir = pl.teme_to_world[0] @ (-r / np.linalg.norm(r))
+    return earth_cap(nadir, float(np.linalg.norm(r)), light.direction_to_light,
+                     scene.leopol.earth_albedo, n_theta=RENDER_EARTH_NODES[0],
+                     n_phi=RENDER_EARTH_NODES[1])
 
 
 def _options(op: bpy.types.Operator | None, scene: bpy.types.Scene, overrides: dict) -> dict:
@@ -404,7 +447,6 @@ def render_job(context: bpy.types.Context, options: dict, output_dir: str = "",
     if options.get("frame_in_name"):
         stem = _stem(f"{stem}_{scene.frame_current:04d}")
     out_dir = _planned_output_dir(scene, output_dir)
-    _check_writers()
     companion = not blender_reads_leopol_channels()
     objects = scene_adapter.scene_mesh_objects(scene, context.view_layer)
     if not objects:
@@ -414,7 +456,9 @@ def render_job(context: bpy.types.Context, options: dict, output_dir: str = "",
         fidelity=options["fidelity"].lower(),
         fidelity_tolerance_deg=float(options["fidelity_tolerance_deg"]),
         shadows=bool(options["shadows"]), pbrdf=settings.options(),
-        backend=options["backend"].lower(), smooth_shading=bool(options["smooth_shading"]))
+        backend=options["backend"].lower(), smooth_shading=bool(options["smooth_shading"]),
+        band=settings.band_choice(), wavelengths=settings.spectral_wavelengths or None,
+        earthshine="on" if settings.earthshine == 'ON' else "auto")
     depsgraph = context.evaluated_depsgraph_get()
     t_a = time.perf_counter()
     adapted = scene_adapter.adapt_objects(depsgraph, objects, settings.wavelength_nm,
@@ -440,8 +484,20 @@ def render_job(context: bpy.types.Context, options: dict, output_dir: str = "",
                        "centre: S in sr^-1 per unit irradiance there"),
         "defaulted_material_slots": list(adapted.defaulted),
     }
+    spectral = None
+    if opts.band is not None:
+        from .lightcurve_ops import spectral_materials
+
+        spectral = spectral_materials(scene, list(adapted.material_names))
+    cap = None
+    if settings.earthshine != 'OFF':
+        cap = earthshine_cap(scene, light)
+        yield common.Total(RENDER_STEPS + 1)
+        yield (f"earthshine: Earth's cap at {cap.distance_km:.0f} km from its centre, "
+               f"{int(cap.lit.sum())} lit nodes")
     image = yield common.Background(render_stokes, geometry, camera, light, opts,
-                                    metadata=metadata)
+                                    metadata=metadata, spectral_materials=spectral,
+                                    earthshine=cap)
     stats = image.stats
     yield (f"rendered {camera.width}x{camera.height}: {stats.rays_total} rays, "
          f"fidelity {stats.fidelity}")
@@ -460,7 +516,8 @@ def render_job(context: bpy.types.Context, options: dict, output_dir: str = "",
     files = written.files
     t_l = time.perf_counter()
     shown = written.companion if companion else written.exr
-    blender_image, passes = load_multilayer(shown, _previous_image(written.stem, stem, out_dir))
+    blender_image, passes, image_type = load_multilayer(
+        shown, _previous_image(written.stem, stem, out_dir), scheme=companion)
     for key in [k for k in blender_image.keys() if k.startswith("leopol.")]:
         del blender_image[key]  # a reused datablock: no key of the previous record stays
     for key, text in written.metadata.blender.items():  # the record, as the EXR header has it
@@ -479,7 +536,7 @@ def render_job(context: bpy.types.Context, options: dict, output_dir: str = "",
         "render_seconds": stats.total_seconds,
         "total_seconds": time.perf_counter() - t_start,
         "files": [str(f) for f in files], "image": blender_image.name,
-        "image_type": blender_image.type, "image_passes": passes,
+        "image_type": image_type, "image_passes": passes,
         "companion_exr": str(written.companion) if companion else None,
         "exr_writer": written.exr_writer, "stem": written.stem, "requested_stem": stem,
         "output_dir": str(out_dir),
@@ -742,6 +799,10 @@ def add_render_arguments(p) -> None:  # argparse.ArgumentParser
                    help="replace an earlier render's files of the same stem (default: the "
                         "next free name <stem>_0001, ...)")
 
+    from .lightcurve_ops import add_light_arguments
+
+    add_light_arguments(p)
+
 
 def attitude_names(scene: bpy.types.Scene, requested: list[str] | None) -> list[str | None]:
     """Attitude names from ``--attitude`` values ('all' = every one, sorted); [None] if none."""
@@ -781,9 +842,11 @@ def check_cli_arguments(args) -> None:
 def run_cli(args) -> int:
     """Open the file, then per attitude: set it and run the operator into its folder."""
     from . import cli
+    from .lightcurve_ops import apply_light_arguments
 
     check_cli_arguments(args)
     scene = cli.open_blend(args.blend)
+    apply_light_arguments(scene, args)
     names = attitude_names(scene, args.attitude)
     kwargs: dict[str, object] = {}
     for arg, prop in (("spp", "samples"), ("adaptive", "adaptive"), ("tolerance",

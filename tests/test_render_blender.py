@@ -196,8 +196,12 @@ def test_render_writes_exr_previews_and_loads_multilayer(box_scene, tmp_path):
     assert len(new) == 1
     image = new[0]
     assert Path(bpy.path.abspath(image.filepath)) == tmp_path / "render.exr"
-    assert image.type == 'MULTILAYER'
+    # The render does not read its file back (its passes are known from the session's
+    # probe of the same channel names); asked for its passes, Blender reads a multilayer image.
+    summary = json.loads(image[ops().SUMMARY_KEY])
     passes = ops().image_passes(image)
+    assert image.type == 'MULTILAYER' and summary["image_type"] == 'MULTILAYER'
+    assert passes == summary["image_passes"]
     shown = {p for layer in passes.values() for p in layer}
     assert {"Stokes", "DOP", "AoP", "DoCP", "Mask", "MaterialIndex", "FaceIndex",
             "Polarizer"} <= shown
@@ -598,8 +602,8 @@ def test_companion_exr_for_blenders_that_skip_two_part_names(box_scene, tmp_path
     names = {c: ops().blender_channel_name(c) for c in CHANNELS}
     assert names["Stokes.S0"] == "Stokes.S0.V" and names["DOP.V"] == "leopol.DOP.V"
     path, _ = write_stokes_exr_any(image, tmp_path / "c.exr", channel_names=names)
-    loaded, passes = ops().load_multilayer(path)
-    assert loaded.type == 'MULTILAYER'
+    loaded, passes, kind = ops().load_multilayer(path)
+    assert loaded.type == 'MULTILAYER' and kind == 'MULTILAYER'
     assert passes["Stokes"] == ["S0", "S1", "S2", "S3"]
     assert passes["Polarizer"] == ["I0", "I135", "I45", "I90"]
     assert "DOP" in passes["leopol"] and "FaceIndex" in passes["leopol"]

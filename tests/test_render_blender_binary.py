@@ -21,6 +21,7 @@ from leopol_addon.imaging.lights import DirectionalLight
 from leopol_addon.imaging.render import RenderOptions, render_stokes
 from leopol_addon.imaging.scene import SceneGeometry
 from leopol_addon.io.exr import CHANNELS, read_stokes_exr, stokes_channels
+from leopol_addon.optics.pbrdf import PBRDFOptions
 from leopol_addon.optics.spec import SurfaceOptics
 
 pytestmark = pytest.mark.blender
@@ -41,6 +42,7 @@ g = adapter.adapt_objects(bpy.context.evaluated_depsgraph_get(), objs,
 np.savez(OUT + "/../geometry.npz", vertices=g.vertices, triangles=g.triangles,
          material_index=g.material_index, face_index=g.face_index)
 image, summary = ops.latest_summary()
+ops.image_passes(image)  # Blender reads the file (the render itself does not read it back)
 json.dump({"result": sorted(result), "numpy": np.__version__, "summary": summary,
            "image_type": image.type}, open(OUT + "/../dump.json", "w"))
 """
@@ -83,8 +85,8 @@ def test_batch_render_from_legacy_zip(blender, user_scripts, tmp_path):
         np.testing.assert_array_equal(companion["Stokes.S0.V"], channels["Stokes.S0"])
     # the core, here, on the geometry Blender 3.4 read, with the camera and Sun of the header
     geo = np.load(tmp_path / "geometry.npz")
-    mats = tuple(SurfaceOptics(m["name"], m["n"], m["k"], m["sigma"], m["diffuse_albedo"])
-                 for m in md["materials"])
+    mats = tuple(SurfaceOptics(m["name"], m["n"], m["k"], m["sigma"], m["diffuse_albedo"],
+                               m["model"], m["volume_albedo"]) for m in md["materials"])
     scene = SceneGeometry(geo["vertices"], geo["triangles"], geo["material_index"], mats,
                           face_index=geo["face_index"])
     cam = md["camera"]
@@ -96,9 +98,11 @@ def test_batch_render_from_legacy_zip(blender, user_scripts, tmp_path):
                     shift_x=cam["shift"][0], shift_y=cam["shift"][1])
     light = DirectionalLight(md["light"]["direction_to_light"], md["light"]["irradiance"])
     r = md["render"]
+    model = json.loads(header["leopol.model"])["model"]  # the header's model options
     ref = render_stokes(scene, camera, light, RenderOptions(
         samples=r["samples_per_pixel_side"], adaptive=r["adaptive"], fidelity=r["fidelity"],
-        shadows=r["shadows"], backend="numpy"))
+        shadows=r["shadows"], backend="numpy",
+        pbrdf=PBRDFOptions(model["shadowing"], model["diffuse"])))
     want = stokes_channels(ref)
     same = (channels["FaceIndex.V"] == want["FaceIndex.V"]) & (channels["Mask.V"]
                                                                 == want["Mask.V"])

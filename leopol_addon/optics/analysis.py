@@ -20,7 +20,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import LeopolError
-from .pbrdf import PAPER_MODE, PBRDFOptions, macro_bases, pbrdf_angles, pbrdf_stokes_unpolarized
+from .models import surface_angles, surface_stokes_unpolarized
+from .pbrdf import PAPER_MODE, PBRDFOptions, macro_bases
 from .spec import SurfaceOptics
 from .stokes import aop_deg, dolp
 
@@ -153,9 +154,9 @@ def evaluate_geometry(
     pi_ = float(check_azimuth("phi_i", phi_i_deg))
     pr = float(check_azimuth("phi_r", phi_r_deg))
     # Evaluated as a batch of one (the core's array path), then unpacked.
-    m = pbrdf_angles(
-        np.radians([ti]), np.radians([pi_]), np.radians([tr]), np.radians([pr]),
-        optics.n, optics.k, optics.sigma, diffuse_albedo=optics.diffuse_albedo, options=options)
+    m = surface_angles(
+        np.radians([ti]), np.radians([pi_]), np.radians([tr]), np.radians([pr]), optics,
+        options=options)
     m = np.asarray(m, dtype=float).reshape(4, 4)
     dop, aop = dop_aop_from_stokes(m[:, 0])
     beta, alpha = local_angles_deg(ti, pi_, tr, pr)
@@ -231,10 +232,8 @@ def hemisphere_map(
     tt, pp = np.meshgrid(theta, phi, indexing="ij")
     ks, kv, _, out_basis = macro_bases(
         math.radians(ti), math.radians(pi_), np.radians(tt), np.radians(pp))
-    stokes = pbrdf_stokes_unpolarized(
-        ks, kv, _Z, optics.n, optics.k, optics.sigma, diffuse_albedo=optics.diffuse_albedo,
-        options=options, out_basis=out_basis,
-    )
+    stokes = surface_stokes_unpolarized(ks, kv, _Z, optics, options=options,
+                                        out_basis=out_basis)
     stokes = np.asarray(stokes, dtype=float)
     dop, aop = dop_aop_from_stokes(stokes)
     return HemisphereMap(
@@ -340,9 +339,7 @@ def material_contrast(
     brdf: dict[str, NDArray[np.float64]] = {}
     dop: dict[str, NDArray[np.float64]] = {}
     for o in optics_list:  # loop over materials only; each is one vectorised call over θi
-        s = np.asarray(pbrdf_stokes_unpolarized(
-            ks, kv, _Z, o.n, o.k, o.sigma, diffuse_albedo=o.diffuse_albedo, options=options),
-            dtype=float)
+        s = np.asarray(surface_stokes_unpolarized(ks, kv, _Z, o, options=options), dtype=float)
         brdf[o.name] = s[..., 0].copy()
         dop[o.name] = dop_aop_from_stokes(s)[0]
 
@@ -368,3 +365,46 @@ def material_contrast(
         brdf=brdf, dop=dop, c_b=c_b, c_p=c_p, delta_pct=delta, masked=masked,
         brdf_floor=max(floors.values(), default=BRDF_FLOOR), brdf_floors=floors,
     )
+
+
+# --------------------------------------------------------------------------- energy
+def directional_hemispherical_reflectance(
+    optics: SurfaceOptics,
+    theta_i_deg: ArrayLike,
+    *,
+    options: PBRDFOptions = PAPER_MODE,
+    n_theta: int = 256,
+    n_phi: int = 256,
+) -> NDArray[np.float64]:
+    """``ρ(θi) = ∫ f00 cos θr dω_r`` over the viewing hemisphere (unpolarized light; the
+    white-furnace test: <= 1 for an energy-keeping model), for each θi (degrees, Sun at φi = 0).
+
+    Quadrature over the half vector h (the facet normal mirroring k_s into k_v):
+    ``k_v = 2 (k_s·h) h − k_s``, ``dω_r = 4 (k_s·h) dω_h``, so the narrow specular lobe, a
+    Gaussian in tan θh of width ~σ whatever θi, is resolved at grazing incidence too (a grid in
+    θr is not: there the lobe is squeezed against the horizon). θh: Gauss–Legendre (n_theta
+    nodes) in s ∈ (0, 1) with ``tan θh = √2σ·s/(1 − s)``; φh: rectangle rule (n_phi, periodic).
+    Directions k_v below the horizon contribute 0 (the model masks them)."""
+    ti = np.atleast_1d(check_zenith("theta_i", theta_i_deg)).astype(float)
+    if int(n_theta) < 8 or int(n_phi) < 8:
+        raise LeopolError("n_theta and n_phi must be >= 8")
+    a = math.sqrt(2.0) * max(float(optics.sigma), 1e-3)
+    x, w = np.polynomial.legendre.leggauss(int(n_theta))
+    u, wu = 0.5 * (x + 1.0), 0.5 * w
+    th = np.arctan2(a * u, 1.0 - u)
+    dth = wu * a / ((1.0 - u) ** 2 + (a * u) ** 2)
+    ph = np.linspace(0.0, 2 * np.pi, int(n_phi), endpoint=False)
+    tt, pp = np.meshgrid(th, ph, indexing="ij")
+    h = np.stack([np.sin(tt) * np.cos(pp), np.sin(tt) * np.sin(pp), np.cos(tt)], axis=-1)
+    d_omega_h = (np.sin(th) * dth)[:, None] * (2 * np.pi / int(n_phi))
+    out = np.empty(ti.shape)
+    for j, t in enumerate(ti):
+        ks = direction_deg(t, 0.0)
+        kh = h @ ks
+        ok = kh > 0
+        kv = 2.0 * kh[..., None] * h - ks
+        kv[~ok] = _Z
+        s0 = surface_stokes_unpolarized(ks, kv, _Z, optics, options=options)[..., 0]
+        out[j] = float(np.sum(np.where(ok & (kv[..., 2] > 0), s0 * kv[..., 2] * 4.0 * kh, 0.0)
+                              * d_omega_h))
+    return out

@@ -189,11 +189,19 @@ def plot_contrasts(
     ax_p.set_title(f"(b) C_P = |P_{ref} − P_i| / P_i", fontsize=10)
     ax_d.set_title("(c) Δ = (C_P − C_B) × 100 %", fontsize=10)
     ax_d.axhline(0.0, color="black", lw=0.6)
-    # symmetric-log axes: every curve visible whatever its range (linear within ±linthresh)
-    for ax, name, lin in ((ax_b, "C_B", CONTRAST_LINTHRESH), (ax_p, "C_P", CONTRAST_LINTHRESH),
-                          (ax_d, "Δ (%)", 100.0 * CONTRAST_LINTHRESH)):
-        ax.set_yscale("symlog", linthresh=lin)
-        ax.set_ylabel(f"{name} (symlog, linear within ±{lin:g})")
+    # a symmetric-log axis where the curves span more than a decade beyond ±linthresh (every
+    # curve visible whatever its range), else linear; the label says which
+    for ax, name, lin, values in (
+            (ax_b, "C_B", CONTRAST_LINTHRESH, result.c_b),
+            (ax_p, "C_P", CONTRAST_LINTHRESH, result.c_p),
+            (ax_d, "Δ (%)", 100.0 * CONTRAST_LINTHRESH, result.delta_pct)):
+        finite = [np.abs(v[np.isfinite(v)]) for v in values.values()]
+        peak = max((float(f.max()) for f in finite if f.size), default=0.0)
+        if peak > 10.0 * lin:
+            ax.set_yscale("symlog", linthresh=lin)
+            ax.set_ylabel(f"{name} (symlog, linear within ±{lin:g})")
+        else:
+            ax.set_ylabel(f"{name} (linear)")
     for ax in (ax_b, ax_p, ax_d):
         ax.set_xlabel("incident zenith angle θi (deg)")
         ax.grid(True, alpha=0.3)

@@ -12,6 +12,7 @@ from __future__ import annotations
 from . import (
     analysis_ops,
     attitude_ops,
+    campaign_ops,
     cli,
     common,
     detector,
@@ -28,7 +29,8 @@ from . import (
 )
 
 _MODULES = (properties, detector, material_ops, analysis_ops, face_ops, attitude_ops, panels,
-            live_view, render_ops, orbit_props, orbit_ops, lightcurve_ops, observation_ops, cli)
+            live_view, render_ops, orbit_props, orbit_ops, lightcurve_ops, observation_ops,
+            campaign_ops, cli)
 
 
 def register(missing_dependencies: list[str] | None = None) -> None:

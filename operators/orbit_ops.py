@@ -51,6 +51,7 @@ bpy.ops.leopol.place_from_orbit()"``.
 
 from __future__ import annotations
 
+import contextlib
 import datetime as _dt
 import math
 from dataclasses import dataclass
@@ -333,8 +334,24 @@ def geometry(inputs: Inputs, times: object, body_to_world: NDArray | None = None
     s = settings(inputs.scene)
     spec = attitude_spec(inputs.scene, inputs.c, body_to_world)
     age = s.max_epoch_age_days if s.max_epoch_age_days > 0 else None
-    return pass_geometry(inputs.tle, inputs.site, times, dut1_s=s.dut1_s, attitude=spec,
-                         max_epoch_age_days=age)
+    with _age_setting_named():
+        return pass_geometry(inputs.tle, inputs.site, times, dut1_s=s.dut1_s, attitude=spec,
+                             max_epoch_age_days=age)
+
+
+@contextlib.contextmanager
+def _age_setting_named():
+    """The core's TLE-age refusal names its keyword; in Blender, name the panel setting."""
+    try:
+        yield
+    except LeopolError as err:
+        text = str(err)
+        if "max_epoch_age_days" not in text:
+            raise
+        raise LeopolError(text.replace(
+            "raise max_epoch_age_days",
+            "raise leopol > Orbit > Max age (d) (scene.leopol.orbit.max_epoch_age_days; "
+            "0 = no limit)")) from None
 
 
 def blender_body_to_world(inputs: Inputs, frames: list[int] | None = None) -> NDArray:
@@ -594,8 +611,9 @@ def pass_geometry_for_frames(inputs: Inputs, times: NDArray, visible_only: bool,
 
         s = settings(inputs.scene)
         age = s.max_epoch_age_days if s.max_epoch_age_days > 0 else None
-        probe = pass_geometry(inputs.tle, inputs.site, times, dut1_s=s.dut1_s,
-                              attitude="nadir", max_epoch_age_days=age)
+        with _age_setting_named():
+            probe = pass_geometry(inputs.tle, inputs.site, times, dut1_s=s.dut1_s,
+                                  attitude="nadir", max_epoch_age_days=age)
         keep = probe.visible if visible_only else np.ones(len(times), bool)
         _require_epochs(keep, visible_only)
         frames = frame_start + np.arange(int(keep.sum()))
@@ -917,7 +935,10 @@ class LEOPOL_PT_orbit(bpy.types.Panel):
         row = layout.row(align=True)
         row.prop(s, "satellite_name", text="Satellite")
         row.operator("leopol.orbit_pick_satellite", text="", icon='VIEWZOOM')
-        layout.prop(s, "max_epoch_age_days", text="Max age (d)")
+        row = layout.row(align=True)
+        row.prop(s, "max_epoch_age_days", text="Max age (d)")
+        if s.max_epoch_age_days <= 0:
+            row.label(text="No limit")
 
 
 class _OrbitChild:

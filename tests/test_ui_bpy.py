@@ -391,3 +391,16 @@ def test_tle_age_error_names_the_panel_setting(addon):
         bpy.ops.leopol.place_from_orbit()
     o.max_epoch_age_days = 0.0  # the setting in the panel: 0 = no limit
     assert bpy.ops.leopol.place_from_orbit() == {'FINISHED'}
+
+
+def test_analysis_remembers_its_files_and_main_figure(scene, tmp_path):
+    mat = bpy.data.materials.new("Panel_Si")
+    mat.leopol.enabled = True
+    mat.leopol.preset = "Si"
+    scene.objects["Box"].data.materials.append(mat)
+    assert bpy.ops.leopol.analyse_materials(output_dir=str(tmp_path / "ana")) == {'FINISHED'}
+    last = common().LAST_RESULTS["analyse"]
+    assert last.main == "contrast_fig5_contrasts.png"
+    assert all(f.exists() for f in last.files) and len(last.images) == sum(
+        f.suffix == ".png" for f in last.files)
+    assert {f.name for f in last.files} == {p.name for p in (tmp_path / "ana").iterdir()}

@@ -404,3 +404,13 @@ def test_analysis_remembers_its_files_and_main_figure(scene, tmp_path):
     assert all(f.exists() for f in last.files) and len(last.images) == sum(
         f.suffix == ".png" for f in last.files)
     assert {f.name for f in last.files} == {p.name for p in (tmp_path / "ana").iterdir()}
+
+
+def test_invoke_in_background_runs_straight_through(scene, tmp_path, capfd):
+    """A click's INVOKE_DEFAULT without a window (batch, bpy module) is the straight run, with
+    the batch progress lines."""
+    assert bpy.ops.leopol.render_polarization('INVOKE_DEFAULT') == {'FINISHED'}
+    out = capfd.readouterr().out
+    assert "leopol: render [1/5] read 1 mesh object(s)" in out
+    assert "leopol: render [5/5] loaded" in out
+    assert common().job_running() is None

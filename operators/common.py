@@ -184,7 +184,9 @@ class Total:
 
 
 class Done:
-    """Yielded by a job generator: ``count`` steps done at once, with a message."""
+    """Yielded by a job generator: ``count`` steps done at once, with a message (``count``
+    0: only a chance for the UI to run, the steps were counted by
+    :meth:`JobRunner.advance_to`)."""
 
     def __init__(self, count: int, message: str = "") -> None:
         self.count, self.message = max(int(count), 0), message
@@ -228,6 +230,18 @@ class JobRunner:
         if self.cancel_requested:
             raise JobCancelled(f"{self.task} cancelled")
 
+    def advance_to(self, done: int, message: str) -> None:
+        """Inside a step (also a Background step's thread): ``done`` steps are complete now —
+        the progress bar moves and, in background mode, the batch line is printed; raises
+        :class:`JobCancelled` when the user cancelled."""
+        self.done = min(max(self.done, int(done)), self.total)
+        self.message = message
+        if bpy.app.background:
+            print(f"leopol: {self.task} [{self.done}/{self.total}] {message}".rstrip(),
+                  flush=True)
+        if self.cancel_requested:
+            raise JobCancelled(f"{self.task} cancelled")
+
     @property
     def fraction(self) -> float:
         return min(self.done / self.total, 1.0)
@@ -245,7 +259,7 @@ class JobRunner:
             count = item.count if isinstance(item, Done) else 1
             self.done = min(self.done + count, self.total)
             self.message = item.message if isinstance(item, Done) else str(item)
-            if bpy.app.background:
+            if bpy.app.background and count > 0:
                 print(f"leopol: {self.task} [{self.done}/{self.total}] {self.message}".rstrip(),
                       flush=True)
         return None

@@ -250,8 +250,8 @@ def _compute_and_write(runner, tx, scene, s, inputs, geo, frames, pl, stem: str,
     warnings: list[str] = []
     yield common.Total(n + 1)
 
-    def note(i: int, _total: int, text: str) -> None:
-        runner.note(f"{geo.time[i - 1]} {text}")  # raises JobCancelled on Esc
+    def note(i: int, _total: int, text: str) -> None:  # i: epochs done (1-based)
+        runner.advance_to(i, f"{geo.time[i - 1]} {text}")  # raises JobCancelled on Esc
 
     if done:
         yield common.Done(done, f"resumed {done} of {n} epochs from the checkpoint of an "
@@ -300,8 +300,7 @@ def _compute_and_write(runner, tx, scene, s, inputs, geo, frames, pl, stem: str,
                    for k, v in light_kw.items() if v is not None})))
             if b < n:
                 _checkpoint(tx, parts)
-            yield common.Done(b - a, f"{geo.time[b - 1]} epochs {a + 1}-{b} of {n}: "
-                              f"S0 {parts[-1].S[-1, 0]:.4g} m2/sr")
+            yield common.Done(0, runner.message)  # the UI's turn (epochs counted by note)
     lc = LightCurve.concatenate(parts)
     lc.info["backend"] = next((p.info.get("backend") for p in parts
                                if p.info.get("backend")), lc.info.get("backend", ""))

@@ -10,7 +10,8 @@ Switched on with ``scene.leopol_live.enabled`` (leopol > Scene > Live View). Whi
   is picked up by a one-shot timer, so the last state is always drawn);
 * each visible mesh object with at most ``max_triangles`` triangles gets, per face, the
   Stokes vector of the reflected sunlight towards the observer
-  (:func:`~..leopol_addon.optics.pbrdf.pbrdf_stokes_unpolarized` at the face centroid, the
+  (:func:`~..leopol_addon.optics.models.surface_stokes_unpolarized`, each material with its
+  own model, at the face centroid, the
   directions of :func:`.face_ops.view_directions`, in the observer's Stokes basis: x = image
   right, y = image up, as in renders), written as the face-corner byte colour attribute
   :data:`COLOR_ATTRIBUTE` (the active colour attribute); bigger meshes are skipped and the
@@ -38,7 +39,7 @@ from numpy.typing import NDArray
 
 from ..leopol_addon.errors import LeopolError
 from ..leopol_addon.io.colormaps import apply_cyclic, apply_linear, lut
-from ..leopol_addon.optics.pbrdf import pbrdf_stokes_unpolarized
+from ..leopol_addon.optics.models import surface_stokes_unpolarized
 from ..leopol_addon.optics.stokes import aop_deg, dolp
 from . import common, face_ops, panels, scene_adapter
 
@@ -128,18 +129,14 @@ def face_stokes(adapted: scene_adapter.AdaptedScene, sun: bpy.types.Object,
                 camera: bpy.types.Object, options) -> NDArray[np.float64]:
     """(P, 4) Stokes per polygon of ``adapted`` (sr⁻¹ per unit irradiance) in the observer's
     basis: x = image right (⊥ the camera's up axis and k_v), y = k_v × x."""
-    materials = adapted.geometry.materials
-    idx = adapted.polygon_material
-    table = np.array([[m.n, m.k, m.sigma, m.diffuse_albedo] for m in materials]).reshape(-1, 4)
-    n, k, sigma, albedo = (table[idx, c] for c in range(4))
     k_s, k_v = face_ops.view_directions(sun, camera, adapted.polygon_center)
     up = np.array(camera.matrix_world, dtype=float)[:3, 1]
     x = np.cross(up, k_v)
     x /= np.maximum(np.linalg.norm(x, axis=-1, keepdims=True), 1e-300)
     y = np.cross(k_v, x)
-    return np.asarray(pbrdf_stokes_unpolarized(
-        k_s, k_v, adapted.polygon_normal, n, k, sigma, diffuse_albedo=albedo, options=options,
-        out_basis=(x, y)), dtype=float)
+    return np.asarray(surface_stokes_unpolarized(  # each material with its own model
+        k_s, k_v, adapted.polygon_normal, adapted.geometry.materials,
+        adapted.polygon_material, options=options, out_basis=(x, y)), dtype=float)
 
 
 def _srgb_to_linear(rgb: NDArray[np.uint8]) -> NDArray[np.float32]:

@@ -414,3 +414,47 @@ def test_invoke_in_background_runs_straight_through(scene, tmp_path, capfd):
     assert "leopol: render [1/5] read 1 mesh object(s)" in out
     assert "leopol: render [5/5] loaded" in out
     assert common().job_running() is None
+
+
+def test_live_view_aop_in_the_renders_camera_basis(scene):
+    """AoP colours: the core's Stokes in the render camera's basis (Camera.stokes_basis of
+    render_ops.core_camera, not the live view's own basis code), through the cyclic twilight
+    map."""
+    import numpy as np
+
+    from leopol_addon.io.colormaps import apply_cyclic
+    from leopol_addon.optics.stokes import aop_deg
+
+    # the add-on's own core module: its SurfaceOptics are the adapter's class
+    surface_stokes_unpolarized = addon_env.submodule(
+        "leopol_addon.optics.models").surface_stokes_unpolarized
+
+    lv = addon_env.submodule("operators.live_view")
+    face_ops = addon_env.submodule("operators.face_ops")
+    sa = addon_env.submodule("operators.scene_adapter")
+    render_ops = addon_env.submodule("operators.render_ops")
+    box = scene.objects["Box"]
+    box.data.materials[0].leopol.preset = "Si"
+    scene.leopol.sun.rotation_euler = (math.pi / 2 - 0.3, 0.0, 1.2)
+    bpy.context.view_layer.update()
+    scene.leopol_live.quantity = 'AOP'
+    scene.leopol_live.enabled = True
+    try:
+        colors, _ = _live_colors(box.data)
+        dg = bpy.context.evaluated_depsgraph_get()
+        ad = sa.adapt_objects(dg, [box], scene.leopol.wavelength_nm, evaluated=True)
+        k_s, k_v = face_ops.view_directions(scene.leopol.sun, scene.camera, ad.polygon_center)
+        cam = render_ops.core_camera(scene, scene.camera)
+        stokes = surface_stokes_unpolarized(k_s, k_v, ad.polygon_normal, ad.geometry.materials,
+                                            ad.polygon_material,
+                                            options=scene.leopol.options(),
+                                            out_basis=cam.stokes_basis(k_v))
+        aop = aop_deg(stokes)
+        lit = np.asarray(stokes)[..., 0] > 0
+        pol = lit & np.isfinite(aop)
+        assert pol.any()
+        want = lv._srgb_to_linear(apply_cyclic(aop, "twilight", -90.0, 90.0))
+        np.testing.assert_allclose(colors[pol], want[pol], atol=1.5 / 255)
+        assert lv.STATE.legend[:3] == ("AoP", -90.0, 90.0)
+    finally:
+        scene.leopol_live.enabled = False

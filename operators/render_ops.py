@@ -432,9 +432,11 @@ def render_job(context: bpy.types.Context, options: dict, output_dir: str = "",
     from ..leopol_addon.io.exr import CHANNELS
     from ..leopol_addon.io.metadata import image_record
     from ..leopol_addon.io.render_files import write_render_files
+    from . import wait_for_preload
 
     yield common.Total(RENDER_STEPS)
     t_start = time.perf_counter()
+    wait_for_preload()  # the core's modules, imported in the background at registration
     check_options(options)
     scene = context.scene
     settings = scene.leopol

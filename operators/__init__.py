@@ -22,6 +22,7 @@ from . import (
     detector,
     face_ops,
     lightcurve_ops,
+    live_view,
     material_ops,
     observation_ops,
     orbit_ops,
@@ -32,8 +33,8 @@ from . import (
 )
 
 _MODULES = (properties, detector, material_ops, analysis_ops, face_ops, attitude_ops, panels,
-            render_ops, orbit_props, orbit_ops, lightcurve_ops, observation_ops, campaign_ops,
-            cli)
+            live_view, render_ops, orbit_props, orbit_ops, lightcurve_ops, observation_ops,
+            campaign_ops, cli)
 
 
 #: The core modules a render needs, imported in a background thread when the add-on registers

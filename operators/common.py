@@ -351,6 +351,25 @@ def job_running() -> JobRunner | None:
     return _ACTIVE_JOB[0] if _ACTIVE_JOB else None
 
 
+def drive(task: str, gen, progress: Progress | None = None) -> object:
+    """Run the job generator ``gen`` straight through for a plain function call (the
+    functions that predate jobs: ``render_ops.render``, ``orbit_ops.keyframe``): each
+    :class:`Background` step inline, each step message to ``progress``; returns its result."""
+    def job(_runner):
+        value = None
+        while True:
+            try:
+                item = gen.send(value)
+            except StopIteration as stop:
+                return stop.value
+            value = item.run() if isinstance(item, Background) else None
+            if isinstance(item, str) and progress is not None:
+                progress.step(item)
+            yield item if not isinstance(item, Background) else "computed"
+
+    return JobRunner(task, job).run_all()
+
+
 def run_straight(op: bpy.types.Operator, context: bpy.types.Context, cls: type) -> set[str]:
     """Run the job of operator class ``cls`` for ``op`` (an instance, or anything with the
     operator's properties and ``report``) straight through, guarded (:func:`run_guarded`)."""

@@ -659,20 +659,7 @@ def keyframe(scene: bpy.types.Scene, start: str = "", end: str = "", step_s: flo
              progress: common.Progress | None = None) -> tuple[Any, NDArray, list[str]]:
     """Keyframe the pass (validated first); returns (PassGeometry, frames, warnings).
     Runs :func:`keyframe_job` straight through."""
-    def job(_runner):
-        gen = keyframe_job(scene, start, end, step_s)
-        value = None
-        while True:
-            try:
-                item = gen.send(value)
-            except StopIteration as stop:
-                return stop.value
-            value = item.run() if isinstance(item, common.Background) else None
-            if isinstance(item, str) and progress is not None:
-                progress.step(item)
-            yield item if not isinstance(item, common.Background) else "computed"
-
-    return common.JobRunner("pass", job).run_all()
+    return common.drive("pass", keyframe_job(scene, start, end, step_s), progress)
 
 
 def keyframe_job(scene: bpy.types.Scene, start: str = "", end: str = "", step_s: float = 0.0):

@@ -403,20 +403,7 @@ def render(context: bpy.types.Context, options: dict, output_dir: str = "",
     """Validate, render, write and load (module docstring); returns the summary dict.
     Raises :class:`LeopolError` for bad input with nothing written and the scene untouched.
     Runs :func:`render_job` straight through (``progress``: its steps counted there too)."""
-    def job(runner: common.JobRunner):
-        gen = render_job(context, options, output_dir, overwrite)
-        value = None
-        while True:
-            try:
-                item = gen.send(value)
-            except StopIteration as stop:
-                return stop.value
-            value = item.run() if isinstance(item, common.Background) else None
-            if isinstance(item, str) and progress is not None:
-                progress.step(item)
-            yield item if not isinstance(item, common.Background) else "computed"
-
-    return common.JobRunner("render", job).run_all()
+    return common.drive("render", render_job(context, options, output_dir, overwrite), progress)
 
 
 #: Steps :func:`render_job` reports (the progress bar's range).

@@ -302,7 +302,14 @@ def test_contrast_json_uses_null_for_masked_values(capsys, tmp_path):
     ti = record["theta_i_deg"]
     at = ti.index(45.0)  # exact backscatter: P_Ti = 0
     assert record["c_p"]["Ti"][at] is None and record["masked"]["Ti"][at] is True
-    assert all(v is not None for i, v in enumerate(record["delta_pct"]["Ti"]) if i != at)
+    # masked exactly where the mask rule says (P below its floor, or B at or below 1e-6 of the
+    # material's peak BRDF — here also theta_i = 60°, where B_Ti is ~7e-9 sr^-1), and null
+    # exactly where masked
+    floor, p_floor = record["brdf_floors_sr"]["Ti"], record["dop_floor"]
+    want = [b <= floor or p < p_floor
+            for b, p in zip(record["brdf_sr"]["Ti"], record["dop"]["Ti"], strict=True)]
+    assert record["masked"]["Ti"] == want and want[at]
+    assert [v is None for v in record["delta_pct"]["Ti"]] == want
 
 
 @pytest.fixture(scope="module")

@@ -44,17 +44,45 @@ PRELOAD = ("..leopol_addon.imaging.render", "..leopol_addon.imaging.raycast",
            "..leopol_addon.io.render_files", "..leopol_addon.io.previews",
            "..leopol_addon.io.render_report")
 _preload: threading.Thread | None = None
+#: True once the background preload (imports, EXR writer probe, warm-up render) completed.
+preloaded = False
 
 
 def _import_core() -> None:
-    # Pure-Python modules over numpy (already loaded): no extension module is loaded here, so
-    # nothing races with embreex's import, which changes the process's dlopen flags
-    # (imaging.raycast) and runs in the main thread after wait_for_preload().
-    for name in PRELOAD:
-        try:
+    # Pure-Python modules over numpy (already loaded), OpenEXR's probe (exr_writer) and one
+    # tiny render with the numpy caster, so the first real render finds every module and
+    # first-call cost paid. embreex is not imported here: its import changes the process's
+    # dlopen flags (imaging.raycast), so it runs in the main thread after wait_for_preload().
+    try:
+        for name in PRELOAD:
             importlib.import_module(name, __package__)
-        except Exception:  # the render imports it again and reports the error itself
-            return
+        from ..leopol_addon.io.exr_numpy import exr_writer
+
+        exr_writer()
+        _warm_render()
+    except Exception:  # the render imports it again and reports any error itself
+        return
+    global preloaded
+    preloaded = True
+
+
+def _warm_render() -> None:
+    """An 8×8 orthographic render of one lit triangle (numpy caster, per face, 2×2 adaptive,
+    shadows): the renderer's code paths run once, outputs discarded."""
+    import numpy as np
+
+    from ..leopol_addon.imaging.camera import Camera
+    from ..leopol_addon.imaging.lights import DirectionalLight
+    from ..leopol_addon.imaging.render import RenderOptions, render_stokes
+    from ..leopol_addon.imaging.scene import SceneGeometry
+    from ..leopol_addon.optics.spec import SurfaceOptics
+
+    scene = SceneGeometry(np.array([[-1.0, -1, 0], [1, -1, 0], [0, 1, 0]]), np.array([[0, 1, 2]]),
+                          np.array([0]), (SurfaceOptics("warm-up", 1.5, 0.0, 0.2),))
+    camera = Camera(np.array([0.0, 0.0, 5.0]), np.eye(3), 8, 8, projection="orthographic",
+                    ortho_scale=3.0)
+    light = DirectionalLight(np.array([0.3, 0.2, 1.0]) / np.linalg.norm([0.3, 0.2, 1.0]))
+    render_stokes(scene, camera, light, RenderOptions(backend="numpy"))
 
 
 def preload_core() -> threading.Thread | None:

@@ -21,6 +21,7 @@ SCRIPT = textwrap.dedent("""
     t = ops.preload_core()
     print("thread", t is not None)
     ops.wait_for_preload()
+    print("warmed", ops.preloaded)
     names = [n.replace("..", "") for n in ops.PRELOAD]
     print("loaded", all(any(m.endswith(n.split("leopol_addon")[1]) and "leopol_addon" in m
                             for m in sys.modules) for n in names))
@@ -42,11 +43,11 @@ def _run(env_extra: dict) -> str:
 
 def test_registration_preloads_the_render_modules_in_a_thread():
     text = _run({})
-    assert "thread True" in text and "loaded True" in text
+    assert "thread True" in text and "loaded True" in text and "warmed True" in text
 
 
 def test_preload_can_be_switched_off():
     """Off, registration leaves the render modules unimported (so the test above does not
     pass because registration imports them anyway)."""
     text = _run({"LEOPOL_PRELOAD": "0"})
-    assert "thread False" in text and "loaded False" in text
+    assert "thread False" in text and "loaded False" in text and "warmed False" in text

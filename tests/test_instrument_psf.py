@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import require
 
 from leopol_addon.errors import LeopolError
 from leopol_addon.imaging.instrument.observe import Atmosphere, Telescope, rebin
@@ -160,3 +161,30 @@ def test_fourier_shift_and_smear_against_direct():
     ref = np.mean([blob(20.0 + u, 24.0) for u in np.linspace(-3, 3, 4001)], axis=0)
     assert np.max(np.abs(out[1] - ref)) < 3e-4      # peak 1: band-limited box
     assert out.sum(axis=(1, 2)) == pytest.approx(img.sum(axis=(1, 2)), rel=1e-9)
+
+
+def test_obscured_aperture_kernel_against_poppy():
+    """leopol's pixel-integrated kernel of a 0.5 m aperture with a 35 % central obscuration
+    against poppy's (an independent Fraunhofer propagation of the sampled pupil: poppy 1.1,
+    PyPI) on the same 0.05" pixels, both normalised over the same ±1" box (measured: 1.4e-5
+    of the peak)."""
+    require("poppy")
+    import poppy
+
+    d, eps, lam, pix_as, h = 0.5, 0.35, 550e-9, 0.05, 20
+    osys = poppy.OpticalSystem(oversample=5, npix=1024)
+    osys.add_pupil(poppy.CircularAperture(radius=d / 2))
+    osys.add_pupil(poppy.SecondaryObscuration(secondary_radius=eps * d / 2, n_supports=0))
+    osys.add_detector(pixelscale=pix_as, fov_arcsec=(2 * h + 1) * pix_as)
+    fine = osys.calc_psf(lam)[0].data  # oversampled 5x: blocks of 5x5 are detector pixels
+    ref = fine.reshape(2 * h + 1, 5, 2 * h + 1, 5).sum(axis=(1, 3))
+    ref /= ref.sum()
+    k = psf_kernel(pix_as * ARCSEC, d, lam, obscuration=eps, oversample=5, half_width=h)
+    assert k.kernel.shape == ref.shape
+    peak = ref.max()
+    assert k.kernel.max() == pytest.approx(peak, rel=1e-4)
+    assert np.max(np.abs(k.kernel - ref)) < 1e-4 * peak
+    # the obscured aperture's first ring is brighter than the clear aperture's (energy moves
+    # out of the core): both codes agree on it, and leopol's clear kernel differs from both
+    clear = psf_kernel(pix_as * ARCSEC, d, lam, obscuration=0.0, oversample=5, half_width=h)
+    assert np.max(np.abs(clear.kernel - ref)) > 10 * np.max(np.abs(k.kernel - ref))

@@ -254,6 +254,12 @@ def build(out: Path) -> Path:
     s.pixel_pitch_um, s.focal_length_mm = 6.5, 800.0  # drives the camera (Eqs. 13-14)
     s.output_dir = "//leopol_out/"
     s.contrast_reference = bpy.data.materials["Body_Al"]
+    return finish_scene(scene, bus, out, "build_sample_satellite")
+
+
+def finish_scene(scene, bus, out: Path, label: str) -> Path:
+    """The end of a sample-scene build: attitude 1 set, the bus selected and active, the file
+    saved (compressed) to ``out``; prints its triangle and material counts."""
     sys.modules["leopol"].operators.attitude_ops.set_attitude(scene, "attitude_1")
     for obj in scene.objects:
         obj.select_set(obj is bus)
@@ -263,7 +269,7 @@ def build(out: Path) -> Path:
                for o in scene.objects if o.type == 'MESH')
     out.parent.mkdir(parents=True, exist_ok=True)
     bpy.ops.wm.save_as_mainfile(filepath=str(out), compress=True)
-    print(f"build_sample_satellite: {out} ({tris} triangles, "
+    print(f"{label}: {out} ({tris} triangles, "
           f"{len(bpy.data.materials)} materials, Blender {bpy.app.version_string})")
     return out
 
@@ -275,10 +281,11 @@ def main(argv: list[str]) -> None:
 
 
 def script_args() -> list[str]:
-    """Arguments after ``--`` (blender -b --python), or after the script (Python + bpy)."""
+    """Arguments after ``--`` (blender -b --python), or after the builder script run by Python
+    with the bpy module (this one or another that imports it)."""
     if "--" in sys.argv:
         return sys.argv[sys.argv.index("--") + 1:]
-    return sys.argv[1:] if Path(sys.argv[0]).name == Path(__file__).name else []
+    return sys.argv[1:] if Path(sys.argv[0]).suffix == ".py" else []
 
 
 if __name__ == "__main__":

@@ -51,10 +51,12 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 from build_sample_satellite import (  # noqa: E402  (also registers this checkout as leopol)
     box_parts,
+    finish_scene,
     grid_face,
     load_addon,
     merge,
     mesh_object,
+    script_args,
     unit,
 )
 
@@ -205,31 +207,13 @@ def build(out: Path) -> Path:
     scene.render.resolution_percentage = 100
     s.output_dir = "//leopol_out/"
     s.contrast_reference = bpy.data.materials["Body_Al"]
-    sys.modules["leopol"].operators.attitude_ops.set_attitude(scene, "attitude_1")
-    for obj in scene.objects:
-        obj.select_set(obj is bus)
-    bpy.context.view_layer.objects.active = bus
-    bpy.context.view_layer.update()
-    tris = sum(sum(len(p.vertices) - 2 for p in o.data.polygons)
-               for o in scene.objects if o.type == 'MESH')
-    out.parent.mkdir(parents=True, exist_ok=True)
-    bpy.ops.wm.save_as_mainfile(filepath=str(out), compress=True)
-    print(f"build_subpixel_satellite: {out} ({tris} triangles, "
-          f"{len(bpy.data.materials)} materials, Blender {bpy.app.version_string})")
-    return out
+    return finish_scene(scene, bus, out, "build_subpixel_satellite")
 
 
 def main(argv: list[str]) -> None:
     parser = argparse.ArgumentParser(description="Build the sub-pixel satellite .blend")
     parser.add_argument("--out", default=str(HERE / "subpixel_satellite.blend"))
     build(Path(parser.parse_args(argv).out).resolve())
-
-
-def script_args() -> list[str]:
-    """Arguments after ``--`` (blender -b --python), or after the script (Python + bpy)."""
-    if "--" in sys.argv:
-        return sys.argv[sys.argv.index("--") + 1:]
-    return sys.argv[1:] if Path(sys.argv[0]).name == Path(__file__).name else []
 
 
 if __name__ == "__main__":

@@ -265,20 +265,9 @@ def sample_pass(lines: list[str]) -> None:
     except ImportError as err:
         lines += ["## 3. The sample pass", "", f"Skipped: bpy not importable ({err}).", ""]
         return
-    sys.path.insert(0, str(ROOT / "tools"))
-    import leopol_bpy
+    from sample_geometry import open_sample_pass
 
-    addon = leopol_bpy.load_addon()
-    ops = addon.operators
-    import bpy
-
-    bpy.ops.wm.open_mainfile(filepath=str(ROOT / "sample_scenes" / "sample_satellite.blend"))
-    scene = bpy.context.scene
-    o = scene.leopol.orbit
-    o.tle_source, o.tle_file = 'FILE', str(ROOT / "sample_scenes" / "tles" / "leo_2024-10.tle")
-    o.satellite_name, o.site_preset = "ISS (ZARYA)", "Siding Spring"
-    o.pass_start, o.pass_end, o.pass_step_s = START, END, 1.0
-    o.attitude_mode = 'SUN_POINTING'
+    bpy, ops, scene = open_sample_pass(START, END, 1.0)
     # the add-on's own copy of the core (imported as the package ``leopol``): its geometry
     # classes are not this checkout's ``leopol_addon`` ones
     from leopol.leopol_addon.imaging.lightcurve import LightCurveOptions as LCO

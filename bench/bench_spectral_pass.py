@@ -24,8 +24,9 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tools"))
-import leopol_bpy  # noqa: E402
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "bench"))
+from sample_geometry import open_sample_pass  # noqa: E402
 
 START, END, STEP = "2024-10-07T18:44:00Z", "2024-10-07T18:53:59Z", 5.0
 OUT_PNG = ROOT / "bench" / "results" / "spectral_pass.png"
@@ -43,17 +44,7 @@ def _run(bpy, ops, tmp: str, earthshine: str) -> tuple[list[dict], float, dict]:
 
 
 def main() -> int:
-    import bpy
-
-    addon = leopol_bpy.load_addon()
-    ops = addon.operators
-    bpy.ops.wm.open_mainfile(filepath=str(ROOT / "sample_scenes" / "sample_satellite.blend"))
-    scene = bpy.context.scene
-    o = scene.leopol.orbit
-    o.tle_source, o.tle_file = 'FILE', str(ROOT / "sample_scenes" / "tles" / "leo_2024-10.tle")
-    o.satellite_name, o.site_preset = "ISS (ZARYA)", "Siding Spring"
-    o.pass_start, o.pass_end, o.pass_step_s = START, END, STEP
-    o.attitude_mode = 'SUN_POINTING'
+    bpy, ops, scene = open_sample_pass(START, END, STEP)
     tmp = tempfile.mkdtemp(prefix="leopol_bench_spectral_pass_")
     rows_off, t_off, _ = _run(bpy, ops, tmp, 'OFF')
     rows, t_on, info = _run(bpy, ops, tmp, 'AUTO')

@@ -62,6 +62,29 @@ def _cache_path(blend: Path, attitude: str, cuts: int) -> Path:
     return CACHE / f"sample_{attitude}_c{cuts}_{key}.npz"
 
 
+#: The sample pass the light-curve benchmarks fly (the TLE file, satellite and site).
+PASS_TLE = ROOT / "sample_scenes" / "tles" / "leo_2024-10.tle"
+
+
+def open_sample_pass(start: str, end: str, step_s: float, attitude_mode: str = "SUN_POINTING"):
+    """Open the sample .blend in the ``bpy`` module with the add-on from this checkout and set
+    its Orbit settings to the ISS TLE over Siding Spring from ``start`` to ``end`` (UTC) every
+    ``step_s`` seconds; returns (bpy, the add-on's ``operators`` package, the scene)."""
+    import bpy
+
+    from tools.leopol_bpy import load_addon
+
+    ops = load_addon().operators
+    bpy.ops.wm.open_mainfile(filepath=str(BLEND))
+    scene = bpy.context.scene
+    o = scene.leopol.orbit
+    o.tle_source, o.tle_file = 'FILE', str(PASS_TLE)
+    o.satellite_name, o.site_preset = "ISS (ZARYA)", "Siding Spring"
+    o.pass_start, o.pass_end, o.pass_step_s = start, end, step_s
+    o.attitude_mode = attitude_mode
+    return bpy, ops, scene
+
+
 def _adapt_with_bpy(blend: Path, attitude: str, cuts: int) -> dict[str, np.ndarray]:
     """The arrays of the module docstring, computed in the ``bpy`` module."""
     import importlib

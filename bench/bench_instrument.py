@@ -265,21 +265,16 @@ def sample_pass(lines: list[str]) -> None:
     except ImportError as err:
         lines += ["## 3. The sample pass", "", f"Skipped: bpy not importable ({err}).", ""]
         return
-    from sample_geometry import open_sample_pass
+    from sample_geometry import open_sample_pass, sample_pass_inputs
 
     bpy, ops, scene = open_sample_pass(START, END, 1.0)
     # the add-on's own copy of the core (imported as the package ``leopol``): its geometry
     # classes are not this checkout's ``leopol_addon`` ones
     from leopol.leopol_addon.imaging.lightcurve import LightCurveOptions as LCO
     from leopol.leopol_addon.imaging.lightcurve import light_curve as lc_addon
-    from leopol.leopol_addon.orbit.placement import scene_placement
 
-    inputs = ops.orbit_ops.gather(scene, need_sun=False, need_camera=False)
-    times = ops.orbit_ops.pass_times(scene)
-    geo, _ = ops.orbit_ops.pass_geometry_for_frames(inputs, times, False, scene.frame_start)
-    pl = scene_placement(geo, inputs.c, "teme")
-    art, _ = ops.lightcurve_ops.body_frame_geometry(scene, inputs)
-    angles = np.stack([pl.wing_angle_rad - w.theta for w in inputs.wings], axis=1)
+    p = sample_pass_inputs(ops, scene)
+    geo, pl, art, angles = p.geo, p.pl, p.art, p.angles
     n = len(geo)
     seconds = (np.asarray(geo.epochs.utc) - geo.epochs.utc[0]).astype(np.int64) / 1e9
     t0 = time.perf_counter()

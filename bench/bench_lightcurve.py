@@ -29,7 +29,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "bench"))
-from sample_geometry import open_sample_pass  # noqa: E402
+from sample_geometry import open_sample_pass, sample_pass_inputs  # noqa: E402
 
 START, END, STEP = "2024-10-07T18:44:00Z", "2024-10-07T18:53:59Z", 1.0
 OUT = ROOT / "bench" / "results" / "lightcurve.md"
@@ -50,14 +50,9 @@ def main() -> int:
 
     # shared inputs for the core runs
     from leopol.leopol_addon.imaging.lightcurve import LightCurveOptions, light_curve
-    from leopol.leopol_addon.orbit.placement import scene_placement
 
-    inputs = ops.orbit_ops.gather(scene, need_sun=False, need_camera=False)
-    times = ops.orbit_ops.pass_times(scene)
-    geo, _ = ops.orbit_ops.pass_geometry_for_frames(inputs, times, False, scene.frame_start)
-    pl = scene_placement(geo, inputs.c, "teme")
-    art, _ = ops.lightcurve_ops.body_frame_geometry(scene, inputs)
-    angles = np.stack([pl.wing_angle_rad - w.theta for w in inputs.wings], axis=1)
+    p = sample_pass_inputs(ops, scene)
+    geo, pl, art, angles = p.geo, p.pl, p.art, p.angles
 
     def run(sel, **kw):
         t = time.perf_counter()

@@ -85,6 +85,33 @@ def open_sample_pass(start: str, end: str, step_s: float, attitude_mode: str = "
     return bpy, ops, scene
 
 
+@dataclass(frozen=True)
+class PassInputs:
+    """The core inputs of the opened sample pass, as the light-curve operator builds them:
+    ``geo`` (PassGeometry), ``pl`` (placement: k_s, k_v, camera rotations in the body frame),
+    ``art`` (ArticulatedGeometry in the body frame), ``angles`` (N, hinges) wing angles (rad)."""
+
+    geo: object
+    pl: object
+    art: object
+    angles: np.ndarray
+
+
+def sample_pass_inputs(ops, scene) -> PassInputs:
+    """:class:`PassInputs` of the pass :func:`open_sample_pass` set (TEME world frame)."""
+    # the add-on's own copy of the core (imported as the package ``leopol``): its geometry
+    # classes are not this checkout's ``leopol_addon`` ones
+    from leopol.leopol_addon.orbit.placement import scene_placement
+
+    inputs = ops.orbit_ops.gather(scene, need_sun=False, need_camera=False)
+    times = ops.orbit_ops.pass_times(scene)
+    geo, _ = ops.orbit_ops.pass_geometry_for_frames(inputs, times, False, scene.frame_start)
+    pl = scene_placement(geo, inputs.c, "teme")
+    art, _ = ops.lightcurve_ops.body_frame_geometry(scene, inputs)
+    angles = np.stack([pl.wing_angle_rad - w.theta for w in inputs.wings], axis=1)
+    return PassInputs(geo, pl, art, angles)
+
+
 def _adapt_with_bpy(blend: Path, attitude: str, cuts: int) -> dict[str, np.ndarray]:
     """The arrays of the module docstring, computed in the ``bpy`` module."""
     import importlib

@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import require
+from mitsuba_cases import LOBE_LIMIT, direction, mi_fixture, random_rotation  # noqa: F401
 
 from bench.mitsuba_ref import mitsuba_smith_g1
 from leopol_addon.optics.pbrdf import facet_geometry, pbrdf_mueller
@@ -49,21 +49,10 @@ MATERIALS = {
     "glass": (1.5, 0.0),
 }
 N_CASES = 48
-LOBE_LIMIT = 12.0  # max tan²α / 2σ² of a drawn geometry
 RTOL_M00 = 1e-5
 ATOL_NORMALISED = 1e-5
 
 
-def _direction(theta: float, phi: float) -> np.ndarray:
-    return np.array([np.sin(theta) * np.cos(phi), np.sin(theta) * np.sin(phi), np.cos(theta)])
-
-
-def _random_rotation(rng: np.random.Generator) -> np.ndarray:
-    q, r = np.linalg.qr(rng.normal(size=(3, 3)))
-    q = q * np.sign(np.diag(r))
-    if np.linalg.det(q) < 0:
-        q[:, 0] = -q[:, 0]
-    return q
 
 
 def _cases():
@@ -74,24 +63,18 @@ def _cases():
         th_i, th_r = np.radians(rng.uniform(0.0, 80.0, size=2))
         ph_i, ph_r = rng.uniform(0.0, 2 * np.pi, size=2)
         sigma = float(rng.uniform(0.05, 0.5))
-        wo, wi = _direction(th_i, ph_i), _direction(th_r, ph_r)
+        wo, wi = direction(th_i, ph_i), direction(th_r, ph_r)
         g = facet_geometry(wo, wi, np.array([0.0, 0.0, 1.0]))
         c2 = float(g.cos_alpha) ** 2
         if (1.0 - c2) / c2 / (2 * sigma ** 2) > LOBE_LIMIT:
             continue
         name = names[len(cases) % len(names)]
-        cases.append((name, sigma, wo, wi, _random_rotation(rng)))
+        cases.append((name, sigma, wo, wi, random_rotation(rng)))
     return cases
 
 
 CASES = _cases()
 
-
-@pytest.fixture(scope="module")
-def mi():
-    mitsuba = require("mitsuba")
-    mitsuba.set_variant("scalar_spectral_polarized")
-    return mitsuba
 
 
 def _mitsuba_eval(mi, n, k, sigma, wo, wi):

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import require
+from mitsuba_cases import LOBE_LIMIT, direction, mi_fixture, random_rotation  # noqa: F401
 
 from bench.mitsuba_ref import mitsuba_smith_g1
 from leopol_addon.optics.models import pplastic_mueller
@@ -31,21 +31,10 @@ from leopol_addon.optics.stokes import aop_deg, dolp
 pytestmark = pytest.mark.mitsuba
 
 N_CASES = 40
-LOBE_LIMIT = 12.0
 RTOL = 2e-5
 DIFFUSE_ONLY = PBRDFOptions(shadowing="none", diffuse=True)
 
 
-def _direction(theta, phi):
-    return np.array([np.sin(theta) * np.cos(phi), np.sin(theta) * np.sin(phi), np.cos(theta)])
-
-
-def _random_rotation(rng):
-    q, r = np.linalg.qr(rng.normal(size=(3, 3)))
-    q = q * np.sign(np.diag(r))
-    if np.linalg.det(q) < 0:
-        q[:, 0] = -q[:, 0]
-    return q
 
 
 def _cases():
@@ -57,22 +46,16 @@ def _cases():
         sigma = float(rng.uniform(0.05, 0.5))
         n = float(rng.uniform(1.2, 2.2))
         rho = float(rng.uniform(0.05, 1.0))
-        wo, wi = _direction(th_i, ph_i), _direction(th_r, ph_r)
+        wo, wi = direction(th_i, ph_i), direction(th_r, ph_r)
         c2 = float(facet_geometry(wo, wi, np.array([0.0, 0.0, 1.0])).cos_alpha) ** 2
         if (1.0 - c2) / c2 / (2 * sigma ** 2) > LOBE_LIMIT:
             continue
-        cases.append((n, sigma, rho, wo, wi, _random_rotation(rng)))
+        cases.append((n, sigma, rho, wo, wi, random_rotation(rng)))
     return cases
 
 
 CASES = _cases()
 
-
-@pytest.fixture(scope="module")
-def mi():
-    mitsuba = require("mitsuba")
-    mitsuba.set_variant("scalar_spectral_polarized")
-    return mitsuba
 
 
 def _mitsuba(mi, n, sigma, rho, wo, wi, component):

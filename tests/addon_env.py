@@ -94,3 +94,19 @@ def build_dist(out_dir: Path) -> dict[str, Path]:
     if any(len(z) != 1 for z in zips.values()):
         raise RuntimeError(f"build_dist produced {zips}")
     return {kind: z[0] for kind, z in zips.items()}
+
+
+def open_sample_with_iss(bpy, time_utc: str, start: str, end: str, step_s: float):
+    """Open the sample satellite and set its Orbit settings to the ISS TLE (from a text
+    datablock) over Siding Spring at ``time_utc``, with the pass ``start``..``end`` every
+    ``step_s`` s; returns the scene."""
+    bpy.ops.wm.open_mainfile(filepath=str(ROOT / "sample_scenes" / "sample_satellite.blend"))
+    sc = bpy.context.scene
+    o = sc.leopol.orbit
+    text = bpy.data.texts.new("iss.tle")
+    text.write((ROOT / "sample_scenes" / "tles" / "leo_2024-10.tle").read_text())
+    o.tle_source, o.tle_text, o.satellite_name = 'TEXT', text, "ISS (ZARYA)"
+    o.site_preset = "Siding Spring"
+    o.time_utc = time_utc
+    o.pass_start, o.pass_end, o.pass_step_s = start, end, step_s
+    return sc

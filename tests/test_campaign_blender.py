@@ -24,8 +24,6 @@ from leopol_addon.campaign.tasks import expand, run_task  # noqa: E402
 pytestmark = pytest.mark.bpy
 
 ROOT = Path(__file__).resolve().parents[1]
-SAMPLE = ROOT / "sample_scenes" / "sample_satellite.blend"
-TLE_FILE = ROOT / "sample_scenes" / "tles" / "leo_2024-10.tle"
 
 
 @pytest.fixture(scope="module")
@@ -36,15 +34,9 @@ def addon():
 
 @pytest.fixture()
 def sample(addon):
-    bpy.ops.wm.open_mainfile(filepath=str(SAMPLE))
-    sc = bpy.context.scene
+    sc = addon_env.open_sample_with_iss(bpy, "2024-10-07T18:47:30Z", "2024-10-07T18:47:00Z",
+                                        "2024-10-07T18:48:00Z", 30)
     o = sc.leopol.orbit
-    text = bpy.data.texts.new("iss.tle")
-    text.write(TLE_FILE.read_text())
-    o.tle_source, o.tle_text, o.satellite_name = 'TEXT', text, "ISS (ZARYA)"
-    o.site_preset = "Siding Spring"
-    o.time_utc = "2024-10-07T18:47:30Z"
-    o.pass_start, o.pass_end, o.pass_step_s = "2024-10-07T18:47:00Z", "2024-10-07T18:48:00Z", 30
     o.visible_only = False
     o.lc_pixels_across = 32
     return sc

@@ -37,7 +37,6 @@ from leopol_addon.orbit.tle import load_tle_file, select_tle  # noqa: E402
 pytestmark = pytest.mark.bpy
 
 ROOT = Path(__file__).resolve().parents[1]
-SAMPLE = ROOT / "sample_scenes" / "sample_satellite.blend"
 TLE_FILE = ROOT / "sample_scenes" / "tles" / "leo_2024-10.tle"
 ISS = select_tle(load_tle_file(TLE_FILE), "ISS (ZARYA)")
 SITE = get_observatory("Siding Spring")
@@ -57,16 +56,7 @@ def addon():
 @pytest.fixture()
 def sample(addon):
     """The sample satellite with the ISS TLE (from a text datablock) over Siding Spring."""
-    bpy.ops.wm.open_mainfile(filepath=str(SAMPLE))
-    sc = bpy.context.scene
-    o = sc.leopol.orbit
-    text = bpy.data.texts.new("iss.tle")
-    text.write(TLE_FILE.read_text())
-    o.tle_source, o.tle_text, o.satellite_name = 'TEXT', text, "ISS (ZARYA)"
-    o.site_preset = "Siding Spring"
-    o.time_utc = TIME
-    o.pass_start, o.pass_end, o.pass_step_s = START, END, 10.0
-    return sc
+    return addon_env.open_sample_with_iss(bpy, TIME, START, END, 10.0)
 
 
 def rot(obj) -> np.ndarray:

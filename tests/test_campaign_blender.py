@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import csv
 import dataclasses
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -23,7 +22,6 @@ from leopol_addon.campaign.tasks import expand, run_task  # noqa: E402
 
 pytestmark = pytest.mark.bpy
 
-ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")

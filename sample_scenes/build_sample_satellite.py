@@ -176,10 +176,7 @@ def build(out: Path) -> Path:
         mat.leopol.preset = preset
     bpy.data.materials["SolarCell_Si"].leopol.sigma = CELL_SIGMA
 
-    root = bpy.data.objects.new("Satellite", None)
-    scene.collection.objects.link(root)
-    root.empty_display_size = 1.0
-    root["leopol_attitudes"] = {k: list(v) for k, v in ATTITUDES.items()}
+    root = satellite_root(scene, ATTITUDES)
 
     v, f, m = merge(box_parts((1.2, 1.2, 1.6), (0, 0, 0), 0, 1, n=10, ripple=0.015))
     bus = mesh_object("Bus", v, f, ["MLI_Au", "Body_Al"], m, root)
@@ -255,6 +252,16 @@ def build(out: Path) -> Path:
     s.output_dir = "//leopol_out/"
     s.contrast_reference = bpy.data.materials["Body_Al"]
     return finish_scene(scene, bus, out, "build_sample_satellite")
+
+
+def satellite_root(scene, attitudes: dict) -> bpy.types.Object:
+    """The "Satellite" empty every part hangs from, with the named ``attitudes`` (the
+    ``leopol_attitudes`` property that ``leopol.set_attitude`` reads)."""
+    root = bpy.data.objects.new("Satellite", None)
+    scene.collection.objects.link(root)
+    root.empty_display_size = 1.0
+    root["leopol_attitudes"] = {k: list(v) for k, v in attitudes.items()}
+    return root
 
 
 def finish_scene(scene, bus, out: Path, label: str) -> Path:

@@ -56,6 +56,7 @@ from build_sample_satellite import (  # noqa: E402  (also registers this checkou
     load_addon,
     merge,
     mesh_object,
+    satellite_root,
     script_args,
     unit,
 )
@@ -122,10 +123,7 @@ def build(out: Path) -> Path:
         if sigma is not None:
             mat.leopol.sigma = sigma
 
-    root = bpy.data.objects.new("Satellite", None)
-    scene.collection.objects.link(root)
-    root.empty_display_size = 1.0
-    root["leopol_attitudes"] = {k: list(v) for k, v in ATTITUDES.items()}
+    root = satellite_root(scene, ATTITUDES)
 
     v, f, m = merge(box_parts((1.0, 1.0, 1.4), (0, 0, 0), 0, 1, n=12, ripple=0.01))
     bus = mesh_object("Bus", v, f, ["MLI_Au", "Body_Al"], m, root)

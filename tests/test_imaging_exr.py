@@ -155,3 +155,28 @@ def test_other_lossless_compressions_round_trip(tmp_path, rendered, compression)
     assert np.array_equal(back.S, rendered.S) and np.array_equal(back.mask, rendered.mask)
     with pytest.raises(LeopolError, match="compression"):
         write_stokes_exr(rendered, tmp_path / "x.exr", compression="dwaa")
+
+
+def test_precomputed_channels_are_written_and_left_as_they_were(tmp_path):
+    """A render computes the channel arrays once for its main EXR and the Blender companion:
+    ``channels=`` writes the same file as computing them inside, and the caller's dict still
+    holds its arrays afterwards (OpenEXR's binding converts a dict it is given in place)."""
+    from leopol_addon.io.exr import read_stokes_exr, stokes_channels, write_stokes_exr
+    from leopol_addon.io.exr_numpy import write_stokes_exr_any
+
+    rng = np.random.default_rng(11)
+    S = rng.normal(size=(12, 9, 4)).astype(np.float32)
+    S[..., 0] = np.abs(S[..., 0]) + 1.0
+    image = StokesImage.from_stokes(S, {})
+    channels = stokes_channels(image)
+    write_stokes_exr(image, tmp_path / "a.exr", channels=channels)
+    assert all(isinstance(v, np.ndarray) for v in channels.values())
+    write_stokes_exr_any(image, tmp_path / "b.exr", channel_names={"Stokes.S0": "X.S0.V"},
+                         channels=channels)
+    write_stokes_exr(image, tmp_path / "c.exr")
+    a, _ = read_stokes_exr(tmp_path / "a.exr")
+    b, _ = read_stokes_exr(tmp_path / "b.exr")
+    c, _ = read_stokes_exr(tmp_path / "c.exr")
+    for name in c:
+        np.testing.assert_array_equal(a[name], c[name])
+    np.testing.assert_array_equal(b["X.S0.V"], c["Stokes.S0"])

@@ -140,7 +140,8 @@ def _compression_threads(OpenEXR, threads: int):
 def write_stokes_exr(image: StokesImage, path: str | os.PathLike[str],
                      s0_threshold: float | None = None, compression: str = "zip",
                      threads: int | None = None,
-                     attributes: Mapping[str, str] | None = None) -> Path:
+                     attributes: Mapping[str, str] | None = None,
+                     channels: Mapping[str, NDArray] | None = None) -> Path:
     """Write ``image`` as a multilayer EXR at ``path`` (atomically); return the path.
 
     ``compression``: "zip" (default: smallest files, and with threads the fastest of the
@@ -148,8 +149,9 @@ def write_stokes_exr(image: StokesImage, path: str | os.PathLike[str],
     OpenEXR compression threads (default: the cores this process may use; the library's
     process-wide pool is widened for the write only). ``attributes``: the leopol header
     attributes (default :func:`header_attributes`; a job passes its serialised record's
-    ``exr_header``, :func:`.metadata.serialise_metadata`). Raises :class:`LeopolError` if the file
-    cannot be written (no file is left behind)."""
+    ``exr_header``, :func:`.metadata.serialise_metadata`); ``channels``: the image's
+    :func:`stokes_channels` (at ``s0_threshold``) when the caller already computed them.
+    Raises :class:`LeopolError` if the file cannot be written (no file is left behind)."""
     if compression not in COMPRESSIONS:
         raise LeopolError(f"compression must be one of {', '.join(COMPRESSIONS)} "
                           f"(got {compression!r})")
@@ -157,7 +159,8 @@ def write_stokes_exr(image: StokesImage, path: str | os.PathLike[str],
         raise LeopolError(f"threads must be >= 1 (got {threads})")
     OpenEXR = _openexr()
     target = Path(path)
-    channels = stokes_channels(image, s0_threshold)
+    if channels is None:
+        channels = stokes_channels(image, s0_threshold)
     header = {"compression": getattr(OpenEXR, COMPRESSIONS[compression]),
               "type": OpenEXR.scanlineimage}
     header.update(header_attributes(image, s0_threshold) if attributes is None
@@ -166,7 +169,8 @@ def write_stokes_exr(image: StokesImage, path: str | os.PathLike[str],
         # The pool first: a File takes its thread count when it is constructed.
         with atomic_write(target) as tmp, \
                 _compression_threads(OpenEXR, threads or _available_cores()), \
-                OpenEXR.File(header, channels) as f:
+                OpenEXR.File(header, dict(channels)) as f:  # (the binding turns the
+                # dict's arrays into its Channel objects: a caller's dict stays as it is)
             f.write(str(tmp))
     except OSError as err:
         raise LeopolError(f"cannot write the EXR file {str(target)!r}: {err}") from None

@@ -171,16 +171,20 @@ def exr_writer() -> str:
 
 def write_stokes_exr_any(image, path: str | os.PathLike[str],
                          channel_names: dict[str, str] | None = None,
-                         attributes: Mapping[str, str] | None = None) -> tuple[Path, str]:
+                         attributes: Mapping[str, str] | None = None,
+                         channels: Mapping | None = None) -> tuple[Path, str]:
     """A Stokes image as leopol's multilayer EXR (the channels and header of
     :mod:`.exr`) with :func:`exr_writer`'s writer; returns (path, writer name).
     ``channel_names`` renames channels (e.g. for Blender's reader; always the numpy writer);
-    ``attributes``: the header's leopol attributes (default :func:`.exr.header_attributes`)."""
+    ``attributes``: the header's leopol attributes (default :func:`.exr.header_attributes`);
+    ``channels``: :func:`.exr.stokes_channels` of the image when the caller already has them
+    (a render writing its main EXR and the companion computes them once)."""
     from .exr import header_attributes, stokes_channels, write_stokes_exr
 
     if channel_names is None and exr_writer() == OPENEXR_WRITER:
-        return write_stokes_exr(image, path, attributes=attributes), OPENEXR_WRITER
-    channels = stokes_channels(image)
+        return (write_stokes_exr(image, path, attributes=attributes, channels=channels),
+                OPENEXR_WRITER)
+    channels = stokes_channels(image) if channels is None else dict(channels)
     if channel_names:
         channels = {channel_names.get(k, k): v for k, v in channels.items()}
     attrs = header_attributes(image) if attributes is None else dict(attributes)

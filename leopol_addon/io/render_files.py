@@ -31,6 +31,7 @@ from pathlib import Path
 from typing import Any
 
 from ..imaging.image import StokesImage
+from .exr import stokes_channels
 from .exr_numpy import exr_writer, write_stokes_exr_any
 from .metadata import SerialisedMetadata, serialise_metadata
 from .render_report import write_render_report
@@ -92,22 +93,26 @@ def write_render_files(image: StokesImage, out_dir: str | os.PathLike[str], stem
         # The EXR(s) in a worker thread (OpenEXR and zlib release the GIL) while this thread
         # draws the previews and the report; the pool is joined inside the transaction, so
         # an error or an interrupt removes the staging only once the writer has stopped.
+        def write_exrs() -> Path | None:
+            # main EXR and Blender companion hold the same channel arrays: computed once
+            channels = stokes_channels(image)
+            write_stokes_exr_any(image, tx.path(names[0]), attributes=ser.exr_header,
+                                 channels=channels)
+            if not companion:
+                return None
+            return write_stokes_exr_any(image, tx.path(names[-1]),
+                                        channel_names=dict(companion_names),
+                                        attributes=ser.exr_header, channels=channels)[0]
+
         with ThreadPoolExecutor(max_workers=1, thread_name_prefix="leopol-exr") as pool:
-            main = pool.submit(write_stokes_exr_any, image, tx.path(names[0]),
-                               attributes=ser.exr_header)
-            second = None
-            if companion:
-                second = pool.submit(write_stokes_exr_any, image, tx.path(names[-1]),
-                                     channel_names=dict(companion_names),
-                                     attributes=ser.exr_header)
+            exrs = pool.submit(write_exrs)
             shown: dict[str, Path] = {}
             if previews:
                 from .previews import write_previews
 
                 shown = write_previews(image, tx.staging, stem, which=previews)
             report = write_render_report(image, tx.staging, stem, record=ser.report)
-            main.result()
-            comp = None if second is None else second.result()[0]
+            comp = exrs.result()
     return RenderFiles(stem=stem, exr=tx.final(names[0]),
                        previews={k: tx.final(v) for k, v in shown.items()},
                        report=tuple(tx.final(p) for p in report),

@@ -20,6 +20,7 @@ the figures are from a loaded machine, a measurement, not a test.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import os
 import subprocess
@@ -33,6 +34,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from leopol_addon.campaign import run as run_mod  # noqa: E402
 from leopol_addon.campaign.run import (  # noqa: E402
     SINGLE_THREADED_ENV,
     execute_task,
@@ -97,8 +99,22 @@ def half(k: int, folder: Path, n_tasks: int, name: str, step_s: float) -> None:
                  echo=None)
 
 
+@contextlib.contextmanager
+def _dask_monitors():
+    """``local_cluster`` with Dask's default profiler and monitors (the malloc setting kept)."""
+    saved = dict(run_mod.WORKER_DASK_CONFIG)
+    run_mod.WORKER_DASK_CONFIG.clear()
+    run_mod.WORKER_DASK_CONFIG.update({k: v for k, v in saved.items() if "MALLOC" in k})
+    try:
+        yield
+    finally:
+        run_mod.WORKER_DASK_CONFIG.clear()
+        run_mod.WORKER_DASK_CONFIG.update(saved)
+
+
 def throughput(folder: Path, n_tasks: int = 40, rounds: int = 2, step_s: float = 5.0) -> dict:
-    """``rounds`` × (serial, 2-worker LocalCluster, control), interleaved so that a change of
+    """``rounds`` × (serial, 2-worker LocalCluster, the same with Dask's monitors, control),
+    interleaved so that a change of
     the machine's load hits all three alike; ``step_s`` the epoch step (a task's size)."""
     sha = load_scene(SCENE).sha256
     runs = []
@@ -115,6 +131,13 @@ def throughput(folder: Path, n_tasks: int = 40, rounds: int = 2, step_s: float =
         t0 = time.perf_counter()
         rep_d = run_campaign(spec_d, tasks_d, sha, workers=2, echo=None)
         dask = time.perf_counter() - t0  # includes starting and stopping the LocalCluster
+        # the same cluster with Dask's own profiler and monitor intervals (only the malloc
+        # setting of WORKER_DASK_CONFIG kept): what the quieter workers gain
+        spec_l, tasks_l = _spec(folder, f"loud{r}_{step_s:g}", step_s)
+        t0 = time.perf_counter()
+        with _dask_monitors():
+            run_campaign(spec_l, tasks_l[:n_tasks], sha, workers=2, echo=None)
+        loud = time.perf_counter() - t0
         # control: the same tasks as two plain serial processes (half each), no Dask — the
         # parallel capacity this (shared) machine gives two processes right now
         t0 = time.perf_counter()
@@ -132,6 +155,7 @@ def throughput(folder: Path, n_tasks: int = 40, rounds: int = 2, step_s: float =
             _equal(a.column(c).to_numpy(zero_copy_only=False),
                    b.column(c).to_numpy(zero_copy_only=False)) for c in a.column_names)
         runs.append({"step_s": step_s, "load": load0, "serial_s": serial, "dask_s": dask,
+                     "loud_s": loud,
                      "control_s": control,
                      "cluster_s": rep_d.cluster_seconds,
                      "serial_task_s": rep_s.task_seconds, "dask_task_s": rep_d.task_seconds,
@@ -176,7 +200,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="leopol_bench_campaign_") as tmp:
         folder = Path(tmp)
         th = throughput(folder)
-        big = throughput(folder, rounds=1, step_s=1.0)  # 5x the epochs per task
+        big = throughput(folder, rounds=2, step_s=1.0)  # 5x the epochs per task
         ov = overhead(folder)
     cpus = os.cpu_count()
     try:
@@ -190,14 +214,17 @@ def main() -> None:
         "on a loaded machine, not a test. Scene: the sample satellite (2664 triangles, "
         "faces integrator, 64 samples across).", "",
         "## Throughput: 40 tasks, serial vs 2-worker LocalCluster", "",
-        "Interleaved rounds (serial, Dask, control); the control runs the same tasks as two "
-        "plain serial processes (half each, no Dask): its ratio is what two processes can "
-        "gain on this machine at that moment, Dask or not. The cluster is "
-        "`campaign.run.local_cluster` (forkserver start, no Dask malloc trim threshold).", "",
+        "Interleaved rounds (serial, Dask, Dask with its monitors, control); the control "
+        "runs the same tasks as two plain serial processes (half each, no Dask): its ratio "
+        "is what two processes can gain on this machine at that moment, Dask or not. The cluster is"
+        " `campaign.run.local_cluster` (forkserver start, no Dask malloc trim threshold, no "
+        "statistical profiler, monitors at 1-2 s: `WORKER_DASK_CONFIG`); a fourth run in each "
+        "round starts it with Dask's own profiler and monitor intervals.", "",
         "| epoch step | round | load avg | serial s | 2 workers s (of which cluster "
         "start+stop) | control s | Dask / serial | Dask without start+stop / serial "
+        "| Dask with Dask's profiler and monitors / serial "
         "| control / serial | task s serial / Dask | rows equal |",
-        "|---|---|---|---|---|---|---|---|---|---|---|"]
+        "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for t in (th, big):
         for i, r in enumerate(t["runs"]):
             lines.append(
@@ -205,6 +232,7 @@ def main() -> None:
                 f"{r['dask_s']:.1f} ({r['cluster_s']:.1f}) | "
                 f"{r['control_s']:.1f} | **{r['dask_s'] / r['serial_s']:.2f}** | "
                 f"{(r['dask_s'] - r['cluster_s']) / r['serial_s']:.2f} | "
+                f"{r['loud_s'] / r['serial_s']:.2f} | "
                 f"{r['control_s'] / r['serial_s']:.2f} | {r['serial_task_s']:.1f} / "
                 f"{r['dask_task_s']:.1f} | {r['rows_equal']} |")
     lines += [

@@ -450,6 +450,11 @@ def _alloc_faults() -> tuple[str | None, int]:
             resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before)
 
 
+def _periodic(dask_worker) -> dict[str, float]:
+    """In a worker or nanny: its periodic callbacks and their intervals (ms)."""
+    return {k: v.callback_time for k, v in dask_worker.periodic_callbacks.items()}
+
+
 def test_embedded_cluster_workers_keep_glibcs_dynamic_mmap_threshold(monkeypatch):
     """Dask's default nanny environment (MALLOC_TRIM_THRESHOLD_=65536) makes every large numpy
     array of a task a fresh mmap: page faults on each allocation. The embedded cluster's
@@ -466,10 +471,20 @@ def test_embedded_cluster_workers_keep_glibcs_dynamic_mmap_threshold(monkeypatch
         client.restart()  # a worker the nanny starts again is started the same way
         (ours,) = client.run(_alloc_faults).values()
         (blas,) = client.run(os.environ.get, "OPENBLAS_NUM_THREADS").values()
+        (quiet,) = client.run(_periodic).values()
+        (quiet_nanny,) = client.run(_periodic, nanny=True).values()
     assert first[0] is None
     with LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
                       dashboard_address=None) as cluster, Client(cluster) as client:
         (default,) = client.run(_alloc_faults).values()
+        (loud,) = client.run(_periodic).values()
+    # the periodic work beside the task (WORKER_DASK_CONFIG): no statistical profiler (Dask's
+    # default samples the task's stack every 10 ms), monitors at 1-2 s, in the restarted worker
+    # and its nanny too
+    assert "profile" in loud and loud["profile"] == 10 and loud["memory_monitor"] == 100
+    assert "profile" not in quiet and "profile-cycle" not in quiet
+    assert quiet["memory_monitor"] == quiet_nanny["memory_monitor"] == 1000
+    assert quiet["monitor"] == 2000 and quiet["tick"] == 500
     assert ours[0] is None and default[0] == "65536"
     assert blas == SINGLE_THREADED_ENV["OPENBLAS_NUM_THREADS"]
     assert default[1] >= 200 * 32  # each 1 MB array faulted its pages in again

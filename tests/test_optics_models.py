@@ -16,6 +16,7 @@ from leopol_addon.optics.models import (
     maxwell_beard_mueller,
     pplastic_mueller,
     surface_mueller,
+    surface_stokes_over_directions,
     surface_stokes_unpolarized,
 )
 from leopol_addon.optics.mueller import A_INV, A, beam_basis
@@ -210,6 +211,81 @@ def test_one_call_for_mixed_materials_is_column_zero_of_each_mueller():
         m = surface_mueller(k_s[sel], k_v[sel], Z, o, options=MATERIAL_MODE,
                             out_basis=(b_out[0][sel], b_out[1][sel]))
         np.testing.assert_allclose(s[sel], m[..., :, 0], rtol=1e-13, atol=1e-300)
+
+
+def _pairwise_sum(k_s, w, k_v, nrm, mats, idx, options, basis, spectral):
+    """Σ_j W_j max(0, n·k_s_j) f @ (1,0,0,0) from the per-pair optics call (dense pairs)."""
+    b = None if basis is None else (basis[0], basis[1])
+    s = surface_stokes_unpolarized(k_s[None], k_v, nrm[:, None], mats, idx[:, None],
+                                   options=options, out_basis=b, spectral=spectral)
+    lit = np.clip(nrm @ k_s.T, 0.0, None) * w
+    return np.einsum("gj,gjc->gc", lit, s)
+
+
+@pytest.mark.parametrize("options", (PAPER_MODE, MATERIAL_MODE,
+                                     PBRDFOptions(shadowing="smith", diffuse=False)))
+@pytest.mark.parametrize("band", (False, True))
+def test_sum_over_directions_is_the_pairwise_sum(options, band):
+    """The per-direction evaluation order (the terms of (k_s, k_v) once per direction) equals
+    the per-pair optics call summed over directions: every model, with and without a band,
+    with a given out basis and with each face's macro basis; faces turned away from some or all
+    directions, grazing and backscatter directions included."""
+    from leopol_addon.optics.spectral import choose_wavelengths
+
+    rng = np.random.default_rng(5)
+    keys = ("Au", "white_paint", "kapton_mli", "Al", "Si")
+    models = ("priest_meier", "pplastic", "maxwell_beard", "maxwell_beard", "priest_meier")
+    lib = [get_material(k) for k in keys]
+    mats = [m.optics(550.0, model=mo) for m, mo in zip(lib, models, strict=True)]
+    spectral = choose_wavelengths("clear", lib, count=3) if band else None
+    k_v = np.array([0.3, -0.2, 0.93])
+    k_v /= np.linalg.norm(k_v)
+    k_s = rng.normal(size=(40, 3))
+    k_s /= np.linalg.norm(k_s, axis=1)[:, None]
+    k_s[0] = k_v  # backscatter: the facet basis's fallback
+    k_s[1] = np.cross(k_v, [1.0, 0.0, 0.0])
+    k_s[1] /= np.linalg.norm(k_s[1])  # 90° from the view
+    w = rng.uniform(0.0, 1.0, 40)
+    nrm = rng.normal(size=(30, 3))
+    nrm[0] = -k_v  # turned away from the observer
+    nrm[1] = np.cross(k_v, [0.0, 1.0, 0.0])  # on the observer's horizon
+    nrm /= np.linalg.norm(nrm, axis=1)[:, None]
+    idx = rng.integers(0, len(mats), 30)
+    x = np.cross([0.0, 0.0, 1.0], k_v)
+    x /= np.linalg.norm(x)
+    basis = (x, np.cross(k_v, x))
+    for b in (basis, None):
+        got = surface_stokes_over_directions(k_s, w, k_v, nrm, mats, idx, options=options,
+                                             out_basis=b, spectral=spectral, max_pairs=200)
+        want = _pairwise_sum(k_s, w, k_v, nrm, mats, idx, options, b, spectral)
+        assert np.all(np.isfinite(got))
+        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-14 * np.abs(want).max())
+        assert np.all(got[:2] == 0.0)  # the faces the observer cannot see
+        if options.diffuse and not band:
+            assert np.any(got[:, 1:3] != 0.0)
+        # segments: the sums over consecutive runs of directions apart (an empty one is 0)
+        per = surface_stokes_over_directions(k_s, w, k_v, nrm, mats, idx, options=options,
+                                             out_basis=b, spectral=spectral,
+                                             segments=[12, 0, 28])
+        assert per.shape == (3, 30, 4) and np.all(per[1] == 0.0)
+        for part, sl in ((per[0], slice(0, 12)), (per[2], slice(12, 40))):
+            want = _pairwise_sum(k_s[sl], w[sl], k_v, nrm, mats, idx, options, b, spectral)
+            np.testing.assert_allclose(part, want, rtol=1e-12, atol=1e-14 * np.abs(want).max())
+
+
+def test_sum_over_directions_bad_inputs():
+    mats = [get_material("Al").optics(550.0)]
+    k_s = np.array([[0.0, 0.0, 1.0]])
+    for kw, pattern in (({"weights": [1.0, 2.0]}, "weights"),
+                        ({"weights": [np.nan]}, "weights"),
+                        ({"k_v": np.ones((2, 3))}, "k_v must be one direction"),
+                        ({"material_index": [3]}, "material_index"),
+                        ({"segments": [2]}, "segments"),
+                        ({"out_basis": (np.ones((2, 3)), np.ones((2, 3)))}, "out_basis")):
+        args = {"k_s": k_s, "weights": [1.0], "k_v": [0.0, 0.0, 1.0], "normal": [[0, 0, 1.0]],
+                "materials": mats, "material_index": [0], **kw}
+        with pytest.raises(LeopolError, match=pattern):
+            surface_stokes_over_directions(**args)
 
 
 def test_bad_inputs_name_the_parameter():

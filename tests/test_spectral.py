@@ -3,6 +3,8 @@ against a brute-force 1 nm quadrature of the full pBRDF for every library materi
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -208,8 +210,12 @@ def test_wavelength_axis_equals_the_sum_over_wavelengths(shadowing, diffuse):
     rng = np.random.default_rng(1)
     nrm = nrm + rng.normal(0.0, 0.2, (40, 3))
     nrm /= np.linalg.norm(nrm, axis=1)[:, None]
-    mi = rng.integers(0, len(mats), 40)
-    for k_s, k_v, b in ((ks, kv, basis), (ks[0], kv[0], (basis[0][0], basis[1][0]))):
+    mixed = rng.integers(0, len(mats), 40)
+    # mixed materials; and white paint alone (its n, k the same at every wavelength: the
+    # sub-surface term evaluated once, times the weights' sum)
+    for mi, (k_s, k_v, b) in itertools.product(
+            (mixed, np.full(40, 4)),
+            ((ks, kv, basis), (ks[0], kv[0], (basis[0][0], basis[1][0])))):
         got = surface_stokes_unpolarized(k_s, k_v, nrm, mats, mi, options=opts, out_basis=b,
                                          spectral=samp)
         want = sum(w * surface_stokes_unpolarized(k_s, k_v, nrm,

@@ -252,7 +252,21 @@ SINGLE_THREADED_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
 #: makes is mmap-ed and unmapped again: the 40-task bench campaign then takes ~19x the page
 #: faults and ~1.2x the CPU time of the same tasks run serially (bench/bench_campaign.py). A
 #: light-curve task frees its arrays when it ends, so the embedded cluster unsets it.
-WORKER_DASK_CONFIG = {"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}
+#:
+#: The rest quiets the periodic work each worker, nanny and the scheduler does beside the task,
+#: which on a machine with as many workers as cores takes its CPU from the tasks: Dask's
+#: statistical profiler (every 10 ms it takes the GIL from the task's thread to walk its stack:
+#: off — a campaign's tasks are one function, ``execute_task``, timed by its own outcome), the
+#: memory monitor of worker and nanny (every 100 ms → 1 s: a task holds tens of MB), the
+#: system monitor (500 ms → 2 s) and the event-loop tick (20 ms → 500 ms, Dask's own test
+#: setting). On the 40-task bench campaign at 1 s steps the 2 workers took 0.44-0.56× the
+#: serial time with it and 0.55-0.64× without, interleaved in one run (bench/results/campaign.md).
+WORKER_DASK_CONFIG = {"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
+                      "distributed.worker.profile.enabled": False,
+                      "distributed.worker.memory.monitor-interval": "1s",
+                      "distributed.admin.system-monitor.interval": "2s",
+                      "distributed.admin.system-monitor.gil.enabled": False,
+                      "distributed.admin.tick.interval": "500ms"}
 
 
 def _start_method() -> str:
@@ -271,8 +285,9 @@ def _start_method() -> str:
 def local_cluster(n_workers: int, *, dashboard: str | None = None):
     """The embedded ``LocalCluster`` (a context manager; closed at exit): ``n_workers``
     processes of one thread each, with :data:`SINGLE_THREADED_ENV`, without Dask's malloc trim
-    threshold (:data:`WORKER_DASK_CONFIG`), started by :func:`_start_method` — the config held
-    for the cluster's lifetime, so a worker the nanny restarts is started the same way."""
+    threshold and its profiler, with slower monitors (:data:`WORKER_DASK_CONFIG`), started by
+    :func:`_start_method` — the config held for the cluster's lifetime, so a worker the nanny
+    restarts is started the same way."""
     import logging
 
     import dask

@@ -43,14 +43,15 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..errors import LeopolError
 from . import _vec
-from .fresnel import fresnel_transmission_terms
-from .microfacet import HORIZON_COS
+from .fresnel import fresnel_mueller_terms, fresnel_transmission_terms
+from .microfacet import HORIZON_COS, FacetGeometry, _facet_geometry, microfacet_scale
 from .mueller import _beam_basis, _rotation_cs
 from .pbrdf import (
     PAPER_MODE,
     Basis,
     PBRDFOptions,
     _beam_x,
+    _check_constants,
     _normalised,
     check_angles,
     macro_bases,
@@ -311,18 +312,180 @@ def surface_stokes_unpolarized(
         return np.broadcast_to(np.asarray(v, dtype=float), shape + (3,)).reshape(flat + (3,))[sel]
 
     basis = None if out_basis is None else (rows(out_basis[0]), rows(out_basis[1]))
-    cos_i, cos_r, rot_out, _ = _macro_rotations(rows(k_s), rows(k_v), rows(normal), None, basis,
-                                                False)
     mi = np.broadcast_to(idx, shape).reshape(flat)[sel]
     out = s.reshape(flat + (4,)).copy()
-    polarized = model[mi] == MODELS.index("pplastic")
-    if weights is None:
-        out[sel] += _sub_surface_stokes(cos_i, cos_r, n[mi], k[mi], rho[mi], rho_v[mi],
-                                        polarized, rot_out)
-    else:  # the transmittances per wavelength (n_l[:, mi]: (K, S)), then the weighted sum
-        out[sel] += _weighted_sum(weights, _sub_surface_stokes(
-            cos_i, cos_r, n_l[:, mi], k_l[:, mi], rho[mi], rho_v[mi], polarized, rot_out))
+    out[sel] += _sub_surface_rows(rows(k_s), rows(k_v), rows(normal), basis, mi,
+                                  (n, k, sigma, rho, rho_v, model),
+                                  None if weights is None else (n_l, k_l, weights))
     return out.reshape(s.shape)
+
+
+def band_constant(band) -> NDArray[np.bool_]:
+    """(M,) whether each material's n and k are the same at every wavelength of ``band``
+    ((n (K, M), k (K, M), weights (K,)))."""
+    n_l, k_l, _ = band
+    return np.all(n_l == n_l[:1], axis=0) & np.all(k_l == k_l[:1], axis=0)
+
+
+def _sub_surface_rows(k_s, k_v, normal, out_basis, mi, table, band) -> NDArray:
+    """(..., 4) Stokes of the sub-surface terms (:func:`_sub_surface_stokes`) of rows with
+    material ``mi`` (integers broadcastable with the directions): ``table`` from
+    :func:`_table`, ``band`` None or (n (K, M), k (K, M), weights (K,)) — the transmittances
+    per wavelength, then the weighted sum."""
+    n, k, _sigma, rho, rho_v, model = table
+    cos_i, cos_r, rot_out, _ = _macro_rotations(k_s, k_v, normal, None, out_basis, False)
+    polarized = model[mi] == MODELS.index("pplastic")
+    total = 1.0
+    if band is not None and np.all(band_constant(band)[mi]):
+        # n, k the same at every wavelength (paints, binders): one evaluation × Σ weights
+        n, k, total = band[0][0], band[1][0], float(np.sum(band[2]))
+        band = None
+    if band is None:
+        return total * _sub_surface_stokes(cos_i, cos_r, n[mi], k[mi], rho[mi], rho_v[mi],
+                                           polarized, rot_out)
+    n_l, k_l, weights = band  # n_l[:, mi]: (K, ...)
+    return _weighted_sum(weights, _sub_surface_stokes(cos_i, cos_r, n_l[:, mi], k_l[:, mi],
+                                                      rho[mi], rho_v[mi], polarized, rot_out))
+
+
+def surface_stokes_over_directions(
+    k_s: ArrayLike, weights: ArrayLike, k_v: ArrayLike, normal: ArrayLike,
+    materials: SurfaceOptics | Sequence[SurfaceOptics],
+    material_index: ArrayLike | None = None, *, options: PBRDFOptions = PAPER_MODE,
+    out_basis: Basis | None = None, spectral: SpectralSampling | None = None,
+    segments: Sequence[int] | None = None, max_pairs: int = 1 << 18,
+) -> NDArray[np.float64]:
+    """(G, 4) Stokes vectors, sr⁻¹ per unit irradiance, of G faces lit by J directions and
+    seen from one: ``Σ_j W_j · max(0, n_g · k_s_j) · f(k_s_j → k_v; n_g) @ (1, 0, 0, 0)`` with
+    each face's material and model — the sum over the (face, direction) pairs of
+    :func:`surface_stokes_unpolarized` (to 1e-12, tested), for an extended source (the Earth
+    cap of :func:`~..orbit.earthshine.earthshine_stokes`) and a distant observer.
+
+    k_s (J, 3) unit directions toward the source elements, ``weights`` (J,) their weights
+    (e.g. solid angle × radiance); k_v (3,) toward the observer; ``normal`` (G, 3) and
+    ``material_index`` (G,) per face (materials and spectral as
+    :func:`surface_stokes_unpolarized`); ``out_basis`` one (x, y) basis of the reflected beam
+    ((3,) each), or None for each face's macro-surface basis. ``segments``: C counts of
+    consecutive directions (e.g. the nodes of C quadrature rules, summing to J): the sum over
+    each segment apart, (C, G, 4), in the one evaluation.
+
+    Evaluated in the order its dependencies allow (the same definitions composed differently):
+    what depends on the two directions alone — β, the facet's s/p basis and its rotation into
+    ``out_basis``, every material's Fresnel terms at every wavelength and their band-weighted
+    sum — once per direction; only ``D·G/(4 cos θi cos θr)``, the cosines and the sub-surface
+    terms per (face, direction) pair, in chunks of about ``max_pairs`` pairs.
+    """
+    n, k, sigma, rho, rho_v, model = _table(materials)
+    m_count = len(n)
+    if not isinstance(options, PBRDFOptions):
+        raise LeopolError("options must be a PBRDFOptions")
+    ks = np.asarray(k_s, dtype=float).reshape(-1, 3)
+    w = np.asarray(weights, dtype=float).reshape(-1)
+    if w.shape != (len(ks),) or not np.all(np.isfinite(w)):
+        raise LeopolError(f"weights must be {len(ks)} finite values, one per direction k_s")
+    kv = np.asarray(k_v, dtype=float)
+    if kv.shape != (3,):
+        raise LeopolError(f"k_v must be one direction (3,) (got shape {kv.shape})")
+    nrm = np.asarray(normal, dtype=float).reshape(-1, 3)
+    g_count = len(nrm)
+    idx = np.zeros(g_count, np.int64) if material_index is None else np.broadcast_to(
+        np.asarray(material_index), (g_count,))
+    if material_index is None and m_count != 1:
+        raise LeopolError("several materials need a material_index")
+    if idx.dtype.kind not in "iu":
+        raise LeopolError(f"material_index must be integers (got dtype {idx.dtype})")
+    if idx.size and (idx.min() < 0 or idx.max() >= m_count):
+        raise LeopolError(f"material_index must be in [0, {m_count}) (the number of materials)")
+    basis = None
+    if out_basis is not None:
+        basis = tuple(np.asarray(b, dtype=float) for b in out_basis)
+        if any(b.shape != (3,) for b in basis):
+            raise LeopolError("out_basis must be one (x, y) basis, (3,) each")
+    n, k, sig, rho = _check_constants(n, k, sigma, rho)
+    j_count = len(ks)
+    counts = np.array([j_count] if segments is None else segments, dtype=np.int64).reshape(-1)
+    if np.any(counts < 0) or counts.sum() != j_count:
+        raise LeopolError(f"segments must be direction counts >= 0 summing to {j_count}")
+    out = np.zeros((len(counts), g_count, 4))
+    nonempty = np.flatnonzero(counts > 0)
+    if not g_count or not j_count:
+        return out if segments is not None else out[0]
+    band = None if spectral is None else _spectral_table(spectral, m_count)
+
+    # per direction: β, the facet basis s ∝ k_s × k_v, p_out = k_v × s, its rotation into a
+    # given out basis, and the Fresnel terms of every (wavelength, material) at β
+    ksv = _normalised("k_s", ks[None])  # (1, J) components
+    kvv = _normalised("k_v", kv)
+    s_f, p_f = _beam_basis(kvv, ksv)
+    rot = None if basis is None else _rotation_cs(_beam_x("out_basis", basis, kvv, kvv), s_f,
+                                                  p_f)
+    cos_beta = _facet_geometry(ksv, kvv, _vec.as_vec(_Z)).cos_beta[0]  # (J,)
+    used, slot = np.unique(idx, return_inverse=True)  # the table's rows: materials present
+    if band is None:
+        fres = fresnel_mueller_terms(cos_beta, n[used, None], k[used, None], cross=False)
+        a_tab, b_tab = fres.half_sum, fres.half_diff  # (U, J)
+    else:
+        n_l, k_l, wl = band
+        fres = fresnel_mueller_terms(cos_beta, n_l[:, used, None], k_l[:, used, None],
+                                     cross=False)
+        a_tab, b_tab = _weighted_sum(wl, fres.half_sum), _weighted_sum(wl, fres.half_diff)
+    if rot is not None:
+        bc_tab, bs_tab = b_tab * rot[0], b_tab * rot[1]  # (M, J)
+    pm = model == 0
+    rho_pm = np.where(pm, rho, 0.0)
+    table = (n, k, sigma, rho, rho_v, model)
+    step = max(1, int(max_pairs) // (j_count * (1 if band is None else len(band[2]))))
+
+    seg_of = np.repeat(np.arange(len(nonempty)), counts[nonempty])  # (J,) segment of each
+    c_count = len(nonempty)
+    smith = options.shadowing == "smith"
+    if rot is None:
+        s_j, p_j = _vec.split3(_vec.stack3(s_f)[0]), _vec.split3(_vec.stack3(p_f)[0])  # (J,)
+
+    for a0 in range(0, g_count, step):
+        rows = slice(a0, min(g_count, a0 + step))
+        mi, ti = idx[rows], slot[rows]  # material, table row
+        nv = _normalised("normal", nrm[rows][:, None])  # (R, 1) components
+        g = _facet_geometry(ksv, kvv, nv)  # (R, J) (cos_r (R, 1), cos_beta (1, J))
+        f, j = np.nonzero(g.valid)  # the pairs lit and seen: only these are evaluated
+        if not len(f):
+            continue
+        cos_i = g.cos_i[f, j]
+        pairs = FacetGeometry(cos_i, g.cos_r[f, 0], cos_beta[j], g.cos_alpha[f, j],
+                              np.ones(len(f), bool))
+        lit = cos_i * w[j]  # W_j n·k_s_j
+        scale = microfacet_scale(pairs, sig[mi[f]], smith=smith) * lit
+        into = f * c_count + seg_of[j]  # each pair's (face, segment) slot
+        size = len(mi) * c_count
+
+        def total(x: NDArray, into=into, size=size) -> NDArray:  # Σ over each slot's pairs
+            return np.bincount(into, weights=x, minlength=size)
+
+        acc = np.zeros((size, 4))
+        acc[:, 0] = total(scale * a_tab[ti[f], j])
+        if rot is None:  # each face's macro basis: the rotation per pair
+            n_f = tuple(c[f, 0] for c in nv)
+            s_p, p_p = tuple(c[j] for c in s_j), tuple(c[j] for c in p_j)
+            co, so = _rotation_cs(_beam_basis(kvv, n_f)[0], s_p, p_p)
+            fb = scale * b_tab[ti[f], j]
+            acc[:, 1] = total(fb * co)
+            acc[:, 2] = -total(fb * so)
+        else:
+            acc[:, 1] = total(scale * bc_tab[ti[f], j])
+            acc[:, 2] = -total(scale * bs_tab[ti[f], j])
+        if options.diffuse:
+            acc[:, 0] += total(lit * (rho_pm[mi] / np.pi)[f])
+            # the sub-surface terms of these faces' pairs only
+            m_f = mi[f]
+            sub = np.flatnonzero(~pm[m_f])
+            if len(sub):
+                terms = _sub_surface_rows(ks[j[sub]], kv, nrm[rows][f[sub]], basis, m_f[sub],
+                                          table, band)  # (S, 4)
+                for c in range(3):
+                    acc[:, c] += np.bincount(into[sub], weights=lit[sub] * terms[:, c],
+                                             minlength=size)
+        out[nonempty, rows] = acc.reshape(len(mi), c_count, 4).transpose(1, 0, 2)
+    return out if segments is not None else out[0]
 
 
 def _weighted_sum(weights: NDArray, values: NDArray) -> NDArray:

@@ -308,6 +308,19 @@ def share_upper_bound(earth_s0: float, sun_s0: float) -> float:
     return 0.0 if tot <= 0 else earth_s0 / tot
 
 
+def _one_view(kv: NDArray, basis: tuple[NDArray, NDArray] | None):
+    """(k_v (3,), basis or None) when every row has the same view direction and out basis
+    (the case :func:`~..optics.models.surface_stokes_over_directions` evaluates per node),
+    else None."""
+    if not len(kv) or np.any(kv != kv[0]):
+        return None
+    if basis is None:
+        return kv[0], None
+    if np.any(basis[0] != basis[0][0]) or np.any(basis[1] != basis[1][0]):
+        return None
+    return kv[0], (basis[0][0], basis[1][0])
+
+
 def earthshine_stokes(cap: EarthCap | Sequence[EarthCap], normals: ArrayLike, k_v: ArrayLike,
                       n: ArrayLike = 0.0,
                       k: ArrayLike = 0.0, sigma: ArrayLike = 0.2,
@@ -325,9 +338,12 @@ def earthshine_stokes(cap: EarthCap | Sequence[EarthCap], normals: ArrayLike, k_
     ``spectral`` (a :class:`~..optics.spectral.SpectralSampling`, materials only)
     band-integrated in that call (the geometry of each pair once, Fresnel per wavelength).
     Evaluated over (face, lit node) pairs in chunks of ``max_pairs`` (divided by the
-    wavelength count). ``cap`` a sequence of C caps: (C, F, 4), the faces under each cap,
+    wavelength count); with ``materials`` and one view direction and basis for all faces
+    (a light curve's distant observer, an orthographic camera) by
+    :func:`~..optics.models.surface_stokes_over_directions` (the terms of each node once).
+    ``cap`` a sequence of C caps: (C, F, 4), the faces under each cap,
     evaluated together (one optics call over all their pairs)."""
-    from ..optics.models import surface_stokes_unpolarized
+    from ..optics.models import surface_stokes_over_directions, surface_stokes_unpolarized
     from ..optics.pbrdf import PAPER_MODE, pbrdf_stokes_unpolarized
 
     nrm = np.asarray(normals, dtype=float).reshape(-1, 3)
@@ -353,9 +369,18 @@ def earthshine_stokes(cap: EarthCap | Sequence[EarthCap], normals: ArrayLike, k_
     out = np.zeros((len(caps) * f_count, 4))
     if not len(wts) or not f_count:
         return out if isinstance(cap, EarthCap) else out.reshape(len(caps), f_count, 4)
+    opts = PAPER_MODE if options is None else options
+    view = _one_view(kv, None if out_basis is None else (bx, by))
+    if materials is not None and view is not None:
+        # one observer direction and basis for all faces (a light curve, an orthographic
+        # camera): the terms of each cap node computed once per node, not per (face, node)
+        kv0, basis0 = view
+        per_cap = surface_stokes_over_directions(
+            dirs, wts, kv0, nrm, materials, mi, options=opts, out_basis=basis0,
+            spectral=spectral, segments=[len(i) for i in lit], max_pairs=max_pairs)
+        return per_cap[0] if isinstance(cap, EarthCap) else per_cap
     cos = dot_pairs(nrm, dirs)  # (F, J)
     fi, ji = np.nonzero(cos > 0)
-    opts = PAPER_MODE if options is None else options
     chunk = max(1, int(max_pairs) // (1 if spectral is None else len(spectral.weights)))
     for a in range(0, len(fi), chunk):
         f, j = fi[a:a + chunk], ji[a:a + chunk]

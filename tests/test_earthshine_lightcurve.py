@@ -80,6 +80,52 @@ def test_self_shadowing_toward_the_earth():
     assert err < 0.05 * want  # and the error estimate is informative
 
 
+def _shadowed_scene():
+    target = plate([0, 0, 0], [1, 0, 0], [0, 1, 0], 4)
+    blocker = plate([-25, 0, 1], [0, 100, 0], [50, 0, 0], 1, material=0)  # normal −Z
+    return merge([target, blocker], [WHITE])
+
+
+def test_shadow_rays_stop_at_their_error_target():
+    """Shadow rays come in rounds of 1, 1, 2, 4, … per sample until their standard error is
+    within half of earthshine_error × S0: a loose target stops after one ray per sample, an
+    unreachable one casts all ``earthshine_rays``, and the error reported shrinks with the
+    rays (~1/√q)."""
+    scene = _shadowed_scene()
+    runs = {}
+    for target in (0.5, 1e-9):
+        lc = light_curve(scene, KS, KV, nadir=[NADIR], distance_km=[R],
+                         options=_opts(pixels_across=32, earthshine_rays=16,
+                                       earthshine_error=target, earthshine_nodes=(8, 16)))
+        runs[target] = lc.info["earthshine"], float(lc.earth_error[0])
+    (loose, err_loose), (strict, err_strict) = runs[0.5], runs[1e-9]
+    assert loose["max_shadow_rays_per_sample_cast"] == 1
+    assert strict["max_shadow_rays_per_sample_cast"] == 16
+    assert strict["rays"] == 16 * loose["rays"]
+    shadow_loose = loose["max_shadow_ray_error_of_total_s0"]
+    shadow_strict = strict["max_shadow_ray_error_of_total_s0"]
+    assert 0.15 < shadow_strict / shadow_loose < 0.4  # 1/√16 = 0.25, estimated
+    assert err_strict < err_loose
+
+
+def test_shadow_ray_error_estimate_covers_the_spread_over_seeds():
+    """The shadow rays' reported standard error (one ray per sample: the loosest round) is
+    no smaller than the actual spread of the earthshine S0 over 24 independent seeds (to the
+    sampling error of a standard deviation from 24 runs), and not wildly larger."""
+    scene = _shadowed_scene()
+    s0, se = [], []
+    for seed in range(24):
+        lc = light_curve(scene, KS, KV, nadir=[NADIR], distance_km=[R],
+                         options=_opts(pixels_across=16, earthshine_rays=1, seed=seed,
+                                       earthshine_nodes=(8, 16)))
+        s0.append(float(lc.S_earth[0, 0]))
+        total = float(lc.S[0, 0])
+        se.append(lc.info["earthshine"]["max_shadow_ray_error_of_total_s0"] * total)
+    spread = float(np.std(s0, ddof=1))
+    assert spread > 0
+    assert 0.7 * spread <= float(np.mean(se)) <= 4.0 * spread
+
+
 def test_shadows_off_ignores_the_blocker():
     target = plate([0, 0, 0], [1, 0, 0], [0, 1, 0], 2)
     blocker = plate([-25, 0, 1], [0, 100, 0], [50, 0, 0], 1)

@@ -159,8 +159,10 @@ class LightCurveOptions:
     64 × 128, for the (normal, material) groups that need it); ``earthshine_albedo`` (None:
     the band's, else 0.3), ``earthshine_nodes`` (n_theta, n_phi) of the cap quadrature to
     start from (the fewest: 4 × 8 over the sunlit arcs; refined automatically,
-    :mod:`.sources`), ``earthshine_rays``: shadow rays toward the Earth per visible face
-    sample (faces method only); ``extinction``: mag per air mass for the extincted magnitude
+    :mod:`.sources`), ``earthshine_rays``: the most shadow rays toward the Earth per visible
+    face sample (faces method only; cast in rounds of 1, 1, 2, 4, … until their standard
+    error is within half of ``earthshine_error``, :class:`~.sources.ShadowRays`);
+    ``extinction``: mag per air mass for the extincted magnitude
     column (None: the band's default)."""
 
     method: str = "faces"

@@ -11,7 +11,10 @@
   ``earthshine_rays`` rays per visible sample, directions drawn from the face's irradiance
   weights over the cap (so the face's shadowed fraction is its irradiance-weighted unblocked
   fraction of the cap, applied to its Stokes vector; directions from a rule twice as fine
-  as the start). Faces of one (normal, material) are one group (a distant observer: one
+  as the start), cast in rounds of 1, 1, 2, 4, … rays per sample until their estimated
+  standard error is within half of ``earthshine_error`` × the epoch's S0 or
+  ``earthshine_rays`` per sample are cast (:class:`ShadowRays`). Faces of one (normal,
+  material) are one group (a distant observer: one
   Stokes vector). Error (reported per epoch): the cap quadrature — the sum over groups of
   area × |rule − half rule| in S0 (conservative; tests/test_earthshine_lightcurve.py checks it
   against a much finer rule) — plus the shadow rays' binomial standard error. The cap starts
@@ -218,6 +221,7 @@ class EarthEpoch:
     nodes: tuple[int, int] = (0, 0)
     nodes_start: tuple[int, int] = (0, 0)
     groups_refined: int = 0
+    shadow_rays: int = 0  # shadow rays per visible sample this epoch cast (rounds)
     likely: bool = False  # expected to be computed (evaluation order only, not the result)
 
     @classmethod
@@ -331,11 +335,22 @@ def earthshine_faces(earth: EarthEpoch, scene: Any, caster: Any, faces: NDArray,
     rays = 0
     if opt.shadows:
         # shadow-ray directions drawn from a rule twice as fine as the start (refinement
-        # concerns a few glossy groups' lobes, not where the cap is blocked)
+        # concerns a few glossy groups' lobes, not where the cap is blocked); rays in rounds
+        # of 1, 1, 2, 4, … per sample until their standard error is within half the error
+        # target, or earthshine_rays per sample are cast
         shade_cap = earth.refine(2 * earth.nodes_start[0], 2 * earth.nodes_start[1])
-        vis, samp_var, rays = _earth_visibility(shade_cap, faces, g_normals, group, points,
-                                                face, seen, caster, opt.earthshine_rays, rng)
-        samp_err = math.sqrt(float(np.sum((weight * per_face[:, 0]) ** 2 * samp_var)))
+        shadows = ShadowRays(shade_cap, faces, g_normals, group, points, face, seen, caster,
+                             rng)
+        budget = 0.5 * tol * (float(g_weight @ per_group[:, 0]) + sun_s0)
+        impact = (weight * per_face[:, 0]) ** 2
+        while True:
+            rays += shadows.cast(min(max(shadows.per_sample, 1),
+                                     opt.earthshine_rays - shadows.per_sample))
+            vis, samp_var = shadows.estimate()
+            samp_err = math.sqrt(float(np.sum(impact * samp_var)))
+            if samp_err <= budget or shadows.per_sample >= opt.earthshine_rays:
+                break
+        earth.shadow_rays = shadows.per_sample
     earth.S = (per_face * (weight * vis)[:, None]).sum(axis=0)
     earth.error = quad_err + samp_err
     earth.error_parts = (quad_err, samp_err)
@@ -344,44 +359,66 @@ def earthshine_faces(earth: EarthEpoch, scene: Any, caster: Any, faces: NDArray,
     return rays
 
 
-def _earth_visibility(cap: es.EarthCap, faces: NDArray, g_normals: NDArray, group: NDArray,
-                      points: NDArray, face: NDArray, seen: NDArray, caster: Any, q: int,
-                      rng: np.random.Generator | None) -> tuple[NDArray, NDArray, int]:
-    """Per face: irradiance-weighted unblocked fraction of the cap (estimate), its variance,
-    and the rays cast (``q`` per visible sample, directions drawn from the weights of the
-    face's group ``group`` (F,), of normal ``g_normals`` (G, 3))."""
-    lit = cap.weights > 0
-    dirs, w = cap.directions[lit], cap.weights[lit]
-    f_count = len(faces)
-    if not len(w):
-        return np.ones(f_count), np.zeros(f_count), 0
-    p = np.clip(es.dot_pairs(g_normals, dirs), 0.0, None) * w  # (G, J)
-    tot_g = p.sum(axis=1)
-    tot = tot_g[group]
-    row_of = np.full(int(max(face.max(initial=0), faces.max())) + 1, -1)
-    row_of[faces] = np.arange(f_count)
-    sel = np.flatnonzero(seen & (row_of[face] >= 0))
-    sel = sel[tot[row_of[face[sel]]] > 0]
-    if not len(sel):
-        return np.ones(f_count), np.zeros(f_count), 0
-    cum = np.cumsum(p, axis=1) / np.where(tot_g > 0, tot_g, 1.0)[:, None]
-    cum[:, -1] = 1.0
-    j_count = cum.shape[1]
-    flat = (cum + np.arange(len(cum))[:, None]).reshape(-1)
-    rows = np.repeat(row_of[face[sel]], q)
-    g_rows = group[rows]
-    gen = rng if rng is not None else np.random.default_rng(0)
-    u = gen.random(len(rows))
-    idx = np.searchsorted(flat, g_rows + u, side="left")
-    j = np.clip(idx - g_rows * j_count, 0, j_count - 1)
-    origins = np.repeat(points[sel], q, axis=0)
-    blocked = caster.any_hit(origins, dirs[j])
-    m = np.bincount(rows, minlength=f_count).astype(float)
-    ok = np.bincount(rows, weights=~blocked, minlength=f_count)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        vis = np.where(m > 0, ok / m, 1.0)
-        var = np.where(m > 0, vis * (1.0 - vis) / m, 0.0)
-    return vis, var, len(rows)
+class ShadowRays:
+    """Shadow rays toward the Earth cap from the visible face samples of one epoch, cast in
+    rounds: per round ``q`` rays per sample, directions drawn from the cap's weights × the
+    cosine of the sample's group normal (``g_normals`` (G, 3); ``group`` (F,) of the
+    ``faces``); the counts accumulate over rounds. :meth:`estimate` gives per face the
+    irradiance-weighted unblocked fraction of the cap and its variance."""
+
+    def __init__(self, cap: es.EarthCap, faces: NDArray, g_normals: NDArray, group: NDArray,
+                 points: NDArray, face: NDArray, seen: NDArray, caster: Any,
+                 rng: np.random.Generator | None) -> None:
+        lit = cap.weights > 0
+        self.dirs, w = cap.directions[lit], cap.weights[lit]
+        self.group, self.caster = group, caster
+        self.gen = rng if rng is not None else np.random.default_rng(0)
+        f_count = len(faces)
+        self.ok = np.zeros(f_count)
+        self.m = np.zeros(f_count)
+        self.per_sample = 0
+        self.sel = np.zeros(0, np.int64)
+        if not len(w):
+            return
+        p = np.clip(es.dot_pairs(g_normals, self.dirs), 0.0, None) * w  # (G, J)
+        tot_g = p.sum(axis=1)
+        row_of = np.full(int(max(face.max(initial=0), faces.max())) + 1, -1)
+        row_of[faces] = np.arange(f_count)
+        sel = np.flatnonzero(seen & (row_of[face] >= 0))
+        sel = sel[tot_g[group[row_of[face[sel]]]] > 0]
+        self.sel, self.points = sel, points[sel]
+        self.rows = row_of[face[sel]]  # each selected sample's face row
+        cum = np.cumsum(p, axis=1) / np.where(tot_g > 0, tot_g, 1.0)[:, None]
+        cum[:, -1] = 1.0
+        self.j_count = cum.shape[1]
+        self.flat = (cum + np.arange(len(cum))[:, None]).reshape(-1)
+
+    def cast(self, q: int) -> int:
+        """Cast ``q`` more rays per selected sample; returns the rays cast."""
+        if not len(self.sel) or q <= 0:
+            return 0
+        rows = np.repeat(self.rows, q)
+        g_rows = self.group[rows]
+        idx = np.searchsorted(self.flat, g_rows + self.gen.random(len(rows)), side="left")
+        j = np.clip(idx - g_rows * self.j_count, 0, self.j_count - 1)
+        blocked = self.caster.any_hit(np.repeat(self.points, q, axis=0), self.dirs[j])
+        self.ok += np.bincount(rows, weights=~blocked, minlength=len(self.ok))
+        self.m += np.bincount(rows, minlength=len(self.m))
+        self.per_sample += q
+        return len(rows)
+
+    def estimate(self) -> tuple[NDArray, NDArray]:
+        """Per face: the unblocked fraction (1 where no ray was cast) and its variance. The
+        variance uses the face's group's pooled fraction, pulled toward ½ by half a ray each
+        way ((ok + ½)/(m + 1), Jeffreys-like): a face whose few rays all agree still has a
+        variance, so a round of one ray per sample does not pass for an exact answer."""
+        with np.errstate(invalid="ignore", divide="ignore"):
+            vis = np.where(self.m > 0, self.ok / self.m, 1.0)
+            g_ok = np.bincount(self.group, weights=self.ok)
+            g_m = np.bincount(self.group, weights=self.m)
+            p = ((g_ok + 0.5) / (g_m + 1.0))[self.group]
+            var = np.where(self.m > 0, p * (1.0 - p) / self.m, 0.0)
+        return vis, var
 
 
 def earth_summary(log: list[EarthEpoch], opt: Any) -> dict[str, Any]:
@@ -392,6 +429,7 @@ def earth_summary(log: list[EarthEpoch], opt: Any) -> dict[str, Any]:
         "error_target": opt.earthshine_error,
         "model": log[0].cap.describe() if log else {},
         "nodes": list(opt.earthshine_nodes), "shadow_rays_per_sample": opt.earthshine_rays,
+        "max_shadow_rays_per_sample_cast": max((e.shadow_rays for e in done), default=0),
         "epochs_computed": len(done), "epochs_skipped": len(log) - len(done),
         "max_share_of_skipped": max((e.share for e in log if e.skipped), default=0.0),
         "max_error_of_total_s0": max((e.error / e.total_s0 for e in done
@@ -416,7 +454,7 @@ def merge_earth_summaries(parts: list[dict[str, Any]]) -> dict[str, Any]:
         out[key] = sum(p[key] for p in parts)
     for key in ("max_share_of_skipped", "max_error_of_total_s0",
                 "max_quadrature_error_of_total_s0", "max_shadow_ray_error_of_total_s0",
-                "max_nodes_used", "max_groups_refined"):
+                "max_nodes_used", "max_groups_refined", "max_shadow_rays_per_sample_cast"):
         out[key] = max(p[key] for p in parts)
     n = out["epochs_computed"] + out["epochs_skipped"]
     if out["mode"] == "auto":

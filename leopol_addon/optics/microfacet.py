@@ -102,15 +102,18 @@ def _facet_geometry(k_s: Vec, k_v: Vec, normal: Vec) -> FacetGeometry:
     return FacetGeometry(cos_i, cos_r, cos_beta, np.clip(cos_alpha, -1.0, 1.0), valid)
 
 
-def microfacet_scale(geometry: FacetGeometry, sigma: ArrayLike,
-                     smith: bool = False) -> NDArray[np.float64]:
+def microfacet_scale(geometry: FacetGeometry, sigma: ArrayLike, smith: bool = False,
+                     g1_r: ArrayLike | None = None) -> NDArray[np.float64]:
     """The scalar factor of the specular pBRDF, sr⁻¹: ``D(α)·G / (4 cos θi cos θr)`` with
     ``G = G1(θi)·G1(θr)`` if ``smith`` else 1, the cosines floored at COS_FLOOR, and exactly 0
-    where the geometry is not valid. sigma > 0 as given (pass effective_sigma(σ))."""
+    where the geometry is not valid. sigma > 0 as given (pass effective_sigma(σ)).
+    ``g1_r``: ``smith_g1(cos θr, σ)`` when the caller already has it (one value per face
+    for many incident directions), else evaluated here."""
     g = geometry
     with np.errstate(over="ignore"):
         scale = slope_distribution(g.cos_alpha, sigma) / (
             4.0 * np.maximum(g.cos_i, COS_FLOOR) * np.maximum(g.cos_r, COS_FLOOR))
     if smith:
-        scale = scale * smith_g1(g.cos_i, sigma) * smith_g1(g.cos_r, sigma)
+        scale = scale * smith_g1(g.cos_i, sigma) * (smith_g1(g.cos_r, sigma) if g1_r is None
+                                                    else np.asarray(g1_r, dtype=float))
     return np.where(g.valid, scale, 0.0)

@@ -44,7 +44,13 @@ from numpy.typing import ArrayLike, NDArray
 from ..errors import LeopolError
 from . import _vec
 from .fresnel import fresnel_mueller_terms, fresnel_transmission_terms
-from .microfacet import HORIZON_COS, FacetGeometry, _facet_geometry, microfacet_scale
+from .microfacet import (
+    HORIZON_COS,
+    FacetGeometry,
+    _facet_geometry,
+    microfacet_scale,
+    smith_g1,
+)
 from .mueller import _beam_basis, _rotation_cs
 from .pbrdf import (
     PAPER_MODE,
@@ -331,21 +337,38 @@ def _sub_surface_rows(k_s, k_v, normal, out_basis, mi, table, band) -> NDArray:
     """(..., 4) Stokes of the sub-surface terms (:func:`_sub_surface_stokes`) of rows with
     material ``mi`` (integers broadcastable with the directions): ``table`` from
     :func:`_table`, ``band`` None or (n (K, M), k (K, M), weights (K,)) — the transmittances
-    per wavelength, then the weighted sum."""
+    per wavelength, then the weighted sum; rows whose material has the same n, k at every
+    wavelength (paints, binders: :func:`band_constant`) are evaluated once × Σ weights."""
     n, k, _sigma, rho, rho_v, model = table
     cos_i, cos_r, rot_out, _ = _macro_rotations(k_s, k_v, normal, None, out_basis, False)
     polarized = model[mi] == MODELS.index("pplastic")
-    total = 1.0
-    if band is not None and np.all(band_constant(band)[mi]):
-        # n, k the same at every wavelength (paints, binders): one evaluation × Σ weights
-        n, k, total = band[0][0], band[1][0], float(np.sum(band[2]))
-        band = None
     if band is None:
-        return total * _sub_surface_stokes(cos_i, cos_r, n[mi], k[mi], rho[mi], rho_v[mi],
-                                           polarized, rot_out)
+        return _sub_surface_stokes(cos_i, cos_r, n[mi], k[mi], rho[mi], rho_v[mi], polarized,
+                                   rot_out)
     n_l, k_l, weights = band  # n_l[:, mi]: (K, ...)
-    return _weighted_sum(weights, _sub_surface_stokes(cos_i, cos_r, n_l[:, mi], k_l[:, mi],
-                                                      rho[mi], rho_v[mi], polarized, rot_out))
+    const = band_constant(band)[mi]
+
+    def once(sel=...):  # the first wavelength's n, k × Σ weights
+        m = mi[sel]
+        return float(np.sum(weights)) * _sub_surface_stokes(
+            cos_i[sel], cos_r[sel], n_l[0, m], k_l[0, m], rho[m], rho_v[m], polarized[sel],
+            tuple(r[sel] for r in rot_out))
+
+    def per_wavelength(sel=...):
+        m = mi[sel]
+        return _weighted_sum(weights, _sub_surface_stokes(
+            cos_i[sel], cos_r[sel], n_l[:, m], k_l[:, m], rho[m], rho_v[m], polarized[sel],
+            tuple(r[sel] for r in rot_out)))
+    if np.all(const):
+        return once()
+    flat = np.ndim(mi) == 1 and all(np.shape(a) == np.shape(mi)
+                                    for a in (cos_i, cos_r, *rot_out))
+    if not flat or not np.any(const):
+        return per_wavelength()
+    out = np.empty(np.shape(mi) + (4,))  # rows apart: each kind at its own cost
+    out[const] = once(const)
+    out[~const] = per_wavelength(~const)
+    return out
 
 
 def surface_stokes_over_directions(
@@ -454,7 +477,8 @@ def surface_stokes_over_directions(
         pairs = FacetGeometry(cos_i, g.cos_r[f, 0], cos_beta[j], g.cos_alpha[f, j],
                               np.ones(len(f), bool))
         lit = cos_i * w[j]  # W_j n·k_s_j
-        scale = microfacet_scale(pairs, sig[mi[f]], smith=smith) * lit
+        g1_r = smith_g1(g.cos_r[:, 0], sig[mi])[f] if smith else None  # once per face
+        scale = microfacet_scale(pairs, sig[mi[f]], smith=smith, g1_r=g1_r) * lit
         into = f * c_count + seg_of[j]  # each pair's (face, segment) slot
         size = len(mi) * c_count
 

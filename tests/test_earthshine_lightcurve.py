@@ -126,6 +126,43 @@ def test_shadow_ray_error_estimate_covers_the_spread_over_seeds():
     assert 0.7 * spread <= float(np.mean(se)) <= 4.0 * spread
 
 
+def test_coplanar_faces_of_float32_vertices_are_one_group(monkeypatch):
+    """A glossy plate of 128 triangles whose float32 vertices make their normals differ by
+    ~1e-7: its earthshine is one evaluation at the mean normal (GROUP_DECIMALS), equal to
+    one evaluation per face (every normal its own group) to 1e-9."""
+    import dataclasses
+
+    from leopol_addon.imaging import sources
+
+    glossy = SurfaceOptics("Al", 1.2, 7.0, 0.05)
+    part = plate([0.3, -0.2, 0.1], [1, 0, 0], [0, 1, 0], 8)
+    c, s = math.cos(0.05), math.sin(0.05)  # tilted a little: not exact in float32
+    tilt = np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+    v = (part.vertices @ tilt.T).astype(np.float32)
+    scene = merge([dataclasses.replace(part, vertices=v.astype(float))], [glossy])
+    spread = np.ptp(scene.face_normals, axis=0).max()
+    assert 1e-9 < spread < 1e-6
+    groups = []
+    real = sources.es.earthshine_stokes
+
+    def spy(cap, normals, *a, **k):
+        groups.append(len(normals))
+        return real(cap, normals, *a, **k)
+    monkeypatch.setattr(sources.es, "earthshine_stokes", spy)
+    kv = np.array([[0.3, 0.0, 0.954]])
+    kv /= np.linalg.norm(kv)
+    opts = _opts(pbrdf=PBRDFOptions(shadowing="smith"), shadows=False,
+                 earthshine_nodes=(16, 32), earthshine_error=1.0)  # one rule for both
+    grouped = light_curve(scene, KS, kv, nadir=[NADIR], distance_km=[R], options=opts)
+    assert max(groups) == 1
+    groups.clear()
+    monkeypatch.setattr(sources, "GROUP_DECIMALS", 15)
+    per_face = light_curve(scene, KS, kv, nadir=[NADIR], distance_km=[R], options=opts)
+    assert max(groups) > 2  # float32 normals: a few distinct values
+    np.testing.assert_allclose(grouped.S_earth, per_face.S_earth, rtol=1e-9, atol=0)
+    assert grouped.S_earth[0, 0] > 0
+
+
 def test_shadows_off_ignores_the_blocker():
     target = plate([0, 0, 0], [1, 0, 0], [0, 1, 0], 2)
     blocker = plate([-25, 0, 1], [0, 100, 0], [50, 0, 0], 1)

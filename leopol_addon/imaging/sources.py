@@ -15,7 +15,8 @@
   standard error is within half of ``earthshine_error`` × the epoch's S0 or
   ``earthshine_rays`` per sample are cast (:class:`ShadowRays`). Faces of one (normal,
   material) are one group (a distant observer: one
-  Stokes vector). Error (reported per epoch): the cap quadrature — the sum over groups of
+  Stokes vector; normals equal to :data:`GROUP_DECIMALS` decimals). Error (reported per
+  epoch): the cap quadrature — the sum over groups of
   area × |rule − half rule| in S0 (conservative; tests/test_earthshine_lightcurve.py checks it
   against a much finer rule) — plus the shadow rays' binomial standard error. The cap starts
   at the fewest nodes (``earthshine_nodes``, default 4 × 8 over the sunlit arcs,
@@ -53,6 +54,12 @@ EARTHSHINE_MODES = ("off", "on", "auto")
 MAX_EARTH_N_THETA = 64
 #: The cap's nodes (n_theta, n_phi) the automatic choice starts from (light curves, renders).
 EARTH_START_NODES = (4, 8)
+#: Faces whose normals agree to this many decimals (and share a material) are one group of
+#: a light curve's earthshine, evaluated once at their visible-area-weighted mean normal:
+#: coplanar triangles of float32 vertices differ by ~1e-7-1e-6 in their normals (the
+#: sample satellite: 599 groups at 12 decimals, 350 at 3 to 5), and the mean makes the error
+#: second order in that spread (~1e-12).
+GROUP_DECIMALS = 5
 
 
 def cap_error(area: NDArray, rule: NDArray, half: NDArray) -> NDArray:
@@ -272,11 +279,16 @@ def earthshine_faces(earth: EarthEpoch, scene: Any, caster: Any, faces: NDArray,
     basis = (rot[:, 0], rot[:, 1])
     cap = earth.cap
     # A distant observer: faces of one (normal, material) have the same earthshine Stokes
-    # vector (the cap is one for the whole target), so evaluate each such group once.
-    first, group = unique_rows(np.column_stack([np.round(normals, 12), mi]))
-    g_normals, g_mi = normals[first], mi[first]
-
+    # vector (the cap is one for the whole target), so evaluate each such group once — at
+    # its faces' visible-area-weighted mean normal (normals that agree to GROUP_DECIMALS).
+    first, group = unique_rows(np.column_stack([np.round(normals, GROUP_DECIMALS), mi]))
+    g_mi = mi[first]
     g_weight = np.bincount(group, weights=weight, minlength=len(first))  # (G,) m²
+    g_normals = np.stack([np.bincount(group, weights=weight * normals[:, c],
+                                      minlength=len(first)) for c in range(3)], axis=1)
+    norm = np.linalg.norm(g_normals, axis=1)
+    g_normals = np.where((norm > 0)[:, None], g_normals / np.where(norm > 0, norm, 1.0)[:, None],
+                         normals[first])
 
     def stokes(c: es.EarthCap | list[es.EarthCap], rows: NDArray) -> NDArray:
         """(len(rows), 4) unobstructed Stokes of groups ``rows`` ((C, len(rows), 4) for C

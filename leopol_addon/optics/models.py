@@ -71,13 +71,17 @@ _Z = np.array([0.0, 0.0, 1.0])
 
 
 # --------------------------------------------------------------------------- the terms
-def _macro_rotations(k_s, k_v, normal, in_basis, out_basis, need_input: bool):
-    """(cos i, cos r, rotation macro-out → out basis, rotation in basis → macro-in or None)."""
+def _macro_rotations(k_s, k_v, normal, in_basis, out_basis, need_input: bool,
+                     need_output: bool = True):
+    """(cos i, cos r, rotation macro-out → out basis or None, rotation in basis → macro-in or
+    None)."""
     ks, kv, nn = (_normalised(nm, v) for nm, v in (("k_s", k_s), ("k_v", k_v),
                                                      ("normal", normal)))
     cos_i, cos_r = _vec.dot(ks, nn), _vec.dot(kv, nn)
-    mx, my = _beam_basis(kv, nn)  # s_out ∝ n × k_v, p_out = k_v × s_out
-    rot_out = _rotation_cs(_beam_x("out_basis", out_basis, kv, nn), mx, my)
+    rot_out = None
+    if need_output:
+        mx, my = _beam_basis(kv, nn)  # s_out ∝ n × k_v, p_out = k_v × s_out
+        rot_out = _rotation_cs(_beam_x("out_basis", out_basis, kv, nn), mx, my)
     rot_in = None
     if need_input:
         k_in = _vec.neg(ks)
@@ -340,8 +344,13 @@ def _sub_surface_rows(k_s, k_v, normal, out_basis, mi, table, band) -> NDArray:
     per wavelength, then the weighted sum; rows whose material has the same n, k at every
     wavelength (paints, binders: :func:`band_constant`) are evaluated once × Σ weights."""
     n, k, _sigma, rho, rho_v, model = table
-    cos_i, cos_r, rot_out, _ = _macro_rotations(k_s, k_v, normal, None, out_basis, False)
     polarized = model[mi] == MODELS.index("pplastic")
+    # the output basis matters only to the polarized (pplastic) rows
+    need = bool(np.any(polarized))
+    cos_i, cos_r, rot_out, _ = _macro_rotations(k_s, k_v, normal, None, out_basis, False, need)
+    if not need:
+        zero = np.zeros(np.broadcast_shapes(np.shape(cos_i), np.shape(cos_r)))
+        rot_out = (zero, zero)
     if band is None:
         return _sub_surface_stokes(cos_i, cos_r, n[mi], k[mi], rho[mi], rho_v[mi], polarized,
                                    rot_out)

@@ -145,7 +145,7 @@ def earthshine_part(scene):
                      float(np.max(np.abs(dop(lc) - dop(ref)))),
                      float(np.max(lc.earth_error)) / peak, t / t_flat))
     # (b) the shadow rays toward the Earth: error against 64 rays per sample
-    fixed = dict(common, earthshine_error=1.0)
+    fixed = dict(common, earthshine_error=1.0, earthshine_ray_error=0.0)  # q rays exactly
     ref_s = light_curve(scene, ks, kv, options=LightCurveOptions(
         earthshine="on", earthshine_rays=64, **fixed), **kw)
     peak_s = float(ref_s.S_earth[:, 0].max())

@@ -106,6 +106,13 @@ def test_shadow_rays_stop_at_their_error_target():
     shadow_strict = strict["max_shadow_ray_error_of_total_s0"]
     assert 0.15 < shadow_strict / shadow_loose < 0.4  # 1/√16 = 0.25, estimated
     assert err_strict < err_loose
+    # a ray error target of 0 casts all of them whatever the cap's target
+    lc = light_curve(scene, KS, KV, nadir=[NADIR], distance_km=[R],
+                     options=_opts(pixels_across=32, earthshine_rays=8, earthshine_error=0.5,
+                                   earthshine_ray_error=0.0, earthshine_nodes=(8, 16)))
+    assert lc.info["earthshine"]["max_shadow_rays_per_sample_cast"] == 8
+    with pytest.raises(LeopolError, match="earthshine_ray_error"):
+        LightCurveOptions(earthshine="on", earthshine_ray_error=-1.0)
 
 
 def test_shadow_ray_error_estimate_covers_the_spread_over_seeds():

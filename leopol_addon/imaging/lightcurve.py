@@ -161,7 +161,8 @@ class LightCurveOptions:
     start from (the fewest: 4 × 8 over the sunlit arcs; refined automatically,
     :mod:`.sources`), ``earthshine_rays``: the most shadow rays toward the Earth per visible
     face sample (faces method only; cast in rounds of 1, 1, 2, 4, … until their standard
-    error is within half of ``earthshine_error``, :class:`~.sources.ShadowRays`);
+    error is within ``earthshine_ray_error`` × the epoch's S0 — None: half of
+    ``earthshine_error``; 0: always all of them —, :class:`~.sources.ShadowRays`);
     ``extinction``: mag per air mass for the extincted magnitude
     column (None: the band's default)."""
 
@@ -184,6 +185,7 @@ class LightCurveOptions:
     earthshine_nodes: tuple[int, int] = sources.EARTH_START_NODES
     earthshine_rays: int = 4
     earthshine_error: float = 1e-2
+    earthshine_ray_error: float | None = None
     extinction: float | None = None
 
     def __post_init__(self) -> None:

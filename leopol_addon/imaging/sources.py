@@ -12,13 +12,13 @@
   weights over the cap (so the face's shadowed fraction is its irradiance-weighted unblocked
   fraction of the cap, applied to its Stokes vector; directions from a rule twice as fine
   as the start), cast in rounds of 1, 1, 2, 4, … rays per sample until their estimated
-  standard error is within half of ``earthshine_error`` × the epoch's S0 or
-  ``earthshine_rays`` per sample are cast (:class:`ShadowRays`). Faces of one (normal,
-  material) are one group (a distant observer: one
-  Stokes vector; normals equal to :data:`GROUP_DECIMALS` decimals). Error (reported per
-  epoch): the cap quadrature — the sum over groups of
-  area × |rule − half rule| in S0 (conservative; tests/test_earthshine_lightcurve.py checks it
-  against a much finer rule) — plus the shadow rays' binomial standard error. The cap starts
+  standard error is within ``earthshine_ray_error`` (default half of ``earthshine_error``)
+  × the epoch's S0 or ``earthshine_rays`` per sample are cast (:class:`ShadowRays`). Faces
+  of one (normal, material) are one group (a distant observer: one Stokes vector; normals
+  equal to :data:`GROUP_DECIMALS` decimals). Error (reported per epoch): the cap
+  quadrature — the sum over groups of area × |rule − half rule| in S0 (conservative;
+  tests/test_earthshine_lightcurve.py checks it against a much finer rule) — plus the shadow
+  rays' binomial standard error. The cap starts
   at the fewest nodes (``earthshine_nodes``, default 4 × 8 over the sunlit arcs,
   :func:`~..orbit.earthshine.earth_cap`); while the estimate exceeds ``earthshine_error`` ×
   the epoch's unshadowed S0, the groups with the largest estimates (the fewest leaving at
@@ -101,6 +101,9 @@ def check_source_options(opt: Any) -> None:
         raise LeopolError(f"extinction must be >= 0 mag per airmass (got {opt.extinction})")
     if not (math.isfinite(opt.earthshine_error) and opt.earthshine_error > 0):
         raise LeopolError(f"earthshine_error must be > 0 (got {opt.earthshine_error})")
+    ray_error = getattr(opt, "earthshine_ray_error", None)
+    if ray_error is not None and not (math.isfinite(ray_error) and ray_error >= 0):
+        raise LeopolError(f"earthshine_ray_error must be >= 0 or None (got {ray_error})")
     if int(opt.earthshine_rays) != opt.earthshine_rays or opt.earthshine_rays < 1:
         raise LeopolError(f"earthshine_rays must be a whole number >= 1 "
                           f"(got {opt.earthshine_rays})")
@@ -348,19 +351,20 @@ def earthshine_faces(earth: EarthEpoch, scene: Any, caster: Any, faces: NDArray,
     if opt.shadows:
         # shadow-ray directions drawn from a rule twice as fine as the start (refinement
         # concerns a few glossy groups' lobes, not where the cap is blocked); rays in rounds
-        # of 1, 1, 2, 4, … per sample until their standard error is within half the error
+        # of 1, 1, 2, 4, … per sample until their standard error is within the ray error
         # target, or earthshine_rays per sample are cast
         shade_cap = earth.refine(2 * earth.nodes_start[0], 2 * earth.nodes_start[1])
         shadows = ShadowRays(shade_cap, faces, g_normals, group, points, face, seen, caster,
                              rng)
-        budget = 0.5 * tol * (float(g_weight @ per_group[:, 0]) + sun_s0)
+        share = 0.5 * tol if opt.earthshine_ray_error is None else opt.earthshine_ray_error
+        budget = share * (float(g_weight @ per_group[:, 0]) + sun_s0)
         impact = (weight * per_face[:, 0]) ** 2
         while True:
             rays += shadows.cast(min(max(shadows.per_sample, 1),
                                      opt.earthshine_rays - shadows.per_sample))
             vis, samp_var = shadows.estimate()
             samp_err = math.sqrt(float(np.sum(impact * samp_var)))
-            if samp_err <= budget or shadows.per_sample >= opt.earthshine_rays:
+            if (samp_err <= budget and budget > 0) or shadows.per_sample >= opt.earthshine_rays:
                 break
         earth.shadow_rays = shadows.per_sample
     earth.S = (per_face * (weight * vis)[:, None]).sum(axis=0)

@@ -200,7 +200,9 @@ def main() -> int:
         lines.append(f"| {q} | {e0:.2e} | {ed:.2e} | {est:.2e} | {r:.2f} |")
     lines += ["", f"Default (auto, tolerance 1e-3, cap from {start[0]} × {start[1]} refined "
               f"to an estimated {LightCurveOptions().earthshine_error:g} of S0 — used "
-              f"up to {auto_info['max_nodes_used']} — 4 rays): {t_auto:.2f} s = "
+              f"up to {auto_info['max_nodes_used']} — shadow rays in rounds to half of that, "
+              f"at most {LightCurveOptions().earthshine_rays} per sample: used up to "
+              f"{auto_info['max_shadow_rays_per_sample_cast']}): {t_auto:.2f} s = "
               f"{t_auto / t_sun:.2f} × the Sun-only curve; {auto_info['choice']}; largest "
               f"earth-S0 difference from the 64-ray reference of (b) {e_auto:.2e} of its "
               "peak.", ""]

@@ -61,9 +61,10 @@ def _gauss_legendre(n: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
 
 def _unit(name: str, v: ArrayLike) -> NDArray[np.float64]:
     a = np.asarray(v, dtype=float).reshape(-1)
-    if a.shape != (3,) or not np.all(np.isfinite(a)) or not np.linalg.norm(a) > 0:
+    norm = math.sqrt(float(a @ a)) if a.shape == (3,) else 0.0
+    if not (math.isfinite(norm) and norm > 0):
         raise LeopolError(f"{name} must be a finite non-zero 3-vector (got {v!r})")
-    return a / np.linalg.norm(a)
+    return a / norm
 
 
 def check_albedo(albedo: float) -> float:
@@ -154,7 +155,7 @@ def _frame(z: NDArray) -> tuple[NDArray, NDArray]:
 def _ray_length(u: NDArray, r: float, radius_km: float) -> NDArray:
     """Distance (km) from the satellite to the Earth point along a direction at cos θ = u
     from nadir: t = r u − sqrt(R² − r² (1 − u²))."""
-    return r * u - np.sqrt(np.clip(radius_km ** 2 - r * r * (1.0 - u * u), 0.0, None))
+    return r * u - np.sqrt(np.maximum(radius_km ** 2 - r * r * (1.0 - u * u), 0.0))
 
 
 def _terminator_ring(sz: float, r: float, radius_km: float, c: float) -> list[float]:
@@ -236,7 +237,7 @@ def earth_cap(nadir: ArrayLike, distance_km: float, k_sun: ArrayLike | None,
         def ratio_of(u_: NDArray) -> NDArray:
             t_ = _ray_length(u_, r, radius_km)
             big_a = sz * (t_ * u_ - r) / radius_km
-            big_b = t_ * np.sqrt(np.clip(1.0 - u_ * u_, 0.0, None)) * s_xy / radius_km
+            big_b = t_ * np.sqrt(np.maximum(1.0 - u_ * u_, 0.0)) * s_xy / radius_km
             with np.errstate(divide="ignore", invalid="ignore"):
                 return np.where(big_b > 0, -big_a / np.where(big_b > 0, big_b, 1.0),
                                 np.where(big_a > 0, -np.inf, np.inf))
@@ -246,7 +247,7 @@ def earth_cap(nadir: ArrayLike, distance_km: float, k_sun: ArrayLike | None,
     n_t = len(s)
     u = c + (1.0 - c) * s * s
     du = 2.0 * (1.0 - c) * s * ws
-    sin_t = np.sqrt(np.clip(1.0 - u * u, 0.0, None))
+    sin_t = np.sqrt(np.maximum(1.0 - u * u, 0.0))
     # azimuths (φ, relative to φ0) and their weights dφ per ring: the whole ring by the
     # midpoint rule, or only its sunlit arc by Gauss–Legendre
     phi = np.broadcast_to((np.arange(n_p) + 0.5) * (2.0 * math.pi / n_p), (n_t, n_p)).copy()

@@ -450,6 +450,20 @@ def _alloc_faults() -> tuple[str | None, int]:
             resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before)
 
 
+def test_tasks_are_submitted_longest_first(tmp_path):
+    """On a cluster the tasks go longest first (most epochs, ties by index): the short ones
+    fill the end, so no worker idles behind the last long pass."""
+    from leopol_addon.campaign.run import submission_order
+
+    _, tasks = _spec(tmp_path, "order")
+    order = submission_order(tasks)
+    assert sorted(t.index for t in order) == sorted(t.index for t in tasks)
+    assert [t.epochs for t in order] == sorted((t.epochs for t in tasks), reverse=True)
+    assert len({t.epochs for t in tasks}) > 1  # the plan has passes of several lengths
+    for a, b in zip(order, order[1:], strict=False):
+        assert a.epochs > b.epochs or (a.epochs == b.epochs and a.index < b.index)
+
+
 def _periodic(dask_worker) -> dict[str, float]:
     """In a worker or nanny: its periodic callbacks and their intervals (ms)."""
     return {k: v.callback_time for k, v in dask_worker.periodic_callbacks.items()}

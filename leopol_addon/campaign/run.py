@@ -376,6 +376,14 @@ def run_campaign(spec: CampaignSpec, tasks: list[Task], scene_sha256: str, *,
     return report
 
 
+def submission_order(tasks: list[Task]) -> list[Task]:
+    """The tasks longest first (most epochs; ties by index), as they are submitted (and
+    prioritised) on a cluster: the last tasks to start are the short ones, so no worker waits
+    long for the one still finishing a long pass (longest-processing-time-first scheduling;
+    its makespan is within 4/3 of the optimum)."""
+    return sorted(tasks, key=lambda t: (-t.epochs, t.index))
+
+
 def _run_dask(todo: list[Task], scene_path: str, sha: str, out: str, scheduler: str | None,
               workers: int | None, report: CampaignReport,
               record: Callable[[TaskOutcome, Any], None], say: Callable[[str], None]) -> None:
@@ -421,12 +429,13 @@ def _run_dask(todo: list[Task], scene_path: str, sha: str, out: str, scheduler: 
         # A bounded window of tasks in flight (refilled as they finish): the scheduler and
         # the client hold O(window) state however large the campaign is.
         window = max(IN_FLIGHT_MIN, IN_FLIGHT_PER_WORKER * max(report.workers, 1))
-        pending = iter(todo)
+        pending = iter(submission_order(todo))
         by_key: dict[str, Task] = {}
 
         def submit(t: Task):
             fut = client.submit(execute_task, scene_path, sha, t, out, pure=False,
-                                key=f"leopol-task-{t.index:06d}-{t.task_id}")
+                                key=f"leopol-task-{t.index:06d}-{t.task_id}",
+                                priority=t.epochs)
             by_key[fut.key] = t
             return fut
 

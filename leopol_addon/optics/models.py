@@ -108,8 +108,11 @@ def sub_surface_columns(cos_i: ArrayLike, cos_r: ArrayLike, n: ArrayLike, k: Arr
     ci = np.asarray(cos_i, dtype=float)
     cr = np.asarray(cos_r, dtype=float)
     valid = (ci > HORIZON_COS) & (cr > HORIZON_COS)
-    a_i, b_i = _transmission(ci, n, k)
-    a_o, b_o = _transmission(cr, n, k)
+    # both interfaces in one evaluation (a trailing axis: in, out)
+    a, b = _transmission(np.stack(np.broadcast_arrays(ci, cr), axis=-1),
+                         np.asarray(n, dtype=float)[..., None],
+                         np.asarray(k, dtype=float)[..., None])
+    a_i, b_i, a_o, b_o = a[..., 0], b[..., 0], a[..., 1], b[..., 1]
     with np.errstate(divide="ignore", invalid="ignore"):
         vol = np.where(valid, 2.0 * np.asarray(rho_v, dtype=float)
                        / np.where(valid, ci + cr, 1.0), 0.0)
@@ -330,6 +333,12 @@ def surface_stokes_unpolarized(
     return out.reshape(s.shape)
 
 
+#: Sub-surface rows of band-constant materials are evaluated apart from the others (once,
+#: not per wavelength) when that saves at least this many (row, wavelength) evaluations:
+#: about what one more call costs (~0.35 ms against ~0.33 µs per evaluation, measured here).
+SPLIT_MIN_EVALUATIONS = 1024
+
+
 def band_constant(band) -> NDArray[np.bool_]:
     """(M,) whether each material's n and k are the same at every wavelength of ``band``
     ((n (K, M), k (K, M), weights (K,)))."""
@@ -372,7 +381,8 @@ def _sub_surface_rows(k_s, k_v, normal, out_basis, mi, table, band) -> NDArray:
         return once()
     flat = np.ndim(mi) == 1 and all(np.shape(a) == np.shape(mi)
                                     for a in (cos_i, cos_r, *rot_out))
-    if not flat or not np.any(const):
+    # apart only where that saves more evaluations than a second call costs
+    if not flat or np.count_nonzero(const) * (len(weights) - 1) < SPLIT_MIN_EVALUATIONS:
         return per_wavelength()
     out = np.empty(np.shape(mi) + (4,))  # rows apart: each kind at its own cost
     out[const] = once(const)

@@ -99,11 +99,13 @@ def _normalised(name: str, v: ArrayLike) -> Vec:
     arr = np.asarray(v, dtype=float)
     if arr.shape[-1:] != (3,):
         raise LeopolError(f"{name} must have a last axis of length 3 (got shape {arr.shape})")
-    unit, norm = _vec.unit(_vec.split3(arr))
+    comps = _vec.split3(arr)
+    # unit already (the usual case; |v|² within 2e-12 of 1 means |v| within 1e-12): as given
+    if np.all(np.abs(_vec.dot(comps, comps) - 1.0) < 2e-12):
+        return comps
+    unit, norm = _vec.unit(comps)
     if not np.all(np.isfinite(norm)) or np.any(norm == 0):
         raise LeopolError(f"{name} must be finite, non-zero direction vectors")
-    if np.all(np.abs(norm - 1.0) < 1e-12):
-        return _vec.split3(arr)
     return unit
 
 

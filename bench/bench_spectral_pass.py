@@ -11,7 +11,8 @@ the earthshine's share of S0 and the DOP with and without it. Writes
 ``bench/results/spectral_pass.png`` and ``bench/results/spectral_pass.md``. Timings are
 this process's CPU time (a loaded, shared 2-core machine: wall time swings with the other
 jobs), indicative only: after one untimed warm-up run (imports, first plots), the two modes
-run :data:`REPEATS` times interleaved and the least of each is reported (with the median);
+run :data:`REPEATS` times interleaved and the least of each is reported (with the medians
+and the ratio of each earthshine run to the Sun-only run just before it);
 the wavelength choice's cache is cleared before each run, as in a fresh session.
 """
 
@@ -67,6 +68,9 @@ def main() -> int:
         times['AUTO'].append(t)
     t_off, t_on = min(times['OFF']), min(times['AUTO'])
     med_off, med_on = float(np.median(times['OFF'])), float(np.median(times['AUTO']))
+    # each earthshine run against the Sun-only run just before it (a drift of the machine's
+    # speed between the pairs cancels)
+    paired = np.array(times['AUTO']) / np.array(times['OFF'])
 
     def col(rs, key):
         return np.array([float(r[key]) if r[key] not in ("", "nan") else np.nan for r in rs])
@@ -84,7 +88,8 @@ def main() -> int:
              f"after a warm-up, loaded shared machine), Sun only: {t_off:.2f} s; with "
              f"earthshine at its default (auto, tolerance 1e-3): {t_on:.2f} s "
              f"({t_on / t_off:.2f} x; medians {med_off:.2f} s and {med_on:.2f} s: "
-             f"{med_on / med_off:.2f} x)",
+             f"{med_on / med_off:.2f} x; paired ratios {paired.min():.2f} to "
+             f"{paired.max():.2f}, median {np.median(paired):.2f} x)",
              f"- earthshine share of S0: median {np.nanmedian(share):.3f}, "
              f"max {np.nanmax(share):.3f}",
              f"- V (exo-atmospheric): {np.nanmin(m_tot):.2f} to {np.nanmax(m_tot):.2f} mag; "

@@ -5,7 +5,7 @@ visible, a SIGKILL leaves only a hidden staging folder that the next run removes
 from __future__ import annotations
 
 import errno
-import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -121,13 +121,13 @@ def _frames_for(tmp: Path) -> list[str]:
     return paths
 
 
-def _start_and_wait_for_staging(out: Path) -> subprocess.Popen:
-    """A hemisphere job large enough that its writing takes seconds; returns once its
+def _start_and_wait_for_staging(out: Path, n_theta: int = 90) -> subprocess.Popen:
+    """A hemisphere job large enough that its writing takes a while; returns once its
     staging folder exists (it is writing)."""
     proc = subprocess.Popen(
         [sys.executable, "-m", "leopol_addon", "hemisphere", "--material", "Al", "Si", "Au",
-         "Ti", "--n-theta", "90", "--n-phi", "181", "--out", str(out)], cwd=ROOT,
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+         "Ti", "--n-theta", str(n_theta), "--n-phi", str(2 * n_theta + 1), "--out", str(out)],
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline:
         if out.is_dir() and staging(out):
@@ -139,11 +139,24 @@ def _start_and_wait_for_staging(out: Path) -> subprocess.Popen:
     raise AssertionError(f"no staging folder appeared: {proc.communicate()}")
 
 
+def _signal_while_writing(out: Path, sig: int) -> tuple[subprocess.Popen, str, str]:
+    """Send ``sig`` to a job that is writing its files. A job that finished normally before
+    the signal arrived (a race on a busy machine, exit 0 with its files) is run again twice
+    as large, up to three times; a job that ignores the signal ends with 0 every time and
+    the caller's assertions fail."""
+    for n_theta in (90, 180, 360):
+        shutil.rmtree(out, ignore_errors=True)
+        proc = _start_and_wait_for_staging(out, n_theta)
+        proc.send_signal(sig)
+        stdout, stderr = proc.communicate(timeout=300)
+        if proc.returncode != 0:
+            break
+    return proc, stdout, stderr
+
+
 def test_sigint_is_one_line_exit_130_and_nothing_visible(tmp_path):
     out = tmp_path / "out"
-    proc = _start_and_wait_for_staging(out)
-    proc.send_signal(signal.SIGINT)
-    stdout, stderr = proc.communicate(timeout=120)
+    proc, stdout, stderr = _signal_while_writing(out, signal.SIGINT)
     assert proc.returncode == 130, stderr
     assert stderr == "leopol: interrupted\n" and stdout == ""
     assert not out.exists()  # the job created the folder, and removed it again
@@ -151,9 +164,7 @@ def test_sigint_is_one_line_exit_130_and_nothing_visible(tmp_path):
 
 def test_sigkill_leaves_only_hidden_staging_which_the_next_run_removes(tmp_path):
     out = tmp_path / "out"
-    proc = _start_and_wait_for_staging(out)
-    os.kill(proc.pid, signal.SIGKILL)
-    proc.communicate(timeout=60)
+    proc, _, _ = _signal_while_writing(out, signal.SIGKILL)
     assert proc.returncode == -signal.SIGKILL
     assert visible(out) == [] and len(staging(out)) == 1
     run = leopol("hemisphere", *FAST_HEMI, "--out", str(out))

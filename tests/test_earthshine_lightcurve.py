@@ -111,6 +111,12 @@ def test_shadow_rays_stop_at_their_error_target():
                      options=_opts(pixels_across=32, earthshine_rays=8, earthshine_error=0.5,
                                    earthshine_ray_error=0.0, earthshine_nodes=(8, 16)))
     assert lc.info["earthshine"]["max_shadow_rays_per_sample_cast"] == 8
+    # no sample sees the cap (a plate facing away from the Earth, seen from above): the
+    # rounds end all the same, with nothing cast
+    away = merge([plate([0, 0, 0], [0, 1, 0], [1, 0, 0], 2)], [WHITE])  # normal −Z
+    lc = light_curve(away, -KS, -KV, nadir=[NADIR], distance_km=[R],
+                     options=_opts(earthshine_rays=8, earthshine_ray_error=0.0))
+    assert lc.info["earthshine"]["rays"] == 0 and lc.S_earth[0, 0] == 0.0
     with pytest.raises(LeopolError, match="earthshine_ray_error"):
         LightCurveOptions(earthshine="on", earthshine_ray_error=-1.0)
 

@@ -410,8 +410,10 @@ class ShadowRays:
         self.flat = (cum + np.arange(len(cum))[:, None]).reshape(-1)
 
     def cast(self, q: int) -> int:
-        """Cast ``q`` more rays per selected sample; returns the rays cast."""
+        """Cast ``q`` more rays per selected sample; returns the rays cast (0 when no sample
+        sees the cap: the round still counts, so the rounds always end)."""
         if not len(self.sel) or q <= 0:
+            self.per_sample += max(int(q), 0)
             return 0
         rows = np.repeat(self.rows, q)
         g_rows = self.group[rows]

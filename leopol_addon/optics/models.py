@@ -472,7 +472,7 @@ def surface_stokes_over_directions(
                                      cross=False)
         a_tab, b_tab = _weighted_sum(wl, fres.half_sum), _weighted_sum(wl, fres.half_diff)
     if rot is not None:
-        bc_tab, bs_tab = b_tab * rot[0], b_tab * rot[1]  # (M, J)
+        bc_tab, bs_tab = b_tab * rot[0], b_tab * rot[1]  # (U, J)
     pm = model == 0
     rho_pm = np.where(pm, rho, 0.0)
     table = (n, k, sigma, rho, rho_v, model)

@@ -35,6 +35,7 @@ Units sr⁻¹.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from dataclasses import replace
 
@@ -46,7 +47,6 @@ from . import _vec
 from .fresnel import fresnel_mueller_terms, fresnel_transmission_terms
 from .microfacet import (
     HORIZON_COS,
-    FacetGeometry,
     _facet_geometry,
     microfacet_scale,
     smith_g1,
@@ -417,7 +417,8 @@ def surface_stokes_over_directions(
     sum — once per direction; only ``D·G/(4 cos θi cos θr)``, the cosines and the sub-surface
     terms per (face, direction) pair, in chunks of about ``max_pairs`` pairs.
     """
-    n, k, sigma, rho, rho_v, model = _table(materials)
+    n, k, sigma, sig, rho, rho_v, model = _checked_table(
+        (materials,) if isinstance(materials, SurfaceOptics) else tuple(materials))
     m_count = len(n)
     if not isinstance(options, PBRDFOptions):
         raise LeopolError("options must be a PBRDFOptions")
@@ -443,7 +444,6 @@ def surface_stokes_over_directions(
         basis = tuple(np.asarray(b, dtype=float) for b in out_basis)
         if any(b.shape != (3,) for b in basis):
             raise LeopolError("out_basis must be one (x, y) basis, (3,) each")
-    n, k, sig, rho = _check_constants(n, k, sigma, rho)
     j_count = len(ks)
     counts = np.array([j_count] if segments is None else segments, dtype=np.int64).reshape(-1)
     if np.any(counts < 0) or counts.sum() != j_count:
@@ -488,15 +488,16 @@ def surface_stokes_over_directions(
         rows = slice(a0, min(g_count, a0 + step))
         mi, ti = idx[rows], slot[rows]  # material, table row
         nv = _normalised("normal", nrm[rows][:, None])  # (R, 1) components
-        g = _facet_geometry(ksv, kvv, nv)  # (R, J) (cos_r (R, 1), cos_beta (1, J))
-        f, j = np.nonzero(g.valid)  # the pairs lit and seen: only these are evaluated
+        # the pairs lit and seen (n·k_s and n·k_v above the horizon): only these are evaluated
+        seen = _vec.dot(kvv, nv) > HORIZON_COS  # (R, 1)
+        f, j = np.nonzero((_vec.dot(ksv, nv) > HORIZON_COS) & seen)
         if not len(f):
             continue
-        cos_i = g.cos_i[f, j]
-        pairs = FacetGeometry(cos_i, g.cos_r[f, 0], cos_beta[j], g.cos_alpha[f, j],
-                              np.ones(len(f), bool))
-        lit = cos_i * w[j]  # W_j n·k_s_j
-        g1_r = smith_g1(g.cos_r[:, 0], sig[mi])[f] if smith else None  # once per face
+        pairs = _facet_geometry(tuple(c[0, j] for c in ksv), kvv, tuple(c[f, 0] for c in nv))
+        lit = pairs.cos_i * w[j]  # W_j n·k_s_j
+        g1_r = None
+        if smith:  # G1 of the view once per face
+            g1_r = smith_g1(_vec.dot(kvv, nv)[:, 0], sig[mi])[f]
         scale = microfacet_scale(pairs, sig[mi[f]], smith=smith, g1_r=g1_r) * lit
         into = f * c_count + seg_of[j]  # each pair's (face, segment) slot
         size = len(mi) * c_count
@@ -529,6 +530,19 @@ def surface_stokes_over_directions(
                                              minlength=size)
         out[nonempty, rows] = acc.reshape(len(mi), c_count, 4).transpose(1, 0, 2)
     return out if segments is not None else out[0]
+
+
+@functools.lru_cache(maxsize=64)
+def _checked_table(materials: tuple[SurfaceOptics, ...]) -> tuple[NDArray, ...]:
+    """(n, k, σ, effective σ, ρd, ρv, model id) per material, checked
+    (:func:`~.pbrdf._check_constants`), read-only; cached by the (frozen, hashable)
+    materials, which a light curve passes unchanged epoch after epoch."""
+    n, k, sigma, rho, rho_v, model = _table(materials)
+    n, k, sig, rho = _check_constants(n, k, sigma, rho)
+    out = (n, k, sigma, sig, rho, rho_v, model)
+    for a in out:
+        a.flags.writeable = False
+    return out
 
 
 def _weighted_sum(weights: NDArray, values: NDArray) -> NDArray:

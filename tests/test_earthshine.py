@@ -144,9 +144,21 @@ def test_sunlit_arc_rule_matches_the_surface_integral_with_few_nodes():
     ({"albedo": -0.1}, "albedo must be in"),
     ({"distance_km": 6000.0}, "geocentric distance"),
     ({"n_theta": 1}, "n_theta"),
+    ({"nadir": [0, 0, 0]}, "nadir must be a finite non-zero"),
+    ({"nadir": [0, np.nan, 1]}, "nadir must be a finite non-zero"),
+    ({"k_sun": [np.inf, 0, 1]}, "k_sun must be a finite non-zero"),
 ])
 def test_bad_input(kwargs, match):
     args = {"nadir": [0, 0, -1], "distance_km": R_EARTH_KM + 500.0, "k_sun": [0, 0, 1]}
     args.update(kwargs)
     with pytest.raises(LeopolError, match=match):
         earth_cap(**args)
+
+
+def test_directions_of_any_finite_length():
+    """Nadir and Sun directions are unit-scaled first: a 1e200-long nadir (whose square
+    overflows) gives the same cap as the unit one."""
+    unit = earth_cap([0, 0.6, -0.8], R_EARTH_KM + 500.0, [0.8, 0.0, 0.6])
+    huge = earth_cap([0, 0.6e200, -0.8e200], R_EARTH_KM + 500.0, [8e-300, 0.0, 6e-300])
+    np.testing.assert_allclose(huge.directions, unit.directions, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(huge.weights, unit.weights, rtol=1e-14, atol=0)

@@ -259,8 +259,9 @@ SINGLE_THREADED_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
 #: off — a campaign's tasks are one function, ``execute_task``, timed by its own outcome), the
 #: memory monitor of worker and nanny (every 100 ms → 1 s: a task holds tens of MB), the
 #: system monitor (500 ms → 2 s) and the event-loop tick (20 ms → 500 ms, Dask's own test
-#: setting). On the 40-task bench campaign at 1 s steps the 2 workers took 0.44-0.56× the
-#: serial time with it and 0.55-0.64× without, interleaved in one run (bench/results/campaign.md).
+#: setting). On the 40-task bench campaign at 1 s steps the 2 workers took 0.51-0.53× the
+#: serial time with it and 0.56-0.62× without, interleaved in the same rounds
+#: (bench/results/campaign.md).
 WORKER_DASK_CONFIG = {"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
                       "distributed.worker.profile.enabled": False,
                       "distributed.worker.memory.monitor-interval": "1s",

@@ -61,10 +61,11 @@ def _gauss_legendre(n: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
 
 def _unit(name: str, v: ArrayLike) -> NDArray[np.float64]:
     a = np.asarray(v, dtype=float).reshape(-1)
-    norm = math.sqrt(float(a @ a)) if a.shape == (3,) else 0.0
-    if not (math.isfinite(norm) and norm > 0):
+    big = float(np.max(np.abs(a))) if a.shape == (3,) else 0.0
+    if not (math.isfinite(big) and big > 0):
         raise LeopolError(f"{name} must be a finite non-zero 3-vector (got {v!r})")
-    return a / norm
+    b = a / big  # scaled first: no overflow for any finite vector
+    return b / math.sqrt(float(b @ b))
 
 
 def check_albedo(albedo: float) -> float:

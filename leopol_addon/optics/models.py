@@ -61,6 +61,7 @@ from .pbrdf import (
     _normalised,
     check_angles,
     macro_bases,
+    material_rows,
     pbrdf_mueller,
     pbrdf_stokes_unpolarized,
 )
@@ -281,17 +282,7 @@ def surface_stokes_unpolarized(
     """
     n, k, sigma, rho, rho_v, model = _table(materials)
     m_count = len(n)
-    if material_index is None:
-        if m_count != 1:
-            raise LeopolError("several materials need a material_index")
-        idx = np.zeros((), dtype=np.int64)
-    else:
-        idx = np.asarray(material_index)
-        if idx.dtype.kind not in "iu":
-            raise LeopolError(f"material_index must be integers (got dtype {idx.dtype})")
-        if idx.size and (idx.min() < 0 or idx.max() >= m_count):
-            raise LeopolError(f"material_index must be in [0, {m_count}) "
-                              "(the number of materials)")
+    idx = material_rows(material_index, m_count)
     if not isinstance(options, PBRDFOptions):
         raise LeopolError("options must be a PBRDFOptions")
     pm = model == 0
@@ -360,23 +351,23 @@ def _sub_surface_rows(k_s, k_v, normal, out_basis, mi, table, band) -> NDArray:
     if not need:
         zero = np.zeros(np.broadcast_shapes(np.shape(cos_i), np.shape(cos_r)))
         rot_out = (zero, zero)
+
+    def terms(sel, n_sel, k_sel):  # the rows ``sel`` with constants n_sel, k_sel
+        m = mi[sel]
+        return _sub_surface_stokes(cos_i[sel], cos_r[sel], n_sel, k_sel, rho[m], rho_v[m],
+                                   polarized[sel], tuple(r[sel] for r in rot_out))
+
     if band is None:
-        return _sub_surface_stokes(cos_i, cos_r, n[mi], k[mi], rho[mi], rho_v[mi], polarized,
-                                   rot_out)
+        return terms(..., n[mi], k[mi])
     n_l, k_l, weights = band  # n_l[:, mi]: (K, ...)
     const = band_constant(band)[mi]
 
     def once(sel=...):  # the first wavelength's n, k × Σ weights
-        m = mi[sel]
-        return float(np.sum(weights)) * _sub_surface_stokes(
-            cos_i[sel], cos_r[sel], n_l[0, m], k_l[0, m], rho[m], rho_v[m], polarized[sel],
-            tuple(r[sel] for r in rot_out))
+        return float(np.sum(weights)) * terms(sel, n_l[0, mi[sel]], k_l[0, mi[sel]])
 
     def per_wavelength(sel=...):
-        m = mi[sel]
-        return _weighted_sum(weights, _sub_surface_stokes(
-            cos_i[sel], cos_r[sel], n_l[:, m], k_l[:, m], rho[m], rho_v[m], polarized[sel],
-            tuple(r[sel] for r in rot_out)))
+        return _weighted_sum(weights, terms(sel, n_l[:, mi[sel]], k_l[:, mi[sel]]))
+
     if np.all(const):
         return once()
     flat = np.ndim(mi) == 1 and all(np.shape(a) == np.shape(mi)
@@ -431,14 +422,7 @@ def surface_stokes_over_directions(
         raise LeopolError(f"k_v must be one direction (3,) (got shape {kv.shape})")
     nrm = np.asarray(normal, dtype=float).reshape(-1, 3)
     g_count = len(nrm)
-    idx = np.zeros(g_count, np.int64) if material_index is None else np.broadcast_to(
-        np.asarray(material_index), (g_count,))
-    if material_index is None and m_count != 1:
-        raise LeopolError("several materials need a material_index")
-    if idx.dtype.kind not in "iu":
-        raise LeopolError(f"material_index must be integers (got dtype {idx.dtype})")
-    if idx.size and (idx.min() < 0 or idx.max() >= m_count):
-        raise LeopolError(f"material_index must be in [0, {m_count}) (the number of materials)")
+    idx = np.broadcast_to(material_rows(material_index, m_count), (g_count,))
     basis = None
     if out_basis is not None:
         basis = tuple(np.asarray(b, dtype=float) for b in out_basis)
@@ -489,15 +473,15 @@ def surface_stokes_over_directions(
         mi, ti = idx[rows], slot[rows]  # material, table row
         nv = _normalised("normal", nrm[rows][:, None])  # (R, 1) components
         # the pairs lit and seen (n·k_s and n·k_v above the horizon): only these are evaluated
-        seen = _vec.dot(kvv, nv) > HORIZON_COS  # (R, 1)
-        f, j = np.nonzero((_vec.dot(ksv, nv) > HORIZON_COS) & seen)
+        cos_r = _vec.dot(kvv, nv)  # (R, 1)
+        f, j = np.nonzero((_vec.dot(ksv, nv) > HORIZON_COS) & (cos_r > HORIZON_COS))
         if not len(f):
             continue
         pairs = _facet_geometry(tuple(c[0, j] for c in ksv), kvv, tuple(c[f, 0] for c in nv))
         lit = pairs.cos_i * w[j]  # W_j n·k_s_j
         g1_r = None
         if smith:  # G1 of the view once per face
-            g1_r = smith_g1(_vec.dot(kvv, nv)[:, 0], sig[mi])[f]
+            g1_r = smith_g1(cos_r[:, 0], sig[mi])[f]
         scale = microfacet_scale(pairs, sig[mi[f]], smith=smith, g1_r=g1_r) * lit
         into = f * c_count + seg_of[j]  # each pair's (face, segment) slot
         size = len(mi) * c_count

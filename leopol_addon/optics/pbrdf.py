@@ -127,16 +127,26 @@ def _check_constants(n: ArrayLike, k: ArrayLike, sigma: ArrayLike,
     return n, k, effective_sigma(sigma), rho
 
 
+def material_rows(material_index: ArrayLike | None, m_count: int) -> NDArray:
+    """``material_index`` as an integer array with every entry in [0, m_count) (LeopolError
+    otherwise); None is allowed for one material only and gives a 0-d zero."""
+    if material_index is None:
+        if m_count != 1:
+            raise LeopolError("several materials need a material_index")
+        return np.zeros((), dtype=np.int64)
+    idx = np.asarray(material_index)
+    if idx.dtype.kind not in "iu":
+        raise LeopolError(f"material_index must be integers (got dtype {idx.dtype})")
+    if idx.size and (idx.min() < 0 or idx.max() >= m_count):
+        raise LeopolError(f"material_index must be in [0, {m_count}) (the number of materials)")
+    return idx
+
+
 def _check_index(material_index: ArrayLike, n: NDArray, k: NDArray) -> NDArray:
     if n.ndim != 1 or k.shape != n.shape:
         raise LeopolError("with material_index, n and k must be (M,) arrays of one length "
                           f"(got shapes {n.shape} and {k.shape})")
-    idx = np.asarray(material_index)
-    if idx.dtype.kind not in "iu":
-        raise LeopolError(f"material_index must be integers (got dtype {idx.dtype})")
-    if idx.size and (idx.min() < 0 or idx.max() >= n.size):
-        raise LeopolError(f"material_index must be in [0, {n.size}) (the number of materials)")
-    return idx
+    return material_rows(material_index, n.size)
 
 
 def _beam_x(name: str, basis: Basis | None, k_prop: Vec, default_ref: Vec) -> Vec:

@@ -120,6 +120,19 @@ def open_sample_with_iss(bpy, time_utc: str | None = None, start: str | None = N
     return sc
 
 
+def add_box(bpy, scene, name: str = "Box"):
+    """A 2 m cube mesh object ``name`` (6 quads, outward normals) linked into ``scene``;
+    returns (mesh, object)."""
+    mesh = bpy.data.meshes.new(name)
+    v = [(x, y, z) for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]
+    faces = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
+    mesh.from_pydata(v, [], faces)
+    mesh.update()
+    box = bpy.data.objects.new(name, mesh)
+    scene.collection.objects.link(box)
+    return mesh, box
+
+
 def cube_scene(bpy, out_dir: Path, sun_azimuth_rad: float = 0.0):
     """An empty file with a 2 m cube (one leopol material, Body_Al), a Sun tilted 0.3 rad from
     the camera's axis toward the front (turned by ``sun_azimuth_rad`` about Z) and a camera
@@ -128,12 +141,7 @@ def cube_scene(bpy, out_dir: Path, sun_azimuth_rad: float = 0.0):
 
     bpy.ops.wm.read_homefile(use_empty=True)
     sc = bpy.context.scene
-    mesh = bpy.data.meshes.new("Box")
-    v = [(x, y, z) for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]
-    faces = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
-    mesh.from_pydata(v, [], faces)
-    box = bpy.data.objects.new("Box", mesh)
-    sc.collection.objects.link(box)
+    mesh, _box = add_box(bpy, sc)
     mat = bpy.data.materials.new("Body_Al")
     mat.leopol.enabled = True
     mesh.materials.append(mat)

@@ -48,13 +48,7 @@ def scene(addon):
     """Fresh file: cube 'Box' (Al: 4 faces, Si: 2 faces), Sun, camera; the cube selected."""
     bpy.ops.wm.read_homefile(use_empty=True)
     sc = bpy.context.scene
-    mesh = bpy.data.meshes.new("Box")
-    v = [(x, y, z) for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]
-    faces = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
-    mesh.from_pydata(v, [], faces)
-    mesh.update()
-    box = bpy.data.objects.new("Box", mesh)
-    sc.collection.objects.link(box)
+    mesh, box = addon_env.add_box(bpy, sc)
     box.location = (0.3, -0.2, 0.1)
     box.rotation_euler = (0.3, 0.5, 0.7)
     box.scale = (1.0, 2.0, 0.5)

@@ -36,7 +36,13 @@ from numpy.typing import NDArray
 from ..errors import LeopolError
 from ..optics.models import surface_stokes_unpolarized
 from ..optics.spectral import SpectralSampling
-from ..orbit.earthshine import EarthCap, earthshine_stokes, share_upper_bound
+from ..orbit.earthshine import (
+    EarthCap,
+    direction_cdf,
+    draw_nodes,
+    earthshine_stokes,
+    share_upper_bound,
+)
 from .shade_face import FaceShader
 from .sources import EARTH_START_NODES, MAX_EARTH_N_THETA, cap_error
 
@@ -195,11 +201,8 @@ class EarthLayer:
         rows = codes[idx]
         uniq, inv = np.unique(rows, return_inverse=True)
         cum = np.stack([self._cumulative(int(r)) for r in uniq])  # (U, J)
-        jn = cum.shape[1]
-        flat = (cum + np.arange(len(uniq))[:, None]).reshape(-1)
         rr = np.repeat(inv, q)
-        u = self._rng.random(len(rr))
-        j = np.clip(np.searchsorted(flat, rr + u) - rr * jn, 0, jn - 1)
+        j = draw_nodes(cum, rr, self._rng.random(len(rr)))
         pts = np.repeat(surface_points(idx), q, axis=0)
         blocked = occluded(pts, self.dirs[j], np.inf)
         self.rays += len(pts)
@@ -210,12 +213,9 @@ class EarthLayer:
 
     def _cumulative(self, row: int) -> NDArray:
         if row not in self._cum:
-            p = np.clip(self.dirs @ self.face.normals[row], 0.0, None) * self.w
-            tot = float(p.sum())
-            self._cum_total[row] = tot
-            c = np.cumsum(p) / (tot if tot > 0 else 1.0)
-            c[-1] = 1.0
-            self._cum[row] = c
+            cum, tot = direction_cdf(self.face.normals[row][None], self.dirs, self.w)
+            self._cum_total[row] = float(tot[0])
+            self._cum[row] = cum[0]
         return self._cum[row]
 
     def pixel_values(self, es: EarthSamples, p: int) -> NDArray[np.float32]:

@@ -396,18 +396,13 @@ class ShadowRays:
         self.sel = np.zeros(0, np.int64)
         if not len(w):
             return
-        p = np.clip(es.dot_pairs(g_normals, self.dirs), 0.0, None) * w  # (G, J)
-        tot_g = p.sum(axis=1)
+        self.cum, tot_g = es.direction_cdf(g_normals, self.dirs, w)  # (G, J), (G,)
         row_of = np.full(int(max(face.max(initial=0), faces.max())) + 1, -1)
         row_of[faces] = np.arange(f_count)
         sel = np.flatnonzero(seen & (row_of[face] >= 0))
         sel = sel[tot_g[group[row_of[face[sel]]]] > 0]
         self.sel, self.points = sel, points[sel]
         self.rows = row_of[face[sel]]  # each selected sample's face row
-        cum = np.cumsum(p, axis=1) / np.where(tot_g > 0, tot_g, 1.0)[:, None]
-        cum[:, -1] = 1.0
-        self.j_count = cum.shape[1]
-        self.flat = (cum + np.arange(len(cum))[:, None]).reshape(-1)
 
     def cast(self, q: int) -> int:
         """Cast ``q`` more rays per selected sample; returns the rays cast (0 when no sample
@@ -416,9 +411,7 @@ class ShadowRays:
             self.per_sample += max(int(q), 0)
             return 0
         rows = np.repeat(self.rows, q)
-        g_rows = self.group[rows]
-        idx = np.searchsorted(self.flat, g_rows + self.gen.random(len(rows)), side="left")
-        j = np.clip(idx - g_rows * self.j_count, 0, self.j_count - 1)
+        j = es.draw_nodes(self.cum, self.group[rows], self.gen.random(len(rows)))
         blocked = self.caster.any_hit(np.repeat(self.points, q, axis=0), self.dirs[j])
         self.ok += np.bincount(rows, weights=~blocked, minlength=len(self.ok))
         self.m += np.bincount(rows, minlength=len(self.m))

@@ -141,6 +141,29 @@ def dot_pairs(a: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
             + a[:, None, 2] * b[None, :, 2])
 
 
+def direction_cdf(normals: ArrayLike, directions: ArrayLike, weights: ArrayLike
+                  ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Per plate of unit ``normals`` (U, 3): the cumulative distribution (U, J) over the cap
+    nodes ``directions`` (J, 3) of their irradiance ``max(0, n · ω_j) W_j`` (last entry 1),
+    and its total (U,) — what shadow rays toward the Earth draw their directions from
+    (:func:`draw_nodes`)."""
+    p = np.clip(dot_pairs(normals, directions), 0.0, None) * np.asarray(weights, dtype=float)
+    total = p.sum(axis=1)
+    cum = np.cumsum(p, axis=1) / np.where(total > 0, total, 1.0)[:, None]
+    cum[:, -1] = 1.0
+    return cum, total
+
+
+def draw_nodes(cum: NDArray, rows: NDArray, u: NDArray) -> NDArray[np.int64]:
+    """The node index drawn for each of R draws: row ``rows`` (R,) of the cumulative
+    distributions ``cum`` (U, J) (:func:`direction_cdf`) at the uniform variates ``u`` (R,)
+    in [0, 1): one ``searchsorted`` over the rows laid end to end (row r offset by r)."""
+    j_count = cum.shape[1]
+    flat = (cum + np.arange(len(cum))[:, None]).reshape(-1)
+    idx = np.searchsorted(flat, rows + u, side="left")
+    return np.clip(idx - rows * j_count, 0, j_count - 1)
+
+
 def _cross3(a: NDArray, b: NDArray) -> NDArray:
     return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
                      a[0] * b[1] - a[1] * b[0]])

@@ -14,6 +14,7 @@ from leopol_addon.optics.pbrdf import PBRDFOptions, pbrdf_stokes_unpolarized
 from leopol_addon.orbit.earthshine import (
     R_EARTH_KM,
     earth_cap,
+    earth_caps,
     earthshine_stokes,
     view_factor_sphere,
 )
@@ -162,3 +163,37 @@ def test_directions_of_any_finite_length():
     huge = earth_cap([0, 0.6e200, -0.8e200], R_EARTH_KM + 500.0, [8e-300, 0.0, 6e-300])
     np.testing.assert_allclose(huge.directions, unit.directions, rtol=0, atol=1e-15)
     np.testing.assert_allclose(huge.weights, unit.weights, rtol=1e-14, atol=0)
+
+
+def test_caps_of_many_epochs_are_each_epochs_own_cap():
+    """earth_caps over a block of epochs (a light curve's) gives each epoch the cap it has
+    alone — a lit disc, a terminator across it, the Sun behind the Earth (one dark ring), a
+    uniformly lit Earth —, with its half rule; mismatched inputs are refused."""
+    rng = np.random.default_rng(3)
+    nadir = rng.normal(size=(9, 3))
+    k_sun = rng.normal(size=(9, 3))
+    k_sun[0] = -nadir[0]  # the Sun at the sub-satellite zenith
+    k_sun[1] = nadir[1]  # the Sun behind the Earth: the visible disc all night side
+    k_sun[2] = np.cross(nadir[2], [0.0, 0.0, 1.0])  # the terminator through the disc
+    r = R_EARTH_KM + rng.uniform(300.0, 36000.0, 9)
+    caps = earth_caps(nadir, r, k_sun, 0.25, n_theta=6, n_phi=10)
+    assert len(caps) == 9 and not np.any(caps[1].lit) and np.all(caps[0].lit)
+    assert len(caps[1].weights) == 10  # one dark ring
+    down = nadir[2] / np.linalg.norm(nadir[2])
+    lit_all = earth_cap(nadir[2], r[2], None, 0.25, n_theta=6, n_phi=10)
+    assert 0 < float(caps[2].irradiance(down)) < 0.6 * float(lit_all.irradiance(down))
+    for e, cap in enumerate(caps):
+        alone = earth_cap(nadir[e], r[e], k_sun[e], 0.25, n_theta=6, n_phi=10)
+        for a, b in ((cap, alone), (cap.coarse, alone.coarse)):
+            np.testing.assert_array_equal(a.directions, b.directions)
+            np.testing.assert_array_equal(a.weights, b.weights)
+            assert a.distance_km == b.distance_km and a.half_angle_rad == b.half_angle_rad
+    uniform = earth_caps(nadir[:3], r[:3], None, 1.0, n_theta=8, n_phi=8)
+    for e, cap in enumerate(uniform):
+        h = r[e] / R_EARTH_KM
+        assert float(cap.irradiance(nadir[e] / np.linalg.norm(nadir[e]))) == pytest.approx(
+            float(view_factor_sphere(h, 0.0)), rel=1e-4)
+    with pytest.raises(LeopolError, match="k_sun needs one direction per nadir"):
+        earth_caps(nadir, r, k_sun[:2])
+    with pytest.raises(LeopolError, match="distance_km needs one value per nadir"):
+        earth_caps(nadir, r[:2], k_sun)

@@ -156,12 +156,12 @@ def test_coplanar_faces_of_float32_vertices_are_one_group(monkeypatch):
     spread = np.ptp(scene.face_normals, axis=0).max()
     assert 1e-9 < spread < 1e-6
     groups = []
-    real = sources.es.earthshine_stokes
+    real = sources.es.earthshine_stokes_views
 
-    def spy(cap, normals, *a, **k):
+    def spy(caps, normals, *a, **k):
         groups.append(len(normals))
-        return real(cap, normals, *a, **k)
-    monkeypatch.setattr(sources.es, "earthshine_stokes", spy)
+        return real(caps, normals, *a, **k)
+    monkeypatch.setattr(sources.es, "earthshine_stokes_views", spy)
     kv = np.array([[0.3, 0.0, 0.954]])
     kv /= np.linalg.norm(kv)
     opts = _opts(pbrdf=PBRDFOptions(shadowing="smith"), shadows=False,
@@ -358,3 +358,68 @@ def test_light_curve_over_the_night_side_and_a_bad_node_pair():
     np.testing.assert_array_equal(auto.S, on.S)
     with pytest.raises(LeopolError, match=r"earthshine_nodes must be \(n_theta, n_phi\)"):
         _opts(earthshine_nodes=None)
+
+
+def _block_scene():
+    """A white Earth-facing plate, a glossy tilted one (its cap is refined) and a wing above
+    them on a hinge (its shadow toward the Earth moves with the hinge angle): every epoch
+    has its own pose, caster and shadow rays."""
+    from leopol_addon.imaging.lightcurve import ArticulatedGeometry, Hinge
+
+    glossy = SurfaceOptics("Al", 1.2, 7.0, 0.05)
+    c, s = math.cos(0.3), math.sin(0.3)
+    parts = [plate([0, 0, 0], [1, 0, 0], [0, 1, 0], 2),
+             plate([2.0, 0, 0], [c, 0, -s], [0, 1, 0], 2, material=1),
+             plate([0.5, 0, 0.8], [1.2, 0, 0], [0, 1.2, 0], 1)]
+    base = merge(parts, [WHITE, glossy])
+    wing = np.arange(len(base.vertices) - 4, len(base.vertices))  # the last part's vertices
+    return ArticulatedGeometry(base, (Hinge("wing", wing, [0.5, -0.6, 0.8], [0, 1, 0]),))
+
+
+def test_a_block_of_epochs_gives_each_epochs_own_result(monkeypatch):
+    """The earthshine of a block of epochs is evaluated together (one optics call per stage,
+    the caps in one evaluation, each epoch's shadow rays with its own caster and random
+    stream): the light curve equals the one evaluated epoch by epoch, in every column,
+    with an epoch in the Earth's shadow, one that "auto" skips (the Sun behind the Earth),
+    refined caps and a moving wing; progress comes once per epoch, in order."""
+    from leopol_addon.imaging import sources
+
+    art = _block_scene()
+    n = 7
+    t = np.linspace(0.0, 1.0, n)
+    ks = np.stack([0.5 * np.sin(t), 0.2 * t, -np.cos(t)], axis=1)
+    ks[4] = [math.sin(math.radians(37.0)), 0.0, math.cos(math.radians(37.0))]  # night cap
+    ks /= np.linalg.norm(ks, axis=1)[:, None]
+    kv = np.stack([0.6 - 0.3 * t, 0.1 * t, np.full(n, 0.8)], axis=1)
+    kv /= np.linalg.norm(kv, axis=1)[:, None]
+    lit = np.ones(n)
+    lit[2] = 0.0  # in the Earth's umbra
+    kw = dict(sunlit_fraction=lit, hinge_angles=np.linspace(-0.4, 0.5, n)[:, None],
+              nadir=np.tile(NADIR, (n, 1)), distance_km=np.full(n, R),
+              options=_opts(earthshine="auto", earthshine_nodes=(4, 8), earthshine_rays=8,
+                            pbrdf=PBRDFOptions(shadowing="smith", diffuse=True)))
+
+    def run(block: int, points: int = sources.EARTH_BLOCK_POINTS):
+        monkeypatch.setattr(sources, "EARTH_BLOCK_EPOCHS", block)
+        monkeypatch.setattr(sources, "EARTH_BLOCK_POINTS", points)
+        calls = []
+        lc = light_curve(art, ks, kv, progress=lambda i, m, text: calls.append((i, m, text)),
+                         **kw)
+        return lc, calls
+
+    alone, alone_calls = run(1)
+    info = alone.info["earthshine"]
+    assert info["epochs_skipped"] == 1 and bool(alone.earth_skipped[4])
+    assert info["max_groups_refined"] >= 1 and info["max_shadow_rays_per_sample_cast"] >= 2
+    assert np.all(alone.S[2] == 0.0) and np.all(alone.S_earth[[0, 1, 3, 5, 6], 0] > 0)
+    for block, points in ((16, sources.EARTH_BLOCK_POINTS), (3, sources.EARTH_BLOCK_POINTS),
+                          (16, 100)):
+        together, calls = run(block, points)
+        for key, col in alone.columns().items():
+            np.testing.assert_allclose(together.columns()[key].astype(float),
+                                       col.astype(float), rtol=1e-12, atol=1e-300,
+                                       err_msg=f"{key} (block {block}, points {points})")
+        np.testing.assert_array_equal(together.rays, alone.rays)
+        assert together.info["earthshine"] == info
+        assert [c[:2] for c in calls] == [(i + 1, n) for i in range(n)]
+        assert calls == alone_calls and calls[2][2] == "in the Earth's shadow"

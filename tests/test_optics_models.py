@@ -273,6 +273,71 @@ def test_sum_over_directions_is_the_pairwise_sum(options, band):
             np.testing.assert_allclose(part, want, rtol=1e-12, atol=1e-14 * np.abs(want).max())
 
 
+@pytest.mark.parametrize("options", (MATERIAL_MODE, PBRDFOptions(shadowing="smith",
+                                                                  diffuse=False)))
+@pytest.mark.parametrize("given_basis", (True, False))
+def test_sum_over_directions_for_several_observers_is_a_call_per_observer(options,
+                                                                          given_basis):
+    """Several observers in one call (the epochs of a light curve): each face summed over its
+    own observer's segments only, equal to one call per observer; an observer with fewer
+    segments leaves the extra slots 0, one with no faces or no directions is harmless."""
+    from leopol_addon.optics.spectral import choose_wavelengths
+
+    rng = np.random.default_rng(11)
+    keys = ("Au", "white_paint", "kapton_mli", "Si")
+    models = ("priest_meier", "pplastic", "maxwell_beard", "priest_meier")
+    lib = [get_material(kk) for kk in keys]
+    mats = [m.optics(550.0, model=mo) for m, mo in zip(lib, models, strict=True)]
+    spectral = choose_wavelengths("V", lib, count=2)
+
+    def unit(a):
+        return a / np.linalg.norm(a, axis=-1, keepdims=True)
+
+    k_v = unit(rng.normal(size=(4, 3)))
+    x = unit(np.cross([0.0, 0.0, 1.0], k_v))
+    basis = (x, np.cross(k_v, x))
+    seg_counts = [[9, 5], [7], [], [6, 0]]  # observer 2: no directions
+    seg_views = [v for v, c in enumerate(seg_counts) for _ in c]
+    segments = [c for cs in seg_counts for c in cs]
+    k_s = unit(rng.normal(size=(sum(segments), 3)))
+    w = rng.uniform(0.1, 1.0, len(k_s))
+    face_views = np.array([0] * 8 + [1] * 5 + [2] * 3 + [3] * 6)
+    rng.shuffle(face_views)  # the faces of one observer need not be consecutive
+    nrm = unit(rng.normal(size=(len(face_views), 3)))
+    nrm[0] = -k_v[face_views[0]]  # turned away from its observer
+    idx = rng.integers(0, len(mats), len(nrm))
+    b = basis if given_basis else None
+    got = surface_stokes_over_directions(k_s, w, k_v, nrm, mats, idx, options=options,
+                                         out_basis=b, spectral=spectral, segments=segments,
+                                         views=face_views, segment_views=seg_views,
+                                         max_pairs=40)
+    assert got.shape == (2, len(nrm), 4) and np.all(np.isfinite(got))
+    assert np.all(got[:, 0] == 0.0)
+    start = np.cumsum([0] + [sum(c) for c in seg_counts])
+    for v, cs in enumerate(seg_counts):
+        rows = np.flatnonzero(face_views == v)
+        if not cs:
+            assert np.all(got[:, rows] == 0.0)
+            continue
+        sl = slice(start[v], start[v + 1])
+        want = surface_stokes_over_directions(
+            k_s[sl], w[sl], k_v[v], nrm[rows], mats, idx[rows], options=options,
+            out_basis=None if b is None else (b[0][v], b[1][v]), spectral=spectral,
+            segments=cs)
+        np.testing.assert_allclose(got[:len(cs), rows], want, rtol=1e-12,
+                                   atol=1e-14 * max(np.abs(want).max(), 1e-300))
+        assert np.all(got[len(cs):, rows] == 0.0)
+        assert np.any(want != 0.0)
+    for kw, pattern in (({"views": None}, "views is needed"),
+                        ({"views": face_views[:-1]}, "views must be"),
+                        ({"segment_views": seg_views[::-1]}, "non-decreasing"),
+                        ({"segment_views": [0] * (len(segments) - 1) + [4]}, "segment_views")):
+        args = {"segments": segments, "views": face_views, "segment_views": seg_views, **kw}
+        with pytest.raises(LeopolError, match=pattern):
+            surface_stokes_over_directions(k_s, w, k_v, nrm, mats, idx, options=options,
+                                           **args)
+
+
 def test_sum_over_directions_bad_inputs():
     mats = [get_material("Al").optics(550.0)]
     k_s = np.array([[0.0, 0.0, 1.0]])

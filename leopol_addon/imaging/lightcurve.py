@@ -334,18 +334,18 @@ def triangle_samples(k: int, rng: np.random.Generator | None = None, count: int 
 def _faces_epoch(scene: SceneGeometry, caster: RayCaster, ks: NDArray, kv: NDArray,
                  rot: NDArray, pixel: float, radius: float, opt: LightCurveOptions,
                  rng: np.random.Generator | None, spectral: SpectralSampling | None = None,
-                 earth: sources.EarthEpoch | None = None
-                 ) -> tuple[NDArray, float, float, int]:
-    """Integrated Stokes (4,), visible projected area, lit-and-visible projected area (m²) and
-    rays of one epoch by face sampling (module docstring). ``spectral``: band-integrate;
-    ``earth``: also integrate earthshine into it (:func:`.sources.earthshine_faces`)."""
+                 earth: bool = False
+                 ) -> tuple[NDArray, float, float, int, sources.EarthFaces | None]:
+    """Integrated Stokes (4,), visible projected area, lit-and-visible projected area (m²),
+    rays of one epoch by face sampling (module docstring) and, with ``earth``, what its
+    earthshine needs (:class:`.sources.EarthFaces`, else None). ``spectral``: band-integrate."""
     normals = scene.face_normals
     areas = scene.face_areas
     cos_r = normals @ kv
     cos_i = normals @ ks
     front = np.flatnonzero((cos_r > 0) & (areas > 0))
     if not len(front):
-        return np.zeros(4), 0.0, 0.0, 0
+        return np.zeros(4), 0.0, 0.0, 0, None
     # samples per face: one per (pixel / samples)² of projected area, >= 1, <= the cap
     density = (opt.samples / pixel) ** 2
     m = np.clip(np.ceil(areas[front] * cos_r[front] * density), 1, opt.max_face_samples)
@@ -395,12 +395,14 @@ def _faces_epoch(scene: SceneGeometry, caster: RayCaster, ks: NDArray, kv: NDArr
             normals[good], mats, mi, options=opt.pbrdf, out_basis=(x_cam, y_cam),
             spectral=spectral)
         total = (st * (cos_i[good] * weight)[:, None]).sum(axis=0)
-    if earth is not None:
+    handover = None
+    if earth:
         seen_faces = np.flatnonzero(np.nan_to_num(f_seen) > 0)
-        rays += sources.earthshine_faces(
-            earth, scene, caster, seen_faces, proj_area[seen_faces] * f_seen[seen_faces],
-            points, face, seen, kv, rot, opt, spectral, total, rng)
-    return total, visible_area, float(weight.sum()), rays
+        handover = sources.EarthFaces(
+            seen_faces, normals[seen_faces], scene.material_index[seen_faces],
+            proj_area[seen_faces] * f_seen[seen_faces], points, face, seen, kv, rot, caster,
+            rng, float(total[0]))
+    return total, visible_area, float(weight.sum()), rays, handover
 
 
 def light_curve(geometry: SceneGeometry | ArticulatedGeometry, k_s: ArrayLike, k_v: ArrayLike,
@@ -481,11 +483,42 @@ def light_curve(geometry: SceneGeometry | ArticulatedGeometry, k_s: ArrayLike, k
     caster_key: bytes | None = None
     backend = ""
     timing = {"build": 0.0, "render": 0.0}
+    # Earthshine is evaluated for blocks of epochs after their Sun passes (one optics call
+    # per stage for the block, :func:`.sources.earthshine_epochs`); the epochs' progress is
+    # reported when their block is done.
+    pending: list[tuple[int, sources.EarthEpoch, sources.EarthFaces]] = []
+    unreported: list[int] = []
+    pending_points = 0
+
+    def report(i: int) -> None:
+        if progress:
+            progress(i + 1, n, "in the Earth's shadow" if lit[i] <= 0.0 else
+                     f"S0 {S[i, 0]:.4g} m2/sr, {rays[i]} rays")
+
+    def flush() -> None:
+        nonlocal pending_points
+        t0 = time.perf_counter()
+        if pending:
+            sources.earthshine_epochs([e for _, e, _ in pending], [x for _, _, x in pending],
+                                      art.base.materials, opt, spectral)
+        for i, earth, _ in pending:
+            S_earth[i], earth_err[i], earth_skip[i] = earth.S, earth.error, earth.skipped
+            S[i] += earth.S
+            rays[i] += earth.rays
+        timing["render"] += time.perf_counter() - t0
+        pending.clear()
+        pending_points = 0
+        for i in unreported:
+            report(i)
+        unreported.clear()
+
     start = time.perf_counter()
     for i in range(n):
         if lit[i] <= 0.0:
-            if progress:
-                progress(i + 1, n, "in the Earth's shadow")
+            if pending:
+                unreported.append(i)
+            else:
+                report(i)
             continue
         key = angles[i].tobytes()
         if caster is None or key != caster_key:
@@ -521,17 +554,16 @@ def light_curve(geometry: SceneGeometry | ArticulatedGeometry, k_s: ArrayLike, k
         else:
             rng = None if opt.seed is None else np.random.default_rng([opt.seed,
                                                                         first_epoch + i])
-            earth = None
+            s_i, proj[i], lit_area[i], rays[i], handover = _faces_epoch(
+                scene, caster, ks[i], kv[i], rot, pix[i], radius, opt, rng, spectral,
+                earth_geo is not None)
+            S[i] = s_i * lit[i]
             if earth_geo is not None:
                 earth = sources.EarthEpoch.make(earth_geo, i, ks[i], band, opt, lit[i])
-                earth.likely = bool(earth_log) and not earth_log[-1].skipped
                 earth_log.append(earth)
-            s_i, proj[i], lit_area[i], rays[i] = _faces_epoch(
-                scene, caster, ks[i], kv[i], rot, pix[i], radius, opt, rng, spectral, earth)
-            S[i] = s_i * lit[i]
-            if earth is not None:
-                S_earth[i], earth_err[i], earth_skip[i] = earth.S, earth.error, earth.skipped
-                S[i] += earth.S
+                if handover is not None:
+                    pending.append((i, earth, handover))
+                    pending_points += len(handover.points)
             if image is not None:  # the EXR's image was rendered on top
                 rays[i] += image.stats.rays_total
         timing["render"] += time.perf_counter() - t0
@@ -539,8 +571,14 @@ def light_curve(geometry: SceneGeometry | ArticulatedGeometry, k_s: ArrayLike, k
             if lit[i] != 1.0:
                 image.S *= np.float32(lit[i])
             on_image(i, image)
-        if progress:
-            progress(i + 1, n, f"S0 {S[i, 0]:.4g} m2/sr, {rays[i]} rays")
+        if pending or unreported:
+            unreported.append(i)
+            if (len(pending) >= sources.EARTH_BLOCK_EPOCHS
+                    or pending_points >= sources.EARTH_BLOCK_POINTS):
+                flush()
+        else:
+            report(i)
+    flush()
     s0 = S[:, 0]
     with np.errstate(divide="ignore", invalid="ignore"):
         dop = np.where(s0 > 0, np.hypot(S[:, 1], S[:, 2]) / np.where(s0 > 0, s0, 1.0), 0.0)

@@ -27,7 +27,13 @@
   the one with four times), up to :data:`MAX_EARTH_N_THETA`.
   ``"auto"``: an epoch's earthshine is skipped when its unshadowed share of S0 from the half
   rule of the start — shadows only lower it — is below ``earthshine_tolerance``. Epochs in
-  the Earth's umbra are not computed (S = 0, as for the Sun).
+  the Earth's umbra are not computed (S = 0, as for the Sun). A light curve hands the
+  epochs to this stage in blocks (:data:`EARTH_BLOCK_EPOCHS`) after their Sun passes: the
+  caps of a block are one evaluation per rule, and its optics one call per stage (half
+  rule, start rule, each refinement round) over all its epochs, each epoch's faces with its
+  own observer and caps (:func:`~..orbit.earthshine.earthshine_stokes_views`); the shadow
+  rays stay per epoch (its pose's caster, its random stream), so each epoch's numbers are
+  the ones it has alone (tested).
 * **Magnitudes** (:mod:`..orbit.magnitudes`): per source, exo-atmospheric, and with the air mass
   of the target's elevation the extincted total.
 """
@@ -60,6 +66,12 @@ EARTH_START_NODES = (4, 8)
 #: sample satellite: 599 groups at 12 decimals, 350 at 3 to 5), and the mean makes the error
 #: second order in that spread (~1e-12).
 GROUP_DECIMALS = 5
+#: A light curve's earthshine is evaluated for blocks of up to this many epochs at once (one
+#: optics call per stage of the block instead of per epoch, :func:`earthshine_epochs`) ...
+EARTH_BLOCK_EPOCHS = 16
+#: ... or fewer when their face samples (kept, with each epoch's caster, until the block is
+#: evaluated) reach this many points (~24 bytes each).
+EARTH_BLOCK_POINTS = 1 << 21
 
 
 def cap_error(area: NDArray, rule: NDArray, half: NDArray) -> NDArray:
@@ -212,14 +224,19 @@ def check_observer_inputs(n: int, range_km: ArrayLike | None, elevation_deg: Arr
 
 @dataclass
 class EarthEpoch:
-    """One epoch's earthshine: the cap (the half rule of the start, then the start rule once
-    computed), and after :func:`earthshine_faces` its Stokes ``S`` (4,), estimated S0
-    ``error``, unshadowed ``share`` of S0, ``skipped``, ``rays``, and ``total_s0`` (Sun +
-    earthshine, for the error's share). ``refine(n_theta, n_phi)``: the epoch's cap at other
-    nodes (built once each)."""
+    """One epoch's earthshine: its geometry (body frame: ``nadir``, ``k_s``; ``distance_km``
+    geocentric; ``albedo``), the cap in use (``cap``: the half rule of the start, then the
+    start rule once computed; None before), and after :func:`earthshine_epochs` its Stokes
+    ``S`` (4,), estimated S0 ``error``, unshadowed ``share`` of S0, ``skipped``, ``rays``,
+    and ``total_s0`` (Sun + earthshine, for the error's share). ``refine(n_theta, n_phi)``:
+    the epoch's cap at those nodes (built once each; :func:`build_caps` builds a block's)."""
 
-    cap: es.EarthCap
+    nadir: NDArray[np.float64]
+    distance_km: float
+    k_s: NDArray[np.float64]
+    albedo: float
     sun_scale: float
+    cap: es.EarthCap | None = None
     S: NDArray[np.float64] = field(default_factory=lambda: np.zeros(4))
     error: float = 0.0
     share: float = 0.0
@@ -227,30 +244,45 @@ class EarthEpoch:
     rays: int = 0
     total_s0: float = 0.0
     error_parts: tuple[float, float] = (0.0, 0.0)
-    refine: Any = None  # (n_theta, n_phi) -> a finer cap of the same epoch
     nodes: tuple[int, int] = (0, 0)
     nodes_start: tuple[int, int] = (0, 0)
     groups_refined: int = 0
     shadow_rays: int = 0  # shadow rays per visible sample this epoch cast (rounds)
-    likely: bool = False  # expected to be computed (evaluation order only, not the result)
+    built: dict[tuple[int, int], es.EarthCap] = field(default_factory=dict, repr=False)
 
     @classmethod
     def make(cls, geo: EarthGeometry, i: int, k_s: NDArray, band: Band | None, opt: Any,
              sunlit_fraction: float) -> EarthEpoch:
         albedo = (opt.earthshine_albedo if opt.earthshine_albedo is not None
                   else band.earth_albedo if band is not None else es.DEFAULT_ALBEDO)
-        nt, nph = opt.earthshine_nodes
-        nadir, dist = geo.nadir[i], float(geo.distance_km[i])
-        built: dict[tuple[int, int], es.EarthCap] = {}
+        nodes = tuple(int(v) for v in opt.earthshine_nodes)
+        return cls(geo.nadir[i], float(geo.distance_km[i]), np.asarray(k_s, dtype=float),
+                   float(albedo), float(sunlit_fraction), nodes=nodes, nodes_start=nodes)
 
-        def refine(n_theta: int, n_phi: int) -> es.EarthCap:
-            key = (int(n_theta), int(n_phi))
-            if key not in built:
-                built[key] = es.earth_cap(nadir, dist, k_s, albedo, n_theta=key[0],
-                                          n_phi=key[1], with_error=False)
-            return built[key]
-        return cls(refine(max(2, nt // 2), max(2, nph // 2)), float(sunlit_fraction),
-                   refine=refine, nodes=(nt, nph), nodes_start=(nt, nph))
+    @property
+    def nodes_half(self) -> tuple[int, int]:
+        """The half rule of the start: the nodes of the skip test."""
+        return max(2, self.nodes_start[0] // 2), max(2, self.nodes_start[1] // 2)
+
+    def refine(self, n_theta: int, n_phi: int) -> es.EarthCap:
+        key = (int(n_theta), int(n_phi))
+        if key not in self.built:
+            build_caps([self], key)
+        return self.built[key]
+
+
+def build_caps(epochs: Sequence[EarthEpoch], nodes: tuple[int, int]) -> None:
+    """Each epoch's cap at ``nodes`` (n_theta, n_phi), where not built yet: one
+    :func:`~..orbit.earthshine.earth_caps` evaluation per albedo for all of them."""
+    key = (int(nodes[0]), int(nodes[1]))
+    todo = [e for e in epochs if key not in e.built]
+    for albedo in sorted({e.albedo for e in todo}):
+        these = [e for e in todo if e.albedo == albedo]
+        caps = es.earth_caps(np.stack([e.nadir for e in these]),
+                             [e.distance_km for e in these], np.stack([e.k_s for e in these]),
+                             albedo, n_theta=key[0], n_phi=key[1], with_error=False)
+        for e, cap in zip(these, caps, strict=True):
+            e.built[key] = cap
 
 
 def unique_rows(key: NDArray) -> tuple[NDArray, NDArray]:
@@ -268,97 +300,204 @@ def unique_rows(key: NDArray) -> tuple[NDArray, NDArray]:
     return order[new], group
 
 
-def earthshine_faces(earth: EarthEpoch, scene: Any, caster: Any, faces: NDArray,
-                     weight: NDArray, points: NDArray, face: NDArray, seen: NDArray,
-                     kv: NDArray, rot: NDArray, opt: Any,
-                     spectral: SpectralSampling | None, sun_total: NDArray,
-                     rng: np.random.Generator | None) -> int:
-    """Fill ``earth`` for the visible ``faces`` (their projected visible areas ``weight``);
-    the face samples ``points``/``face``/``seen`` are the Sun pass's. Returns rays cast."""
-    if not len(faces):
-        return 0
-    normals = scene.face_normals[faces]
-    mi = scene.material_index[faces]
-    basis = (rot[:, 0], rot[:, 1])
-    cap = earth.cap
-    # A distant observer: faces of one (normal, material) have the same earthshine Stokes
-    # vector (the cap is one for the whole target), so evaluate each such group once — at
-    # its faces' visible-area-weighted mean normal (normals that agree to GROUP_DECIMALS).
-    first, group = unique_rows(np.column_stack([np.round(normals, GROUP_DECIMALS), mi]))
-    g_mi = mi[first]
-    g_weight = np.bincount(group, weights=weight, minlength=len(first))  # (G,) m²
-    g_normals = np.stack([np.bincount(group, weights=weight * normals[:, c],
-                                      minlength=len(first)) for c in range(3)], axis=1)
-    norm = np.linalg.norm(g_normals, axis=1)
-    g_normals = np.where((norm > 0)[:, None], g_normals / np.where(norm > 0, norm, 1.0)[:, None],
-                         normals[first])
+@dataclass(frozen=True)
+class EarthFaces:
+    """What the Sun pass of one epoch hands to its earthshine (:func:`earthshine_epochs`):
+    the visible ``faces`` (F,), their unit ``normals`` (F, 3), material indices ``mi`` (F,)
+    and projected visible areas ``weight`` (F,) m²; the face samples ``points`` (P, 3),
+    ``face`` (P,) (their faces) and ``seen`` (P,) (unoccluded toward the observer); ``kv``
+    (3,) toward the observer and ``rot`` the body-from-camera rotation (3, 3); the epoch's
+    ``caster`` and ``rng`` (the shadow rays toward the Earth continue its draws, so a block
+    of epochs gives the numbers of one epoch at a time); ``sun_s0``: the Sun's S0 of the
+    epoch (m² sr⁻¹, before the sunlit fraction)."""
 
-    def stokes(c: es.EarthCap | list[es.EarthCap], rows: NDArray) -> NDArray:
-        """(len(rows), 4) unobstructed Stokes of groups ``rows`` ((C, len(rows), 4) for C
-        caps): each material with its own model (optics.models), band-integrated with
-        ``spectral`` in the same call."""
-        return es.earthshine_stokes(c, g_normals[rows], kv, options=opt.pbrdf, out_basis=basis,
-                                    materials=scene.materials, material_index=g_mi[rows],
-                                    spectral=spectral)
+    faces: NDArray[np.int64]
+    normals: NDArray[np.float64]
+    mi: NDArray[np.int64]
+    weight: NDArray[np.float64]
+    points: NDArray[np.float64]
+    face: NDArray[np.int64]
+    seen: NDArray[np.bool_]
+    kv: NDArray[np.float64]
+    rot: NDArray[np.float64]
+    caster: Any
+    rng: np.random.Generator | None
+    sun_s0: float
 
-    sun_s0 = float(sun_total[0]) * earth.sun_scale
-    every = np.arange(len(first))
-    per_group = None
-    if earth.likely:  # the previous epoch was computed: both rules in one call
-        half, per_group = stokes([cap, earth.refine(*earth.nodes_start)], every)
-    else:
-        half = stokes(cap, every)  # (G, 4) the half rule of the start
-    earth.share = es.share_upper_bound(float(g_weight @ half[:, 0]), sun_s0)
-    if opt.earthshine == "auto" and earth.share < opt.earthshine_tolerance:
-        earth.skipped = True
-        return 0
-    earth.cap = earth.refine(*earth.nodes_start)
-    if per_group is None:
-        per_group = stokes(earth.cap, every)
-    # Each group's share of the estimate: its |rule − half rule| (summed as absolute values:
-    # no cancellation between groups). Refine the cap for the groups with the largest
-    # estimates — narrow specular lobes reflecting the Earth — until the sum is within the
-    # tolerance's share of the unshadowed total S0.
-    g_err = cap_error(g_weight, per_group, half)
-    nt, nph = earth.nodes
+
+@dataclass
+class _Groups:
+    """One epoch's faces as (normal, material) groups (a distant observer: one Stokes vector
+    per group), with the evaluation's running state."""
+
+    earth: EarthEpoch
+    x: EarthFaces
+    group: NDArray[np.int64]  # (F,) each face's group
+    mi: NDArray[np.int64]  # (G,) material
+    weight: NDArray[np.float64]  # (G,) projected visible area, m²
+    normals: NDArray[np.float64]  # (G, 3) area-weighted mean normal, unit
+    per_group: NDArray[np.float64] | None = None  # (G, 4) at the current rule
+    err: NDArray[np.float64] | None = None  # (G,) quadrature error estimates
+
+    @classmethod
+    def of(cls, earth: EarthEpoch, x: EarthFaces) -> _Groups:
+        # faces of one (normal, material) have the same earthshine Stokes vector (the cap is
+        # one for the whole target): each group once, at its faces' visible-area-weighted
+        # mean normal (normals that agree to GROUP_DECIMALS)
+        first, group = unique_rows(np.column_stack([np.round(x.normals, GROUP_DECIMALS),
+                                                    x.mi]))
+        g_weight = np.bincount(group, weights=x.weight, minlength=len(first))
+        g_normals = np.stack([np.bincount(group, weights=x.weight * x.normals[:, c],
+                                          minlength=len(first)) for c in range(3)], axis=1)
+        norm = np.linalg.norm(g_normals, axis=1)
+        g_normals = np.where((norm > 0)[:, None],
+                             g_normals / np.where(norm > 0, norm, 1.0)[:, None],
+                             x.normals[first])
+        return cls(earth, x, group, x.mi[first], g_weight, g_normals)
+
+    def budget(self, share: float) -> float:
+        """``share`` × the epoch's unshadowed total S0 (Sun + earthshine at the current rule)."""
+        return share * (float(self.weight @ self.per_group[:, 0])
+                        + self.x.sun_s0 * self.earth.sun_scale)
+
+
+def _stokes_of(work: list[_Groups], caps: list[list[es.EarthCap]], rows: list[NDArray],
+               materials: Any, opt: Any, spectral: SpectralSampling | None) -> list[NDArray]:
+    """The unobstructed Stokes vectors (len(caps[i]), len(rows[i]), 4) of the groups
+    ``rows[i]`` of epoch ``work[i]`` under each of its ``caps[i]``: all epochs in one optics
+    call (each material with its own model, band-integrated with ``spectral``)."""
+    if not work:
+        return []
+    sizes = [len(r) for r in rows]
+    out = es.earthshine_stokes_views(
+        caps, np.concatenate([w.normals[r] for w, r in zip(work, rows, strict=True)]),
+        np.repeat(np.arange(len(work)), sizes), np.stack([w.x.kv for w in work]), materials,
+        np.concatenate([w.mi[r] for w, r in zip(work, rows, strict=True)]),
+        options=opt.pbrdf, out_basis=(np.stack([w.x.rot[:, 0] for w in work]),
+                                      np.stack([w.x.rot[:, 1] for w in work])),
+        spectral=spectral)
+    ends = np.cumsum(sizes)
+    return [out[:len(c), e - s:e] for c, s, e in zip(caps, sizes, ends, strict=True)]
+
+
+def earthshine_epochs(epochs: Sequence[EarthEpoch], inputs: Sequence[EarthFaces],
+                      materials: Any, opt: Any, spectral: SpectralSampling | None) -> None:
+    """Fill each of ``epochs`` (:class:`EarthEpoch`: S, error, share, skipped, rays, …) from
+    its Sun pass's :class:`EarthFaces` (module docstring for the method). The optics of all
+    the epochs are evaluated together, stage by stage — the half rule of the start, the start
+    rule, each refinement — one call per stage, not per epoch; the shadow rays toward the
+    Earth per epoch (its own caster). The result of each epoch is the one it would have
+    alone."""
+    work = []
+    for earth, x in zip(epochs, inputs, strict=True):
+        if len(x.faces):
+            work.append(_Groups.of(earth, x))
+    for_all = [w.earth for w in work]
+    if for_all:
+        build_caps(for_all, for_all[0].nodes_half)
+    for w in work:
+        w.earth.cap = w.earth.refine(*w.earth.nodes_half)
+    every = [np.arange(len(w.mi)) for w in work]
+    halves = _stokes_of(work, [[w.earth.cap] for w in work], every, materials, opt, spectral)
+    computing, computing_rows = [], []
+    for w, rows, half in zip(work, every, halves, strict=True):
+        earth = w.earth
+        earth.share = es.share_upper_bound(float(w.weight @ half[0][:, 0]),
+                                           w.x.sun_s0 * earth.sun_scale)
+        if opt.earthshine == "auto" and earth.share < opt.earthshine_tolerance:
+            earth.skipped = True
+            continue
+        w.per_group = half[0]  # the half rule until the start rule replaces it
+        computing.append(w)
+        computing_rows.append(rows)
+    if computing:
+        build_caps([w.earth for w in computing], computing[0].earth.nodes_start)
+    for w in computing:
+        w.earth.cap = w.earth.refine(*w.earth.nodes_start)
+    starts = _stokes_of(computing, [[w.earth.cap] for w in computing], computing_rows,
+                        materials, opt, spectral)
+    for w, start in zip(computing, starts, strict=True):
+        # each group's share of the estimate: its |rule − half rule| (summed as absolute
+        # values: no cancellation between groups)
+        w.err = cap_error(w.weight, start[0], w.per_group)
+        w.per_group = start[0]
+    _refine_caps(computing, materials, opt, spectral)
+    if opt.shadows and computing:
+        build_caps([w.earth for w in computing], _shade_nodes(computing[0].earth))
+    for w in computing:
+        _shadow_rays(w, opt)
+
+
+def _shade_nodes(earth: EarthEpoch) -> tuple[int, int]:
+    """The cap the shadow rays toward the Earth draw their directions from: twice as fine as
+    the start (refinement concerns a few glossy groups' lobes, not where the cap is
+    blocked)."""
+    return 2 * earth.nodes_start[0], 2 * earth.nodes_start[1]
+
+
+def _refine_caps(work: list[_Groups], materials: Any, opt: Any,
+                 spectral: SpectralSampling | None) -> None:
+    """Refine the cap for the groups with the largest estimates — narrow specular lobes
+    reflecting the Earth — until each epoch's sum is within ``earthshine_error`` of its
+    unshadowed total S0 (or n_theta is :data:`MAX_EARTH_N_THETA`): the fewest groups whose
+    refinement leaves at most half of that in the others, n_theta and n_phi doubled twice at
+    once (the finer rule kept, the other its half rule). All epochs that need a round in one
+    optics call."""
     tol = opt.earthshine_error
-    refined = 0
-    while earth.refine is not None and 2 * nt <= MAX_EARTH_N_THETA:
-        budget = tol * (float(g_weight @ per_group[:, 0]) + sun_s0)
-        if g_err.sum() <= budget:
+    refined = {id(w): 0 for w in work}
+    while True:
+        todo, keys, rows_of = [], [], []
+        for w in work:
+            nt, nph = w.earth.nodes
+            if 2 * nt > MAX_EARTH_N_THETA:
+                continue
+            budget = w.budget(tol)
+            if w.err.sum() <= budget:
+                continue
+            order = np.argsort(-w.err)
+            rest = w.err.sum() - np.cumsum(w.err[order])
+            rows_of.append(order[:int(np.searchsorted(-rest, -0.5 * budget)) + 1])
+            todo.append(w)
+            # two doublings in one call (these are few groups), else one
+            keys.append([(2 * nt, 2 * nph), (4 * nt, 4 * nph)] if 4 * nt <= MAX_EARTH_N_THETA
+                        else [(2 * nt, 2 * nph)])
+        for key in sorted({k for ks in keys for k in ks}):
+            build_caps([w.earth for w, ks in zip(todo, keys, strict=True) if key in ks], key)
+        caps = [[w.earth.refine(*k) for k in ks] for w, ks in zip(todo, keys, strict=True)]
+        finer_nodes = [ks[-1] for ks in keys]
+        if not todo:
             break
-        order = np.argsort(-g_err)
-        # the fewest groups whose refinement leaves at most half the budget in the others
-        rest = g_err.sum() - np.cumsum(g_err[order])
-        rows = order[:int(np.searchsorted(-rest, -0.5 * budget)) + 1]
-        # two doublings at once (one call; these are few groups): the finer of the two rules
-        # is kept, the other is its half rule
-        if 4 * nt <= MAX_EARTH_N_THETA:
-            nt, nph = 4 * nt, 4 * nph
-            prev, finer = stokes([earth.refine(nt // 2, nph // 2), earth.refine(nt, nph)], rows)
-        else:
-            nt, nph = 2 * nt, 2 * nph
-            prev, finer = per_group[rows], stokes(earth.refine(nt, nph), rows)
-        g_err[rows] = cap_error(g_weight[rows], finer, prev)
-        per_group[rows] = finer
-        refined = max(refined, len(rows))
-    quad_err = float(g_err.sum())
-    earth.nodes, earth.groups_refined = (nt, nph), refined
-    per_face = per_group[group]
-    vis = np.ones(len(faces))
+        for w, rows, c, nodes, got in zip(todo, rows_of, caps, finer_nodes,
+                                          _stokes_of(todo, caps, rows_of, materials, opt,
+                                                     spectral), strict=True):
+            prev, finer = (got[0], got[1]) if len(c) == 2 else (w.per_group[rows], got[0])
+            w.err[rows] = cap_error(w.weight[rows], finer, prev)
+            w.per_group[rows] = finer
+            w.earth.nodes = nodes
+            refined[id(w)] = max(refined[id(w)], len(rows))
+    for w in work:
+        w.earth.groups_refined = refined[id(w)]
+
+
+def _shadow_rays(w: _Groups, opt: Any) -> None:
+    """The epoch's self-shadowing toward the Earth (:class:`ShadowRays`), then its S, error
+    and rays."""
+    earth, x = w.earth, w.x
+    quad_err = float(w.err.sum())
+    per_face = w.per_group[w.group]
+    vis = np.ones(len(x.faces))
     samp_err = 0.0
     rays = 0
     if opt.shadows:
-        # shadow-ray directions drawn from a rule twice as fine as the start (refinement
-        # concerns a few glossy groups' lobes, not where the cap is blocked); rays in rounds
-        # of 1, 1, 2, 4, … per sample until their standard error is within the ray error
-        # target, or earthshine_rays per sample are cast
-        shade_cap = earth.refine(2 * earth.nodes_start[0], 2 * earth.nodes_start[1])
-        shadows = ShadowRays(shade_cap, faces, g_normals, group, points, face, seen, caster,
-                             rng)
-        share = 0.5 * tol if opt.earthshine_ray_error is None else opt.earthshine_ray_error
-        budget = share * (float(g_weight @ per_group[:, 0]) + sun_s0)
-        impact = (weight * per_face[:, 0]) ** 2
+        # rays in rounds of 1, 1, 2, 4, … per sample until their standard error is within
+        # the ray error target, or earthshine_rays per sample are cast
+        shade_cap = earth.refine(*_shade_nodes(earth))
+        shadows = ShadowRays(shade_cap, x.faces, w.normals, w.group, x.points, x.face, x.seen,
+                             x.caster, x.rng)
+        tol = opt.earthshine_error
+        budget = w.budget(0.5 * tol if opt.earthshine_ray_error is None
+                          else opt.earthshine_ray_error)
+        impact = (x.weight * per_face[:, 0]) ** 2
         while True:
             rays += shadows.cast(min(max(shadows.per_sample, 1),
                                      opt.earthshine_rays - shadows.per_sample))
@@ -367,12 +506,11 @@ def earthshine_faces(earth: EarthEpoch, scene: Any, caster: Any, faces: NDArray,
             if (samp_err <= budget and budget > 0) or shadows.per_sample >= opt.earthshine_rays:
                 break
         earth.shadow_rays = shadows.per_sample
-    earth.S = (per_face * (weight * vis)[:, None]).sum(axis=0)
+    earth.S = (per_face * (x.weight * vis)[:, None]).sum(axis=0)
     earth.error = quad_err + samp_err
     earth.error_parts = (quad_err, samp_err)
-    earth.total_s0 = float(earth.S[0]) + sun_s0
+    earth.total_s0 = float(earth.S[0]) + x.sun_s0 * earth.sun_scale
     earth.rays = rays
-    return rays
 
 
 class ShadowRays:
@@ -438,7 +576,7 @@ def earth_summary(log: list[EarthEpoch], opt: Any) -> dict[str, Any]:
     return {
         "mode": opt.earthshine, "tolerance": opt.earthshine_tolerance,
         "error_target": opt.earthshine_error,
-        "model": log[0].cap.describe() if log else {},
+        "model": next((e.cap.describe() for e in log if e.cap is not None), {}),
         "nodes": list(opt.earthshine_nodes), "shadow_rays_per_sample": opt.earthshine_rays,
         "max_shadow_rays_per_sample_cast": max((e.shadow_rays for e in done), default=0),
         "epochs_computed": len(done), "epochs_skipped": len(log) - len(done),

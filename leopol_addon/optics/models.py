@@ -387,6 +387,7 @@ def surface_stokes_over_directions(
     material_index: ArrayLike | None = None, *, options: PBRDFOptions = PAPER_MODE,
     out_basis: Basis | None = None, spectral: SpectralSampling | None = None,
     segments: Sequence[int] | None = None, max_pairs: int = 1 << 18,
+    views: ArrayLike | None = None, segment_views: Sequence[int] | None = None,
 ) -> NDArray[np.float64]:
     """(G, 4) Stokes vectors, sr⁻¹ per unit irradiance, of G faces lit by J directions and
     seen from one: ``Σ_j W_j · max(0, n_g · k_s_j) · f(k_s_j → k_v; n_g) @ (1, 0, 0, 0)`` with
@@ -401,6 +402,14 @@ def surface_stokes_over_directions(
     ((3,) each), or None for each face's macro-surface basis. ``segments``: C counts of
     consecutive directions (e.g. the nodes of C quadrature rules, summing to J): the sum over
     each segment apart, (C, G, 4), in the one evaluation.
+
+    Several observers in one call (e.g. the epochs of a light curve, each with its own faces
+    and Earth cap): k_v (V, 3) and ``out_basis`` (V, 3) each, ``views`` (G,) the observer of
+    each face and ``segment_views`` (C,) that of each segment (non-decreasing: the
+    directions of one observer consecutive); a face is lit only by its observer's directions.
+    Returns (S, G, 4), S the most segments of one observer: entry s of face g is the sum
+    over the s-th segment of its observer (0 where that observer has fewer) — the same as a
+    call per observer (tested).
 
     Evaluated in the order its dependencies allow (the same definitions composed differently):
     what depends on the two directions alone — β, the facet's s/p basis and its rotation into
@@ -418,34 +427,57 @@ def surface_stokes_over_directions(
     if w.shape != (len(ks),) or not np.all(np.isfinite(w)):
         raise LeopolError(f"weights must be {len(ks)} finite values, one per direction k_s")
     kv = np.asarray(k_v, dtype=float)
-    if kv.shape != (3,):
-        raise LeopolError(f"k_v must be one direction (3,) (got shape {kv.shape})")
+    several = views is not None or segment_views is not None
+    if not (kv.shape == (3,) or (several and kv.ndim == 2 and kv.shape[1:] == (3,)
+                                 and len(kv))):
+        raise LeopolError(f"k_v must be one direction (3,), or (V, 3) with views and "
+                          f"segment_views (got shape {kv.shape})")
+    kv = kv.reshape(-1, 3)
+    v_count = len(kv)
     nrm = np.asarray(normal, dtype=float).reshape(-1, 3)
     g_count = len(nrm)
     idx = np.broadcast_to(material_rows(material_index, m_count), (g_count,))
     basis = None
     if out_basis is not None:
         basis = tuple(np.asarray(b, dtype=float) for b in out_basis)
-        if any(b.shape != (3,) for b in basis):
-            raise LeopolError("out_basis must be one (x, y) basis, (3,) each")
+        if any(b.shape not in ((3,), (v_count, 3)) for b in basis):
+            raise LeopolError(f"out_basis must be one (x, y) basis, (3,) each"
+                              f"{'' if v_count == 1 else f' or ({v_count}, 3)'}")
+        basis = tuple(np.broadcast_to(b, (v_count, 3)) for b in basis)
     j_count = len(ks)
     counts = np.array([j_count] if segments is None else segments, dtype=np.int64).reshape(-1)
     if np.any(counts < 0) or counts.sum() != j_count:
         raise LeopolError(f"segments must be direction counts >= 0 summing to {j_count}")
-    out = np.zeros((len(counts), g_count, 4))
-    nonempty = np.flatnonzero(counts > 0)
+    row_view = _view_index("views", views, g_count, v_count)
+    seg_view = _view_index("segment_views", segment_views, len(counts), v_count)
+    if np.any(np.diff(seg_view) < 0):
+        raise LeopolError("segment_views must be non-decreasing (each observer's directions "
+                          "consecutive)")
+    # each segment's rank among its observer's: its slot in the output
+    first_seg = np.searchsorted(seg_view, seg_view, side="left")
+    rank = np.arange(len(counts)) - first_seg
+    s_count = int(rank.max()) + 1 if len(rank) else 1
+    out = np.zeros((s_count, g_count, 4))
     if not g_count or not j_count:
         return out if segments is not None else out[0]
     band = None if spectral is None else _spectral_table(spectral, m_count)
 
+    seg_of = np.repeat(np.arange(len(counts)), counts)  # (J,) the segment of each direction
+    j_view = seg_view[seg_of]
+    j_slot = rank[seg_of]
+    # each observer's directions: [start, start + length)
+    d_start = np.searchsorted(j_view, np.arange(v_count), side="left")
+    d_len = np.searchsorted(j_view, np.arange(v_count), side="right") - d_start
+
     # per direction: β, the facet basis s ∝ k_s × k_v, p_out = k_v × s, its rotation into a
     # given out basis, and the Fresnel terms of every (wavelength, material) at β
-    ksv = _normalised("k_s", ks[None])  # (1, J) components
-    kvv = _normalised("k_v", kv)
+    ksv = _normalised("k_s", ks)  # (J,) components
+    kv_all = _normalised("k_v", kv)  # (V,) components
+    kvv = tuple(c[j_view] for c in kv_all)  # each direction's observer (J,)
     s_f, p_f = _beam_basis(kvv, ksv)
-    rot = None if basis is None else _rotation_cs(_beam_x("out_basis", basis, kvv, kvv), s_f,
-                                                  p_f)
-    cos_beta = _facet_geometry(ksv, kvv, _vec.as_vec(_Z)).cos_beta[0]  # (J,)
+    rot = None if basis is None else _rotation_cs(
+        _beam_x("out_basis", (basis[0][j_view], basis[1][j_view]), kvv, kvv), s_f, p_f)
+    cos_beta = _facet_geometry(ksv, kvv, _vec.as_vec(_Z)).cos_beta  # (J,)
     used, slot = np.unique(idx, return_inverse=True)  # the table's rows: materials present
     if band is None:
         fres = fresnel_mueller_terms(cos_beta, n[used, None], k[used, None], cross=False)
@@ -460,31 +492,42 @@ def surface_stokes_over_directions(
     pm = model == 0
     rho_pm = np.where(pm, rho, 0.0)
     table = (n, k, sigma, rho, rho_v, model)
-    step = max(1, int(max_pairs) // (j_count * (1 if band is None else len(band[2]))))
-
-    seg_of = np.repeat(np.arange(len(nonempty)), counts[nonempty])  # (J,) segment of each
-    c_count = len(nonempty)
+    j_most = int(d_len.max())
+    step = max(1, int(max_pairs) // (j_most * (1 if band is None else len(band[2]))))
     smith = options.shadowing == "smith"
     if rot is None:
-        s_j, p_j = _vec.split3(_vec.stack3(s_f)[0]), _vec.split3(_vec.stack3(p_f)[0])  # (J,)
+        s_j, p_j = s_f, p_f
 
     for a0 in range(0, g_count, step):
         rows = slice(a0, min(g_count, a0 + step))
-        mi, ti = idx[rows], slot[rows]  # material, table row
-        nv = _normalised("normal", nrm[rows][:, None])  # (R, 1) components
-        # the pairs lit and seen (n·k_s and n·k_v above the horizon): only these are evaluated
-        cos_r = _vec.dot(kvv, nv)  # (R, 1)
-        f, j = np.nonzero((_vec.dot(ksv, nv) > HORIZON_COS) & (cos_r > HORIZON_COS))
+        mi, ti, rv = idx[rows], slot[rows], row_view[rows]  # material, table row, observer
+        nv = _normalised("normal", nrm[rows])  # (R,) components
+        kv_r = tuple(c[rv] for c in kv_all)
+        cos_r = _vec.dot(kv_r, nv)  # (R,)
+        # the pairs lit and seen (n·k_s and n·k_v above the horizon), each face with its
+        # observer's directions only: only these are evaluated
+        if v_count == 1:
+            lit_pairs = _vec.dot(tuple(c[None, :] for c in ksv), tuple(c[:, None] for c in nv))
+            f, j = np.nonzero((lit_pairs > HORIZON_COS) & (cos_r[:, None] > HORIZON_COS))
+        else:
+            offs = np.arange(j_most)
+            jj = np.minimum(d_start[rv][:, None] + offs, j_count - 1)  # (R, J_most)
+            cos_i = _vec.dot(tuple(c[jj] for c in ksv), tuple(c[:, None] for c in nv))
+            f, col = np.nonzero((offs < d_len[rv][:, None]) & (cos_i > HORIZON_COS)
+                                & (cos_r[:, None] > HORIZON_COS))
+            j = jj[f, col]
         if not len(f):
             continue
-        pairs = _facet_geometry(tuple(c[0, j] for c in ksv), kvv, tuple(c[f, 0] for c in nv))
+        kv_p = tuple(c[j] for c in kvv)  # each pair's observer
+        n_f = tuple(c[f] for c in nv)
+        pairs = _facet_geometry(tuple(c[j] for c in ksv), kv_p, n_f)
         lit = pairs.cos_i * w[j]  # W_j n·k_s_j
         g1_r = None
         if smith:  # G1 of the view once per face
-            g1_r = smith_g1(cos_r[:, 0], sig[mi])[f]
+            g1_r = smith_g1(cos_r, sig[mi])[f]
         scale = microfacet_scale(pairs, sig[mi[f]], smith=smith, g1_r=g1_r) * lit
-        into = f * c_count + seg_of[j]  # each pair's (face, segment) slot
-        size = len(mi) * c_count
+        into = f * s_count + j_slot[j]  # each pair's (face, slot)
+        size = len(mi) * s_count
 
         def total(x: NDArray, into=into, size=size) -> NDArray:  # Σ over each slot's pairs
             return np.bincount(into, weights=x, minlength=size)
@@ -492,9 +535,8 @@ def surface_stokes_over_directions(
         acc = np.zeros((size, 4))
         acc[:, 0] = total(scale * a_tab[ti[f], j])
         if rot is None:  # each face's macro basis: the rotation per pair
-            n_f = tuple(c[f, 0] for c in nv)
             s_p, p_p = tuple(c[j] for c in s_j), tuple(c[j] for c in p_j)
-            co, so = _rotation_cs(_beam_basis(kvv, n_f)[0], s_p, p_p)
+            co, so = _rotation_cs(_beam_basis(kv_p, n_f)[0], s_p, p_p)
             fb = scale * b_tab[ti[f], j]
             acc[:, 1] = total(fb * co)
             acc[:, 2] = -total(fb * so)
@@ -507,13 +549,29 @@ def surface_stokes_over_directions(
             m_f = mi[f]
             sub = np.flatnonzero(~pm[m_f])
             if len(sub):
-                terms = _sub_surface_rows(ks[j[sub]], kv, nrm[rows][f[sub]], basis, m_f[sub],
-                                          table, band)  # (S, 4)
+                v_sub = rv[f[sub]]
+                terms = _sub_surface_rows(
+                    ks[j[sub]], kv[v_sub], nrm[rows][f[sub]],
+                    None if basis is None else (basis[0][v_sub], basis[1][v_sub]),
+                    m_f[sub], table, band)  # (S, 4)
                 for c in range(3):
                     acc[:, c] += np.bincount(into[sub], weights=lit[sub] * terms[:, c],
                                              minlength=size)
-        out[nonempty, rows] = acc.reshape(len(mi), c_count, 4).transpose(1, 0, 2)
+        out[:, rows] = acc.reshape(len(mi), s_count, 4).transpose(1, 0, 2)
     return out if segments is not None else out[0]
+
+
+def _view_index(name: str, views: ArrayLike | None, count: int, v_count: int) -> NDArray:
+    """(count,) observer indices in [0, v_count) (zeros when None and there is one)."""
+    if views is None:
+        if v_count != 1:
+            raise LeopolError(f"{name} is needed with several observers (k_v (V, 3))")
+        return np.zeros(count, np.int64)
+    v = np.asarray(views)
+    if v.shape != (count,) or v.dtype.kind not in "iu" or (
+            count and (v.min() < 0 or v.max() >= v_count)):
+        raise LeopolError(f"{name} must be {count} integers in [0, {v_count})")
+    return v.astype(np.int64, copy=False)
 
 
 @functools.lru_cache(maxsize=64)

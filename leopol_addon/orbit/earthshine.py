@@ -59,15 +59,6 @@ def _gauss_legendre(n: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     return np.polynomial.legendre.leggauss(n)
 
 
-def _unit(name: str, v: ArrayLike) -> NDArray[np.float64]:
-    a = np.asarray(v, dtype=float).reshape(-1)
-    big = float(np.max(np.abs(a))) if a.shape == (3,) else 0.0
-    if not (math.isfinite(big) and big > 0):
-        raise LeopolError(f"{name} must be a finite non-zero 3-vector (got {v!r})")
-    b = a / big  # scaled first: no overflow for any finite vector
-    return b / math.sqrt(float(b @ b))
-
-
 def check_albedo(albedo: float) -> float:
     """The Earth's albedo as a float in [0, 1], else LeopolError
     (:func:`..optics.spectral.check_albedo`)."""
@@ -164,18 +155,6 @@ def draw_nodes(cum: NDArray, rows: NDArray, u: NDArray) -> NDArray[np.int64]:
     return np.clip(idx - rows * j_count, 0, j_count - 1)
 
 
-def _cross3(a: NDArray, b: NDArray) -> NDArray:
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
-                     a[0] * b[1] - a[1] * b[0]])
-
-
-def _frame(z: NDArray) -> tuple[NDArray, NDArray]:
-    a = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    x = _cross3(a, z)
-    x /= math.sqrt(float(x @ x))
-    return x, _cross3(z, x)
-
-
 def _ray_length(u: NDArray, r: float, radius_km: float) -> NDArray:
     """Distance (km) from the satellite to the Earth point along a direction at cos θ = u
     from nadir: t = r u − sqrt(R² − r² (1 − u²))."""
@@ -195,32 +174,163 @@ def _terminator_ring(sz: float, r: float, radius_km: float, c: float) -> list[fl
     return [math.sqrt(max(0.0, (u - c) / (1.0 - c)))]
 
 
-def _radial_rule(n: int, ratio_of_s, cuts: list[float]) -> tuple[NDArray, NDArray]:
-    """Nodes and weights in s ∈ [0, 1] of the radial rule: Gauss–Legendre with ``n`` nodes,
-    or with a terminator (``ratio_of_s(s)`` = −A/B of the ring at s) split at ``cuts``
-    (:func:`_terminator_ring`), Gauss–Legendre on each piece that is not dark, the n nodes
-    shared in proportion to the pieces' lengths (at least one each): the ring integral's
-    kink there falls on a piece's end, not inside."""
-    if ratio_of_s is None:
-        sg, wg = _gauss_legendre(n)
-        return 0.5 * (sg + 1.0), 0.5 * wg
-    edges = np.unique(np.concatenate([[0.0, 1.0], cuts]))
-    a, b = edges[:-1], edges[1:]
-    keep = ratio_of_s(0.5 * (a + b)) < 1.0  # pieces with some sunlit arc
-    if not np.any(keep):
-        return np.array([0.5]), np.array([0.0])  # the disc is all on the night side
-    a, b = a[keep], b[keep]
-    length = (b - a) / float(np.sum(b - a))
-    count = np.maximum(1, np.floor(length * n)).astype(int)
-    rest = n - int(count.sum())
-    if rest > 0:  # largest remainders
-        count[np.argsort(-(length * n - np.floor(length * n)))[:rest]] += 1
-    nodes, weights = [], []
-    for lo_, hi_, m in zip(a, b, count, strict=True):
-        sg, wg = _gauss_legendre(int(m))
-        nodes.append(lo_ + (hi_ - lo_) * 0.5 * (sg + 1.0))
-        weights.append((hi_ - lo_) * 0.5 * wg)
-    return np.concatenate(nodes), np.concatenate(weights)
+def _rows_unit(name: str, v: ArrayLike) -> NDArray[np.float64]:
+    """(E, 3) unit rows of ``v`` ((3,) or (E, 3)), each scaled by its largest component first
+    (no overflow for any finite vector); LeopolError for a zero or non-finite one."""
+    a = np.asarray(v, dtype=float)
+    a = a.reshape(1, 3) if a.shape == (3,) else a
+    if a.ndim != 2 or a.shape[1:] != (3,):
+        raise LeopolError(f"{name} must be a finite non-zero 3-vector (got {v!r})")
+    big = np.max(np.abs(a), axis=1)
+    if not np.all(np.isfinite(big) & (big > 0)):
+        raise LeopolError(f"{name} must be a finite non-zero 3-vector (got {v!r})")
+    b = a / big[:, None]
+    return b / np.sqrt(np.sum(b * b, axis=1))[:, None]
+
+
+def _ring_ratio(u: NDArray, r: NDArray, radius_km: float, sz: NDArray, s_xy: NDArray
+                ) -> NDArray:
+    """−A/B of the rings at cos θ = ``u`` ((E, ...), the epochs' parameters (E,)): on a ring
+    the Earth point's n_P · ŝ = A + B cos(φ − φ0) with A = ŝ_z (t u − r)/R and
+    B = t sin θ |ŝ_xy|/R, so it is lit on the arc |φ − φ0| < acos(−A/B), all of it where
+    −A/B <= −1, none where −A/B >= 1 (±inf where B = 0)."""
+    shape = (-1,) + (1,) * (u.ndim - 1)
+    r_, sz_, sxy_ = (np.reshape(a, shape) for a in (r, sz, s_xy))
+    t = _ray_length(u, r_, radius_km)
+    big_a = sz_ * (t * u - r_) / radius_km
+    big_b = t * np.sqrt(np.maximum(1.0 - u * u, 0.0)) * sxy_ / radius_km
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(big_b > 0, -big_a / np.where(big_b > 0, big_b, 1.0),
+                        np.where(big_a > 0, -np.inf, np.inf))
+
+
+def _radial_rules(n: int, cut: NDArray, mid_ratio) -> tuple[NDArray, NDArray, NDArray]:
+    """Nodes and weights (E, n) in s ∈ [0, 1] of the epochs' radial rules, and which epochs'
+    discs are all on the night side (E,) (then one node of weight 0 stands for the rule):
+    Gauss–Legendre with ``n`` nodes, or, split at the terminator ring ``cut`` (E,) (NaN:
+    none, :func:`_terminator_ring`), Gauss–Legendre on each of the two pieces that is not
+    dark — ``mid_ratio(s)`` (E, 2) gives −A/B at the pieces' midpoints — the n nodes shared
+    in proportion to the pieces' lengths (at least one each, the rest by largest remainder):
+    the ring integral's kink there falls on a piece's end, not inside."""
+    e_count = len(cut)
+    sg, wg = _gauss_legendre(n)
+    s = np.broadcast_to(0.5 * (sg + 1.0), (e_count, n)).copy()
+    ws = np.broadcast_to(0.5 * wg, (e_count, n)).copy()
+    has_cut = np.isfinite(cut)
+    edges = np.stack([np.zeros(e_count), np.where(has_cut, cut, 1.0), np.ones(e_count)], 1)
+    keep = mid_ratio(0.5 * (edges[:, :2] + edges[:, 1:])) < 1.0  # pieces with a sunlit arc
+    keep[~has_cut, 1] = False  # one piece: [0, 1]
+    dark = ~np.any(keep, axis=1)
+    for e in np.flatnonzero(has_cut | dark):
+        if dark[e]:
+            s[e], ws[e] = 0.5, 0.0
+            continue
+        a, b = edges[e, :2][keep[e]], edges[e, 1:][keep[e]]
+        if len(a) == 1 and a[0] == 0.0 and b[0] == 1.0:
+            continue  # the default rule
+        length = (b - a) / float(np.sum(b - a))
+        count = np.maximum(1, np.floor(length * n)).astype(int)
+        rest = n - int(count.sum())
+        if rest > 0:  # largest remainders
+            count[np.argsort(-(length * n - np.floor(length * n)))[:rest]] += 1
+        nodes, weights = [], []
+        for lo_, hi_, m in zip(a, b, count, strict=True):
+            sm, wm = _gauss_legendre(int(m))
+            nodes.append(lo_ + (hi_ - lo_) * 0.5 * (sm + 1.0))
+            weights.append((hi_ - lo_) * 0.5 * wm)
+        s[e], ws[e] = np.concatenate(nodes), np.concatenate(weights)
+    return s, ws, dark
+
+
+def earth_caps(nadir: ArrayLike, distance_km: ArrayLike, k_sun: ArrayLike | None,
+               albedo: float = DEFAULT_ALBEDO, *, n_theta: int = DEFAULT_N_THETA,
+               n_phi: int = DEFAULT_N_PHI, radius_km: float = R_EARTH_KM,
+               with_error: bool = True) -> list[EarthCap]:
+    """:func:`earth_cap` of E epochs at once (the same nodes): ``nadir`` (E, 3),
+    ``distance_km`` (E,), ``k_sun`` (E, 3) or None (a uniformly lit Earth). One evaluation
+    over all of them (a light curve's block of epochs); each cap is the one
+    :func:`earth_cap` gives for its epoch (which is this with E = 1)."""
+    z = _rows_unit("nadir", nadir)
+    e_count = len(z)
+    s_hat = None if k_sun is None else _rows_unit("k_sun", k_sun)
+    if s_hat is not None and len(s_hat) != e_count:
+        raise LeopolError(f"k_sun needs one direction per nadir ({e_count})")
+    a = check_albedo(albedo)
+    r = np.asarray(distance_km, dtype=float).reshape(-1)
+    if r.shape != (e_count,):
+        raise LeopolError(f"distance_km needs one value per nadir ({e_count})")
+    if not np.all(np.isfinite(r) & (r > radius_km)):
+        raise LeopolError(f"the satellite's geocentric distance must be > the Earth's radius "
+                          f"{radius_km:g} km (got {distance_km} km)")
+    for name, v in (("n_theta", n_theta), ("n_phi", n_phi)):
+        if int(v) != v or v < 2:
+            raise LeopolError(f"earthshine {name} must be a whole number >= 2 (got {v})")
+    rho = np.arcsin(radius_km / r)
+    c = np.cos(rho)
+    # a frame per epoch: x ⟂ nadir (from the x or y axis), y = z × x
+    ref = np.where((np.abs(z[:, 0]) < 0.9)[:, None], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0])
+    x = np.cross(ref, z)
+    x /= np.sqrt(np.sum(x * x, axis=1))[:, None]
+    y = np.cross(z, x)
+    n_t, n_p = int(n_theta), int(n_phi)
+    cc = c[:, None]
+    if s_hat is None:
+        sg, wg = _gauss_legendre(n_t)
+        s = np.broadcast_to(0.5 * (sg + 1.0), (e_count, n_t))
+        ws = np.broadcast_to(0.5 * wg, (e_count, n_t))
+        dark = np.zeros(e_count, bool)
+        phi0 = np.zeros(e_count)
+    else:
+        sx, sy, sz = (np.sum(s_hat * b, axis=1) for b in (x, y, z))
+        phi0 = np.arctan2(sy, sx)
+        s_xy = np.hypot(sx, sy)
+        cut = np.array([(_terminator_ring(float(sz[e]), float(r[e]), radius_km, float(c[e]))
+                         or [np.nan])[0] for e in range(e_count)])
+        s, ws, dark = _radial_rules(
+            n_t, cut, lambda s_: _ring_ratio(cc + (1.0 - cc) * s_ * s_, r, radius_km, sz, s_xy))
+    u = cc + (1.0 - cc) * s * s  # (E, n_t)
+    du = 2.0 * (1.0 - cc) * s * ws
+    sin_t = np.sqrt(np.maximum(1.0 - u * u, 0.0))
+    # azimuths (φ, relative to φ0) and their weights dφ per ring: the whole ring by the
+    # midpoint rule, or only its sunlit arc by Gauss–Legendre
+    phi = np.broadcast_to((np.arange(n_p) + 0.5) * (2.0 * math.pi / n_p),
+                          (e_count, n_t, n_p)).copy()
+    dphi = np.full((e_count, n_t, n_p), 2.0 * math.pi / n_p)
+    t = _ray_length(u, r[:, None], radius_km)
+    if s_hat is not None:
+        ratio = _ring_ratio(u, r, radius_km, sz, s_xy)
+        arc = (ratio > -1.0) & (ratio < 1.0)
+        alpha = np.arccos(np.clip(ratio[arc], -1.0, 1.0))
+        xg, wgp = _gauss_legendre(n_p)
+        phi[arc] = alpha[:, None] * xg[None, :]
+        dphi[arc] = alpha[:, None] * wgp[None, :]
+        dphi[ratio >= 1.0] = 0.0  # a night-side ring
+    ang = phi + phi0[:, None, None]
+    d = (sin_t[..., None, None] * (np.cos(ang)[..., None] * x[:, None, None, :]
+                                   + np.sin(ang)[..., None] * y[:, None, None, :])
+         + u[..., None, None] * z[:, None, None, :])  # (E, n_t, n_p, 3)
+    w_omega = du[..., None] * dphi
+    if s_hat is None:
+        radiance = np.full(w_omega.shape, a / math.pi)
+    else:
+        # the Earth point seen along d, from the Earth's centre (unit)
+        n_e = (-r[:, None, None, None] * z[:, None, None, :] + t[..., None, None] * d) / radius_km
+        radiance = a / math.pi * np.clip(np.sum(n_e * s_hat[:, None, None, :], axis=-1), 0.0,
+                                         None)
+    weights = radiance * w_omega
+    coarse: list[EarthCap | None] = [None] * e_count
+    if with_error:
+        coarse = list(earth_caps(z, r, s_hat, a, n_theta=max(2, n_theta // 2),
+                                 n_phi=max(2, n_phi // 2), radius_km=radius_km,
+                                 with_error=False))
+    caps = []
+    for e in range(e_count):
+        rings = 1 if dark[e] else n_t  # a disc all on the night side: one ring stands for it
+        caps.append(EarthCap(d[e, :rings].reshape(-1, 3), weights[e, :rings].reshape(-1), a,
+                             float(rho[e]), float(r[e]), coarse[e], z[e],
+                             None if s_hat is None else s_hat[e], float(radius_km),
+                             int(n_theta), int(n_phi)))
+    return caps
 
 
 def earth_cap(nadir: ArrayLike, distance_km: float, k_sun: ArrayLike | None,
@@ -232,76 +342,18 @@ def earth_cap(nadir: ArrayLike, distance_km: float, k_sun: ArrayLike | None,
     ``nadir`` (3,): from the satellite toward the Earth's centre; ``distance_km``: the
     satellite's geocentric distance (> ``radius_km``); ``k_sun`` (3,): toward the Sun, or None
     for a **uniformly lit** Earth (every point of radiance a/π per unit irradiance: the
-    closed-form view-factor case); ``albedo`` in [0, 1].
+    closed-form view-factor case); ``albedo`` in [0, 1]. (:func:`earth_caps` with one epoch.)
     """
-    z = _unit("nadir", nadir)
-    s_hat = None if k_sun is None else _unit("k_sun", k_sun)
-    a = check_albedo(albedo)
-    r = float(distance_km)
-    if not (math.isfinite(r) and r > radius_km):
-        raise LeopolError(f"the satellite's geocentric distance must be > the Earth's radius "
-                          f"{radius_km:g} km (got {distance_km} km)")
-    for name, v in (("n_theta", n_theta), ("n_phi", n_phi)):
-        if int(v) != v or v < 2:
-            raise LeopolError(f"earthshine {name} must be a whole number >= 2 (got {v})")
-    rho = math.asin(radius_km / r)
-    c = math.cos(rho)
-    x, y = _frame(z)
-    n_t, n_p = int(n_theta), int(n_phi)
-    ratio_of = None
-    phi0 = 0.0
-    if s_hat is not None:
-        # On ring u the Earth point's n_P · ŝ = A + B cos(φ − φ0) (A = ŝ_z (t u − r)/R,
-        # B = t sin θ |ŝ_xy|/R): lit on the arc |φ − φ0| < acos(−A/B), all of it where
-        # −A/B <= −1, none where −A/B >= 1.
-        sx, sy, sz = float(s_hat @ x), float(s_hat @ y), float(s_hat @ z)
-        phi0 = math.atan2(sy, sx)
-        s_xy = math.hypot(sx, sy)
-
-        def ratio_of(u_: NDArray) -> NDArray:
-            t_ = _ray_length(u_, r, radius_km)
-            big_a = sz * (t_ * u_ - r) / radius_km
-            big_b = t_ * np.sqrt(np.maximum(1.0 - u_ * u_, 0.0)) * s_xy / radius_km
-            with np.errstate(divide="ignore", invalid="ignore"):
-                return np.where(big_b > 0, -big_a / np.where(big_b > 0, big_b, 1.0),
-                                np.where(big_a > 0, -np.inf, np.inf))
-    s, ws = _radial_rule(n_t, None if ratio_of is None
-                         else (lambda s_: ratio_of(c + (1.0 - c) * s_ * s_)),
-                         [] if s_hat is None else _terminator_ring(sz, r, radius_km, c))
-    n_t = len(s)
-    u = c + (1.0 - c) * s * s
-    du = 2.0 * (1.0 - c) * s * ws
-    sin_t = np.sqrt(np.maximum(1.0 - u * u, 0.0))
-    # azimuths (φ, relative to φ0) and their weights dφ per ring: the whole ring by the
-    # midpoint rule, or only its sunlit arc by Gauss–Legendre
-    phi = np.broadcast_to((np.arange(n_p) + 0.5) * (2.0 * math.pi / n_p), (n_t, n_p)).copy()
-    dphi = np.full((n_t, n_p), 2.0 * math.pi / n_p)
-    t = _ray_length(u, r, radius_km)
-    if ratio_of is not None:
-        ratio = ratio_of(u)
-        arc = (ratio > -1.0) & (ratio < 1.0)
-        alpha = np.arccos(np.clip(ratio[arc], -1.0, 1.0))
-        xg, wgp = _gauss_legendre(n_p)
-        phi[arc] = alpha[:, None] * xg[None, :]
-        dphi[arc] = alpha[:, None] * wgp[None, :]
-        dphi[ratio >= 1.0] = 0.0  # a night-side ring
-    ang = phi + phi0
-    d = (sin_t[:, None, None] * (np.cos(ang)[..., None] * x + np.sin(ang)[..., None] * y)
-         + u[:, None, None] * z).reshape(-1, 3)
-    w_omega = (du[:, None] * dphi).reshape(-1)
-    if s_hat is None:
-        radiance = np.full(len(d), a / math.pi)
-    else:
-        tt = np.repeat(t, n_p)
-        n_e = (-r * z + tt[:, None] * d) / radius_km  # Earth point from the centre, unit
-        radiance = a / math.pi * np.clip(n_e[:, 0] * s_hat[0] + n_e[:, 1] * s_hat[1]
-                                         + n_e[:, 2] * s_hat[2], 0.0, None)
-    coarse = None
-    if with_error:
-        coarse = earth_cap(z, r, s_hat, a, n_theta=max(2, n_theta // 2),
-                           n_phi=max(2, n_phi // 2), radius_km=radius_km, with_error=False)
-    return EarthCap(d, radiance * w_omega, a, rho, r, coarse, z, s_hat, float(radius_km),
-                    int(n_theta), int(n_phi))
+    for name, v in (("nadir", nadir), ("k_sun", k_sun)):
+        if v is not None and np.shape(v) != (3,):
+            raise LeopolError(f"{name} must be a finite non-zero 3-vector (got {v!r})")
+    try:
+        r = float(distance_km)
+    except (TypeError, ValueError):
+        raise LeopolError(f"the satellite's geocentric distance must be a number (got "
+                          f"{distance_km!r})") from None
+    return earth_caps(nadir, [r], k_sun, albedo, n_theta=n_theta, n_phi=n_phi,
+                      radius_km=radius_km, with_error=with_error)[0]
 
 
 def view_factor_sphere(distance_ratio: float, tilt_rad: ArrayLike) -> NDArray[np.float64]:
@@ -422,3 +474,31 @@ def earthshine_stokes(cap: EarthCap | Sequence[EarthCap], normals: ArrayLike, k_
         for c in range(4):  # the sum over each face's nodes (of each cap)
             out[:, c] += np.bincount(slot, weights=s[:, c], minlength=len(out))
     return out if isinstance(cap, EarthCap) else out.reshape(len(caps), f_count, 4)
+
+
+def earthshine_stokes_views(caps: Sequence[Sequence[EarthCap]], normals: ArrayLike,
+                            views: ArrayLike, k_v: ArrayLike, materials,
+                            material_index: ArrayLike, *, options=None, out_basis=None,
+                            spectral=None, max_pairs: int = 1 << 18) -> NDArray[np.float64]:
+    """:func:`earthshine_stokes` for V distant observers at once (the epochs of a light curve,
+    each with its own Earth caps and faces): ``caps[v]`` the caps of observer v (a list,
+    possibly empty), ``k_v`` (V, 3), ``out_basis`` (x, y) of (V, 3) each (or None),
+    ``normals`` (F, 3) and ``material_index`` (F,) with ``views`` (F,) the observer of each
+    face. Returns (S, F, 4), S the most caps of one observer: entry s of face f is its
+    Stokes vector under the s-th cap of its observer (0 where that observer has fewer) —
+    one optics call (:func:`~..optics.models.surface_stokes_over_directions`)."""
+    from ..optics.models import surface_stokes_over_directions
+    from ..optics.pbrdf import PAPER_MODE
+
+    lit = [[np.flatnonzero(c.weights > 0) for c in cs] for cs in caps]
+    dirs = [c.directions[i] for cs, ii in zip(caps, lit, strict=True)
+            for c, i in zip(cs, ii, strict=True)]
+    wts = [c.weights[i] for cs, ii in zip(caps, lit, strict=True)
+           for c, i in zip(cs, ii, strict=True)]
+    return surface_stokes_over_directions(
+        np.concatenate(dirs) if dirs else np.zeros((0, 3)),
+        np.concatenate(wts) if wts else np.zeros(0), k_v, normals, materials, material_index,
+        options=PAPER_MODE if options is None else options, out_basis=out_basis,
+        spectral=spectral, segments=[len(i) for ii in lit for i in ii],
+        segment_views=[v for v, ii in enumerate(lit) for _ in ii], views=views,
+        max_pairs=max_pairs)

@@ -6,8 +6,10 @@ Runs with the ``bpy`` module (``.venv/bin/python bench/bench_spectral_pass.py``)
 18:44:00-18:53:59 UTC, 5 s steps, Sun-pointing wings), band V, extinction on, and
 runs the add-on's light-curve operator (earthshine off, then "auto" at its default
 tolerance); then plots ``mag_V_sun``, ``mag_V_earth``, ``mag_V``
-(exo-atmospheric) and ``mag_V_observed`` (Kasten–Young air mass × 0.12 mag) from its CSV, and
-the earthshine's share of S0 and the DOP with and without it. Writes
+(exo-atmospheric) and ``mag_V_observed`` (Kasten–Young air mass × the V band's extinction
+coefficient) from its CSV, and the earthshine's share of S0 and the DOP with and without it.
+The timing is repeated with the satellite nadir-pointing (wings fixed: no caster to rebuild
+per epoch, so a cheaper Sun-only curve against about the same earthshine). Writes
 ``bench/results/spectral_pass.png`` and ``bench/results/spectral_pass.md``. Timings are
 this process's CPU time (a loaded, shared 2-core machine: wall time swings with the other
 jobs), indicative only: after one untimed warm-up run (imports, first plots), the two modes
@@ -56,9 +58,10 @@ def _k_v() -> float:
     return get_band("V").extinction
 
 
-def main() -> int:
-    bpy, ops, scene = open_sample_pass(START, END, STEP)
-    tmp = tempfile.mkdtemp(prefix="leopol_bench_spectral_pass_")
+def _timed(bpy, ops, scene, tmp: str, attitude: str):
+    """REPEATS interleaved Sun-only and earthshine runs with the satellite in ``attitude``
+    (after an untimed warm-up): (times per mode, the last runs' CSV rows, the last info)."""
+    scene.leopol.orbit.attitude_mode = attitude
     _run(bpy, ops, tmp, 'OFF')  # warm-up, untimed
     times: dict[str, list[float]] = {'OFF': [], 'AUTO': []}
     for _ in range(REPEATS):
@@ -66,11 +69,32 @@ def main() -> int:
         times['OFF'].append(t)
         rows, t, info = _run(bpy, ops, tmp, 'AUTO')
         times['AUTO'].append(t)
+    return times, rows_off, rows, info
+
+
+def _timing_line(label: str, times: dict[str, list[float]], info: dict) -> str:
     t_off, t_on = min(times['OFF']), min(times['AUTO'])
     med_off, med_on = float(np.median(times['OFF'])), float(np.median(times['AUTO']))
     # each earthshine run against the Sun-only run just before it (a drift of the machine's
     # speed between the pairs cancels)
     paired = np.array(times['AUTO']) / np.array(times['OFF'])
+    es = info['earthshine']
+    return (f"- {label}: light-curve operator (process CPU time, least of {REPEATS} "
+            f"interleaved runs after a warm-up, loaded shared machine), Sun only: {t_off:.2f} s; "
+            f"with earthshine at its default (auto, tolerance 1e-3): {t_on:.2f} s "
+            f"(**{t_on / t_off:.2f} x**; medians {med_off:.2f} s and {med_on:.2f} s: "
+            f"**{med_on / med_off:.2f} x**; paired ratios {paired.min():.2f} to "
+            f"{paired.max():.2f}, median {np.median(paired):.2f} x); earthshine computed in "
+            f"{es['epochs_computed']} of {es['epochs_computed'] + es['epochs_skipped']} epochs")
+
+
+def main() -> int:
+    bpy, ops, scene = open_sample_pass(START, END, STEP)
+    tmp = tempfile.mkdtemp(prefix="leopol_bench_spectral_pass_")
+    # the pass as flown (wings turned to the Sun, a caster per epoch), then nadir-pointing
+    # (no wing turns: a cheaper Sun-only curve, about the same earthshine)
+    times, rows_off, rows, info = _timed(bpy, ops, scene, tmp, "SUN_POINTING")
+    times_nadir, _, _, info_nadir = _timed(bpy, ops, scene, tmp, "NADIR")
 
     def col(rs, key):
         return np.array([float(r[key]) if r[key] not in ("", "nan") else np.nan for r in rs])
@@ -84,12 +108,8 @@ def main() -> int:
              "", f"ISS TLE over Siding Spring, {START} to {END}, {STEP:g} s steps, Sun-pointing "
              f"wings, band V ({info['band']['wavelengths']} wavelength(s): "
              f"{info['band']['choice']}).", "",
-             f"- light-curve operator (process CPU time, least of {REPEATS} interleaved runs "
-             f"after a warm-up, loaded shared machine), Sun only: {t_off:.2f} s; with "
-             f"earthshine at its default (auto, tolerance 1e-3): {t_on:.2f} s "
-             f"({t_on / t_off:.2f} x; medians {med_off:.2f} s and {med_on:.2f} s: "
-             f"{med_on / med_off:.2f} x; paired ratios {paired.min():.2f} to "
-             f"{paired.max():.2f}, median {np.median(paired):.2f} x)",
+             _timing_line("as flown (Sun-pointing wings)", times, info),
+             _timing_line("nadir-pointing (wings fixed)", times_nadir, info_nadir),
              f"- earthshine share of S0: median {np.nanmedian(share):.3f}, "
              f"max {np.nanmax(share):.3f}",
              f"- V (exo-atmospheric): {np.nanmin(m_tot):.2f} to {np.nanmax(m_tot):.2f} mag; "

@@ -46,6 +46,8 @@ from leopol_addon.orbit.placement import camera_rotation  # noqa: E402
 OUT_MD = ROOT / "bench" / "results" / "spectral.md"
 OUT_PNG = ROOT / "bench" / "results" / "spectral.png"
 REPEATS = 3
+#: Interleaved Sun-only / earthshine rounds of the default's timing.
+PAIRED_ROUNDS = 15
 SIZE = 512
 COUNTS = (1, 2, 3, 4, 6, 8, 12, 16)
 KS = np.array([0.45, -0.35, 0.82]) / np.linalg.norm([0.45, -0.35, 0.82])
@@ -84,8 +86,11 @@ def wavelengths_part(scene, caster):
     light = DirectionalLight(KS)
     rows = []
     base = dict(samples=1, adaptive=False)
-    t_mono, _ = _median_time(lambda: render_stokes(scene, cam, light, RenderOptions(**base),
-                                                   caster=caster))
+
+    def mono():
+        return render_stokes(scene, cam, light, RenderOptions(**base), caster=caster)
+    mono()  # warm-up (the first render's one-time costs are not the monochromatic figure)
+    t_mono_before, _ = _median_time(mono)
     for band in ("V", "clear"):
         ref = render_stokes(scene, cam, light, RenderOptions(band=band, wavelengths=64, **base),
                             caster=caster)
@@ -98,7 +103,10 @@ def wavelengths_part(scene, caster):
                                                            RenderOptions(band=b, **base),
                                                            caster=caster))
         rows.append((band, f"auto={img.stats.spectral['wavelengths']}", *_errors(img, ref), t))
-    return t_mono, rows
+    # the monochromatic render timed before and after the bands (a drift of the machine's
+    # speed during the part shows as the spread between the two)
+    t_mono_after, _ = _median_time(mono)
+    return 0.5 * (t_mono_before + t_mono_after), rows
 
 
 def _tumble(n=20):
@@ -156,8 +164,18 @@ def earthshine_part(scene):
         shadow.append((q, float(np.max(np.abs(lc.S_earth[:, 0] - ref_s.S_earth[:, 0])))
                        / peak_s, float(np.max(np.abs(dop(lc) - dop(ref_s)))),
                        float(np.max(lc.earth_error)) / peak_s, t / t_sun))
-    t_auto, auto = _median_time(lambda: light_curve(scene, ks, kv, options=LightCurveOptions(
-        earthshine="auto", **common), **kw))
+    # the default against the Sun-only curve: interleaved rounds (a ~0.05 s curve: the
+    # machine's momentary load decides single timings), the ratio of the medians
+    def auto_curve():
+        return light_curve(scene, ks, kv, options=LightCurveOptions(earthshine="auto",
+                                                                    **common), **kw)
+    t_sun_i, t_auto_i = [], []
+    for _ in range(PAIRED_ROUNDS):
+        t_sun_i.append(_median_time(lambda: light_curve(
+            scene, ks, kv, options=LightCurveOptions(**common)), 1)[0])
+        t, auto = _median_time(auto_curve, 1)
+        t_auto_i.append(t)
+    t_auto = (statistics.median(t_auto_i), statistics.median(t_sun_i))
     ref_auto = float(np.max(np.abs(auto.S_earth[:, 0] - ref_s.S_earth[:, 0]))) / peak_s
     share = float(np.max(ref_s.S_earth[:, 0] / ref_s.S[:, 0]))
     return t_sun, t_flat, t_auto, auto.info["earthshine"], share, quad, shadow, ref_auto
@@ -173,7 +191,8 @@ def main() -> int:
              f"Loaded shared machine: process CPU time, medians of {REPEATS} runs, indicative "
              "only.", "",
              f"## Wavelengths: {SIZE}² per-face orthographic render",
-             "", f"Monochromatic render: {t_mono * 1e3:.0f} ms. Reference: K = 64.", "",
+             "", f"Monochromatic render: {t_mono * 1e3:.0f} ms (after a warm-up; the mean of its "
+             "medians before and after the bands). Reference: K = 64.", "",
              "| band | K | max S0 error / peak | max DOP error | time ms | × mono |",
              "| --- | --- | --- | --- | --- | --- |"]
     for band, k, e0, ed, t in wrows:
@@ -202,8 +221,9 @@ def main() -> int:
               f"to an estimated {LightCurveOptions().earthshine_error:g} of S0 — used "
               f"up to {auto_info['max_nodes_used']} — shadow rays in rounds to half of that, "
               f"at most {LightCurveOptions().earthshine_rays} per sample: used up to "
-              f"{auto_info['max_shadow_rays_per_sample_cast']}): {t_auto:.2f} s = "
-              f"{t_auto / t_sun:.2f} × the Sun-only curve; {auto_info['choice']}; largest "
+              f"{auto_info['max_shadow_rays_per_sample_cast']}): {t_auto[0]:.3f} s = "
+              f"**{t_auto[0] / t_auto[1]:.2f} ×** the Sun-only curve's {t_auto[1]:.3f} s "
+              f"(medians of {PAIRED_ROUNDS} interleaved rounds); {auto_info['choice']}; largest "
               f"earth-S0 difference from the 64-ray reference of (b) {e_auto:.2e} of its "
               "peak.", ""]
     OUT_MD.write_text("\n".join(lines) + "\n")

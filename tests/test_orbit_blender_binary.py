@@ -8,6 +8,7 @@ expected directions come from the core here, compared in the satellite's body fr
 
 from __future__ import annotations
 
+import csv
 import json
 from pathlib import Path
 
@@ -36,6 +37,8 @@ bpy.ops.leopol.keyframe_pass(start='2024-10-07T18:43:00Z', end='2024-10-07T18:55
                              step_s=20)
 bpy.ops.leopol.render_light_curve(output_dir=OUT, step_s=20)
 sc = bpy.context.scene
+sc.leopol.earthshine = 'AUTO'  # the same curve with earthshine (blocks of epochs)
+bpy.ops.leopol.render_light_curve(output_dir=OUT + "/earthshine", step_s=20)
 out = {"frames": [sc.frame_start, sc.frame_end], "poses": []}
 for f in (1, 19, 37):
     sc.frame_set(f)
@@ -71,3 +74,23 @@ def test_keyframe_pass_and_light_curve_in_blender_34(blender, user_scripts, tmp_
     assert len(rows) == len(times) + 1 and (out / "lightcurve.png").stat().st_size > 10_000
     # The legacy zip bundles embreex (loaded beside Blender's libembree3): the user's caster.
     assert json.loads((out / "lightcurve.json").read_text())["backend"] == "embree"
+    # With earthshine (auto): the Sun's columns are the curve without it (the same face
+    # samples: the earthshine's shadow rays draw after them), the total is their sum, and the
+    # Earth-facing epochs get an earthshine part.
+    sun_only = list(csv.DictReader(open(out / "lightcurve.csv", newline="")))
+    both = list(csv.DictReader(open(out / "earthshine" / "lightcurve.csv", newline="")))
+    assert len(both) == len(sun_only)
+    computed = 0
+    for a, b in zip(sun_only, both, strict=True):
+        for c in range(4):
+            assert float(b[f"S{c}_sun_m2_sr"]) == pytest.approx(float(a[f"S{c}_m2_sr"]),
+                                                                 rel=1e-9, abs=1e-300)
+            assert float(b[f"S{c}_m2_sr"]) == pytest.approx(
+                float(b[f"S{c}_sun_m2_sr"]) + float(b[f"S{c}_earth_m2_sr"]), rel=1e-8,
+                abs=1e-15)
+        share = float(b["earth_share"])
+        assert 0.0 <= share <= 1.0
+        computed += b["earth_skipped"] in ("0", "False") and share > 1e-3
+    assert computed >= 3
+    meta = json.loads((out / "earthshine" / "lightcurve.json").read_text())
+    assert meta["earthshine"]["epochs_computed"] >= computed

@@ -221,24 +221,35 @@ def _radial_rules(n: int, cut: NDArray, mid_ratio) -> tuple[NDArray, NDArray, ND
     keep = mid_ratio(0.5 * (edges[:, :2] + edges[:, 1:])) < 1.0  # pieces with a sunlit arc
     keep[~has_cut, 1] = False  # one piece: [0, 1]
     dark = ~np.any(keep, axis=1)
-    for e in np.flatnonzero(has_cut | dark):
-        if dark[e]:
-            s[e], ws[e] = 0.5, 0.0
-            continue
-        a, b = edges[e, :2][keep[e]], edges[e, 1:][keep[e]]
-        if len(a) == 1 and a[0] == 0.0 and b[0] == 1.0:
-            continue  # the default rule
-        length = (b - a) / float(np.sum(b - a))
-        count = np.maximum(1, np.floor(length * n)).astype(int)
-        rest = n - int(count.sum())
-        if rest > 0:  # largest remainders
-            count[np.argsort(-(length * n - np.floor(length * n)))[:rest]] += 1
-        nodes, weights = [], []
-        for lo_, hi_, m in zip(a, b, count, strict=True):
-            sm, wm = _gauss_legendre(int(m))
-            nodes.append(lo_ + (hi_ - lo_) * 0.5 * (sm + 1.0))
-            weights.append((hi_ - lo_) * 0.5 * wm)
-        s[e], ws[e] = np.concatenate(nodes), np.concatenate(weights)
+    s[dark], ws[dark] = 0.5, 0.0
+    lo, hi = edges[:, :2], edges[:, 1:]
+
+    def fill(rows, piece_lo, piece_hi, first, count):  # GL(count) on each row's piece
+        sm, wm = _gauss_legendre(int(count))
+        span = (piece_hi - piece_lo)[:, None]
+        s[rows, first:first + count] = piece_lo[:, None] + span * 0.5 * (sm + 1.0)
+        ws[rows, first:first + count] = span * 0.5 * wm
+
+    # one sunlit piece of the two: all n nodes on it
+    one = has_cut & (np.count_nonzero(keep, axis=1) == 1)
+    if np.any(one):
+        k = np.argmax(keep[one], axis=1)
+        rows = np.flatnonzero(one)
+        fill(rows, lo[rows, k], hi[rows, k], 0, n)
+    # both: n shared in proportion to the lengths, at least one each, the one node left
+    # over (floor(a) + floor(n − a) >= n − 1) to the larger remainder (the first on a tie)
+    both = np.flatnonzero(has_cut & keep.all(axis=1))
+    if len(both):
+        length = hi[both] - lo[both]
+        share = length / length.sum(axis=1, keepdims=True) * n
+        count = np.maximum(1, np.floor(share)).astype(int)
+        short = count.sum(axis=1) < n
+        rem = share - np.floor(share)
+        count[short, np.where(rem[short, 0] >= rem[short, 1], 0, 1)] += 1
+        for m in np.unique(count[:, 0]):
+            rows = both[count[:, 0] == m]
+            fill(rows, lo[rows, 0], hi[rows, 0], 0, int(m))
+            fill(rows, lo[rows, 1], hi[rows, 1], int(m), n - int(m))
     return s, ws, dark
 
 

@@ -23,8 +23,10 @@
   :func:`~..orbit.earthshine.earth_cap`); while the estimate exceeds ``earthshine_error`` ×
   the epoch's unshadowed S0, the groups with the largest estimates (the fewest leaving at
   most half of that in the others: narrow specular lobes) are evaluated again with n_theta,
-  n_phi doubled and doubled again (one call; the rule with twice the nodes the half rule of
-  the one with four times), up to :data:`MAX_EARTH_N_THETA`.
+  n_phi doubled (the previous rule its half rule), round after round, up to
+  :data:`MAX_EARTH_N_THETA` (a round for all the block's epochs that need one in one call:
+  one doubling per round costs no more calls than two, and stops at the first rule that
+  meets the target).
   ``"auto"``: an epoch's earthshine is skipped when its unshadowed share of S0 from the half
   rule of the start — shadows only lower it — is below ``earthshine_tolerance``. Epochs in
   the Earth's umbra are not computed (S = 0, as for the Sun). A light curve hands the
@@ -440,16 +442,15 @@ def _refine_caps(work: list[_Groups], materials: Any, opt: Any,
     """Refine the cap for the groups with the largest estimates — narrow specular lobes
     reflecting the Earth — until each epoch's sum is within ``earthshine_error`` of its
     unshadowed total S0 (or n_theta is :data:`MAX_EARTH_N_THETA`): the fewest groups whose
-    refinement leaves at most half of that in the others, n_theta and n_phi doubled twice at
-    once (the finer rule kept, the other its half rule). All epochs that need a round in one
-    optics call."""
+    refinement leaves at most half of that in the others, n_theta and n_phi doubled (the
+    previous rule the new one's half rule). All epochs that need a round in one optics
+    call."""
     tol = opt.earthshine_error
     refined = {id(w): 0 for w in work}
     while True:
-        todo, keys, rows_of = [], [], []
+        todo, rows_of = [], []
         for w in work:
-            nt, nph = w.earth.nodes
-            if 2 * nt > MAX_EARTH_N_THETA:
+            if 2 * w.earth.nodes[0] > MAX_EARTH_N_THETA:
                 continue
             budget = w.budget(tol)
             if w.err.sum() <= budget:
@@ -458,21 +459,18 @@ def _refine_caps(work: list[_Groups], materials: Any, opt: Any,
             rest = w.err.sum() - np.cumsum(w.err[order])
             rows_of.append(order[:int(np.searchsorted(-rest, -0.5 * budget)) + 1])
             todo.append(w)
-            # two doublings in one call (these are few groups), else one
-            keys.append([(2 * nt, 2 * nph), (4 * nt, 4 * nph)] if 4 * nt <= MAX_EARTH_N_THETA
-                        else [(2 * nt, 2 * nph)])
-        for key in sorted({k for ks in keys for k in ks}):
-            build_caps([w.earth for w, ks in zip(todo, keys, strict=True) if key in ks], key)
-        caps = [[w.earth.refine(*k) for k in ks] for w, ks in zip(todo, keys, strict=True)]
-        finer_nodes = [ks[-1] for ks in keys]
         if not todo:
             break
-        for w, rows, c, nodes, got in zip(todo, rows_of, caps, finer_nodes,
-                                          _stokes_of(todo, caps, rows_of, materials, opt,
-                                                     spectral), strict=True):
-            prev, finer = (got[0], got[1]) if len(c) == 2 else (w.per_group[rows], got[0])
-            w.err[rows] = cap_error(w.weight[rows], finer, prev)
-            w.per_group[rows] = finer
+        finer_nodes = [(2 * w.earth.nodes[0], 2 * w.earth.nodes[1]) for w in todo]
+        for key in sorted(set(finer_nodes)):
+            build_caps([w.earth for w, k in zip(todo, finer_nodes, strict=True) if k == key],
+                       key)
+        caps = [[w.earth.refine(*k)] for w, k in zip(todo, finer_nodes, strict=True)]
+        for w, rows, nodes, got in zip(todo, rows_of, finer_nodes,
+                                       _stokes_of(todo, caps, rows_of, materials, opt, spectral),
+                                       strict=True):
+            w.err[rows] = cap_error(w.weight[rows], got[0], w.per_group[rows])
+            w.per_group[rows] = got[0]
             w.earth.nodes = nodes
             refined[id(w)] = max(refined[id(w)], len(rows))
     for w in work:

@@ -381,7 +381,8 @@ def test_a_block_of_epochs_gives_each_epochs_own_result(monkeypatch):
     the caps in one evaluation, each epoch's shadow rays with its own caster and random
     stream): the light curve equals the one evaluated epoch by epoch, in every column,
     with an epoch in the Earth's shadow, one that "auto" skips (the Sun behind the Earth),
-    refined caps and a moving wing; progress comes once per epoch, in order."""
+    refined caps and a moving wing, whatever bounds the blocks (epochs, face samples, the
+    casters' triangles kept alive); progress comes once per epoch, in order."""
     from leopol_addon.imaging import sources
 
     art = _block_scene()
@@ -399,26 +400,43 @@ def test_a_block_of_epochs_gives_each_epochs_own_result(monkeypatch):
               options=_opts(earthshine="auto", earthshine_nodes=(4, 8), earthshine_rays=8,
                             pbrdf=PBRDFOptions(shadowing="smith", diffuse=True)))
 
-    def run(block: int, points: int = sources.EARTH_BLOCK_POINTS):
+    def run(block: int, points: int = sources.EARTH_BLOCK_POINTS,
+            triangles: int = sources.EARTH_BLOCK_TRIANGLES):
         monkeypatch.setattr(sources, "EARTH_BLOCK_EPOCHS", block)
         monkeypatch.setattr(sources, "EARTH_BLOCK_POINTS", points)
+        monkeypatch.setattr(sources, "EARTH_BLOCK_TRIANGLES", triangles)
+        blocks.clear()
         calls = []
         lc = light_curve(art, ks, kv, progress=lambda i, m, text: calls.append((i, m, text)),
                          **kw)
         return lc, calls
 
+    blocks: list[int] = []
+    real = sources.earthshine_epochs
+
+    def spy(epochs, *a, **k):
+        blocks.append(len(epochs))
+        return real(epochs, *a, **k)
+    monkeypatch.setattr(sources, "earthshine_epochs", spy)
     alone, alone_calls = run(1)
+    assert blocks == [1] * (n - 1)  # the umbra epoch has no earthshine
     info = alone.info["earthshine"]
     assert info["epochs_skipped"] == 1 and bool(alone.earth_skipped[4])
     assert info["max_groups_refined"] >= 1 and info["max_shadow_rays_per_sample_cast"] >= 2
     assert np.all(alone.S[2] == 0.0) and np.all(alone.S_earth[[0, 1, 3, 5, 6], 0] > 0)
-    for block, points in ((16, sources.EARTH_BLOCK_POINTS), (3, sources.EARTH_BLOCK_POINTS),
-                          (16, 100)):
-        together, calls = run(block, points)
+    n_tri = art.base.n_triangles
+    for block, points, triangles, sizes in (
+            (16, sources.EARTH_BLOCK_POINTS, sources.EARTH_BLOCK_TRIANGLES, [n - 1]),
+            (3, sources.EARTH_BLOCK_POINTS, sources.EARTH_BLOCK_TRIANGLES, [3, 3]),
+            (16, 100, sources.EARTH_BLOCK_TRIANGLES, [1] * (n - 1)),  # the points' bound
+            (16, sources.EARTH_BLOCK_POINTS, 2 * n_tri, [2, 2, 2])):  # two casters kept
+        together, calls = run(block, points, triangles)
+        case = f"block {block}, points {points}, triangles {triangles}"
+        assert blocks == sizes, case
         for key, col in alone.columns().items():
             np.testing.assert_allclose(together.columns()[key].astype(float),
                                        col.astype(float), rtol=1e-12, atol=1e-300,
-                                       err_msg=f"{key} (block {block}, points {points})")
+                                       err_msg=f"{key} ({case})")
         np.testing.assert_array_equal(together.rays, alone.rays)
         assert together.info["earthshine"] == info
         assert [c[:2] for c in calls] == [(i + 1, n) for i in range(n)]

@@ -488,7 +488,7 @@ def light_curve(geometry: SceneGeometry | ArticulatedGeometry, k_s: ArrayLike, k
     # reported when their block is done.
     pending: list[tuple[int, sources.EarthEpoch, sources.EarthFaces]] = []
     unreported: list[int] = []
-    pending_points = 0
+    pending_points = pending_triangles = 0
 
     def report(i: int) -> None:
         if progress:
@@ -496,7 +496,7 @@ def light_curve(geometry: SceneGeometry | ArticulatedGeometry, k_s: ArrayLike, k
                      f"S0 {S[i, 0]:.4g} m2/sr, {rays[i]} rays")
 
     def flush() -> None:
-        nonlocal pending_points
+        nonlocal pending_points, pending_triangles
         t0 = time.perf_counter()
         if pending:
             sources.earthshine_epochs([e for _, e, _ in pending], [x for _, _, x in pending],
@@ -507,7 +507,7 @@ def light_curve(geometry: SceneGeometry | ArticulatedGeometry, k_s: ArrayLike, k
             rays[i] += earth.rays
         timing["render"] += time.perf_counter() - t0
         pending.clear()
-        pending_points = 0
+        pending_points = pending_triangles = 0
         for i in unreported:
             report(i)
         unreported.clear()
@@ -562,6 +562,8 @@ def light_curve(geometry: SceneGeometry | ArticulatedGeometry, k_s: ArrayLike, k
                 earth = sources.EarthEpoch.make(earth_geo, i, ks[i], band, opt, lit[i])
                 earth_log.append(earth)
                 if handover is not None:
+                    if not pending or pending[-1][2].caster is not caster:
+                        pending_triangles += scene.n_triangles  # one more caster kept
                     pending.append((i, earth, handover))
                     pending_points += len(handover.points)
             if image is not None:  # the EXR's image was rendered on top
@@ -574,7 +576,8 @@ def light_curve(geometry: SceneGeometry | ArticulatedGeometry, k_s: ArrayLike, k
         if pending or unreported:
             unreported.append(i)
             if (len(pending) >= sources.EARTH_BLOCK_EPOCHS
-                    or pending_points >= sources.EARTH_BLOCK_POINTS):
+                    or pending_points >= sources.EARTH_BLOCK_POINTS
+                    or pending_triangles >= sources.EARTH_BLOCK_TRIANGLES):
                 flush()
         else:
             report(i)

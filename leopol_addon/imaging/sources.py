@@ -71,9 +71,12 @@ GROUP_DECIMALS = 5
 #: A light curve's earthshine is evaluated for blocks of up to this many epochs at once (one
 #: optics call per stage of the block instead of per epoch, :func:`earthshine_epochs`) ...
 EARTH_BLOCK_EPOCHS = 16
-#: ... or fewer when their face samples (kept, with each epoch's caster, until the block is
-#: evaluated) reach this many points (~24 bytes each).
+#: ... or fewer when their face samples (kept until the block is evaluated) reach this many
+#: points (~33 bytes each) ...
 EARTH_BLOCK_POINTS = 1 << 21
+#: ... or the triangles of the casters they keep alive (one per pose of an articulated
+#: target: the shadow rays toward the Earth are cast with the epoch's own) this many.
+EARTH_BLOCK_TRIANGLES = 1 << 22
 
 
 def cap_error(area: NDArray, rule: NDArray, half: NDArray) -> NDArray:

@@ -188,6 +188,13 @@ def _rows_unit(name: str, v: ArrayLike) -> NDArray[np.float64]:
     return b / np.sqrt(np.sum(b * b, axis=1))[:, None]
 
 
+def _cross_rows(a: NDArray, b: NDArray) -> NDArray:
+    """Row-wise a × b of (E, 3) arrays (np.cross's axis handling costs more than the
+    product at these sizes)."""
+    return np.stack([a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1], a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
+                     a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]], axis=1)
+
+
 def _ring_ratio(u: NDArray, r: NDArray, radius_km: float, sz: NDArray, s_xy: NDArray
                 ) -> NDArray:
     """−A/B of the rings at cos θ = ``u`` ((E, ...), the epochs' parameters (E,)): on a ring
@@ -280,9 +287,9 @@ def earth_caps(nadir: ArrayLike, distance_km: ArrayLike, k_sun: ArrayLike | None
     c = np.cos(rho)
     # a frame per epoch: x ⟂ nadir (from the x or y axis), y = z × x
     ref = np.where((np.abs(z[:, 0]) < 0.9)[:, None], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0])
-    x = np.cross(ref, z)
+    x = _cross_rows(ref, z)
     x /= np.sqrt(np.sum(x * x, axis=1))[:, None]
-    y = np.cross(z, x)
+    y = _cross_rows(z, x)
     n_t, n_p = int(n_theta), int(n_phi)
     cc = c[:, None]
     if s_hat is None:

@@ -381,17 +381,19 @@ def test_a_block_of_epochs_gives_each_epochs_own_result(monkeypatch):
     the caps in one evaluation, each epoch's shadow rays with its own caster and random
     stream): the light curve equals the one evaluated epoch by epoch, in every column,
     with an epoch in the Earth's shadow, one that "auto" skips (the Sun behind the Earth),
-    refined caps and a moving wing, whatever bounds the blocks (epochs, face samples, the
-    casters' triangles kept alive); progress comes once per epoch, in order."""
+    one that sees only back faces, refined caps and a moving wing, whatever bounds the blocks
+    (epochs, face samples, the casters' triangles kept alive); progress comes once per epoch,
+    in order."""
     from leopol_addon.imaging import sources
 
     art = _block_scene()
-    n = 7
+    n = 8
     t = np.linspace(0.0, 1.0, n)
     ks = np.stack([0.5 * np.sin(t), 0.2 * t, -np.cos(t)], axis=1)
     ks[4] = [math.sin(math.radians(37.0)), 0.0, math.cos(math.radians(37.0))]  # night cap
     ks /= np.linalg.norm(ks, axis=1)[:, None]
     kv = np.stack([0.6 - 0.3 * t, 0.1 * t, np.full(n, 0.8)], axis=1)
+    kv[5] = [0.0, 0.0, -1.0]  # from above: every face turned away
     kv /= np.linalg.norm(kv, axis=1)[:, None]
     lit = np.ones(n)
     lit[2] = 0.0  # in the Earth's umbra
@@ -419,16 +421,16 @@ def test_a_block_of_epochs_gives_each_epochs_own_result(monkeypatch):
         return real(epochs, *a, **k)
     monkeypatch.setattr(sources, "earthshine_epochs", spy)
     alone, alone_calls = run(1)
-    assert blocks == [1] * (n - 1)  # the umbra epoch has no earthshine
+    assert blocks == [1] * (n - 2)  # the umbra and the unseen epochs have no earthshine
     info = alone.info["earthshine"]
     assert info["epochs_skipped"] == 1 and bool(alone.earth_skipped[4])
     assert info["max_groups_refined"] >= 1 and info["max_shadow_rays_per_sample_cast"] >= 2
-    assert np.all(alone.S[2] == 0.0) and np.all(alone.S_earth[[0, 1, 3, 5, 6], 0] > 0)
+    assert np.all(alone.S[[2, 5]] == 0.0) and np.all(alone.S_earth[[0, 1, 3, 6, 7], 0] > 0)
     n_tri = art.base.n_triangles
     for block, points, triangles, sizes in (
-            (16, sources.EARTH_BLOCK_POINTS, sources.EARTH_BLOCK_TRIANGLES, [n - 1]),
+            (16, sources.EARTH_BLOCK_POINTS, sources.EARTH_BLOCK_TRIANGLES, [n - 2]),
             (3, sources.EARTH_BLOCK_POINTS, sources.EARTH_BLOCK_TRIANGLES, [3, 3]),
-            (16, 100, sources.EARTH_BLOCK_TRIANGLES, [1] * (n - 1)),  # the points' bound
+            (16, 100, sources.EARTH_BLOCK_TRIANGLES, [1] * (n - 2)),  # the points' bound
             (16, sources.EARTH_BLOCK_POINTS, 2 * n_tri, [2, 2, 2])):  # two casters kept
         together, calls = run(block, points, triangles)
         case = f"block {block}, points {points}, triangles {triangles}"

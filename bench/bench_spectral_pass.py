@@ -9,7 +9,9 @@ tolerance); then plots ``mag_V_sun``, ``mag_V_earth``, ``mag_V``
 (exo-atmospheric) and ``mag_V_observed`` (Kasten–Young air mass × the V band's extinction
 coefficient) from its CSV, and the earthshine's share of S0 and the DOP with and without it.
 The timing is repeated with the satellite nadir-pointing (wings fixed: no caster to rebuild
-per epoch, so a cheaper Sun-only curve against about the same earthshine). Writes
+per epoch, so a cheaper Sun-only curve against about the same earthshine), and both again in
+Debian's Blender 3.4 binary with the legacy zip installed as a user installs it (when
+``blender`` is on PATH; :func:`_blender_worker`). Writes
 ``bench/results/spectral_pass.png`` and ``bench/results/spectral_pass.md``. Timings are
 this process's CPU time (a loaded, shared 2-core machine: wall time swings with the other
 jobs), indicative only: after one untimed warm-up run (imports, first plots), the two modes
@@ -72,13 +74,71 @@ def _timed(bpy, ops, scene, tmp: str, attitude: str):
     return times, rows_off, rows, info
 
 
+def _blender_worker(out_json: str) -> int:
+    """Inside Debian's Blender 3.4 binary with the legacy zip installed (``blender -b
+    sample.blend --python bench/bench_spectral_pass.py -- --blender-worker OUT.json``): the
+    pass as :func:`open_sample_pass` sets it, timed as :func:`_timed` times it (the same
+    light-curve job, this Blender's Python and numpy, the installed add-on)."""
+    import json
+
+    import addon_utils
+    import bpy
+    from sample_geometry import PASS_TLE
+
+    addon_utils.enable("leopol", default_set=True)
+    ops = sys.modules["leopol.operators"]
+    scene = bpy.context.scene
+    o = scene.leopol.orbit
+    o.tle_source, o.tle_file = 'FILE', str(PASS_TLE)
+    o.satellite_name, o.site_preset = "ISS (ZARYA)", "Siding Spring"
+    o.pass_start, o.pass_end, o.pass_step_s = START, END, STEP
+    tmp = tempfile.mkdtemp(prefix="leopol_bench_spectral_pass_")
+    out = {}
+    for attitude in ("SUN_POINTING", "NADIR"):
+        times, _, _, info = _timed(bpy, ops, scene, tmp, attitude)
+        es = info["earthshine"]
+        out[attitude] = {"times": times, "computed": es["epochs_computed"],
+                         "epochs": es["epochs_computed"] + es["epochs_skipped"]}
+    out["blender"] = bpy.app.version_string
+    Path(out_json).write_text(json.dumps(out))
+    return 0
+
+
+def _in_blender34() -> dict | None:
+    """The Blender 3.4 timings (:func:`_blender_worker`), or None without a ``blender``
+    binary."""
+    import json
+    import os
+    import shutil
+    import subprocess
+
+    if shutil.which("blender") is None:
+        return None
+    from bench_e2e import legacy_user_scripts
+
+    tmp = Path(tempfile.mkdtemp(prefix="leopol_bench_spectral_pass_b34_"))
+    scripts = legacy_user_scripts(tmp)
+    out = tmp / "times.json"
+    run = subprocess.run(
+        ["blender", "-b", "--factory-startup", "--python-exit-code", "1",
+         str(ROOT / "sample_scenes" / "sample_satellite.blend"), "--python",
+         str(Path(__file__).resolve()), "--", "--blender-worker", str(out)],
+        env=dict(os.environ, BLENDER_USER_SCRIPTS=str(scripts)), capture_output=True,
+        text=True, timeout=3600)
+    if run.returncode != 0 or not out.is_file():
+        raise RuntimeError(f"the Blender 3.4 run failed (exit {run.returncode}):\n"
+                           f"{run.stdout[-2000:]}\n{run.stderr[-2000:]}")
+    return json.loads(out.read_text())
+
+
 def _timing_line(label: str, times: dict[str, list[float]], info: dict) -> str:
     t_off, t_on = min(times['OFF']), min(times['AUTO'])
     med_off, med_on = float(np.median(times['OFF'])), float(np.median(times['AUTO']))
     # each earthshine run against the Sun-only run just before it (a drift of the machine's
     # speed between the pairs cancels)
     paired = np.array(times['AUTO']) / np.array(times['OFF'])
-    es = info['earthshine']
+    es = info['earthshine'] if 'earthshine' in info else {
+        "epochs_computed": info["computed"], "epochs_skipped": info["epochs"] - info["computed"]}
     return (f"- {label}: light-curve operator (process CPU time, least of {REPEATS} "
             f"interleaved runs after a warm-up, loaded shared machine), Sun only: {t_off:.2f} s; "
             f"with earthshine at its default (auto, tolerance 1e-3): {t_on:.2f} s "
@@ -95,6 +155,12 @@ def main() -> int:
     # (no wing turns: a cheaper Sun-only curve, about the same earthshine)
     times, rows_off, rows, info = _timed(bpy, ops, scene, tmp, "SUN_POINTING")
     times_nadir, _, _, info_nadir = _timed(bpy, ops, scene, tmp, "NADIR")
+    # the same in Debian's Blender 3.4 binary with the zip a user installs
+    b34 = _in_blender34()
+    b34_lines = ["- Blender 3.4 binary: not found (no `blender` on PATH)"] if b34 is None else [
+        _timing_line(f"Blender {b34['blender']} binary, legacy zip, {label}", b34[key]["times"],
+                     b34[key]) for key, label in (("SUN_POINTING", "as flown"),
+                                                  ("NADIR", "nadir-pointing"))]
 
     def col(rs, key):
         return np.array([float(r[key]) if r[key] not in ("", "nan") else np.nan for r in rs])
@@ -110,6 +176,7 @@ def main() -> int:
              f"{info['band']['choice']}).", "",
              _timing_line("as flown (Sun-pointing wings)", times, info),
              _timing_line("nadir-pointing (wings fixed)", times_nadir, info_nadir),
+             *b34_lines,
              f"- earthshine share of S0: median {np.nanmedian(share):.3f}, "
              f"max {np.nanmax(share):.3f}",
              f"- V (exo-atmospheric): {np.nanmin(m_tot):.2f} to {np.nanmax(m_tot):.2f} mag; "
@@ -155,4 +222,6 @@ def main() -> int:
 
 
 if __name__ == "__main__":
+    if "--blender-worker" in sys.argv:
+        raise SystemExit(_blender_worker(sys.argv[sys.argv.index("--blender-worker") + 1]))
     raise SystemExit(main())

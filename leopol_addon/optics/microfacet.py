@@ -91,9 +91,14 @@ def facet_geometry(k_s: ArrayLike, k_v: ArrayLike, normal: ArrayLike) -> FacetGe
 
 
 def _facet_geometry(k_s: Vec, k_v: Vec, normal: Vec) -> FacetGeometry:
-    cos_i = _vec.dot(k_s, normal)
-    cos_r = _vec.dot(k_v, normal)
-    cos2b = np.clip(_vec.dot(k_s, k_v), -1.0, 1.0)
+    return facet_from_cosines(_vec.dot(k_s, normal), _vec.dot(k_v, normal), _vec.dot(k_s, k_v))
+
+
+def facet_from_cosines(cos_i: NDArray, cos_r: NDArray, cos_2beta: NDArray) -> FacetGeometry:
+    """:class:`FacetGeometry` from ``n·k_s``, ``n·k_v`` and ``k_s·k_v`` (broadcast): for a
+    caller that has them already (one view direction per face and one source direction per
+    node, :func:`~.models.surface_stokes_over_directions`)."""
+    cos2b = np.clip(cos_2beta, -1.0, 1.0)
     hnorm = np.sqrt(2.0 + 2.0 * cos2b)  # |k_s + k_v|
     cos_beta = np.minimum(0.5 * hnorm, 1.0)
     pos = hnorm > 0

@@ -48,6 +48,7 @@ from .fresnel import fresnel_mueller_terms, fresnel_transmission_terms
 from .microfacet import (
     HORIZON_COS,
     _facet_geometry,
+    facet_from_cosines,
     microfacet_scale,
     smith_g1,
 )
@@ -478,6 +479,7 @@ def surface_stokes_over_directions(
     rot = None if basis is None else _rotation_cs(
         _beam_x("out_basis", (basis[0][j_view], basis[1][j_view]), kvv, kvv), s_f, p_f)
     cos_beta = _facet_geometry(ksv, kvv, _vec.as_vec(_Z)).cos_beta  # (J,)
+    cos_2beta = _vec.dot(ksv, kvv)  # (J,) k_s·k_v of each direction and its observer
     used, slot = np.unique(idx, return_inverse=True)  # the table's rows: materials present
     if band is None:
         fres = fresnel_mueller_terms(cos_beta, n[used, None], k[used, None], cross=False)
@@ -507,20 +509,19 @@ def surface_stokes_over_directions(
         # the pairs lit and seen (n·k_s and n·k_v above the horizon), each face with its
         # observer's directions only: only these are evaluated
         if v_count == 1:
-            lit_pairs = _vec.dot(tuple(c[None, :] for c in ksv), tuple(c[:, None] for c in nv))
-            f, j = np.nonzero((lit_pairs > HORIZON_COS) & (cos_r[:, None] > HORIZON_COS))
+            cos_i = _vec.dot(tuple(c[None, :] for c in ksv), tuple(c[:, None] for c in nv))
+            f, j = np.nonzero((cos_i > HORIZON_COS) & (cos_r[:, None] > HORIZON_COS))
+            cos_i = cos_i[f, j]
         else:
             offs = np.arange(j_most)
             jj = np.minimum(d_start[rv][:, None] + offs, j_count - 1)  # (R, J_most)
             cos_i = _vec.dot(tuple(c[jj] for c in ksv), tuple(c[:, None] for c in nv))
             f, col = np.nonzero((offs < d_len[rv][:, None]) & (cos_i > HORIZON_COS)
                                 & (cos_r[:, None] > HORIZON_COS))
-            j = jj[f, col]
+            j, cos_i = jj[f, col], cos_i[f, col]
         if not len(f):
             continue
-        kv_p = tuple(c[j] for c in kvv)  # each pair's observer
-        n_f = tuple(c[f] for c in nv)
-        pairs = _facet_geometry(tuple(c[j] for c in ksv), kv_p, n_f)
+        pairs = facet_from_cosines(cos_i, cos_r[f], cos_2beta[j])
         lit = pairs.cos_i * w[j]  # W_j n·k_s_j
         g1_r = None
         if smith:  # G1 of the view once per face
@@ -533,16 +534,18 @@ def surface_stokes_over_directions(
             return np.bincount(into, weights=x, minlength=size)
 
         acc = np.zeros((size, 4))
-        acc[:, 0] = total(scale * a_tab[ti[f], j])
+        entry = ti[f] * j_count + j  # each pair's (material, direction) in the (U, J) tables
+        acc[:, 0] = total(scale * a_tab.take(entry))
         if rot is None:  # each face's macro basis: the rotation per pair
             s_p, p_p = tuple(c[j] for c in s_j), tuple(c[j] for c in p_j)
+            kv_p, n_f = tuple(c[j] for c in kvv), tuple(c[f] for c in nv)
             co, so = _rotation_cs(_beam_basis(kv_p, n_f)[0], s_p, p_p)
-            fb = scale * b_tab[ti[f], j]
+            fb = scale * b_tab.take(entry)
             acc[:, 1] = total(fb * co)
             acc[:, 2] = -total(fb * so)
         else:
-            acc[:, 1] = total(scale * bc_tab[ti[f], j])
-            acc[:, 2] = -total(scale * bs_tab[ti[f], j])
+            acc[:, 1] = total(scale * bc_tab.take(entry))
+            acc[:, 2] = -total(scale * bs_tab.take(entry))
         if options.diffuse:
             acc[:, 0] += total(lit * (rho_pm[mi] / np.pi)[f])
             # the sub-surface terms of these faces' pairs only

@@ -125,6 +125,36 @@ def _tumble(n=20):
     return ks, kv, nad
 
 
+def _paired(scene, ks, kv, common, kw, rounds=PAIRED_ROUNDS):
+    """(median earthshine-auto time, median Sun-only time, the last auto curve) of a light
+    curve over ``rounds`` interleaved rounds."""
+    t_sun_i, t_auto_i, auto = [], [], None
+    for _ in range(rounds):
+        t_sun_i.append(_median_time(lambda: light_curve(
+            scene, ks, kv, options=LightCurveOptions(**common)), 1)[0])
+        t, auto = _median_time(lambda: light_curve(scene, ks, kv, options=LightCurveOptions(
+            earthshine="auto", **common), **kw), 1)
+        t_auto_i.append(t)
+    return statistics.median(t_auto_i), statistics.median(t_sun_i), auto
+
+
+def sample_tumble_part():
+    """The sample satellite (its 2,664 triangles, ``sample_geometry.load_sample``) in the
+    same tumble, 32 epochs at 128 px across, every epoch facing the lit Earth: the core
+    light curve with earthshine auto against the Sun-only one (None without the sample's
+    geometry: no ``bpy`` and no cache)."""
+    try:
+        from sample_geometry import load_sample
+        scene = load_sample("attitude_1").geometry
+    except ImportError:
+        return None
+    ks, kv, nad = _tumble(32)
+    common = dict(pbrdf=PBRDFOptions(diffuse=True), pixels_across=128)
+    kw = dict(nadir=nad, distance_km=np.full(len(ks), R_EARTH_KM + 500.0))
+    t_auto, t_sun, auto = _paired(scene, ks, kv, common, kw, rounds=7)
+    return scene.n_triangles, t_auto, t_sun, auto.info["earthshine"]
+
+
 def earthshine_part(scene):
     ks, kv, nad = _tumble()
     dist = np.full(len(ks), R_EARTH_KM + 500.0)
@@ -166,16 +196,8 @@ def earthshine_part(scene):
                        float(np.max(lc.earth_error)) / peak_s, t / t_sun))
     # the default against the Sun-only curve: interleaved rounds (a ~0.05 s curve: the
     # machine's momentary load decides single timings), the ratio of the medians
-    def auto_curve():
-        return light_curve(scene, ks, kv, options=LightCurveOptions(earthshine="auto",
-                                                                    **common), **kw)
-    t_sun_i, t_auto_i = [], []
-    for _ in range(PAIRED_ROUNDS):
-        t_sun_i.append(_median_time(lambda: light_curve(
-            scene, ks, kv, options=LightCurveOptions(**common)), 1)[0])
-        t, auto = _median_time(auto_curve, 1)
-        t_auto_i.append(t)
-    t_auto = (statistics.median(t_auto_i), statistics.median(t_sun_i))
+    t_a, t_s, auto = _paired(scene, ks, kv, common, kw)
+    t_auto = (t_a, t_s)
     ref_auto = float(np.max(np.abs(auto.S_earth[:, 0] - ref_s.S_earth[:, 0]))) / peak_s
     share = float(np.max(ref_s.S_earth[:, 0] / ref_s.S[:, 0]))
     return t_sun, t_flat, t_auto, auto.info["earthshine"], share, quad, shadow, ref_auto
@@ -186,6 +208,7 @@ def main() -> int:
     caster = make_caster(scene, "auto")
     t_mono, wrows = wavelengths_part(scene, caster)
     t_sun, t_flat, t_auto, auto_info, share, quad, shadow, e_auto = earthshine_part(scene)
+    tumble = sample_tumble_part()
     lines = ["# Band integration and earthshine: error against cost (bench/bench_spectral.py)",
              "", f"Generated satellite ({scene.n_triangles} triangles), {caster.name} caster. "
              f"Loaded shared machine: process CPU time, medians of {REPEATS} runs, indicative "
@@ -226,6 +249,19 @@ def main() -> int:
               f"(medians of {PAIRED_ROUNDS} interleaved rounds); {auto_info['choice']}; largest "
               f"earth-S0 difference from the 64-ray reference of (b) {e_auto:.2e} of its "
               "peak.", ""]
+    if tumble is None:
+        lines += ["The sample satellite's tumble: skipped (its geometry needs bpy or the "
+                  "cache of bench/sample_geometry.py).", ""]
+    else:
+        n_tri, t_a, t_s, info = tumble
+        lines += [f"The sample satellite ({n_tri} triangles) in the same tumble, 32 epochs, 128 "
+                  f"px across, every epoch facing the lit Earth (the core light curve, no "
+                  f"operator): earthshine auto {t_a:.3f} s = **{t_a / t_s:.2f} ×** the Sun-only "
+                  f"curve's {t_s:.3f} s (medians of 7 interleaved rounds); computed in "
+                  f"{info['epochs_computed']} of "
+                  f"{info['epochs_computed'] + info['epochs_skipped']} epochs, cap up to "
+                  f"{info['max_nodes_used']}, shadow rays up to "
+                  f"{info['max_shadow_rays_per_sample_cast']} per sample.", ""]
     OUT_MD.write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
     try:

@@ -276,8 +276,8 @@ class EarthEpoch:
         return self.built[key]
 
 
-def build_caps(epochs: Sequence[EarthEpoch], nodes: tuple[int, int]) -> None:
-    """Each epoch's cap at ``nodes`` (n_theta, n_phi), where not built yet: one
+def build_caps(epochs: Sequence[EarthEpoch], nodes: tuple[int, int]) -> list[es.EarthCap]:
+    """Each epoch's cap at ``nodes`` (n_theta, n_phi): those not built yet in one
     :func:`~..orbit.earthshine.earth_caps` evaluation per albedo for all of them."""
     key = (int(nodes[0]), int(nodes[1]))
     todo = [e for e in epochs if key not in e.built]
@@ -288,6 +288,7 @@ def build_caps(epochs: Sequence[EarthEpoch], nodes: tuple[int, int]) -> None:
                              albedo, n_theta=key[0], n_phi=key[1], with_error=False)
         for e, cap in zip(these, caps, strict=True):
             e.built[key] = cap
+    return [e.built[key] for e in epochs]
 
 
 def unique_rows(key: NDArray) -> tuple[NDArray, NDArray]:
@@ -393,19 +394,21 @@ def earthshine_epochs(epochs: Sequence[EarthEpoch], inputs: Sequence[EarthFaces]
     rule, each refinement — one call per stage, not per epoch; the shadow rays toward the
     Earth per epoch (its own caster). The result of each epoch is the one it would have
     alone."""
-    work = []
-    for earth, x in zip(epochs, inputs, strict=True):
-        if len(x.faces):
-            work.append(_Groups.of(earth, x))
-    for_all = [w.earth for w in work]
-    if for_all:
-        build_caps(for_all, for_all[0].nodes_half)
-    for w in work:
-        w.earth.cap = w.earth.refine(*w.earth.nodes_half)
-    every = [np.arange(len(w.mi)) for w in work]
-    halves = _stokes_of(work, [[w.earth.cap] for w in work], every, materials, opt, spectral)
-    computing, computing_rows = [], []
-    for w, rows, half in zip(work, every, halves, strict=True):
+    work = [_Groups.of(earth, x) for earth, x in zip(epochs, inputs, strict=True)
+            if len(x.faces)]
+    if not work:
+        return
+
+    def every(ws: list[_Groups]) -> list[NDArray]:  # all the groups of each epoch
+        return [np.arange(len(w.mi)) for w in ws]
+
+    for w, cap in zip(work, build_caps([w.earth for w in work], work[0].earth.nodes_half),
+                      strict=True):
+        w.earth.cap = cap
+    halves = _stokes_of(work, [[w.earth.cap] for w in work], every(work), materials, opt,
+                        spectral)
+    computing = []
+    for w, half in zip(work, halves, strict=True):
         earth = w.earth
         earth.share = es.share_upper_bound(float(w.weight @ half[0][:, 0]),
                                            w.x.sun_s0 * earth.sun_scale)
@@ -414,12 +417,12 @@ def earthshine_epochs(epochs: Sequence[EarthEpoch], inputs: Sequence[EarthFaces]
             continue
         w.per_group = half[0]  # the half rule until the start rule replaces it
         computing.append(w)
-        computing_rows.append(rows)
-    if computing:
-        build_caps([w.earth for w in computing], computing[0].earth.nodes_start)
-    for w in computing:
-        w.earth.cap = w.earth.refine(*w.earth.nodes_start)
-    starts = _stokes_of(computing, [[w.earth.cap] for w in computing], computing_rows,
+    if not computing:
+        return
+    for w, cap in zip(computing, build_caps([w.earth for w in computing],
+                                            computing[0].earth.nodes_start), strict=True):
+        w.earth.cap = cap
+    starts = _stokes_of(computing, [[w.earth.cap] for w in computing], every(computing),
                         materials, opt, spectral)
     for w, start in zip(computing, starts, strict=True):
         # each group's share of the estimate: its |rule − half rule| (summed as absolute
@@ -427,7 +430,7 @@ def earthshine_epochs(epochs: Sequence[EarthEpoch], inputs: Sequence[EarthFaces]
         w.err = cap_error(w.weight, start[0], w.per_group)
         w.per_group = start[0]
     _refine_caps(computing, materials, opt, spectral)
-    if opt.shadows and computing:
+    if opt.shadows:
         build_caps([w.earth for w in computing], _shade_nodes(computing[0].earth))
     for w in computing:
         _shadow_rays(w, opt)
@@ -449,7 +452,6 @@ def _refine_caps(work: list[_Groups], materials: Any, opt: Any,
     previous rule the new one's half rule). All epochs that need a round in one optics
     call."""
     tol = opt.earthshine_error
-    refined = {id(w): 0 for w in work}
     while True:
         todo, rows_of = [], []
         for w in work:
@@ -465,7 +467,7 @@ def _refine_caps(work: list[_Groups], materials: Any, opt: Any,
         if not todo:
             break
         finer_nodes = [(2 * w.earth.nodes[0], 2 * w.earth.nodes[1]) for w in todo]
-        for key in sorted(set(finer_nodes)):
+        for key in sorted(set(finer_nodes)):  # each rule's caps in one evaluation
             build_caps([w.earth for w, k in zip(todo, finer_nodes, strict=True) if k == key],
                        key)
         caps = [[w.earth.refine(*k)] for w, k in zip(todo, finer_nodes, strict=True)]
@@ -475,9 +477,7 @@ def _refine_caps(work: list[_Groups], materials: Any, opt: Any,
             w.err[rows] = cap_error(w.weight[rows], got[0], w.per_group[rows])
             w.per_group[rows] = got[0]
             w.earth.nodes = nodes
-            refined[id(w)] = max(refined[id(w)], len(rows))
-    for w in work:
-        w.earth.groups_refined = refined[id(w)]
+            w.earth.groups_refined = max(w.earth.groups_refined, len(rows))
 
 
 def _shadow_rays(w: _Groups, opt: Any) -> None:

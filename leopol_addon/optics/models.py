@@ -497,8 +497,6 @@ def surface_stokes_over_directions(
     j_most = int(d_len.max())
     step = max(1, int(max_pairs) // (j_most * (1 if band is None else len(band[2]))))
     smith = options.shadowing == "smith"
-    if rot is None:
-        s_j, p_j = s_f, p_f
 
     for a0 in range(0, g_count, step):
         rows = slice(a0, min(g_count, a0 + step))
@@ -537,7 +535,7 @@ def surface_stokes_over_directions(
         entry = ti[f] * j_count + j  # each pair's (material, direction) in the (U, J) tables
         acc[:, 0] = total(scale * a_tab.take(entry))
         if rot is None:  # each face's macro basis: the rotation per pair
-            s_p, p_p = tuple(c[j] for c in s_j), tuple(c[j] for c in p_j)
+            s_p, p_p = tuple(c[j] for c in s_f), tuple(c[j] for c in p_f)
             kv_p, n_f = tuple(c[j] for c in kvv), tuple(c[f] for c in nv)
             co, so = _rotation_cs(_beam_basis(kv_p, n_f)[0], s_p, p_p)
             fb = scale * b_tab.take(entry)

@@ -83,15 +83,12 @@ def _blender_worker(out_json: str) -> int:
 
     import addon_utils
     import bpy
-    from sample_geometry import PASS_TLE
+    from sample_geometry import set_sample_pass
 
     addon_utils.enable("leopol", default_set=True)
     ops = sys.modules["leopol.operators"]
     scene = bpy.context.scene
-    o = scene.leopol.orbit
-    o.tle_source, o.tle_file = 'FILE', str(PASS_TLE)
-    o.satellite_name, o.site_preset = "ISS (ZARYA)", "Siding Spring"
-    o.pass_start, o.pass_end, o.pass_step_s = START, END, STEP
+    set_sample_pass(scene, START, END, STEP)
     tmp = tempfile.mkdtemp(prefix="leopol_bench_spectral_pass_")
     out = {}
     for attitude in ("SUN_POINTING", "NADIR"):

@@ -77,12 +77,19 @@ def open_sample_pass(start: str, end: str, step_s: float, attitude_mode: str = "
     ops = load_addon().operators
     bpy.ops.wm.open_mainfile(filepath=str(BLEND))
     scene = bpy.context.scene
+    set_sample_pass(scene, start, end, step_s, attitude_mode)
+    return bpy, ops, scene
+
+
+def set_sample_pass(scene, start: str, end: str, step_s: float,
+                    attitude_mode: str = "SUN_POINTING") -> None:
+    """Set ``scene``'s Orbit settings (the add-on's, whichever Blender loaded it) to the ISS
+    TLE over Siding Spring from ``start`` to ``end`` (UTC) every ``step_s`` seconds."""
     o = scene.leopol.orbit
     o.tle_source, o.tle_file = 'FILE', str(PASS_TLE)
     o.satellite_name, o.site_preset = "ISS (ZARYA)", "Siding Spring"
     o.pass_start, o.pass_end, o.pass_step_s = start, end, step_s
     o.attitude_mode = attitude_mode
-    return bpy, ops, scene
 
 
 @dataclass(frozen=True)

@@ -244,7 +244,7 @@ def main() -> int:
               f"to an estimated {LightCurveOptions().earthshine_error:g} of S0 — used "
               f"up to {auto_info['max_nodes_used']} — shadow rays in rounds to half of that, "
               f"at most {LightCurveOptions().earthshine_rays} per sample: used up to "
-              f"{auto_info['max_shadow_rays_per_sample_cast']}): {t_auto[0]:.3f} s = "
+              f"{auto_info['max_shadow_rays_per_sample_cast']:.3g}): {t_auto[0]:.3f} s = "
               f"**{t_auto[0] / t_auto[1]:.2f} ×** the Sun-only curve's {t_auto[1]:.3f} s "
               f"(medians of {PAIRED_ROUNDS} interleaved rounds); {auto_info['choice']}; largest "
               f"earth-S0 difference from the 64-ray reference of (b) {e_auto:.2e} of its "
@@ -261,7 +261,7 @@ def main() -> int:
                   f"{info['epochs_computed']} of "
                   f"{info['epochs_computed'] + info['epochs_skipped']} epochs, cap up to "
                   f"{info['max_nodes_used']}, shadow rays up to "
-                  f"{info['max_shadow_rays_per_sample_cast']} per sample.", ""]
+                  f"{info['max_shadow_rays_per_sample_cast']:.3g} per sample.", ""]
     OUT_MD.write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
     try:

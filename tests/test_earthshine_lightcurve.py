@@ -87,30 +87,32 @@ def _shadowed_scene():
 
 
 def test_shadow_rays_stop_at_their_error_target():
-    """Shadow rays come in rounds of 1, 1, 2, 4, … per sample until their standard error is
-    within half of earthshine_error × S0: a loose target stops after one ray per sample, an
-    unreachable one casts all ``earthshine_rays``, and the error reported shrinks with the
-    rays (~1/√q)."""
+    """Shadow rays come in rounds, each doubling the rays cast so far, until their standard
+    error is within half of earthshine_error × S0: a loose target stops after the first
+    round (fewer rays than samples), a tighter one after a few rounds, one out of reach
+    (planned for half the cap blocked) casts all ``earthshine_rays`` per sample at once, as
+    does a ray error target of 0; the error reported shrinks with the rays (~1/√M)."""
     scene = _shadowed_scene()
     runs = {}
-    for target in (0.5, 1e-9):
+    for target, rays, ray_error in ((0.5, 16, None), (0.05, 16, None), (1e-9, 16, None),
+                                    (0.5, 8, 0.0)):
         lc = light_curve(scene, KS, KV, nadir=[NADIR], distance_km=[R],
-                         options=_opts(pixels_across=32, earthshine_rays=16,
-                                       earthshine_error=target, earthshine_nodes=(8, 16)))
-        runs[target] = lc.info["earthshine"], float(lc.earth_error[0])
-    (loose, err_loose), (strict, err_strict) = runs[0.5], runs[1e-9]
-    assert loose["max_shadow_rays_per_sample_cast"] == 1
-    assert strict["max_shadow_rays_per_sample_cast"] == 16
-    assert strict["rays"] == 16 * loose["rays"]
+                         options=_opts(pixels_across=64, samples=32, earthshine_rays=rays,
+                                       earthshine_error=target, earthshine_ray_error=ray_error,
+                                       earthshine_nodes=(8, 16)))
+        runs[target, rays] = lc.info["earthshine"], float(lc.earth_error[0])
+    (loose, err_loose), (strict, err_strict) = runs[0.5, 16], runs[1e-9, 16]
+    mid, every = runs[0.05, 16][0], runs[0.5, 8][0]
+    assert loose["max_shadow_rounds"] == 1 and loose["max_shadow_rays_per_sample_cast"] < 1
+    assert mid["max_shadow_rounds"] >= 2 and loose["rays"] < mid["rays"] < strict["rays"]
+    assert strict["max_shadow_rays_per_sample_cast"] == 16 and strict["max_shadow_rounds"] == 1
+    assert every["max_shadow_rays_per_sample_cast"] == 8 and every["max_shadow_rounds"] == 1
+    assert strict["rays"] == 2 * every["rays"]  # all the samples, 16 and 8 rays each
     shadow_loose = loose["max_shadow_ray_error_of_total_s0"]
     shadow_strict = strict["max_shadow_ray_error_of_total_s0"]
-    assert 0.15 < shadow_strict / shadow_loose < 0.4  # 1/√16 = 0.25, estimated
+    expected = math.sqrt(loose["rays"] / strict["rays"])
+    assert 0.6 * expected < shadow_strict / shadow_loose < 1.6 * expected
     assert err_strict < err_loose
-    # a ray error target of 0 casts all of them whatever the cap's target
-    lc = light_curve(scene, KS, KV, nadir=[NADIR], distance_km=[R],
-                     options=_opts(pixels_across=32, earthshine_rays=8, earthshine_error=0.5,
-                                   earthshine_ray_error=0.0, earthshine_nodes=(8, 16)))
-    assert lc.info["earthshine"]["max_shadow_rays_per_sample_cast"] == 8
     # no sample sees the cap (a plate facing away from the Earth, seen from above): the
     # rounds end all the same, with nothing cast
     away = merge([plate([0, 0, 0], [0, 1, 0], [1, 0, 0], 2)], [WHITE])  # normal −Z
@@ -119,6 +121,56 @@ def test_shadow_rays_stop_at_their_error_target():
     assert lc.info["earthshine"]["rays"] == 0 and lc.S_earth[0, 0] == 0.0
     with pytest.raises(LeopolError, match="earthshine_ray_error"):
         LightCurveOptions(earthshine="on", earthshine_ray_error=-1.0)
+
+
+GLOSSY = SurfaceOptics("glossy", 1.5, 0.0, 0.1, 0.0)  # a dielectric: polarizes
+
+
+def _tilted_targets(blocker: bool):
+    """Three plates tilted 0 and ±35° about y (three groups; the flat one glossy, mirroring
+    the Earth toward KV), under the half-plane blocker z = 2, y > 0.5 (or without it)."""
+    parts = []
+    for i, (a, x0) in enumerate(((0.0, 0.0), (35.0, -6.0), (-35.0, 6.0))):
+        c, s = math.cos(math.radians(a)), math.sin(math.radians(a))
+        parts.append(plate([x0, 0, 0], [2 * c, 0, -2 * s], [0, 4, 0], 4,
+                           material=int(i == 0)))
+    if blocker:  # beside the plates as the observer sees them, over part of their cap
+        parts.append(plate([0, 50.5, 2], [0, 100, 0], [60, 0, 0], 1, material=0))
+    return merge(parts, [WHITE, GLOSSY])
+
+
+def test_shadow_rays_are_unbiased_and_leave_an_unblocked_cap_exact():
+    """The shadow rays are drawn by each sample's share of the earthshine (a few hundred for
+    the whole target, fewer than one per sample): over 32 seeds their mean S0 and S1 agree
+    with all rays cast (64 per sample) to 4 standard errors of the mean, with groups of
+    different tilts, materials and blocked shares; and where nothing blocks the cap the
+    estimate is exactly the unshadowed Stokes vector (no sampling noise on S1..S3)."""
+    kw = dict(nadir=[NADIR], distance_km=[R])
+    base = dict(pixels_across=64, samples=16, earthshine_nodes=(8, 16),
+                pbrdf=PBRDFOptions(diffuse=True))
+    scene = _tilted_targets(True)
+    ref = light_curve(scene, KS, KV, **kw, options=_opts(earthshine_rays=64,
+                                                         earthshine_ray_error=0.0, **base))
+    ref_se = float(ref.info["earthshine"]["max_shadow_ray_error_of_total_s0"] * ref.S[0, 0])
+    got, se, per_sample = [], [], []
+    for seed in range(32):
+        lc = light_curve(scene, KS, KV, **kw, options=_opts(seed=seed, earthshine_error=0.1,
+                                                            **base))
+        got.append(lc.S_earth[0, :3])
+        se.append(lc.info["earthshine"]["max_shadow_ray_error_of_total_s0"] * lc.S[0, 0])
+        per_sample.append(lc.info["earthshine"]["max_shadow_rays_per_sample_cast"])
+    got = np.array(got)
+    assert max(per_sample) < 1.0
+    free = light_curve(scene, KS, KV, **kw, options=_opts(shadows=False, **base)).S_earth[0]
+    assert ref.S_earth[0, 0] < 0.85 * free[0] and abs(free[1]) > 0.02 * free[0]
+    tol = 4.0 * (float(np.mean(se)) / math.sqrt(len(got)) + ref_se)
+    assert np.all(np.abs(got.mean(axis=0) - ref.S_earth[0, :3]) <= tol)
+    assert float(np.std(got[:, 0], ddof=1)) > 0  # the seeds do differ
+    open_scene = _tilted_targets(False)
+    lc = light_curve(open_scene, KS, KV, **kw, options=_opts(**base))
+    free = light_curve(open_scene, KS, KV, **kw, options=_opts(shadows=False, **base))
+    assert lc.info["earthshine"]["rays"] > 0
+    np.testing.assert_allclose(lc.S_earth, free.S_earth, rtol=1e-12, atol=1e-15)
 
 
 def test_shadow_ray_error_estimate_covers_the_spread_over_seeds():
@@ -344,6 +396,27 @@ def test_unique_rows_equals_numpy_unique():
         assert np.array_equal(got_group, group.reshape(-1))
 
 
+def test_normal_groups_equal_the_rounded_rows_groups():
+    """normal_groups' packed integer key gives the groups of unique_rows over the rounded
+    normals and the material: unit normals that differ below, at and above the rounding, -0.0
+    against 0.0, the poles, repeats, many materials, and the fallback (a key too wide)."""
+    from leopol_addon.imaging.sources import normal_groups, unique_rows
+
+    rng = np.random.default_rng(11)
+    for size, materials, decimals in ((1, 1, 5), (50, 3, 5), (3000, 7, 5), (500, 900, 5),
+                                      (400, 3, 2), (200, 2, 7)):
+        n = rng.normal(size=(size, 3))
+        n /= np.linalg.norm(n, axis=1)[:, None]
+        n[size // 3: size // 2] = n[: size // 2 - size // 3] + rng.normal(
+            scale=10.0 ** -(decimals + 1), size=(size // 2 - size // 3, 3))  # near repeats
+        n[-min(size, 4):] = [[0.0, 0.0, 1.0], [-0.0, 0.0, 1.0], [0.0, -0.0, -1.0],
+                             [0.0, 0.0, -1.0]][:min(size, 4)]
+        mi = rng.integers(0, materials, size)
+        want = unique_rows(np.column_stack([np.round(n, decimals), mi]))
+        got = normal_groups(n, mi, decimals)
+        assert np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1])
+
+
 def test_light_curve_over_the_night_side_and_a_bad_node_pair():
     """The Sun behind the Earth (the visible cap all night side): earthshine "on" gives a zero
     Earth part (finite), "auto" skips it; a starting cap that is not a pair is a clear error."""
@@ -399,7 +472,7 @@ def test_a_block_of_epochs_gives_each_epochs_own_result(monkeypatch):
     lit[2] = 0.0  # in the Earth's umbra
     kw = dict(sunlit_fraction=lit, hinge_angles=np.linspace(-0.4, 0.5, n)[:, None],
               nadir=np.tile(NADIR, (n, 1)), distance_km=np.full(n, R),
-              options=_opts(earthshine="auto", earthshine_nodes=(4, 8), earthshine_rays=8,
+              options=_opts(earthshine="auto", earthshine_nodes=(4, 8), earthshine_rays=64,
                             pbrdf=PBRDFOptions(shadowing="smith", diffuse=True)))
 
     def run(block: int, points: int = sources.EARTH_BLOCK_POINTS,
@@ -424,7 +497,7 @@ def test_a_block_of_epochs_gives_each_epochs_own_result(monkeypatch):
     assert blocks == [1] * (n - 2)  # the umbra and the unseen epochs have no earthshine
     info = alone.info["earthshine"]
     assert info["epochs_skipped"] == 1 and bool(alone.earth_skipped[4])
-    assert info["max_groups_refined"] >= 1 and info["max_shadow_rays_per_sample_cast"] >= 2
+    assert info["max_groups_refined"] >= 1 and info["max_shadow_rounds"] >= 2
     assert np.all(alone.S[[2, 5]] == 0.0) and np.all(alone.S_earth[[0, 1, 3, 6, 7], 0] > 0)
     n_tri = art.base.n_triangles
     for block, points, triangles, sizes in (

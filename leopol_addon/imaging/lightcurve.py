@@ -160,9 +160,10 @@ class LightCurveOptions:
     the band's, else 0.3), ``earthshine_nodes`` (n_theta, n_phi) of the cap quadrature to
     start from (the fewest: 4 × 8 over the sunlit arcs; refined automatically,
     :mod:`.sources`), ``earthshine_rays``: the most shadow rays toward the Earth per visible
-    face sample (faces method only; cast in rounds of 1, 1, 2, 4, … until their standard
-    error is within ``earthshine_ray_error`` × the epoch's S0 — None: half of
-    ``earthshine_error``; 0: always all of them —, :class:`~.sources.ShadowRays`);
+    face sample (faces method only; drawn by each sample's share of the earthshine, in rounds
+    doubling them until their standard error is within ``earthshine_ray_error`` × the epoch's
+    S0 — None: half of ``earthshine_error``; 0: always all of them —,
+    :class:`~.sources.ShadowRays`);
     ``extinction``: mag per air mass for the extincted magnitude
     column (None: the band's default)."""
 

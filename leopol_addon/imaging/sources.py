@@ -7,13 +7,15 @@
   face's Stokes vector is integrated over them once.
 * **Earthshine** (:mod:`..orbit.earthshine`): per epoch, the cap quadrature in the body frame;
   per face the unobstructed earthshine Stokes through the full pBRDF, times the face's visible
-  fraction (the same face samples as the Sun's); self-shadowing toward the Earth from
-  ``earthshine_rays`` rays per visible sample, directions drawn from the face's irradiance
-  weights over the cap (so the face's shadowed fraction is its irradiance-weighted unblocked
-  fraction of the cap, applied to its Stokes vector; directions from a rule twice as fine
-  as the start), cast in rounds of 1, 1, 2, 4, … rays per sample until their estimated
-  standard error is within ``earthshine_ray_error`` (default half of ``earthshine_error``)
-  × the epoch's S0 or ``earthshine_rays`` per sample are cast (:class:`ShadowRays`). Faces
+  fraction (the same face samples as the Sun's); self-shadowing toward the Earth from rays
+  drawn from the visible samples in proportion to each one's share of the unshadowed
+  earthshine S0, directions from the face's irradiance weights over the cap (so a face's
+  shadowed fraction is its irradiance-weighted unblocked fraction of the cap, applied to its
+  Stokes vector; directions from a rule twice as fine as the start): the blocked Stokes
+  vector is estimated without bias, exactly 0 where nothing blocks, in rounds doubling the
+  rays (the first a quarter of what half the share blocked would need) until its standard
+  error is within ``earthshine_ray_error`` (default half of ``earthshine_error``) × the
+  epoch's S0 or ``earthshine_rays`` per sample are cast (:class:`ShadowRays`). Faces
   of one (normal, material) are one group (a distant observer: one Stokes vector; normals
   equal to :data:`GROUP_DECIMALS` decimals). Error (reported per epoch): the cap
   quadrature — the sum over groups of area × |rule − half rule| in S0 (conservative;
@@ -252,7 +254,8 @@ class EarthEpoch:
     nodes: tuple[int, int] = (0, 0)
     nodes_start: tuple[int, int] = (0, 0)
     groups_refined: int = 0
-    shadow_rays: int = 0  # shadow rays per visible sample this epoch cast (rounds)
+    shadow_rays: float = 0.0  # shadow rays toward the Earth cast per visible sample
+    shadow_rounds: int = 0
     built: dict[tuple[int, int], es.EarthCap] = field(default_factory=dict, repr=False)
 
     @classmethod
@@ -306,6 +309,26 @@ def unique_rows(key: NDArray) -> tuple[NDArray, NDArray]:
     return order[new], group
 
 
+def normal_groups(normals: NDArray, mi: NDArray, decimals: int | None = None
+                  ) -> tuple[NDArray, NDArray]:
+    """(first, group) of the distinct (normal rounded to ``decimals``, material) of faces
+    with unit ``normals`` (F, 3) and material indices ``mi`` (F,) (``decimals`` None:
+    :data:`GROUP_DECIMALS`): :func:`unique_rows` of ``[np.round(normals, decimals), mi]`` — the
+    same groups in the same order, from one
+    integer key per face (the rounded components as the integers ``rint(n × 10^decimals)``
+    that ``np.round`` divides back, and the material, packed in lexicographic order; three
+    times faster) where it fits in 63 bits, else by :func:`unique_rows`."""
+    decimals = GROUP_DECIMALS if decimals is None else int(decimals)
+    m_count = int(mi.max(initial=0)) + 1
+    span = 2 * 10 ** decimals + 1  # rint(n × 10^d) of |n| <= 1: [-10^d, 10^d]
+    if not len(mi) or span ** 3 * m_count >= 1 << 63 or not np.all(np.abs(normals) <= 1.0):
+        return unique_rows(np.column_stack([np.round(normals, decimals), mi]))
+    q = np.rint(normals * 10.0 ** decimals).astype(np.int64) + 10 ** decimals
+    key = ((q[:, 0] * span + q[:, 1]) * span + q[:, 2]) * m_count + mi
+    _, first, group = np.unique(key, return_index=True, return_inverse=True)
+    return first, group.reshape(-1)
+
+
 @dataclass(frozen=True)
 class EarthFaces:
     """What the Sun pass of one epoch hands to its earthshine (:func:`earthshine_epochs`):
@@ -350,8 +373,7 @@ class _Groups:
         # faces of one (normal, material) have the same earthshine Stokes vector (the cap is
         # one for the whole target): each group once, at its faces' visible-area-weighted
         # mean normal (normals that agree to GROUP_DECIMALS)
-        first, group = unique_rows(np.column_stack([np.round(x.normals, GROUP_DECIMALS),
-                                                    x.mi]))
+        first, group = normal_groups(x.normals, x.mi)
         g_weight = np.bincount(group, weights=x.weight, minlength=len(first))
         g_normals = np.stack([np.bincount(group, weights=x.weight * x.normals[:, c],
                                           minlength=len(first)) for c in range(3)], axis=1)
@@ -485,90 +507,121 @@ def _shadow_rays(w: _Groups, opt: Any) -> None:
     and rays."""
     earth, x = w.earth, w.x
     quad_err = float(w.err.sum())
-    per_face = w.per_group[w.group]
-    vis = np.ones(len(x.faces))
+    free = w.weight @ w.per_group  # (4,) unshadowed
+    blocked = np.zeros(4)
     samp_err = 0.0
     rays = 0
     if opt.shadows:
-        # rays in rounds of 1, 1, 2, 4, … per sample until their standard error is within
-        # the ray error target, or earthshine_rays per sample are cast
-        shade_cap = earth.refine(*_shade_nodes(earth))
-        shadows = ShadowRays(shade_cap, x.faces, w.normals, w.group, x.points, x.face, x.seen,
-                             x.caster, x.rng)
-        tol = opt.earthshine_error
-        budget = w.budget(0.5 * tol if opt.earthshine_ray_error is None
+        shadows = ShadowRays(earth.refine(*_shade_nodes(earth)), w.normals, w.per_group,
+                             w.group, x)
+        budget = w.budget(0.5 * opt.earthshine_error if opt.earthshine_ray_error is None
                           else opt.earthshine_ray_error)
-        impact = (x.weight * per_face[:, 0]) ** 2
-        while True:
-            rays += shadows.cast(min(max(shadows.per_sample, 1),
-                                     opt.earthshine_rays - shadows.per_sample))
-            vis, samp_var = shadows.estimate()
-            samp_err = math.sqrt(float(np.sum(impact * samp_var)))
-            if (samp_err <= budget and budget > 0) or shadows.per_sample >= opt.earthshine_rays:
+        limit = int(opt.earthshine_rays) * shadows.units
+        first = shadows.first_round(budget, limit)
+        while True:  # rounds doubling the rays cast so far, until the target or the limit
+            rays += shadows.cast(min(max(shadows.rays, first), limit - shadows.rays))
+            blocked, samp_err = shadows.estimate()
+            if (samp_err <= budget and budget > 0) or shadows.rays >= limit:
                 break
-        earth.shadow_rays = shadows.per_sample
-    earth.S = (per_face * (x.weight * vis)[:, None]).sum(axis=0)
+        earth.shadow_rays = shadows.rays / max(shadows.units, 1)
+        earth.shadow_rounds = shadows.rounds
+    earth.S = free - blocked
     earth.error = quad_err + samp_err
     earth.error_parts = (quad_err, samp_err)
     earth.total_s0 = float(earth.S[0]) + x.sun_s0 * earth.sun_scale
     earth.rays = rays
 
 
+#: The fewest shadow rays toward the Earth of an epoch's first round (:class:`ShadowRays`).
+MIN_SHADOW_RAYS = 64
+
+
 class ShadowRays:
-    """Shadow rays toward the Earth cap from the visible face samples of one epoch, cast in
-    rounds: per round ``q`` rays per sample, directions drawn from the cap's weights × the
-    cosine of the sample's group normal (``g_normals`` (G, 3); ``group`` (F,) of the
-    ``faces``); the counts accumulate over rounds. :meth:`estimate` gives per face the
-    irradiance-weighted unblocked fraction of the cap and its variance."""
+    """Shadow rays toward the Earth cap from one epoch's visible face samples, each ray drawn
+    in proportion to what it can take away: a sample with the probability of its share of
+    the unshadowed earthshine S0 (its face's projected visible area over the face's samples
+    × its group's S0 per unit area, ``g_stokes`` (G, 4) of the groups of unit ``g_normals``
+    (G, 3); ``group`` (F,) of the visible faces of ``x``), a direction with that of the cap
+    node's irradiance on the group (the cap's weights × the cosine). An estimate of the
+    blocked Stokes vector is then ``E / M Σ_rays blocked · s_g`` (E the unshadowed S0 of the
+    samples that can cast, M the rays, s_g the group's Stokes over its S0): unbiased, 0 where
+    nothing is blocked (no noise on the unshadowed S1..S3), with the standard error of a
+    binomial share of E. The samples of a round are a systematic sample of the samples laid
+    end to end group by group (one random offset: every group gets its share of the rays to
+    within one, so the binomial error is an upper bound), directions independent; rounds
+    accumulate (:meth:`cast`). A ray drawn for a group that no node of the cap lights is not
+    cast (counted unblocked: that share stays unshadowed)."""
 
-    def __init__(self, cap: es.EarthCap, faces: NDArray, g_normals: NDArray, group: NDArray,
-                 points: NDArray, face: NDArray, seen: NDArray, caster: Any,
-                 rng: np.random.Generator | None) -> None:
+    def __init__(self, cap: es.EarthCap, g_normals: NDArray, g_stokes: NDArray,
+                 group: NDArray, x: EarthFaces) -> None:
         lit = cap.weights > 0
-        self.dirs, w = cap.directions[lit], cap.weights[lit]
-        self.group, self.caster = group, caster
-        self.gen = rng if rng is not None else np.random.default_rng(0)
-        f_count = len(faces)
-        self.ok = np.zeros(f_count)
-        self.m = np.zeros(f_count)
-        self.per_sample = 0
-        self.sel = np.zeros(0, np.int64)
-        if not len(w):
-            return
-        self.cum, tot_g = es.direction_cdf(g_normals, self.dirs, w)  # (G, J), (G,)
-        row_of = np.full(int(max(face.max(initial=0), faces.max())) + 1, -1)
-        row_of[faces] = np.arange(f_count)
-        sel = np.flatnonzero(seen & (row_of[face] >= 0))
-        sel = sel[tot_g[group[row_of[face[sel]]]] > 0]
-        self.sel, self.points = sel, points[sel]
-        self.rows = row_of[face[sel]]  # each selected sample's face row
-
-    def cast(self, q: int) -> int:
-        """Cast ``q`` more rays per selected sample; returns the rays cast (0 when no sample
-        sees the cap: the round still counts, so the rounds always end)."""
-        if not len(self.sel) or q <= 0:
-            self.per_sample += max(int(q), 0)
-            return 0
-        rows = np.repeat(self.rows, q)
-        j = es.draw_nodes(self.cum, self.group[rows], self.gen.random(len(rows)))
-        blocked = self.caster.any_hit(np.repeat(self.points, q, axis=0), self.dirs[j])
-        self.ok += np.bincount(rows, weights=~blocked, minlength=len(self.ok))
-        self.m += np.bincount(rows, minlength=len(self.m))
-        self.per_sample += q
-        return len(rows)
-
-    def estimate(self) -> tuple[NDArray, NDArray]:
-        """Per face: the unblocked fraction (1 where no ray was cast) and its variance. The
-        variance uses the face's group's pooled fraction, pulled toward ½ by half a ray each
-        way ((ok + ½)/(m + 1), Jeffreys-like): a face whose few rays all agree still has a
-        variance, so a round of one ray per sample does not pass for an exact answer."""
+        self.dirs, self.w = cap.directions[lit], cap.weights[lit]
+        self.g_normals, self.caster = g_normals, x.caster
+        self.gen = x.rng if x.rng is not None else np.random.default_rng(0)
+        g_count = len(g_stokes)
+        self.g_blocked = np.zeros(g_count)  # blocked rays per group
+        self.rays = self.rounds = self.units = 0
+        self.total = 0.0
         with np.errstate(invalid="ignore", divide="ignore"):
-            vis = np.where(self.m > 0, self.ok / self.m, 1.0)
-            g_ok = np.bincount(self.group, weights=self.ok)
-            g_m = np.bincount(self.group, weights=self.m)
-            p = ((g_ok + 0.5) / (g_m + 1.0))[self.group]
-            var = np.where(self.m > 0, p * (1.0 - p) / self.m, 0.0)
-        return vis, var
+            self.unit_stokes = np.where(g_stokes[:, :1] > 0, g_stokes
+                                        / np.where(g_stokes[:, :1] > 0, g_stokes[:, :1], 1.0),
+                                        0.0)  # (G, 4) s_g
+        if not len(self.w) or not len(x.faces):
+            return
+        row_of = np.full(int(max(x.face.max(initial=0), x.faces.max())) + 1, -1)
+        row_of[x.faces] = np.arange(len(x.faces))
+        sel = np.flatnonzero(x.seen & (row_of[x.face] >= 0))
+        rows = row_of[x.face[sel]]  # each sample's face row
+        n_seen = np.bincount(rows, minlength=len(x.faces))
+        g = group[rows]
+        impact = x.weight[rows] / n_seen[rows] * g_stokes[g, 0]
+        keep = np.flatnonzero(impact > 0)
+        small = g_count < 1 << 15  # a stable sort of 16-bit keys is a radix sort
+        order = keep[np.argsort(g[keep].astype(np.int16) if small else g[keep], kind="stable")]
+        self.units = len(order)  # the samples laid end to end, group by group
+        if not self.units:
+            return
+        self.points, self.sample, self.group = x.points, sel[order], g[order]
+        self.cum = np.cumsum(impact[order])
+        self.total = float(self.cum[-1])  # E
+
+    def first_round(self, budget: float, limit: int) -> int:
+        """The rays of the first round: a quarter of what a standard error of ``budget``
+        needs at the largest binomial variance (half the share blocked), at least
+        :data:`MIN_SHADOW_RAYS` (or one per sample, if fewer), at most ``limit`` (all of
+        them when ``budget`` is 0)."""
+        if budget <= 0:
+            return limit
+        need = (0.5 * self.total / budget) ** 2
+        return int(min(limit, max(min(MIN_SHADOW_RAYS, self.units), math.ceil(need / 4.0))))
+
+    def cast(self, count: int) -> int:
+        """Draw ``count`` more rays (one round); returns the rays cast (0 when no sample can
+        cast: the round still counts, so the rounds always end)."""
+        self.rounds += 1
+        if not self.units or count <= 0:
+            return 0
+        u = (np.arange(count) + self.gen.random()) * (self.total / count)
+        k = np.minimum(np.searchsorted(self.cum, u, side="right"), self.units - 1)
+        g = self.group[k]
+        used, row = np.unique(g, return_inverse=True)
+        cum, lights = es.direction_cdf(self.g_normals[used], self.dirs, self.w)
+        j = es.draw_nodes(cum, row, self.gen.random(count))
+        cast = np.flatnonzero(lights[row] > 0)  # the others: no node of this cap lights them
+        blocked = self.caster.any_hit(self.points[self.sample[k[cast]]], self.dirs[j[cast]])
+        self.g_blocked += np.bincount(g[cast], weights=blocked, minlength=len(self.g_blocked))
+        self.rays += count
+        return len(cast)
+
+    def estimate(self) -> tuple[NDArray, float]:
+        """The blocked Stokes vector (4,) and the standard error of its S0: ``E √(q(1 − q)/M)``
+        with the blocked share q pulled toward ½ by half a ray each way ((b + ½)/(M + 1),
+        Jeffreys-like: rays that all agree still leave an error, ~0.7 E/M)."""
+        if not self.rays:
+            return np.zeros(4), 0.0
+        q = (float(self.g_blocked.sum()) + 0.5) / (self.rays + 1.0)
+        blocked = self.total / self.rays * (self.g_blocked @ self.unit_stokes)
+        return blocked, self.total * math.sqrt(q * (1.0 - q) / self.rays)
 
 
 def earth_summary(log: list[EarthEpoch], opt: Any) -> dict[str, Any]:
@@ -579,7 +632,8 @@ def earth_summary(log: list[EarthEpoch], opt: Any) -> dict[str, Any]:
         "error_target": opt.earthshine_error,
         "model": next((e.cap.describe() for e in log if e.cap is not None), {}),
         "nodes": list(opt.earthshine_nodes), "shadow_rays_per_sample": opt.earthshine_rays,
-        "max_shadow_rays_per_sample_cast": max((e.shadow_rays for e in done), default=0),
+        "max_shadow_rays_per_sample_cast": max((e.shadow_rays for e in done), default=0.0),
+        "max_shadow_rounds": max((e.shadow_rounds for e in done), default=0),
         "epochs_computed": len(done), "epochs_skipped": len(log) - len(done),
         "max_share_of_skipped": max((e.share for e in log if e.skipped), default=0.0),
         "max_error_of_total_s0": max((e.error / e.total_s0 for e in done
@@ -604,7 +658,8 @@ def merge_earth_summaries(parts: list[dict[str, Any]]) -> dict[str, Any]:
         out[key] = sum(p[key] for p in parts)
     for key in ("max_share_of_skipped", "max_error_of_total_s0",
                 "max_quadrature_error_of_total_s0", "max_shadow_ray_error_of_total_s0",
-                "max_nodes_used", "max_groups_refined", "max_shadow_rays_per_sample_cast"):
+                "max_nodes_used", "max_groups_refined", "max_shadow_rays_per_sample_cast",
+                "max_shadow_rounds"):
         out[key] = max(p[key] for p in parts)
     n = out["epochs_computed"] + out["epochs_skipped"]
     if out["mode"] == "auto":

@@ -39,14 +39,16 @@ def slope_distribution(cos_alpha: ArrayLike, sigma: ArrayLike) -> NDArray[np.flo
     c = np.minimum(np.asarray(cos_alpha, dtype=float), 1.0)
     sigma = np.asarray(sigma, dtype=float)
     ok = c > 0
-    cs = np.where(ok, c, 1.0)
+    every = bool(np.all(ok))  # (the usual case: no masking needed)
+    cs = c if every else np.where(ok, c, 1.0)
     c2 = cs * cs
     with np.errstate(over="ignore", under="ignore", divide="ignore", invalid="ignore"):
         sc = sigma * cs
-        expo = (1.0 - c2) / (2.0 * (sc * sc))
+        neg_expo = (c2 - 1.0) / (2.0 * (sc * sc))  # −tan²α / 2σ²
         sc2 = sc * cs  # σ c²
-        d = np.exp(-expo) / (2.0 * np.pi * (sc2 * sc2))
-    return np.where(ok & (expo < 746.0), d, 0.0)
+        d = np.exp(neg_expo) / (2.0 * np.pi * (sc2 * sc2))
+    keep = neg_expo > -746.0
+    return np.where(keep if every else ok & keep, d, 0.0)
 
 
 def smith_g1(cos_theta: ArrayLike, sigma: ArrayLike) -> NDArray[np.float64]:
@@ -76,13 +78,14 @@ def smith_g1(cos_theta: ArrayLike, sigma: ArrayLike) -> NDArray[np.float64]:
 class FacetGeometry:
     """Per-sample geometry of the specular facet (arrays of the broadcast leading shape):
     ``cos_i = n·k_s``, ``cos_r = n·k_v``, ``cos_beta`` (local incidence angle, cos 2β =
-    k_s·k_v), ``cos_alpha`` (facet tilt, h·n), ``valid`` (n·k_s and n·k_v above HORIZON_COS)."""
+    k_s·k_v), ``cos_alpha`` (facet tilt, h·n), ``valid`` (n·k_s and n·k_v above HORIZON_COS;
+    None: all of them, the caller kept only those)."""
 
     cos_i: NDArray
     cos_r: NDArray
     cos_beta: NDArray
     cos_alpha: NDArray
-    valid: NDArray
+    valid: NDArray | None
 
 
 def facet_geometry(k_s: ArrayLike, k_v: ArrayLike, normal: ArrayLike) -> FacetGeometry:
@@ -94,13 +97,29 @@ def _facet_geometry(k_s: Vec, k_v: Vec, normal: Vec) -> FacetGeometry:
     return facet_from_cosines(_vec.dot(k_s, normal), _vec.dot(k_v, normal), _vec.dot(k_s, k_v))
 
 
-def facet_from_cosines(cos_i: NDArray, cos_r: NDArray, cos_2beta: NDArray) -> FacetGeometry:
-    """:class:`FacetGeometry` from ``n·k_s``, ``n·k_v`` and ``k_s·k_v`` (broadcast): for a
-    caller that has them already (one view direction per face and one source direction per
-    node, :func:`~.models.surface_stokes_over_directions`)."""
-    cos2b = np.clip(cos_2beta, -1.0, 1.0)
-    hnorm = np.sqrt(2.0 + 2.0 * cos2b)  # |k_s + k_v|
-    cos_beta = np.minimum(0.5 * hnorm, 1.0)
+def half_vector(cos_2beta: ArrayLike) -> tuple[NDArray, NDArray]:
+    """``|k_s + k_v| = √(2 + 2 k_s·k_v)`` and ``cos β = |k_s + k_v| / 2`` from ``k_s·k_v``:
+    the part of the facet geometry that depends on the two directions alone."""
+    hnorm = np.sqrt(2.0 + 2.0 * np.clip(cos_2beta, -1.0, 1.0))
+    return hnorm, np.minimum(0.5 * hnorm, 1.0)
+
+
+def facet_from_cosines(cos_i: NDArray, cos_r: NDArray, cos_2beta: NDArray | None = None, *,
+                       half: tuple[NDArray, NDArray] | None = None,
+                       all_valid: bool = False) -> FacetGeometry:
+    """:class:`FacetGeometry` from ``n·k_s``, ``n·k_v`` and ``k_s·k_v`` (broadcast), or with
+    ``half`` = :func:`half_vector` of ``k_s·k_v`` already evaluated (per pair): for a caller
+    that has them already (one view direction per face and one source direction per node,
+    :func:`~.models.surface_stokes_over_directions`). ``all_valid``: the caller kept only
+    pairs with both cosines above HORIZON_COS (``valid`` None; the sum of the cosines is then
+    > 0, and a ``half`` norm of 0 — k_s = −k_v to rounding — must be passed as inf, giving
+    cos α = 0 as the checked path does)."""
+    hnorm, cos_beta = half_vector(cos_2beta) if half is None else half
+    if all_valid:
+        if half is None:
+            hnorm = np.where(hnorm > 0, hnorm, np.inf)
+        cos_alpha = (cos_i + cos_r) / hnorm
+        return FacetGeometry(cos_i, cos_r, cos_beta, np.minimum(cos_alpha, 1.0), None)
     pos = hnorm > 0
     cos_alpha = np.where(pos, (cos_i + cos_r) / np.where(pos, hnorm, 1.0), 0.0)
     valid = (cos_i > HORIZON_COS) & (cos_r > HORIZON_COS)
@@ -121,4 +140,4 @@ def microfacet_scale(geometry: FacetGeometry, sigma: ArrayLike, smith: bool = Fa
     if smith:
         scale = scale * smith_g1(g.cos_i, sigma) * (smith_g1(g.cos_r, sigma) if g1_r is None
                                                     else np.asarray(g1_r, dtype=float))
-    return np.where(g.valid, scale, 0.0)
+    return scale if g.valid is None else np.where(g.valid, scale, 0.0)

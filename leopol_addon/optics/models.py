@@ -47,8 +47,8 @@ from . import _vec
 from .fresnel import fresnel_mueller_terms, fresnel_transmission_terms
 from .microfacet import (
     HORIZON_COS,
-    _facet_geometry,
     facet_from_cosines,
+    half_vector,
     microfacet_scale,
     smith_g1,
 )
@@ -70,6 +70,12 @@ from .spec import MODELS, SurfaceOptics
 from .spectral import SpectralSampling
 
 _Z = np.array([0.0, 0.0, 1.0])
+#: (face, direction) pairs per chunk of :func:`surface_stokes_over_directions`: ~128 KiB per
+#: temporary. glibc's malloc hands arrays above its mmap threshold (128 KiB to start) to the
+#: kernel and back, so each temporary of a larger chunk is fresh pages to fault in: the
+#: earthshine of a block of 16 epochs (~300 k pairs) took 2.1 times as long in chunks of
+#: 2^18 pairs as in chunks of 2^14 (bench/bench_spectral.py's tumble, replayed).
+CHUNK_PAIRS = 1 << 14
 
 
 # --------------------------------------------------------------------------- the terms
@@ -387,7 +393,7 @@ def surface_stokes_over_directions(
     materials: SurfaceOptics | Sequence[SurfaceOptics],
     material_index: ArrayLike | None = None, *, options: PBRDFOptions = PAPER_MODE,
     out_basis: Basis | None = None, spectral: SpectralSampling | None = None,
-    segments: Sequence[int] | None = None, max_pairs: int = 1 << 18,
+    segments: Sequence[int] | None = None, max_pairs: int = CHUNK_PAIRS,
     views: ArrayLike | None = None, segment_views: Sequence[int] | None = None,
 ) -> NDArray[np.float64]:
     """(G, 4) Stokes vectors, sr⁻¹ per unit irradiance, of G faces lit by J directions and
@@ -478,8 +484,10 @@ def surface_stokes_over_directions(
     s_f, p_f = _beam_basis(kvv, ksv)
     rot = None if basis is None else _rotation_cs(
         _beam_x("out_basis", (basis[0][j_view], basis[1][j_view]), kvv, kvv), s_f, p_f)
-    cos_beta = _facet_geometry(ksv, kvv, _vec.as_vec(_Z)).cos_beta  # (J,)
-    cos_2beta = _vec.dot(ksv, kvv)  # (J,) k_s·k_v of each direction and its observer
+    # (J,) |k_s + k_v| and cos β of each direction and its observer (a zero norm as inf:
+    # facet_from_cosines' all_valid)
+    hnorm, cos_beta = half_vector(_vec.dot(ksv, kvv))
+    hnorm = np.where(hnorm > 0, hnorm, np.inf)
     used, slot = np.unique(idx, return_inverse=True)  # the table's rows: materials present
     if band is None:
         fres = fresnel_mueller_terms(cos_beta, n[used, None], k[used, None], cross=False)
@@ -519,7 +527,8 @@ def surface_stokes_over_directions(
             j, cos_i = jj[f, col], cos_i[f, col]
         if not len(f):
             continue
-        pairs = facet_from_cosines(cos_i, cos_r[f], cos_2beta[j])
+        pairs = facet_from_cosines(cos_i, cos_r[f], half=(hnorm[j], cos_beta[j]),
+                                   all_valid=True)
         lit = pairs.cos_i * w[j]  # W_j n·k_s_j
         g1_r = None
         if smith:  # G1 of the view once per face
@@ -545,10 +554,12 @@ def surface_stokes_over_directions(
             acc[:, 1] = total(scale * bc_tab.take(entry))
             acc[:, 2] = -total(scale * bs_tab.take(entry))
         if options.diffuse:
-            acc[:, 0] += total(lit * (rho_pm[mi] / np.pi)[f])
+            lambert = rho_pm[mi] / np.pi  # (R,) per face: × its irradiance per slot
+            if np.any(lambert):
+                acc[:, 0] += total(lit) * np.repeat(lambert, s_count)
             # the sub-surface terms of these faces' pairs only
             m_f = mi[f]
-            sub = np.flatnonzero(~pm[m_f])
+            sub = np.flatnonzero(~pm[m_f]) if not np.all(pm[mi]) else np.zeros(0, np.int64)
             if len(sub):
                 v_sub = rv[f[sub]]
                 terms = _sub_surface_rows(

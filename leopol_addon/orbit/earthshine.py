@@ -421,7 +421,7 @@ def earthshine_stokes(cap: EarthCap | Sequence[EarthCap], normals: ArrayLike, k_
                       k: ArrayLike = 0.0, sigma: ArrayLike = 0.2,
                       diffuse_albedo: ArrayLike = 0.0, *, options=None, out_basis=None,
                       materials=None, material_index: ArrayLike | None = None,
-                      spectral=None, max_pairs: int = 1 << 18) -> NDArray[np.float64]:
+                      spectral=None, max_pairs: int | None = None) -> NDArray[np.float64]:
     """(F, 4) Stokes reflected toward ``k_v`` by F faces lit by the whole cap, no obstruction:
     ``Σ_j f(ω_j, k_v) max(0, n_f · ω_j) W_j`` through the full pBRDF
     (:func:`~..optics.pbrdf.pbrdf_stokes_unpolarized`), per unit solar irradiance (the same
@@ -432,15 +432,21 @@ def earthshine_stokes(cap: EarthCap | Sequence[EarthCap], normals: ArrayLike, k_
     the renderer's one optics call; ``n`` … ``diffuse_albedo`` are then ignored), and with
     ``spectral`` (a :class:`~..optics.spectral.SpectralSampling`, materials only)
     band-integrated in that call (the geometry of each pair once, Fresnel per wavelength).
-    Evaluated over (face, lit node) pairs in chunks of ``max_pairs`` (divided by the
+    Evaluated over (face, lit node) pairs in chunks of ``max_pairs`` (None:
+    :data:`~..optics.models.CHUNK_PAIRS`; divided by the
     wavelength count); with ``materials`` and one view direction and basis for all faces
     (a light curve's distant observer, an orthographic camera) by
     :func:`~..optics.models.surface_stokes_over_directions` (the terms of each node once).
     ``cap`` a sequence of C caps: (C, F, 4), the faces under each cap,
     evaluated together (one optics call over all their pairs)."""
-    from ..optics.models import surface_stokes_over_directions, surface_stokes_unpolarized
+    from ..optics.models import (
+        CHUNK_PAIRS,
+        surface_stokes_over_directions,
+        surface_stokes_unpolarized,
+    )
     from ..optics.pbrdf import PAPER_MODE, pbrdf_stokes_unpolarized
 
+    max_pairs = CHUNK_PAIRS if max_pairs is None else max_pairs
     nrm = np.asarray(normals, dtype=float).reshape(-1, 3)
     f_count = len(nrm)
     kv = np.broadcast_to(np.asarray(k_v, dtype=float), (f_count, 3))
@@ -497,7 +503,7 @@ def earthshine_stokes(cap: EarthCap | Sequence[EarthCap], normals: ArrayLike, k_
 def earthshine_stokes_views(caps: Sequence[Sequence[EarthCap]], normals: ArrayLike,
                             views: ArrayLike, k_v: ArrayLike, materials,
                             material_index: ArrayLike, *, options=None, out_basis=None,
-                            spectral=None, max_pairs: int = 1 << 18) -> NDArray[np.float64]:
+                            spectral=None, max_pairs: int | None = None) -> NDArray[np.float64]:
     """:func:`earthshine_stokes` for V distant observers at once (the epochs of a light curve,
     each with its own Earth caps and faces): ``caps[v]`` the caps of observer v (a list,
     possibly empty), ``k_v`` (V, 3), ``out_basis`` (x, y) of (V, 3) each (or None),
@@ -505,9 +511,10 @@ def earthshine_stokes_views(caps: Sequence[Sequence[EarthCap]], normals: ArrayLi
     face. Returns (S, F, 4), S the most caps of one observer: entry s of face f is its
     Stokes vector under the s-th cap of its observer (0 where that observer has fewer) —
     one optics call (:func:`~..optics.models.surface_stokes_over_directions`)."""
-    from ..optics.models import surface_stokes_over_directions
+    from ..optics.models import CHUNK_PAIRS, surface_stokes_over_directions
     from ..optics.pbrdf import PAPER_MODE
 
+    max_pairs = CHUNK_PAIRS if max_pairs is None else max_pairs
     lit = [[np.flatnonzero(c.weights > 0) for c in cs] for cs in caps]
     dirs = [c.directions[i] for cs, ii in zip(caps, lit, strict=True)
             for c, i in zip(cs, ii, strict=True)]

@@ -398,8 +398,9 @@ def test_unique_rows_equals_numpy_unique():
 
 def test_normal_groups_equal_the_rounded_rows_groups():
     """normal_groups' packed integer key gives the groups of unique_rows over the rounded
-    normals and the material: unit normals that differ below, at and above the rounding, -0.0
-    against 0.0, the poles, repeats, many materials, and the fallback (a key too wide)."""
+    normals and the material (and a block column first): unit normals that differ below, at
+    and above the rounding, -0.0 against 0.0, the poles, repeats, many materials, and the
+    fallback (a key too wide)."""
     from leopol_addon.imaging.sources import normal_groups, unique_rows
 
     rng = np.random.default_rng(11)
@@ -414,6 +415,10 @@ def test_normal_groups_equal_the_rounded_rows_groups():
         mi = rng.integers(0, materials, size)
         want = unique_rows(np.column_stack([np.round(n, decimals), mi]))
         got = normal_groups(n, mi, decimals)
+        assert np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1])
+        block = np.sort(rng.integers(0, 16, size))  # with the epoch as the first column
+        want = unique_rows(np.column_stack([block, np.round(n, decimals), mi]))
+        got = normal_groups(n, mi, decimals, block=block)
         assert np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1])
 
 

@@ -276,11 +276,17 @@ def test_sum_over_directions_is_the_pairwise_sum(options, band):
 @pytest.mark.parametrize("options", (MATERIAL_MODE, PBRDFOptions(shadowing="smith",
                                                                   diffuse=False)))
 @pytest.mark.parametrize("given_basis", (True, False))
+@pytest.mark.parametrize("seg_counts", ([[9, 5], [7], [], [6, 0]],  # observer 2: none
+                                        [[6, 4], [10], [3, 7], [10]]),  # 10 each: regular
+                         ids=("ragged", "regular"))
 def test_sum_over_directions_for_several_observers_is_a_call_per_observer(options,
-                                                                          given_basis):
+                                                                          given_basis,
+                                                                          seg_counts):
     """Several observers in one call (the epochs of a light curve): each face summed over its
     own observer's segments only, equal to one call per observer; an observer with fewer
-    segments leaves the extra slots 0, one with no faces or no directions is harmless."""
+    segments leaves the extra slots 0, one with no faces or no directions is harmless; the
+    same with every observer's directions equally many (the regular layout's row tables);
+    ``s0_only`` gives the same S0 and nothing else."""
     from leopol_addon.optics.spectral import choose_wavelengths
 
     rng = np.random.default_rng(11)
@@ -296,7 +302,6 @@ def test_sum_over_directions_for_several_observers_is_a_call_per_observer(option
     k_v = unit(rng.normal(size=(4, 3)))
     x = unit(np.cross([0.0, 0.0, 1.0], k_v))
     basis = (x, np.cross(k_v, x))
-    seg_counts = [[9, 5], [7], [], [6, 0]]  # observer 2: no directions
     seg_views = [v for v, c in enumerate(seg_counts) for _ in c]
     segments = [c for cs in seg_counts for c in cs]
     k_s = unit(rng.normal(size=(sum(segments), 3)))
@@ -313,6 +318,12 @@ def test_sum_over_directions_for_several_observers_is_a_call_per_observer(option
                                          max_pairs=40)
     assert got.shape == (2, len(nrm), 4) and np.all(np.isfinite(got))
     assert np.all(got[:, 0] == 0.0)
+    s0 = surface_stokes_over_directions(k_s, w, k_v, nrm, mats, idx, options=options,
+                                        out_basis=b, spectral=spectral, segments=segments,
+                                        views=face_views, segment_views=seg_views,
+                                        max_pairs=40, s0_only=True)  # S0 alone: the same
+    np.testing.assert_allclose(s0[..., 0], got[..., 0], rtol=1e-14, atol=0.0)
+    assert np.all(s0[..., 1:] == 0.0) and np.any(got[..., 1:] != 0.0)
     start = np.cumsum([0] + [sum(c) for c in seg_counts])
     for v, cs in enumerate(seg_counts):
         rows = np.flatnonzero(face_views == v)

@@ -309,22 +309,28 @@ def unique_rows(key: NDArray) -> tuple[NDArray, NDArray]:
     return order[new], group
 
 
-def normal_groups(normals: NDArray, mi: NDArray, decimals: int | None = None
-                  ) -> tuple[NDArray, NDArray]:
+def normal_groups(normals: NDArray, mi: NDArray, decimals: int | None = None,
+                  block: NDArray | None = None) -> tuple[NDArray, NDArray]:
     """(first, group) of the distinct (normal rounded to ``decimals``, material) of faces
     with unit ``normals`` (F, 3) and material indices ``mi`` (F,) (``decimals`` None:
-    :data:`GROUP_DECIMALS`): :func:`unique_rows` of ``[np.round(normals, decimals), mi]`` — the
-    same groups in the same order, from one
-    integer key per face (the rounded components as the integers ``rint(n × 10^decimals)``
-    that ``np.round`` divides back, and the material, packed in lexicographic order; three
-    times faster) where it fits in 63 bits, else by :func:`unique_rows`."""
+    :data:`GROUP_DECIMALS`; ``block`` (F,) integers >= 0, e.g. each face's epoch, a first
+    column): :func:`unique_rows` of ``[block, np.round(normals, decimals), mi]`` — the same
+    groups in the same order, from one integer key per face (the rounded components as the
+    integers ``rint(n × 10^decimals)`` that ``np.round`` divides back, the block and the
+    material, packed in lexicographic order; three times faster) where it fits in 63 bits,
+    else by :func:`unique_rows`."""
     decimals = GROUP_DECIMALS if decimals is None else int(decimals)
     m_count = int(mi.max(initial=0)) + 1
+    b_count = 1 if block is None else int(block.max(initial=0)) + 1
     span = 2 * 10 ** decimals + 1  # rint(n × 10^d) of |n| <= 1: [-10^d, 10^d]
-    if not len(mi) or span ** 3 * m_count >= 1 << 63 or not np.all(np.abs(normals) <= 1.0):
-        return unique_rows(np.column_stack([np.round(normals, decimals), mi]))
+    if (not len(mi) or b_count * span ** 3 * m_count >= 1 << 63
+            or not np.all(np.abs(normals) <= 1.0)):
+        cols = [np.round(normals, decimals), mi]
+        return unique_rows(np.column_stack(cols if block is None else [block, *cols]))
     q = np.rint(normals * 10.0 ** decimals).astype(np.int64) + 10 ** decimals
     key = ((q[:, 0] * span + q[:, 1]) * span + q[:, 2]) * m_count + mi
+    if block is not None:
+        key += block.astype(np.int64) * (span ** 3 * m_count)
     _, first, group = np.unique(key, return_index=True, return_inverse=True)
     return first, group.reshape(-1)
 
@@ -332,8 +338,9 @@ def normal_groups(normals: NDArray, mi: NDArray, decimals: int | None = None
 @dataclass(frozen=True)
 class EarthFaces:
     """What the Sun pass of one epoch hands to its earthshine (:func:`earthshine_epochs`):
-    the visible ``faces`` (F,), their unit ``normals`` (F, 3), material indices ``mi`` (F,)
-    and projected visible areas ``weight`` (F,) m²; the face samples ``points`` (P, 3),
+    the visible ``faces`` (F,) (ascending), their unit ``normals`` (F, 3), material indices
+    ``mi`` (F,) and projected visible areas ``weight`` (F,) m²; the face samples ``points``
+    (P, 3),
     ``face`` (P,) (their faces) and ``seen`` (P,) (unoccluded toward the observer); ``kv``
     (3,) toward the observer and ``rot`` the body-from-camera rotation (3, 3); the epoch's
     ``caster`` and ``rng`` (the shadow rays toward the Earth continue its draws, so a block
@@ -369,19 +376,37 @@ class _Groups:
     err: NDArray[np.float64] | None = None  # (G,) quadrature error estimates
 
     @classmethod
-    def of(cls, earth: EarthEpoch, x: EarthFaces) -> _Groups:
-        # faces of one (normal, material) have the same earthshine Stokes vector (the cap is
-        # one for the whole target): each group once, at its faces' visible-area-weighted
-        # mean normal (normals that agree to GROUP_DECIMALS)
-        first, group = normal_groups(x.normals, x.mi)
-        g_weight = np.bincount(group, weights=x.weight, minlength=len(first))
-        g_normals = np.stack([np.bincount(group, weights=x.weight * x.normals[:, c],
+    def of(cls, earths: Sequence[EarthEpoch], inputs: Sequence[EarthFaces]) -> list[_Groups]:
+        """The groups of each epoch with visible faces, all the epochs' in one grouping: faces
+        of one (normal, material) have the same earthshine Stokes vector (the cap is one for
+        the whole target), so each group is evaluated once, at its faces' visible-area-
+        weighted mean normal (normals that agree to GROUP_DECIMALS). The epoch is the key's
+        first column: each epoch's groups are consecutive and numbered, and summed, as its
+        own grouping would number and sum them."""
+        pairs = [(e, x) for e, x in zip(earths, inputs, strict=True) if len(x.faces)]
+        if not pairs:
+            return []
+        sizes = np.array([len(x.faces) for _, x in pairs])
+        normals = np.concatenate([x.normals for _, x in pairs])
+        mi = np.concatenate([x.mi for _, x in pairs])
+        weight = np.concatenate([x.weight for _, x in pairs])
+        epoch = np.repeat(np.arange(len(pairs)), sizes)
+        first, group = normal_groups(normals, mi, block=epoch)
+        g_weight = np.bincount(group, weights=weight, minlength=len(first))
+        g_normals = np.stack([np.bincount(group, weights=weight * normals[:, c],
                                           minlength=len(first)) for c in range(3)], axis=1)
         norm = np.linalg.norm(g_normals, axis=1)
         g_normals = np.where((norm > 0)[:, None],
                              g_normals / np.where(norm > 0, norm, 1.0)[:, None],
-                             x.normals[first])
-        return cls(earth, x, group, x.mi[first], g_weight, g_normals)
+                             normals[first])
+        g_start = np.searchsorted(epoch[first], np.arange(len(pairs) + 1))
+        f_start = np.concatenate([[0], np.cumsum(sizes)])
+        out = []
+        for i, (earth, x) in enumerate(pairs):
+            g = slice(g_start[i], g_start[i + 1])
+            out.append(cls(earth, x, group[f_start[i]:f_start[i + 1]] - g_start[i],
+                           mi[first[g]], g_weight[g], g_normals[g]))
+        return out
 
     def budget(self, share: float) -> float:
         """``share`` × the epoch's unshadowed total S0 (Sun + earthshine at the current rule)."""
@@ -390,10 +415,12 @@ class _Groups:
 
 
 def _stokes_of(work: list[_Groups], caps: list[list[es.EarthCap]], rows: list[NDArray],
-               materials: Any, opt: Any, spectral: SpectralSampling | None) -> list[NDArray]:
+               materials: Any, opt: Any, spectral: SpectralSampling | None,
+               s0_only: bool = False) -> list[NDArray]:
     """The unobstructed Stokes vectors (len(caps[i]), len(rows[i]), 4) of the groups
     ``rows[i]`` of epoch ``work[i]`` under each of its ``caps[i]``: all epochs in one optics
-    call (each material with its own model, band-integrated with ``spectral``)."""
+    call (each material with its own model, band-integrated with ``spectral``; ``s0_only``:
+    S0 alone, S1..S3 0)."""
     if not work:
         return []
     sizes = [len(r) for r in rows]
@@ -403,7 +430,7 @@ def _stokes_of(work: list[_Groups], caps: list[list[es.EarthCap]], rows: list[ND
         np.concatenate([w.mi[r] for w, r in zip(work, rows, strict=True)]),
         options=opt.pbrdf, out_basis=(np.stack([w.x.rot[:, 0] for w in work]),
                                       np.stack([w.x.rot[:, 1] for w in work])),
-        spectral=spectral)
+        spectral=spectral, s0_only=s0_only)
     ends = np.cumsum(sizes)
     return [out[:len(c), e - s:e] for c, s, e in zip(caps, sizes, ends, strict=True)]
 
@@ -416,8 +443,7 @@ def earthshine_epochs(epochs: Sequence[EarthEpoch], inputs: Sequence[EarthFaces]
     rule, each refinement — one call per stage, not per epoch; the shadow rays toward the
     Earth per epoch (its own caster). The result of each epoch is the one it would have
     alone."""
-    work = [_Groups.of(earth, x) for earth, x in zip(epochs, inputs, strict=True)
-            if len(x.faces)]
+    work = _Groups.of(epochs, inputs)
     if not work:
         return
 
@@ -427,8 +453,9 @@ def earthshine_epochs(epochs: Sequence[EarthEpoch], inputs: Sequence[EarthFaces]
     for w, cap in zip(work, build_caps([w.earth for w in work], work[0].earth.nodes_half),
                       strict=True):
         w.earth.cap = cap
+    # the half rule serves the skip test and the start rule's error estimate: S0 alone
     halves = _stokes_of(work, [[w.earth.cap] for w in work], every(work), materials, opt,
-                        spectral)
+                        spectral, s0_only=True)
     computing = []
     for w, half in zip(work, halves, strict=True):
         earth = w.earth
@@ -454,8 +481,7 @@ def earthshine_epochs(epochs: Sequence[EarthEpoch], inputs: Sequence[EarthFaces]
     _refine_caps(computing, materials, opt, spectral)
     if opt.shadows:
         build_caps([w.earth for w in computing], _shade_nodes(computing[0].earth))
-    for w in computing:
-        _shadow_rays(w, opt)
+    _shadow_rays(computing, opt)
 
 
 def _shade_nodes(earth: EarthEpoch) -> tuple[int, int]:
@@ -502,34 +528,57 @@ def _refine_caps(work: list[_Groups], materials: Any, opt: Any,
             w.earth.groups_refined = max(w.earth.groups_refined, len(rows))
 
 
-def _shadow_rays(w: _Groups, opt: Any) -> None:
-    """The epoch's self-shadowing toward the Earth (:class:`ShadowRays`), then its S, error
-    and rays."""
-    earth, x = w.earth, w.x
-    quad_err = float(w.err.sum())
-    free = w.weight @ w.per_group  # (4,) unshadowed
-    blocked = np.zeros(4)
-    samp_err = 0.0
-    rays = 0
+def _shadow_rays(work: list[_Groups], opt: Any) -> None:
+    """The self-shadowing toward the Earth of a block's epochs (:class:`ShadowRays` each),
+    then their S, error and rays. Each round of the epochs that need one is drawn epoch by
+    epoch (each from its own random stream) and evaluated together (:func:`_cast_round`:
+    one table of the groups' direction distributions, one ray cast per caster)."""
+    shadows: list[ShadowRays | None] = [None] * len(work)
     if opt.shadows:
-        shadows = ShadowRays(earth.refine(*_shade_nodes(earth)), w.normals, w.per_group,
-                             w.group, x)
-        budget = w.budget(0.5 * opt.earthshine_error if opt.earthshine_ray_error is None
-                          else opt.earthshine_ray_error)
-        limit = int(opt.earthshine_rays) * shadows.units
-        first = shadows.first_round(budget, limit)
-        while True:  # rounds doubling the rays cast so far, until the target or the limit
-            rays += shadows.cast(min(max(shadows.rays, first), limit - shadows.rays))
-            blocked, samp_err = shadows.estimate()
-            if (samp_err <= budget and budget > 0) or shadows.rays >= limit:
-                break
-        earth.shadow_rays = shadows.rays / max(shadows.units, 1)
-        earth.shadow_rounds = shadows.rounds
-    earth.S = free - blocked
-    earth.error = quad_err + samp_err
-    earth.error_parts = (quad_err, samp_err)
-    earth.total_s0 = float(earth.S[0]) + x.sun_s0 * earth.sun_scale
-    earth.rays = rays
+        plans = []
+        for i, w in enumerate(work):
+            sh = shadows[i] = ShadowRays(w.earth.refine(*_shade_nodes(w.earth)), w.normals,
+                                         w.per_group, w.group, w.x)
+            budget = w.budget(0.5 * opt.earthshine_error if opt.earthshine_ray_error is None
+                              else opt.earthshine_ray_error)
+            limit = int(opt.earthshine_rays) * sh.units
+            plans.append((budget, limit, sh.first_round(budget, limit)))
+        todo = list(range(len(work)))
+        while todo:  # rounds doubling the rays cast so far, until the target or the limit
+            _cast_round([shadows[i] for i in todo],
+                        [min(max(shadows[i].rays, plans[i][2]), plans[i][1] - shadows[i].rays)
+                         for i in todo])
+            todo = [i for i in todo if not shadows[i].done(*plans[i][:2])]
+    for w, sh in zip(work, shadows, strict=True):
+        earth, x = w.earth, w.x
+        quad_err = float(w.err.sum())
+        blocked, samp_err = (np.zeros(4), 0.0) if sh is None else sh.estimate()
+        if sh is not None:
+            earth.shadow_rays = sh.rays / max(sh.units, 1)
+            earth.shadow_rounds = sh.rounds
+            earth.rays = sh.cast_rays
+        earth.S = w.weight @ w.per_group - blocked  # unshadowed − blocked
+        earth.error = quad_err + samp_err
+        earth.error_parts = (quad_err, samp_err)
+        earth.total_s0 = float(earth.S[0]) + x.sun_s0 * earth.sun_scale
+
+
+def _cast_round(shadows: list[ShadowRays], counts: list[int]) -> None:
+    """One round of ``counts[i]`` rays for each of ``shadows``, drawn epoch by epoch
+    (:meth:`ShadowRays.draw`) and cast together, one ray cast per caster (the epochs of one
+    pose share it; :meth:`ShadowRays.record`): the numbers of a round of each epoch alone."""
+    draws = [(sh, sh.draw(c)) for sh, c in zip(shadows, counts, strict=True)]
+    by_caster: dict[int, list[tuple[ShadowRays, tuple[NDArray, NDArray, NDArray]]]] = {}
+    for sh, d in draws:
+        if d is not None:
+            by_caster.setdefault(id(sh.caster), []).append((sh, d))
+    for members in by_caster.values():
+        hit = members[0][0].caster.any_hit(np.concatenate([o for _, (o, _, _) in members]),
+                                            np.concatenate([d for _, (_, d, _) in members]))
+        end = 0
+        for sh, (o, _, g) in members:
+            sh.record(g, hit[end:end + len(o)])
+            end += len(o)
 
 
 #: The fewest shadow rays toward the Earth of an epoch's first round (:class:`ShadowRays`).
@@ -548,7 +597,9 @@ class ShadowRays:
     nothing is blocked (no noise on the unshadowed S1..S3), with the standard error of a
     binomial share of E. The samples of a round are a systematic sample of the samples laid
     end to end group by group (one random offset: every group gets its share of the rays to
-    within one, so the binomial error is an upper bound), directions independent; rounds
+    within one; the error is that of independent draws, which such a stratified sample does
+    not exceed unless the blocking repeats with the sampling period), directions independent
+    (tested against the spread over seeds); rounds
     accumulate (:meth:`cast`). A ray drawn for a group that no node of the cap lights is not
     cast (counted unblocked: that share stays unshadowed)."""
 
@@ -560,18 +611,16 @@ class ShadowRays:
         self.gen = x.rng if x.rng is not None else np.random.default_rng(0)
         g_count = len(g_stokes)
         self.g_blocked = np.zeros(g_count)  # blocked rays per group
-        self.rays = self.rounds = self.units = 0
+        self.g_stokes = g_stokes
+        self.rays = self.rounds = self.units = self.cast_rays = 0
         self.total = 0.0
-        with np.errstate(invalid="ignore", divide="ignore"):
-            self.unit_stokes = np.where(g_stokes[:, :1] > 0, g_stokes
-                                        / np.where(g_stokes[:, :1] > 0, g_stokes[:, :1], 1.0),
-                                        0.0)  # (G, 4) s_g
         if not len(self.w) or not len(x.faces):
             return
-        row_of = np.full(int(max(x.face.max(initial=0), x.faces.max())) + 1, -1)
-        row_of[x.faces] = np.arange(len(x.faces))
-        sel = np.flatnonzero(x.seen & (row_of[x.face] >= 0))
-        rows = row_of[x.face[sel]]  # each sample's face row
+        # the seen samples of the visible faces (``faces`` sorted: a search, not a table)
+        sel = np.flatnonzero(x.seen)
+        rows = np.minimum(np.searchsorted(x.faces, x.face[sel]), len(x.faces) - 1)
+        visible = x.faces[rows] == x.face[sel]
+        sel, rows = sel[visible], rows[visible]  # each sample's face row
         n_seen = np.bincount(rows, minlength=len(x.faces))
         g = group[rows]
         impact = x.weight[rows] / n_seen[rows] * g_stokes[g, 0]
@@ -595,23 +644,35 @@ class ShadowRays:
         need = (0.5 * self.total / budget) ** 2
         return int(min(limit, max(min(MIN_SHADOW_RAYS, self.units), math.ceil(need / 4.0))))
 
-    def cast(self, count: int) -> int:
-        """Draw ``count`` more rays (one round); returns the rays cast (0 when no sample can
-        cast: the round still counts, so the rounds always end)."""
+    def draw(self, count: int) -> tuple[NDArray, NDArray, NDArray] | None:
+        """Draw a round of ``count`` rays (:func:`_cast_round` casts them): the origins and
+        directions of those to cast and their groups (a ray drawn for a group that no node
+        of the cap lights is not cast); None when no sample can cast (the round still
+        counts, so the rounds always end)."""
         self.rounds += 1
         if not self.units or count <= 0:
-            return 0
+            return None
         u = (np.arange(count) + self.gen.random()) * (self.total / count)
         k = np.minimum(np.searchsorted(self.cum, u, side="right"), self.units - 1)
         g = self.group[k]
         used, row = np.unique(g, return_inverse=True)
         cum, lights = es.direction_cdf(self.g_normals[used], self.dirs, self.w)
+        row = row.reshape(-1)
         j = es.draw_nodes(cum, row, self.gen.random(count))
-        cast = np.flatnonzero(lights[row] > 0)  # the others: no node of this cap lights them
-        blocked = self.caster.any_hit(self.points[self.sample[k[cast]]], self.dirs[j[cast]])
-        self.g_blocked += np.bincount(g[cast], weights=blocked, minlength=len(self.g_blocked))
+        cast = np.flatnonzero(lights[row] > 0)
         self.rays += count
-        return len(cast)
+        return self.points[self.sample[k[cast]]], self.dirs[j[cast]], g[cast]
+
+    def record(self, groups: NDArray, blocked: NDArray) -> None:
+        """The outcome of the round's rays that were cast: their groups and which were
+        blocked (the rays not cast count as unblocked)."""
+        self.g_blocked += np.bincount(groups, weights=blocked, minlength=len(self.g_blocked))
+        self.cast_rays += len(groups)
+
+    def done(self, budget: float, limit: int) -> bool:
+        """Whether the rounds end: the standard error within ``budget`` (> 0) or ``limit``
+        rays drawn."""
+        return (budget > 0 and self.estimate()[1] <= budget) or self.rays >= limit
 
     def estimate(self) -> tuple[NDArray, float]:
         """The blocked Stokes vector (4,) and the standard error of its S0: ``E √(q(1 − q)/M)``
@@ -620,7 +681,9 @@ class ShadowRays:
         if not self.rays:
             return np.zeros(4), 0.0
         q = (float(self.g_blocked.sum()) + 0.5) / (self.rays + 1.0)
-        blocked = self.total / self.rays * (self.g_blocked @ self.unit_stokes)
+        hit = np.flatnonzero(self.g_blocked)  # groups with blocked rays (their S0 > 0)
+        s_g = self.g_stokes[hit] / self.g_stokes[hit, :1]  # Stokes over S0
+        blocked = self.total / self.rays * (self.g_blocked[hit] @ s_g)
         return blocked, self.total * math.sqrt(q * (1.0 - q) / self.rays)
 
 

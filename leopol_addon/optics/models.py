@@ -395,6 +395,7 @@ def surface_stokes_over_directions(
     out_basis: Basis | None = None, spectral: SpectralSampling | None = None,
     segments: Sequence[int] | None = None, max_pairs: int = CHUNK_PAIRS,
     views: ArrayLike | None = None, segment_views: Sequence[int] | None = None,
+    s0_only: bool = False,
 ) -> NDArray[np.float64]:
     """(G, 4) Stokes vectors, sr⁻¹ per unit irradiance, of G faces lit by J directions and
     seen from one: ``Σ_j W_j · max(0, n_g · k_s_j) · f(k_s_j → k_v; n_g) @ (1, 0, 0, 0)`` with
@@ -417,6 +418,8 @@ def surface_stokes_over_directions(
     Returns (S, G, 4), S the most segments of one observer: entry s of face g is the sum
     over the s-th segment of its observer (0 where that observer has fewer) — the same as a
     call per observer (tested).
+
+    ``s0_only``: S0 alone (S1..S3 left 0: e.g. an error estimate or a skip test).
 
     Evaluated in the order its dependencies allow (the same definitions composed differently):
     what depends on the two directions alone — β, the facet's s/p basis and its rotation into
@@ -482,7 +485,7 @@ def surface_stokes_over_directions(
     kv_all = _normalised("k_v", kv)  # (V,) components
     kvv = tuple(c[j_view] for c in kv_all)  # each direction's observer (J,)
     s_f, p_f = _beam_basis(kvv, ksv)
-    rot = None if basis is None else _rotation_cs(
+    rot = None if basis is None or s0_only else _rotation_cs(
         _beam_x("out_basis", (basis[0][j_view], basis[1][j_view]), kvv, kvv), s_f, p_f)
     # (J,) |k_s + k_v| and cos β of each direction and its observer (a zero norm as inf:
     # facet_from_cosines' all_valid)
@@ -503,6 +506,10 @@ def surface_stokes_over_directions(
     rho_pm = np.where(pm, rho, 0.0)
     table = (n, k, sigma, rho, rho_v, model)
     j_most = int(d_len.max())
+    # every observer with J_most directions, in order: each face's directions are a row of
+    # (V, J_most) tables (row gathers, no index table per pair)
+    regular = v_count > 1 and bool(np.all(d_len == j_most))
+    ks_rows = tuple(c.reshape(v_count, j_most) for c in ksv) if regular else ()
     step = max(1, int(max_pairs) // (j_most * (1 if band is None else len(band[2]))))
     smith = options.shadowing == "smith"
 
@@ -518,6 +525,14 @@ def surface_stokes_over_directions(
             cos_i = _vec.dot(tuple(c[None, :] for c in ksv), tuple(c[:, None] for c in nv))
             f, j = np.nonzero((cos_i > HORIZON_COS) & (cos_r[:, None] > HORIZON_COS))
             cos_i = cos_i[f, j]
+        elif regular:  # J_most directions per observer, laid out observer by observer
+            seen = np.flatnonzero(cos_r > HORIZON_COS)
+            cos_i = _vec.dot(tuple(c[rv[seen]] for c in ks_rows),
+                             tuple(c[seen, None] for c in nv))  # (R', J_most)
+            flat = np.flatnonzero(cos_i > HORIZON_COS)
+            f, col = np.divmod(flat, j_most)
+            f = seen[f]
+            j, cos_i = rv[f] * j_most + col, cos_i.reshape(-1)[flat]
         else:
             offs = np.arange(j_most)
             jj = np.minimum(d_start[rv][:, None] + offs, j_count - 1)  # (R, J_most)
@@ -543,7 +558,9 @@ def surface_stokes_over_directions(
         acc = np.zeros((size, 4))
         entry = ti[f] * j_count + j  # each pair's (material, direction) in the (U, J) tables
         acc[:, 0] = total(scale * a_tab.take(entry))
-        if rot is None:  # each face's macro basis: the rotation per pair
+        if s0_only:
+            pass
+        elif rot is None:  # each face's macro basis: the rotation per pair
             s_p, p_p = tuple(c[j] for c in s_f), tuple(c[j] for c in p_f)
             kv_p, n_f = tuple(c[j] for c in kvv), tuple(c[f] for c in nv)
             co, so = _rotation_cs(_beam_basis(kv_p, n_f)[0], s_p, p_p)
@@ -566,7 +583,7 @@ def surface_stokes_over_directions(
                     ks[j[sub]], kv[v_sub], nrm[rows][f[sub]],
                     None if basis is None else (basis[0][v_sub], basis[1][v_sub]),
                     m_f[sub], table, band)  # (S, 4)
-                for c in range(3):
+                for c in range(1 if s0_only else 3):
                     acc[:, c] += np.bincount(into[sub], weights=lit[sub] * terms[:, c],
                                              minlength=size)
         out[:, rows] = acc.reshape(len(mi), s_count, 4).transpose(1, 0, 2)

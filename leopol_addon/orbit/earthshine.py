@@ -503,14 +503,16 @@ def earthshine_stokes(cap: EarthCap | Sequence[EarthCap], normals: ArrayLike, k_
 def earthshine_stokes_views(caps: Sequence[Sequence[EarthCap]], normals: ArrayLike,
                             views: ArrayLike, k_v: ArrayLike, materials,
                             material_index: ArrayLike, *, options=None, out_basis=None,
-                            spectral=None, max_pairs: int | None = None) -> NDArray[np.float64]:
+                            spectral=None, max_pairs: int | None = None,
+                            s0_only: bool = False) -> NDArray[np.float64]:
     """:func:`earthshine_stokes` for V distant observers at once (the epochs of a light curve,
     each with its own Earth caps and faces): ``caps[v]`` the caps of observer v (a list,
     possibly empty), ``k_v`` (V, 3), ``out_basis`` (x, y) of (V, 3) each (or None),
     ``normals`` (F, 3) and ``material_index`` (F,) with ``views`` (F,) the observer of each
     face. Returns (S, F, 4), S the most caps of one observer: entry s of face f is its
     Stokes vector under the s-th cap of its observer (0 where that observer has fewer) —
-    one optics call (:func:`~..optics.models.surface_stokes_over_directions`)."""
+    one optics call (:func:`~..optics.models.surface_stokes_over_directions`; ``s0_only``:
+    S0 alone)."""
     from ..optics.models import CHUNK_PAIRS, surface_stokes_over_directions
     from ..optics.pbrdf import PAPER_MODE
 
@@ -526,4 +528,4 @@ def earthshine_stokes_views(caps: Sequence[Sequence[EarthCap]], normals: ArrayLi
         options=PAPER_MODE if options is None else options, out_basis=out_basis,
         spectral=spectral, segments=[len(i) for ii in lit for i in ii],
         segment_views=[v for v, ii in enumerate(lit) for _ in ii], views=views,
-        max_pairs=max_pairs)
+        max_pairs=max_pairs, s0_only=s0_only)

@@ -558,16 +558,14 @@ def surface_stokes_over_directions(
         acc = np.zeros((size, 4))
         entry = ti[f] * j_count + j  # each pair's (material, direction) in the (U, J) tables
         acc[:, 0] = total(scale * a_tab.take(entry))
-        if s0_only:
-            pass
-        elif rot is None:  # each face's macro basis: the rotation per pair
+        if not s0_only and rot is None:  # each face's macro basis: the rotation per pair
             s_p, p_p = tuple(c[j] for c in s_f), tuple(c[j] for c in p_f)
             kv_p, n_f = tuple(c[j] for c in kvv), tuple(c[f] for c in nv)
             co, so = _rotation_cs(_beam_basis(kv_p, n_f)[0], s_p, p_p)
             fb = scale * b_tab.take(entry)
             acc[:, 1] = total(fb * co)
             acc[:, 2] = -total(fb * so)
-        else:
+        elif not s0_only:
             acc[:, 1] = total(scale * bc_tab.take(entry))
             acc[:, 2] = -total(scale * bs_tab.take(entry))
         if options.diffuse:

@@ -13,7 +13,7 @@
   shadowed fraction is its irradiance-weighted unblocked fraction of the cap, applied to its
   Stokes vector; directions from a rule twice as fine as the start): the blocked Stokes
   vector is estimated without bias, exactly 0 where nothing blocks, in rounds doubling the
-  rays (the first a quarter of what half the share blocked would need) until its standard
+  rays (the first planned for ~1.6 % of the earthshine blocked) until its standard
   error is within ``earthshine_ray_error`` (default half of ``earthshine_error``) × the
   epoch's S0 or ``earthshine_rays`` per sample are cast (:class:`ShadowRays`). Faces
   of one (normal, material) are one group (a distant observer: one Stokes vector; normals
@@ -583,6 +583,11 @@ def _cast_round(shadows: list[ShadowRays], counts: list[int]) -> None:
 
 #: The fewest shadow rays toward the Earth of an epoch's first round (:class:`ShadowRays`).
 MIN_SHADOW_RAYS = 64
+#: The blocked share of the earthshine the first round of shadow rays is planned for (its
+#: binomial variance q(1 − q) = 1/64): where less is blocked one round meets the target,
+#: where more, rounds double the rays (a quarter as many as a plan for half blocked where
+#: little is: the generated satellite's curve cast 2.8 → x rays per sample).
+FIRST_ROUND_BLOCKED = 0.5 - math.sqrt(0.25 - 1.0 / 64.0)
 
 
 class ShadowRays:
@@ -635,14 +640,16 @@ class ShadowRays:
         self.total = float(self.cum[-1])  # E
 
     def first_round(self, budget: float, limit: int) -> int:
-        """The rays of the first round: a quarter of what a standard error of ``budget``
-        needs at the largest binomial variance (half the share blocked), at least
+        """The rays of the first round: what a standard error of ``budget`` needs if
+        :data:`FIRST_ROUND_BLOCKED` of the earthshine is blocked, at least
         :data:`MIN_SHADOW_RAYS` (or one per sample, if fewer), at most ``limit`` (all of
-        them when ``budget`` is 0)."""
+        them when ``budget`` is 0); the rounds after it double the rays until the estimate
+        meets the target."""
         if budget <= 0:
             return limit
-        need = (0.5 * self.total / budget) ** 2
-        return int(min(limit, max(min(MIN_SHADOW_RAYS, self.units), math.ceil(need / 4.0))))
+        q = FIRST_ROUND_BLOCKED
+        need = q * (1.0 - q) * (self.total / budget) ** 2
+        return int(min(limit, max(min(MIN_SHADOW_RAYS, self.units), math.ceil(need))))
 
     def draw(self, count: int) -> tuple[NDArray, NDArray, NDArray] | None:
         """Draw a round of ``count`` rays (:func:`_cast_round` casts them): the origins and

@@ -585,8 +585,9 @@ def _cast_round(shadows: list[ShadowRays], counts: list[int]) -> None:
 MIN_SHADOW_RAYS = 64
 #: The blocked share of the earthshine the first round of shadow rays is planned for (its
 #: binomial variance q(1 − q) = 1/64): where less is blocked one round meets the target,
-#: where more, rounds double the rays (a quarter as many as a plan for half blocked where
-#: little is: the generated satellite's curve cast 2.8 → x rays per sample).
+#: where more, rounds double the rays (a plan for half blocked would cast 16 times as many
+#: in the first round: bench_spectral's generated satellite cast 7623 rays instead of 10215
+#: with a first round of a quarter of that).
 FIRST_ROUND_BLOCKED = 0.5 - math.sqrt(0.25 - 1.0 / 64.0)
 
 

@@ -20,7 +20,6 @@ the figures are from a loaded machine, a measurement, not a test.
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import os
 import subprocess
@@ -34,7 +33,6 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from leopol_addon.campaign import run as run_mod  # noqa: E402
 from leopol_addon.campaign.run import (  # noqa: E402
     SINGLE_THREADED_ENV,
     execute_task,
@@ -99,19 +97,6 @@ def half(k: int, folder: Path, n_tasks: int, name: str, step_s: float) -> None:
                  echo=None)
 
 
-@contextlib.contextmanager
-def _dask_monitors():
-    """``local_cluster`` with Dask's default profiler and monitors (the malloc setting kept)."""
-    saved = dict(run_mod.WORKER_DASK_CONFIG)
-    run_mod.WORKER_DASK_CONFIG.clear()
-    run_mod.WORKER_DASK_CONFIG.update({k: v for k, v in saved.items() if "MALLOC" in k})
-    try:
-        yield
-    finally:
-        run_mod.WORKER_DASK_CONFIG.clear()
-        run_mod.WORKER_DASK_CONFIG.update(saved)
-
-
 def throughput(folder: Path, n_tasks: int = 40, rounds: int = 2, step_s: float = 5.0) -> dict:
     """``rounds`` × (serial, 2-worker LocalCluster, the same with Dask's monitors, control),
     interleaved so that a change of
@@ -135,8 +120,7 @@ def throughput(folder: Path, n_tasks: int = 40, rounds: int = 2, step_s: float =
         # setting of WORKER_DASK_CONFIG kept): what the quieter workers gain
         spec_l, tasks_l = _spec(folder, f"loud{r}_{step_s:g}", step_s)
         t0 = time.perf_counter()
-        with _dask_monitors():
-            run_campaign(spec_l, tasks_l[:n_tasks], sha, workers=2, echo=None)
+        run_campaign(spec_l, tasks_l[:n_tasks], sha, workers=2, echo=None, profile=True)
         loud = time.perf_counter() - t0
         # control: the same tasks as two plain serial processes (half each), no Dask — the
         # parallel capacity this (shared) machine gives two processes right now

@@ -473,7 +473,8 @@ def test_embedded_cluster_workers_keep_glibcs_dynamic_mmap_threshold(monkeypatch
     """Dask's default nanny environment (MALLOC_TRIM_THRESHOLD_=65536) makes every large numpy
     array of a task a fresh mmap: page faults on each allocation. The embedded cluster's
     workers run without it (and single-threaded BLAS), so the same allocations fault ≥ 10×
-    less than in a worker of Dask's default LocalCluster."""
+    less than in a worker of Dask's default LocalCluster; ``profile=True`` brings back Dask's
+    profiler and monitors, not its malloc setting."""
     require("distributed")
     from distributed import Client, LocalCluster
 
@@ -503,3 +504,10 @@ def test_embedded_cluster_workers_keep_glibcs_dynamic_mmap_threshold(monkeypatch
     assert blas == SINGLE_THREADED_ENV["OPENBLAS_NUM_THREADS"]
     assert default[1] >= 200 * 32  # each 1 MB array faulted its pages in again
     assert ours[1] * 10 <= default[1], (ours, default)
+    # profile=True (campaign run --profile): Dask's own profiler and monitors, the malloc
+    # setting kept
+    with local_cluster(1, profile=True) as cluster, Client(cluster) as client:
+        (prof,) = client.run(_periodic).values()
+        (prof_env,) = client.run(_alloc_faults).values()
+    assert prof.get("profile") == 10 and prof["memory_monitor"] == 100
+    assert prof_env[0] is None

@@ -39,6 +39,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     run.add_argument("--workers", type=int, default=None,
                      help="LocalCluster worker processes (default: all cores)")
     run.add_argument("--serial", action="store_true", help="run in this process, no Dask")
+    run.add_argument("--profile", action="store_true",
+                     help="the embedded LocalCluster with Dask's statistical profiler and "
+                          "default monitors (the dashboard's Profile page; slower tasks)")
     run.add_argument("--quiet", action="store_true", help="no line per task")
     run.add_argument("--no-summary", action="store_true",
                      help="do not write summary.csv / lightcurves.png")
@@ -146,7 +149,7 @@ def _run(args: argparse.Namespace) -> int:
     try:
         report = run_campaign(spec, tasks, scene.sha256, scheduler=args.scheduler,
                               workers=args.workers, serial=args.serial,
-                              echo=None if args.quiet else echo)
+                              echo=None if args.quiet else echo, profile=args.profile)
     except KeyboardInterrupt:
         print("leopol: campaign interrupted; finished tasks are kept: run again to resume",
               file=sys.stderr)

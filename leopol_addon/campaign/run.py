@@ -283,18 +283,20 @@ def _start_method() -> str:
 
 
 @contextmanager
-def local_cluster(n_workers: int, *, dashboard: str | None = None):
+def local_cluster(n_workers: int, *, dashboard: str | None = None, profile: bool = False):
     """The embedded ``LocalCluster`` (a context manager; closed at exit): ``n_workers``
     processes of one thread each, with :data:`SINGLE_THREADED_ENV`, without Dask's malloc trim
-    threshold and its profiler, with slower monitors (:data:`WORKER_DASK_CONFIG`), started by
-    :func:`_start_method` — the config held for the cluster's lifetime, so a worker the nanny
-    restarts is started the same way."""
+    threshold and its profiler, with slower monitors (:data:`WORKER_DASK_CONFIG`; ``profile``:
+    Dask's own profiler and monitor intervals, for the dashboard's Profile page, at the
+    tasks' expense), started by :func:`_start_method` — the config held for the cluster's
+    lifetime, so a worker the nanny restarts is started the same way."""
     import logging
 
     import dask
     from distributed import LocalCluster
 
-    with dask.config.set({**WORKER_DASK_CONFIG,
+    config = {k: v for k, v in WORKER_DASK_CONFIG.items() if not profile or "MALLOC" in k}
+    with dask.config.set({**config,
                           "distributed.worker.multiprocessing-method": _start_method()}), \
             LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
                          dashboard_address=dashboard, silence_logs=logging.CRITICAL,
@@ -305,11 +307,13 @@ def local_cluster(n_workers: int, *, dashboard: str | None = None):
 def run_campaign(spec: CampaignSpec, tasks: list[Task], scene_sha256: str, *,
                  scheduler: str | None = None, workers: int | None = None,
                  serial: bool = False, echo: Callable[[str], None] | None = print,
-                 on_outcome: ProgressHook | None = None) -> CampaignReport:
+                 on_outcome: ProgressHook | None = None, profile: bool = False
+                 ) -> CampaignReport:
     """Run the tasks not yet complete; returns a :class:`CampaignReport`.
 
     ``serial``: in this process, no Dask. Otherwise ``scheduler`` (``tcp://host:8786``) or an
-    embedded ``LocalCluster`` of ``workers`` processes (default: all cores), one thread each.
+    embedded ``LocalCluster`` of ``workers`` processes (default: all cores), one thread each
+    (``profile``: with Dask's profiler and monitors, :func:`local_cluster`).
     ``echo``: the progress line per completed task (tasks done, epochs, rays, ETA).
     ``on_outcome(outcome, report, client)`` after each task (tests use it to kill a worker
     or to interrupt). Ctrl-C stops the run; finished tasks stay, a resume does the rest.
@@ -371,7 +375,7 @@ def run_campaign(spec: CampaignSpec, tasks: list[Task], scene_sha256: str, *,
                 record(execute_task(scene_path, scene_sha256, t, str(out)), None)
         else:
             _run_dask(todo, scene_path, scene_sha256, str(out), scheduler, workers, report,
-                      record, say)
+                      record, say, profile)
     finally:
         report.wall_seconds = time.perf_counter() - start
     return report
@@ -387,7 +391,8 @@ def submission_order(tasks: list[Task]) -> list[Task]:
 
 def _run_dask(todo: list[Task], scene_path: str, sha: str, out: str, scheduler: str | None,
               workers: int | None, report: CampaignReport,
-              record: Callable[[TaskOutcome, Any], None], say: Callable[[str], None]) -> None:
+              record: Callable[[TaskOutcome, Any], None], say: Callable[[str], None],
+              profile: bool = False) -> None:
     from distributed import Client, as_completed
 
     cluster = None
@@ -406,7 +411,7 @@ def _run_dask(todo: list[Task], scene_path: str, sha: str, out: str, scheduler: 
             dashboard = ":0"
         except ImportError:
             dashboard = None
-        cluster = stack.enter_context(local_cluster(n, dashboard=dashboard))
+        cluster = stack.enter_context(local_cluster(n, dashboard=dashboard, profile=profile))
         try:
             client = Client(cluster)
         except BaseException:

@@ -197,7 +197,9 @@ def earthshine_part(scene):
     # the default against the Sun-only curve: interleaved rounds (a ~0.05 s curve: the
     # machine's momentary load decides single timings), the ratio of the medians
     t_a, t_s, auto = _paired(scene, ks, kv, common, kw)
-    t_auto = (t_a, t_s)
+    # and at the light curve's default resolution (128 px across: four times the samples)
+    t_a128, t_s128, _ = _paired(scene, ks, kv, dict(common, pixels_across=128), kw)
+    t_auto = (t_a, t_s, t_a128, t_s128)
     ref_auto = float(np.max(np.abs(auto.S_earth[:, 0] - ref_s.S_earth[:, 0]))) / peak_s
     share = float(np.max(ref_s.S_earth[:, 0] / ref_s.S[:, 0]))
     return t_sun, t_flat, t_auto, auto.info["earthshine"], share, quad, shadow, ref_auto
@@ -248,7 +250,9 @@ def main() -> int:
               f"**{t_auto[0] / t_auto[1]:.2f} ×** the Sun-only curve's {t_auto[1]:.3f} s "
               f"(medians of {PAIRED_ROUNDS} interleaved rounds); {auto_info['choice']}; largest "
               f"earth-S0 difference from the 64-ray reference of (b) {e_auto:.2e} of its "
-              "peak.", ""]
+              f"peak. At the light curve's default 128 px across: {t_auto[2]:.3f} s = "
+              f"**{t_auto[2] / t_auto[3]:.2f} ×** the Sun-only curve's {t_auto[3]:.3f} s "
+              f"(the same rounds).", ""]
     if tumble is None:
         lines += ["The sample satellite's tumble: skipped (its geometry needs bpy or the "
                   "cache of bench/sample_geometry.py).", ""]

@@ -510,15 +510,21 @@ def surface_stokes_over_directions(
     # (V, J_most) tables (row gathers, no index table per pair)
     regular = v_count > 1 and bool(np.all(d_len == j_most))
     ks_rows = tuple(c.reshape(v_count, j_most) for c in ksv) if regular else ()
-    step = max(1, int(max_pairs) // (j_most * (1 if band is None else len(band[2]))))
+    # the per-pair arrays of a chunk are (wavelength-free) pairs; the sub-surface terms
+    # (K per pair with a band) are evaluated after the loop for all the pairs that need
+    # them, in chunks of their own
+    step = max(1, int(max_pairs) // j_most)
     smith = options.shadowing == "smith"
+    nv_all = _normalised("normal", nrm)  # (G,) components
+    cos_r_all = _vec.dot(tuple(c[row_view] for c in kv_all), nv_all)  # (G,)
+    g1_r_all = smith_g1(cos_r_all, sig[idx]) if smith else None  # G1 of the view per face
+    subs: list[tuple[NDArray, ...]] = []  # (face, direction, slot index, lit) of those pairs
 
     for a0 in range(0, g_count, step):
         rows = slice(a0, min(g_count, a0 + step))
         mi, ti, rv = idx[rows], slot[rows], row_view[rows]  # material, table row, observer
-        nv = _normalised("normal", nrm[rows])  # (R,) components
-        kv_r = tuple(c[rv] for c in kv_all)
-        cos_r = _vec.dot(kv_r, nv)  # (R,)
+        nv = tuple(c[rows] for c in nv_all)  # (R,) components
+        cos_r = cos_r_all[rows]  # (R,)
         # the pairs lit and seen (n·k_s and n·k_v above the horizon), each face with its
         # observer's directions only: only these are evaluated
         if v_count == 1:
@@ -545,9 +551,7 @@ def surface_stokes_over_directions(
         pairs = facet_from_cosines(cos_i, cos_r[f], half=(hnorm[j], cos_beta[j]),
                                    all_valid=True)
         lit = pairs.cos_i * w[j]  # W_j n·k_s_j
-        g1_r = None
-        if smith:  # G1 of the view once per face
-            g1_r = smith_g1(cos_r, sig[mi])[f]
+        g1_r = None if g1_r_all is None else g1_r_all[rows][f]
         scale = microfacet_scale(pairs, sig[mi[f]], smith=smith, g1_r=g1_r) * lit
         into = f * s_count + j_slot[j]  # each pair's (face, slot)
         size = len(mi) * s_count
@@ -572,20 +576,37 @@ def surface_stokes_over_directions(
             lambert = rho_pm[mi] / np.pi  # (R,) per face: × its irradiance per slot
             if np.any(lambert):
                 acc[:, 0] += total(lit) * np.repeat(lambert, s_count)
-            # the sub-surface terms of these faces' pairs only
-            m_f = mi[f]
-            sub = np.flatnonzero(~pm[m_f]) if not np.all(pm[mi]) else np.zeros(0, np.int64)
-            if len(sub):
-                v_sub = rv[f[sub]]
-                terms = _sub_surface_rows(
-                    ks[j[sub]], kv[v_sub], nrm[rows][f[sub]],
-                    None if basis is None else (basis[0][v_sub], basis[1][v_sub]),
-                    m_f[sub], table, band)  # (S, 4)
-                for c in range(1 if s0_only else 3):
-                    acc[:, c] += np.bincount(into[sub], weights=lit[sub] * terms[:, c],
-                                             minlength=size)
+            # the pairs of the faces with a sub-surface model: after the loop
+            if not np.all(pm[mi]):
+                sub = np.flatnonzero(~pm[mi[f]])
+                subs.append((a0 + f[sub], j[sub], j_slot[j[sub]], lit[sub]))
         out[:, rows] = acc.reshape(len(mi), s_count, 4).transpose(1, 0, 2)
+    if subs:
+        _add_sub_surface(out, subs, ks, kv, nrm, row_view, basis, idx, table, band,
+                         max(1, int(max_pairs) // (1 if band is None else len(band[2]))),
+                         1 if s0_only else 3)
     return out if segments is not None else out[0]
+
+
+def _add_sub_surface(out: NDArray, subs: list[tuple[NDArray, ...]], ks: NDArray, kv: NDArray,
+                     nrm: NDArray, row_view: NDArray, basis: tuple | None, idx: NDArray,
+                     table: tuple, band: tuple | None, chunk: int, components: int) -> None:
+    """Add to ``out`` (S, G, 4) the sub-surface terms of the (face, direction) pairs
+    ``subs`` (face, direction, output slot, W_j n·k_s per pair, collected chunk by chunk:
+    :func:`surface_stokes_over_directions`), in chunks of ``chunk`` pairs; the first
+    ``components`` Stokes components."""
+    face, dirs, slot, lit = (np.concatenate(a) for a in zip(*subs, strict=True))
+    s_count, g_count = out.shape[:2]
+    into = slot * g_count + face  # each pair's (slot, face) of ``out``
+    for a0 in range(0, len(face), chunk):
+        sl = slice(a0, a0 + chunk)
+        f, v = face[sl], row_view[face[sl]]
+        terms = _sub_surface_rows(ks[dirs[sl]], kv[v], nrm[f],
+                                  None if basis is None else (basis[0][v], basis[1][v]),
+                                  idx[f], table, band)  # (P, 4)
+        for c in range(components):
+            out[:, :, c] += np.bincount(into[sl], weights=lit[sl] * terms[:, c],
+                                        minlength=s_count * g_count).reshape(s_count, g_count)
 
 
 def _view_index(name: str, views: ArrayLike | None, count: int, v_count: int) -> NDArray:

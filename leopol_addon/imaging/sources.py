@@ -619,6 +619,9 @@ class ShadowRays:
         self.g_blocked = np.zeros(g_count)  # blocked rays per group
         self.g_stokes = g_stokes
         self.rays = self.rounds = self.units = self.cast_rays = 0
+        self.cdf: NDArray | None = None  # (G, J) the groups' direction distributions drawn
+        self.has_cdf = np.zeros(g_count, bool)  # ... from so far, and their totals
+        self.lights = np.zeros(g_count)
         self.total = 0.0
         if not len(self.w) or not len(x.faces):
             return
@@ -664,10 +667,15 @@ class ShadowRays:
         k = np.minimum(np.searchsorted(self.cum, u, side="right"), self.units - 1)
         g = self.group[k]
         used, row = np.unique(g, return_inverse=True)
-        cum, lights = es.direction_cdf(self.g_normals[used], self.dirs, self.w)
-        row = row.reshape(-1)
-        j = es.draw_nodes(cum, row, self.gen.random(count))
-        cast = np.flatnonzero(lights[row] > 0)
+        new = used[~self.has_cdf[used]]  # each group's direction distribution once per epoch
+        if len(new):
+            if self.cdf is None:
+                self.cdf = np.empty((len(self.g_blocked), len(self.w)))
+            self.cdf[new], self.lights[new] = es.direction_cdf(self.g_normals[new], self.dirs,
+                                                               self.w)
+            self.has_cdf[new] = True
+        j = es.draw_nodes(self.cdf[used], row.reshape(-1), self.gen.random(count))
+        cast = np.flatnonzero(self.lights[g] > 0)
         self.rays += count
         return self.points[self.sample[k[cast]]], self.dirs[j[cast]], g[cast]
 

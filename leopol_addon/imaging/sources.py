@@ -531,8 +531,8 @@ def _refine_caps(work: list[_Groups], materials: Any, opt: Any,
 def _shadow_rays(work: list[_Groups], opt: Any) -> None:
     """The self-shadowing toward the Earth of a block's epochs (:class:`ShadowRays` each),
     then their S, error and rays. Each round of the epochs that need one is drawn epoch by
-    epoch (each from its own random stream) and evaluated together (:func:`_cast_round`:
-    one table of the groups' direction distributions, one ray cast per caster)."""
+    epoch (each from its own random stream) and cast together (:func:`_cast_round`: one ray
+    cast per caster)."""
     shadows: list[ShadowRays | None] = [None] * len(work)
     if opt.shadows:
         plans = []
@@ -605,9 +605,9 @@ class ShadowRays:
     end to end group by group (one random offset: every group gets its share of the rays to
     within one; the error is that of independent draws, which such a stratified sample does
     not exceed unless the blocking repeats with the sampling period), directions independent
-    (tested against the spread over seeds); rounds
-    accumulate (:meth:`cast`). A ray drawn for a group that no node of the cap lights is not
-    cast (counted unblocked: that share stays unshadowed)."""
+    (tested against the spread over seeds); rounds accumulate (:meth:`draw`, then
+    :meth:`record` of what the ray cast found). A ray drawn for a group that no node of the
+    cap lights is not cast (counted unblocked: that share stays unshadowed)."""
 
     def __init__(self, cap: es.EarthCap, g_normals: NDArray, g_stokes: NDArray,
                  group: NDArray, x: EarthFaces) -> None:

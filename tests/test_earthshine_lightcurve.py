@@ -143,8 +143,10 @@ def test_shadow_rays_are_unbiased_and_leave_an_unblocked_cap_exact():
     """The shadow rays are drawn by each sample's share of the earthshine (a few hundred for
     the whole target, fewer than one per sample): over 32 seeds their mean S0 and S1 agree
     with all rays cast (64 per sample) to 4 standard errors of the mean, with groups of
-    different tilts, materials and blocked shares; and where nothing blocks the cap the
-    estimate is exactly the unshadowed Stokes vector (no sampling noise on S1..S3)."""
+    different tilts, materials and blocked shares, and their reported standard error covers
+    the spread of what they take away (the same seed's samples without them); where nothing
+    blocks the cap the estimate is exactly the unshadowed Stokes vector (no sampling noise
+    on S1..S3)."""
     kw = dict(nadir=[NADIR], distance_km=[R])
     base = dict(pixels_across=64, samples=16, earthshine_nodes=(8, 16),
                 pbrdf=PBRDFOptions(diffuse=True))
@@ -152,15 +154,21 @@ def test_shadow_rays_are_unbiased_and_leave_an_unblocked_cap_exact():
     ref = light_curve(scene, KS, KV, **kw, options=_opts(earthshine_rays=64,
                                                          earthshine_ray_error=0.0, **base))
     ref_se = float(ref.info["earthshine"]["max_shadow_ray_error_of_total_s0"] * ref.S[0, 0])
-    got, se, per_sample = [], [], []
+    got, se, per_sample, blocked = [], [], [], []
     for seed in range(32):
-        lc = light_curve(scene, KS, KV, **kw, options=_opts(seed=seed, earthshine_error=0.1,
-                                                            **base))
+        opts = dict(seed=seed, earthshine_error=0.1, **base)
+        lc = light_curve(scene, KS, KV, **kw, options=_opts(**opts))
         got.append(lc.S_earth[0, :3])
         se.append(lc.info["earthshine"]["max_shadow_ray_error_of_total_s0"] * lc.S[0, 0])
         per_sample.append(lc.info["earthshine"]["max_shadow_rays_per_sample_cast"])
+        # the same seed's samples without shadow rays: what they took away alone
+        unshadowed = light_curve(scene, KS, KV, **kw, options=_opts(shadows=False, **opts))
+        blocked.append(float(unshadowed.S_earth[0, 0] - lc.S_earth[0, 0]))
     got = np.array(got)
     assert max(per_sample) < 1.0
+    # the reported standard error against the shadow rays' own spread over the seeds
+    spread = float(np.std(blocked, ddof=1))
+    assert spread > 0 and 0.7 * spread <= float(np.mean(se)) <= 4.0 * spread
     free = light_curve(scene, KS, KV, **kw, options=_opts(shadows=False, **base)).S_earth[0]
     assert ref.S_earth[0, 0] < 0.85 * free[0] and abs(free[1]) > 0.02 * free[0]
     tol = 4.0 * (float(np.mean(se)) / math.sqrt(len(got)) + ref_se)

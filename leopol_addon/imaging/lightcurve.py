@@ -163,7 +163,7 @@ class LightCurveOptions:
     face sample (faces method only; drawn by each sample's share of the earthshine, in rounds
     doubling them until their standard error is within ``earthshine_ray_error`` × the epoch's
     S0 — None: half of ``earthshine_error``; 0: always all of them —,
-    :class:`~.sources.ShadowRays`);
+    :class:`~.earth_shadows.ShadowRays`);
     ``extinction``: mag per air mass for the extincted magnitude
     column (None: the band's default)."""
 

@@ -15,7 +15,8 @@
   vector is estimated without bias, exactly 0 where nothing blocks, in rounds doubling the
   rays (the first planned for ~1.6 % of the earthshine blocked) until its standard
   error is within ``earthshine_ray_error`` (default half of ``earthshine_error``) × the
-  epoch's S0 or ``earthshine_rays`` per sample are cast (:class:`ShadowRays`). Faces
+  epoch's S0 or ``earthshine_rays`` per sample are cast
+  (:class:`~.earth_shadows.ShadowRays`). Faces
   of one (normal, material) are one group (a distant observer: one Stokes vector; normals
   equal to :data:`GROUP_DECIMALS` decimals). Error (reported per epoch): the cap
   quadrature — the sum over groups of area × |rule − half rule| in S0 (conservative;
@@ -36,8 +37,8 @@
   caps of a block are one evaluation per rule, and its optics one call per stage (half
   rule, start rule, each refinement round) over all its epochs, each epoch's faces with its
   own observer and caps (:func:`~..orbit.earthshine.earthshine_stokes_views`); the shadow
-  rays stay per epoch (its pose's caster, its random stream), so each epoch's numbers are
-  the ones it has alone (tested).
+  rays are drawn per epoch (its random stream) and cast with its pose's caster, so each
+  epoch's numbers are the ones it has alone (tested).
 * **Magnitudes** (:mod:`..orbit.magnitudes`): per source, exo-atmospheric, and with the air mass
   of the target's elevation the extincted total.
 """
@@ -58,6 +59,7 @@ from ..optics.spec import SurfaceOptics
 from ..optics.spectral import Band, SpectralSampling, choose_wavelengths, get_band
 from ..orbit import earthshine as es
 from ..orbit import magnitudes as mags
+from .earth_shadows import ShadowRays, cast_round
 
 EARTHSHINE_MODES = ("off", "on", "auto")
 #: Largest n_theta the automatic refinement of the cap goes to (n_phi = 2 n_theta).
@@ -340,8 +342,7 @@ class EarthFaces:
     """What the Sun pass of one epoch hands to its earthshine (:func:`earthshine_epochs`):
     the visible ``faces`` (F,) (ascending), their unit ``normals`` (F, 3), material indices
     ``mi`` (F,) and projected visible areas ``weight`` (F,) m²; the face samples ``points``
-    (P, 3),
-    ``face`` (P,) (their faces) and ``seen`` (P,) (unoccluded toward the observer); ``kv``
+    (P, 3), ``face`` (P,) (their faces) and ``seen`` (P,) (unoccluded toward the observer); ``kv``
     (3,) toward the observer and ``rot`` the body-from-camera rotation (3, 3); the epoch's
     ``caster`` and ``rng`` (the shadow rays toward the Earth continue its draws, so a block
     of epochs gives the numbers of one epoch at a time); ``sun_s0``: the Sun's S0 of the
@@ -441,8 +442,8 @@ def earthshine_epochs(epochs: Sequence[EarthEpoch], inputs: Sequence[EarthFaces]
     its Sun pass's :class:`EarthFaces` (module docstring for the method). The optics of all
     the epochs are evaluated together, stage by stage — the half rule of the start, the start
     rule, each refinement — one call per stage, not per epoch; the shadow rays toward the
-    Earth per epoch (its own caster). The result of each epoch is the one it would have
-    alone."""
+    Earth drawn per epoch (its own random stream) and cast per caster. The result of each
+    epoch is the one it would have alone."""
     work = _Groups.of(epochs, inputs)
     if not work:
         return
@@ -529,10 +530,11 @@ def _refine_caps(work: list[_Groups], materials: Any, opt: Any,
 
 
 def _shadow_rays(work: list[_Groups], opt: Any) -> None:
-    """The self-shadowing toward the Earth of a block's epochs (:class:`ShadowRays` each),
+    """The self-shadowing toward the Earth of a block's epochs (a
+    :class:`~.earth_shadows.ShadowRays` each),
     then their S, error and rays. Each round of the epochs that need one is drawn epoch by
-    epoch (each from its own random stream) and cast together (:func:`_cast_round`: one ray
-    cast per caster)."""
+    epoch (each from its own random stream) and cast together
+    (:func:`~.earth_shadows.cast_round`: one ray cast per caster)."""
     shadows: list[ShadowRays | None] = [None] * len(work)
     if opt.shadows:
         plans = []
@@ -545,7 +547,7 @@ def _shadow_rays(work: list[_Groups], opt: Any) -> None:
             plans.append((budget, limit, sh.first_round(budget, limit)))
         todo = list(range(len(work)))
         while todo:  # rounds doubling the rays cast so far, until the target or the limit
-            _cast_round([shadows[i] for i in todo],
+            cast_round([shadows[i] for i in todo],
                         [min(max(shadows[i].rays, plans[i][2]), plans[i][1] - shadows[i].rays)
                          for i in todo])
             todo = [i for i in todo if not shadows[i].done(*plans[i][:2])]
@@ -561,146 +563,6 @@ def _shadow_rays(work: list[_Groups], opt: Any) -> None:
         earth.error = quad_err + samp_err
         earth.error_parts = (quad_err, samp_err)
         earth.total_s0 = float(earth.S[0]) + x.sun_s0 * earth.sun_scale
-
-
-def _cast_round(shadows: list[ShadowRays], counts: list[int]) -> None:
-    """One round of ``counts[i]`` rays for each of ``shadows``, drawn epoch by epoch
-    (:meth:`ShadowRays.draw`) and cast together, one ray cast per caster (the epochs of one
-    pose share it; :meth:`ShadowRays.record`): the numbers of a round of each epoch alone."""
-    draws = [(sh, sh.draw(c)) for sh, c in zip(shadows, counts, strict=True)]
-    by_caster: dict[int, list[tuple[ShadowRays, tuple[NDArray, NDArray, NDArray]]]] = {}
-    for sh, d in draws:
-        if d is not None:
-            by_caster.setdefault(id(sh.caster), []).append((sh, d))
-    for members in by_caster.values():
-        hit = members[0][0].caster.any_hit(np.concatenate([o for _, (o, _, _) in members]),
-                                            np.concatenate([d for _, (_, d, _) in members]))
-        end = 0
-        for sh, (o, _, g) in members:
-            sh.record(g, hit[end:end + len(o)])
-            end += len(o)
-
-
-#: The fewest shadow rays toward the Earth of an epoch's first round (:class:`ShadowRays`).
-MIN_SHADOW_RAYS = 64
-#: The blocked share of the earthshine the first round of shadow rays is planned for (its
-#: binomial variance q(1 − q) = 1/64): where less is blocked one round meets the target,
-#: where more, rounds double the rays (a plan for half blocked would cast 16 times as many
-#: in the first round: bench_spectral's generated satellite cast 7623 rays instead of 10215
-#: with a first round of a quarter of that).
-FIRST_ROUND_BLOCKED = 0.5 - math.sqrt(0.25 - 1.0 / 64.0)
-
-
-class ShadowRays:
-    """Shadow rays toward the Earth cap from one epoch's visible face samples, each ray drawn
-    in proportion to what it can take away: a sample with the probability of its share of
-    the unshadowed earthshine S0 (its face's projected visible area over the face's samples
-    × its group's S0 per unit area, ``g_stokes`` (G, 4) of the groups of unit ``g_normals``
-    (G, 3); ``group`` (F,) of the visible faces of ``x``), a direction with that of the cap
-    node's irradiance on the group (the cap's weights × the cosine). An estimate of the
-    blocked Stokes vector is then ``E / M Σ_rays blocked · s_g`` (E the unshadowed S0 of the
-    samples that can cast, M the rays, s_g the group's Stokes over its S0): unbiased, 0 where
-    nothing is blocked (no noise on the unshadowed S1..S3), with the standard error of a
-    binomial share of E. The samples of a round are a systematic sample of the samples laid
-    end to end group by group (one random offset: every group gets its share of the rays to
-    within one; the error is that of independent draws, which such a stratified sample does
-    not exceed unless the blocking repeats with the sampling period), directions independent
-    (tested against the spread over seeds); rounds accumulate (:meth:`draw`, then
-    :meth:`record` of what the ray cast found). A ray drawn for a group that no node of the
-    cap lights is not cast (counted unblocked: that share stays unshadowed)."""
-
-    def __init__(self, cap: es.EarthCap, g_normals: NDArray, g_stokes: NDArray,
-                 group: NDArray, x: EarthFaces) -> None:
-        lit = cap.weights > 0
-        self.dirs, self.w = cap.directions[lit], cap.weights[lit]
-        self.g_normals, self.caster = g_normals, x.caster
-        self.gen = x.rng if x.rng is not None else np.random.default_rng(0)
-        g_count = len(g_stokes)
-        self.g_blocked = np.zeros(g_count)  # blocked rays per group
-        self.g_stokes = g_stokes
-        self.rays = self.rounds = self.units = self.cast_rays = 0
-        self.cdf: NDArray | None = None  # (G, J) the groups' direction distributions drawn
-        self.has_cdf = np.zeros(g_count, bool)  # ... from so far, and their totals
-        self.lights = np.zeros(g_count)
-        self.total = 0.0
-        if not len(self.w) or not len(x.faces):
-            return
-        # the seen samples of the visible faces (``faces`` sorted: a search, not a table)
-        sel = np.flatnonzero(x.seen)
-        rows = np.minimum(np.searchsorted(x.faces, x.face[sel]), len(x.faces) - 1)
-        visible = x.faces[rows] == x.face[sel]
-        sel, rows = sel[visible], rows[visible]  # each sample's face row
-        n_seen = np.bincount(rows, minlength=len(x.faces))
-        g = group[rows]
-        impact = x.weight[rows] / n_seen[rows] * g_stokes[g, 0]
-        keep = np.flatnonzero(impact > 0)
-        small = g_count < 1 << 15  # a stable sort of 16-bit keys is a radix sort
-        order = keep[np.argsort(g[keep].astype(np.int16) if small else g[keep], kind="stable")]
-        self.units = len(order)  # the samples laid end to end, group by group
-        if not self.units:
-            return
-        self.points, self.sample, self.group = x.points, sel[order], g[order]
-        self.cum = np.cumsum(impact[order])
-        self.total = float(self.cum[-1])  # E
-
-    def first_round(self, budget: float, limit: int) -> int:
-        """The rays of the first round: what a standard error of ``budget`` needs if
-        :data:`FIRST_ROUND_BLOCKED` of the earthshine is blocked, at least
-        :data:`MIN_SHADOW_RAYS` (or one per sample, if fewer), at most ``limit`` (all of
-        them when ``budget`` is 0); the rounds after it double the rays until the estimate
-        meets the target."""
-        if budget <= 0:
-            return limit
-        q = FIRST_ROUND_BLOCKED
-        need = q * (1.0 - q) * (self.total / budget) ** 2
-        return int(min(limit, max(min(MIN_SHADOW_RAYS, self.units), math.ceil(need))))
-
-    def draw(self, count: int) -> tuple[NDArray, NDArray, NDArray] | None:
-        """Draw a round of ``count`` rays (:func:`_cast_round` casts them): the origins and
-        directions of those to cast and their groups (a ray drawn for a group that no node
-        of the cap lights is not cast); None when no sample can cast (the round still
-        counts, so the rounds always end)."""
-        self.rounds += 1
-        if not self.units or count <= 0:
-            return None
-        u = (np.arange(count) + self.gen.random()) * (self.total / count)
-        k = np.minimum(np.searchsorted(self.cum, u, side="right"), self.units - 1)
-        g = self.group[k]
-        used, row = np.unique(g, return_inverse=True)
-        new = used[~self.has_cdf[used]]  # each group's direction distribution once per epoch
-        if len(new):
-            if self.cdf is None:
-                self.cdf = np.empty((len(self.g_blocked), len(self.w)))
-            self.cdf[new], self.lights[new] = es.direction_cdf(self.g_normals[new], self.dirs,
-                                                               self.w)
-            self.has_cdf[new] = True
-        j = es.draw_nodes(self.cdf[used], row.reshape(-1), self.gen.random(count))
-        cast = np.flatnonzero(self.lights[g] > 0)
-        self.rays += count
-        return self.points[self.sample[k[cast]]], self.dirs[j[cast]], g[cast]
-
-    def record(self, groups: NDArray, blocked: NDArray) -> None:
-        """The outcome of the round's rays that were cast: their groups and which were
-        blocked (the rays not cast count as unblocked)."""
-        self.g_blocked += np.bincount(groups, weights=blocked, minlength=len(self.g_blocked))
-        self.cast_rays += len(groups)
-
-    def done(self, budget: float, limit: int) -> bool:
-        """Whether the rounds end: the standard error within ``budget`` (> 0) or ``limit``
-        rays drawn."""
-        return (budget > 0 and self.estimate()[1] <= budget) or self.rays >= limit
-
-    def estimate(self) -> tuple[NDArray, float]:
-        """The blocked Stokes vector (4,) and the standard error of its S0: ``E √(q(1 − q)/M)``
-        with the blocked share q pulled toward ½ by half a ray each way ((b + ½)/(M + 1),
-        Jeffreys-like: rays that all agree still leave an error, ~0.7 E/M)."""
-        if not self.rays:
-            return np.zeros(4), 0.0
-        q = (float(self.g_blocked.sum()) + 0.5) / (self.rays + 1.0)
-        hit = np.flatnonzero(self.g_blocked)  # groups with blocked rays (their S0 > 0)
-        s_g = self.g_stokes[hit] / self.g_stokes[hit, :1]  # Stokes over S0
-        blocked = self.total / self.rays * (self.g_blocked[hit] @ s_g)
-        return blocked, self.total * math.sqrt(q * (1.0 - q) / self.rays)
 
 
 def earth_summary(log: list[EarthEpoch], opt: Any) -> dict[str, Any]:

@@ -13,6 +13,9 @@ from leopol_addon.errors import LeopolError
 from leopol_addon.optics.pbrdf import PBRDFOptions, pbrdf_stokes_unpolarized
 from leopol_addon.orbit.earthshine import (
     R_EARTH_KM,
+    cap_frames,
+    direction_cdf,
+    draw_nodes,
     earth_cap,
     earth_caps,
     earthshine_stokes,
@@ -193,7 +196,61 @@ def test_caps_of_many_epochs_are_each_epochs_own_cap():
         h = r[e] / R_EARTH_KM
         assert float(cap.irradiance(nadir[e] / np.linalg.norm(nadir[e]))) == pytest.approx(
             float(view_factor_sphere(h, 0.0)), rel=1e-4)
+    # the frames of the block, computed once and taken for a subset, give the same caps at
+    # every rule (a light curve's stages share them)
+    frames = cap_frames(nadir, r, k_sun)
+    rows = [7, 2, 1, 4]
+    for n_theta, n_phi in ((2, 4), (6, 10), (16, 32)):
+        fresh = earth_caps(nadir[rows], r[rows], k_sun[rows], 0.25, n_theta=n_theta,
+                           n_phi=n_phi)
+        shared = earth_caps(None, None, None, 0.25, n_theta=n_theta, n_phi=n_phi,
+                            frames=frames.take(rows))
+        for a, b in zip(shared, fresh, strict=True):
+            for x, y in ((a, b), (a.coarse, b.coarse)):
+                np.testing.assert_array_equal(x.directions, y.directions)
+                np.testing.assert_array_equal(x.weights, y.weights)
     with pytest.raises(LeopolError, match="k_sun needs one direction per nadir"):
         earth_caps(nadir, r, k_sun[:2])
     with pytest.raises(LeopolError, match="distance_km needs one value per nadir"):
         earth_caps(nadir, r[:2], k_sun)
+
+
+def test_direction_tables_per_plate_and_padding_leave_the_distributions_unchanged():
+    """direction_cdf with a table of nodes per plate (a block's epochs, each with its own cap,
+    padded with nodes of weight 0 to the widest) gives each plate the distribution and total
+    it has with its own cap alone, and draw_nodes over the padded rows never draws a pad."""
+    rng = np.random.default_rng(5)
+    caps = [earth_cap(_plate(t), R_EARTH_KM + 550.0, -_plate(t + 40.0), 0.3, n_theta=n,
+                      n_phi=2 * n) for t, n in ((0.0, 4), (50.0, 8), (100.0, 6))]
+    caps = [(c.directions[c.weights > 0], c.weights[c.weights > 0]) for c in caps]
+    width = max(len(w) for _, w in caps)
+    normals = rng.normal(size=(3, 5, 3))
+    normals /= np.linalg.norm(normals, axis=2)[..., None]
+    d_pad = np.zeros((3, width, 3))
+    w_pad = np.zeros((3, width))
+    for e, (d, w) in enumerate(caps):
+        d_pad[e, :len(w)], w_pad[e, :len(w)] = d, w
+    epoch = np.repeat(np.arange(3), 5)
+    cum, total = direction_cdf(normals.reshape(-1, 3), d_pad[epoch], w_pad[epoch])
+    for e, (d, w) in enumerate(caps):
+        alone, alone_total = direction_cdf(normals[e], d, w)
+        p = np.clip(normals[e] @ d.T, 0.0, None) * w  # the irradiance per node, directly
+        np.testing.assert_allclose(alone_total, p.sum(axis=1), rtol=1e-13)
+        np.testing.assert_array_equal(total[epoch == e], alone_total)
+        lit = alone_total > 0  # (an unlit plate casts no rays: its row is not drawn from)
+        assert lit.any()
+        np.testing.assert_array_equal(cum[epoch == e][lit, :len(w)], alone[lit])
+        assert np.all(cum[epoch == e][lit, len(w) - 1:] == 1.0)
+    u = rng.random(20000)
+    rows = rng.integers(0, len(cum), len(u))
+    j = draw_nodes(cum, rows, u)
+    lit = total[rows] > 0
+    assert np.all(j[lit] < np.array([len(caps[e][1]) for e in epoch])[rows[lit]])
+    # the draws follow each plate's distribution (the lit plates, frequency against p)
+    for r in np.flatnonzero(total > 0)[:4]:
+        e = epoch[r]
+        d, w = caps[e]
+        p = np.clip(normals.reshape(-1, 3)[r] @ d.T, 0.0, None) * w
+        freq = np.bincount(draw_nodes(cum, np.full(40000, r), rng.random(40000)),
+                           minlength=width)[:len(w)] / 40000
+        np.testing.assert_allclose(freq, p / p.sum(), atol=0.012)

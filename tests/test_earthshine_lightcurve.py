@@ -87,9 +87,10 @@ def _shadowed_scene():
 
 
 def test_shadow_rays_stop_at_their_error_target():
-    """Shadow rays come in rounds, each doubling the rays cast so far, until their standard
-    error is within half of earthshine_error × S0: a loose target stops after the first
-    round (fewer rays than samples), a tighter one after a few rounds, one out of reach
+    """Shadow rays come in rounds, each casting what the blocked share found so far needs,
+    until their standard error is within half of earthshine_error × S0: a loose target stops
+    after the first round (fewer rays than samples), a tighter one after two or three rounds
+    (the second planned from the first: rounds doubling the rays took four), one out of reach
     (planned for half the cap blocked) casts all ``earthshine_rays`` per sample at once, as
     does a ray error target of 0; the error reported shrinks with the rays (~1/√M)."""
     scene = _shadowed_scene()
@@ -104,7 +105,7 @@ def test_shadow_rays_stop_at_their_error_target():
     (loose, err_loose), (strict, err_strict) = runs[0.5, 16], runs[1e-9, 16]
     mid, every = runs[0.05, 16][0], runs[0.5, 8][0]
     assert loose["max_shadow_rounds"] == 1 and loose["max_shadow_rays_per_sample_cast"] < 1
-    assert mid["max_shadow_rounds"] >= 2 and loose["rays"] < mid["rays"] < strict["rays"]
+    assert 2 <= mid["max_shadow_rounds"] <= 3 and loose["rays"] < mid["rays"] < strict["rays"]
     assert strict["max_shadow_rays_per_sample_cast"] == 16 and strict["max_shadow_rounds"] == 1
     assert every["max_shadow_rays_per_sample_cast"] == 8 and every["max_shadow_rounds"] == 1
     assert strict["rays"] == 2 * every["rays"]  # all the samples, 16 and 8 rays each

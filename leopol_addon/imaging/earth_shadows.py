@@ -21,10 +21,14 @@ if TYPE_CHECKING:
 MIN_SHADOW_RAYS = 64
 #: The blocked share of the earthshine the first round of shadow rays is planned for (its
 #: binomial variance q(1 − q) = 1/64): where less is blocked one round meets the target,
-#: where more, rounds double the rays (a plan for half blocked would cast 16 times as many
-#: in the first round: bench_spectral's generated satellite cast 7623 rays instead of 10215
-#: with a first round of a quarter of that).
+#: where more, the next round casts what the share found needs (:meth:`ShadowRays.next_round`;
+#: a plan for half blocked would cast 16 times as many in every epoch's first round).
 FIRST_ROUND_BLOCKED = 0.5 - math.sqrt(0.25 - 1.0 / 64.0)
+#: The rounds after the first cast what the blocked share estimated so far needs times this
+#: (the share is uncertain: a round short of the target costs another round). Against rounds
+#: doubling the rays, bench_spectral's generated satellite casts 6120 rays in at most 2
+#: rounds instead of 7623 in up to 5.
+ROUND_MARGIN = 1.25
 
 
 class ShadowRays:
@@ -43,77 +47,73 @@ class ShadowRays:
     not exceed unless the blocking repeats with the sampling period), directions independent
     (tested against the spread over seeds: 1.00× with a fixed count; 0.85–0.87× where the
     rounds stop on it at the first round's error, the runs that stop early reporting a
-    little less than they spread); rounds accumulate (:meth:`draw`, then
-    :meth:`record` of what the ray cast found). A ray drawn for a group that no node of the
+    little less than they spread); rounds accumulate (:meth:`pick` and
+    :func:`cast_round`, then :meth:`record` of what the ray cast found). A ray drawn for a group that no node of the
     cap lights is not cast (counted unblocked: that share stays unshadowed)."""
 
     def __init__(self, cap: es.EarthCap, g_normals: NDArray, g_stokes: NDArray,
-                 group: NDArray, x: EarthFaces) -> None:
+                 x: EarthFaces, width: int | None = None) -> None:
+        """Without samples: :func:`shadow_rays` gives a block's epochs theirs."""
         lit = cap.weights > 0
         self.dirs, self.w = cap.directions[lit], cap.weights[lit]
+        j_count, width = len(self.w), max(len(self.w), width or 0)
+        self.dirs_wide = np.zeros((width, 3))  # the nodes and weights padded to the width
+        self.w_wide = np.zeros(width)  # (weight 0: the distributions' rows end in 1s)
+        self.dirs_wide[:j_count], self.w_wide[:j_count] = self.dirs, self.w
         self.g_normals, self.caster = g_normals, x.caster
         self.gen = x.rng if x.rng is not None else np.random.default_rng(0)
         g_count = len(g_stokes)
         self.g_blocked = np.zeros(g_count)  # blocked rays per group
         self.g_stokes = g_stokes
         self.rays = self.rounds = self.units = self.cast_rays = 0
-        self.cdf = np.empty((g_count, len(self.w)))  # the groups' direction distributions,
-        self.has_cdf = np.zeros(g_count, bool)  # filled as rays need them, and their totals
+        # the groups' direction distributions, filled as rays need them (rows as wide as the
+        # block's widest cap, the tail 1: the rows of a block's epochs are one table), and
+        # their totals
+        self.cdf = np.empty((g_count, width))
+        self.has_cdf = np.zeros(g_count, bool)
         self.lights = np.zeros(g_count)
         self.total = 0.0
-        if not len(self.w) or not len(x.faces):
-            return
-        # the seen samples of the visible faces (``faces`` sorted: a search, not a table)
-        sel = np.flatnonzero(x.seen)
-        rows = np.minimum(np.searchsorted(x.faces, x.face[sel]), len(x.faces) - 1)
-        visible = x.faces[rows] == x.face[sel]
-        sel, rows = sel[visible], rows[visible]  # each sample's face row
-        n_seen = np.bincount(rows, minlength=len(x.faces))
-        g = group[rows]
-        impact = x.weight[rows] / n_seen[rows] * g_stokes[g, 0]
-        keep = np.flatnonzero(impact > 0)
-        small = g_count < 1 << 15  # a stable sort of 16-bit keys is a radix sort
-        order = keep[np.argsort(g[keep].astype(np.int16) if small else g[keep], kind="stable")]
-        self.units = len(order)  # the samples laid end to end, group by group
-        if not self.units:
-            return
-        self.points, self.sample, self.group = x.points, sel[order], g[order]
-        self.cum = np.cumsum(impact[order])
-        self.total = float(self.cum[-1])  # E
 
-    def first_round(self, budget: float, limit: int) -> int:
-        """The rays of the first round: what a standard error of ``budget`` needs if
+    def _samples(self, points: NDArray, sample: NDArray, group: NDArray, impact: NDArray
+                 ) -> None:
+        """The samples that can cast, laid end to end group by group: their indices into
+        ``points``, groups and unshadowed S0 (> 0)."""
+        self.units = len(sample)
+        if self.units:
+            self.points, self.sample, self.group = points, sample, group
+            self.cum = np.cumsum(impact)
+            self.total = float(self.cum[-1])  # E
+
+    def next_round(self, budget: float, limit: int) -> int:
+        """The rays of the next round. The first: what a standard error of ``budget`` needs if
         :data:`FIRST_ROUND_BLOCKED` of the earthshine is blocked, at least
-        :data:`MIN_SHADOW_RAYS` (or one per sample, if fewer), at most ``limit`` (all of
-        them when ``budget`` is 0); the rounds after it double the rays until the estimate
-        meets the target."""
+        :data:`MIN_SHADOW_RAYS` (or one per sample, if fewer); the next: what it needs at the
+        blocked share estimated so far (as :meth:`std_error` pulls it), times
+        :data:`ROUND_MARGIN`, less the rays cast, at least a quarter of those; at most the
+        ``limit`` less the rays cast (all of them at once when ``budget`` is 0)."""
+        left = limit - self.rays
         if budget <= 0:
-            return limit
-        q = FIRST_ROUND_BLOCKED
-        need = q * (1.0 - q) * (self.total / budget) ** 2
-        return int(min(limit, max(min(MIN_SHADOW_RAYS, self.units), math.ceil(need))))
+            return left
+        if not self.rays:
+            q = FIRST_ROUND_BLOCKED
+            need = q * (1.0 - q) * (self.total / budget) ** 2
+            return int(min(left, max(min(MIN_SHADOW_RAYS, self.units), math.ceil(need))))
+        q = self._pulled_share()
+        need = ROUND_MARGIN * q * (1.0 - q) * (self.total / budget) ** 2
+        return int(min(left, max(math.ceil(need) - self.rays, math.ceil(self.rays / 4))))
 
-    def draw(self, count: int) -> tuple[NDArray, NDArray, NDArray] | None:
-        """Draw a round of ``count`` rays (:func:`cast_round` casts them): the origins and
-        directions of those to cast and their groups (a ray drawn for a group that no node
-        of the cap lights is not cast); None when no sample can cast (the round still
-        counts, so the rounds always end)."""
+    def pick(self, count: int) -> tuple[NDArray, NDArray] | None:
+        """Draw a round of ``count`` rays (:func:`cast_round` casts them) from this epoch's
+        random stream: the sample of each (a systematic sample of the samples laid end to
+        end) and the uniform variate (R,) that picks its direction; None when no sample can
+        cast (the round still counts, so the rounds always end)."""
         self.rounds += 1
         if not self.units or count <= 0:
             return None
         u = (np.arange(count) + self.gen.random()) * (self.total / count)
         k = np.minimum(np.searchsorted(self.cum, u, side="right"), self.units - 1)
-        g = self.group[k]
-        used, row = np.unique(g, return_inverse=True)
-        new = used[~self.has_cdf[used]]  # each group's direction distribution once per epoch
-        if len(new):
-            self.cdf[new], self.lights[new] = es.direction_cdf(self.g_normals[new], self.dirs,
-                                                               self.w)
-            self.has_cdf[new] = True
-        j = es.draw_nodes(self.cdf[used], row.reshape(-1), self.gen.random(count))
-        cast = np.flatnonzero(self.lights[g] > 0)
         self.rays += count
-        return self.points[self.sample[k[cast]]], self.dirs[j[cast]], g[cast]
+        return k, self.gen.random(count)
 
     def record(self, groups: NDArray, blocked: NDArray) -> None:
         """The outcome of the round's rays that were cast: their groups and which were
@@ -132,8 +132,11 @@ class ShadowRays:
         agree still leave an error, ~0.7 E/M); 0 before any ray."""
         if not self.rays:
             return 0.0
-        q = (float(self.g_blocked.sum()) + 0.5) / (self.rays + 1.0)
+        q = self._pulled_share()
         return self.total * math.sqrt(q * (1.0 - q) / self.rays)
+
+    def _pulled_share(self) -> float:
+        return (float(self.g_blocked.sum()) + 0.5) / (self.rays + 1.0)
 
     def estimate(self) -> tuple[NDArray, float]:
         """The blocked Stokes vector (4,) and :meth:`std_error`."""
@@ -145,18 +148,115 @@ class ShadowRays:
 
 
 def cast_round(shadows: list[ShadowRays], counts: list[int]) -> None:
-    """One round of ``counts[i]`` rays for each of ``shadows``, drawn epoch by epoch
-    (:meth:`ShadowRays.draw`) and cast together, one ray cast per caster (the epochs of one
-    pose share it; :meth:`ShadowRays.record`): the numbers of a round of each epoch alone."""
-    draws = [(sh, sh.draw(c)) for sh, c in zip(shadows, counts, strict=True)]
-    by_caster: dict[int, list[tuple[ShadowRays, tuple[NDArray, NDArray, NDArray]]]] = {}
-    for sh, d in draws:
-        if d is not None:
-            by_caster.setdefault(id(sh.caster), []).append((sh, d))
+    """One round of ``counts[i]`` rays for each of ``shadows``: drawn epoch by epoch
+    (:meth:`ShadowRays.pick`, each from its own random stream), their directions from the
+    groups' distributions in one search for the round, cast together, one ray cast per
+    caster (the epochs of one pose share it), recorded (:meth:`ShadowRays.record`): the
+    numbers of a round of each epoch alone. A ray drawn for a group that no node of the cap
+    lights is not cast."""
+    picks = [(sh, p) for sh, p in ((sh, sh.pick(c))
+                                   for sh, c in zip(shadows, counts, strict=True))
+             if p is not None]
+    if not picks:
+        return
+    base = np.cumsum([0] + [len(sh.g_stokes) for sh, _ in picks])
+    g_of = [sh.group[k] for sh, (k, _) in picks]
+    g = np.concatenate([gi + b for gi, b in zip(g_of, base, strict=False)])
+    present = np.bincount(g, minlength=int(base[-1])) > 0
+    rank = np.cumsum(present) - 1  # each used group's row of the round's table
+    used = [np.flatnonzero(present[b0:b1]) for b0, b1 in zip(base[:-1], base[1:], strict=True)]
+    _fill_cdf([sh for sh, _ in picks], used)
+    tables = [sh.cdf[u] for (sh, _), u in zip(picks, used, strict=True)]
+    width = max(t.shape[1] for t in tables)
+    if any(t.shape[1] != width for t in tables):  # epochs of blocks of other widths
+        tables = [np.pad(t, ((0, 0), (0, width - t.shape[1])), constant_values=1.0)
+                  for t in tables]
+    node = es.draw_nodes(np.concatenate(tables), rank[g],
+                         np.concatenate([v for _, (_, v) in picks]))
+    by_caster: dict[int, list[tuple[ShadowRays, NDArray, NDArray, NDArray]]] = {}
+    end = 0
+    for (sh, (k, _)), gi in zip(picks, g_of, strict=True):
+        j = node[end:end + len(k)]
+        end += len(k)
+        cast = np.flatnonzero(sh.lights[gi] > 0)
+        by_caster.setdefault(id(sh.caster), []).append((sh, sh.points[sh.sample[k[cast]]],
+                                                        sh.dirs[j[cast]], gi[cast]))
     for members in by_caster.values():
-        hit = members[0][0].caster.any_hit(np.concatenate([o for _, (o, _, _) in members]),
-                                            np.concatenate([d for _, (_, d, _) in members]))
+        hit = members[0][0].caster.any_hit(np.concatenate([o for _, o, _, _ in members]),
+                                            np.concatenate([d for _, _, d, _ in members]))
         end = 0
-        for sh, (o, _, g) in members:
-            sh.record(g, hit[end:end + len(o)])
+        for sh, o, _, gi in members:
+            sh.record(gi, hit[end:end + len(o)])
             end += len(o)
+
+
+#: The rows of direction distributions :func:`_fill_cdf` evaluates at once, times their width.
+CDF_CHUNK = 1 << 16
+
+
+def _fill_cdf(shadows: list[ShadowRays], used: list[NDArray]) -> None:
+    """The direction distributions of the groups ``used[i]`` of ``shadows[i]`` not computed
+    yet (each once per epoch), all the epochs' in one evaluation (chunks of
+    :data:`CDF_CHUNK` entries), each with its own cap."""
+    new = [u[~sh.has_cdf[u]] for sh, u in zip(shadows, used, strict=True)]
+    sizes = np.array([len(n) for n in new])
+    if not sizes.sum():
+        return
+    live = np.flatnonzero(sizes)
+    width = shadows[live[0]].cdf.shape[1]
+    normals = np.concatenate([shadows[i].g_normals[new[i]] for i in live])
+    epoch = np.repeat(np.arange(len(live)), sizes[live])
+    dirs = np.stack([shadows[i].dirs_wide for i in live])
+    w = np.stack([shadows[i].w_wide for i in live])
+    cum, total = np.empty((len(normals), width)), np.empty(len(normals))
+    step = max(1, CDF_CHUNK // width)
+    for a in range(0, len(normals), step):
+        b = min(a + step, len(normals))
+        cum[a:b], total[a:b] = es.direction_cdf(normals[a:b], dirs[epoch[a:b]], w[epoch[a:b]])
+    end = 0
+    for i in live:
+        sh, rows = shadows[i], new[i]
+        sh.cdf[rows], sh.lights[rows] = cum[end:end + len(rows)], total[end:end + len(rows)]
+        sh.has_cdf[rows] = True
+        end += len(rows)
+
+
+def shadow_rays(caps: list[es.EarthCap], g_normals: list[NDArray], g_stokes: list[NDArray],
+                groups: list[NDArray], xs: list[EarthFaces]) -> list[ShadowRays]:
+    """The :class:`ShadowRays` of a block's epochs: each epoch's cap, its groups' unit normals
+    (G, 3) and unshadowed Stokes vectors (G, 4), each visible face's group (F,), its
+    :class:`~.sources.EarthFaces`. The samples that can cast of all the epochs found in one
+    pass: the seen samples of the visible faces (``faces`` ascending: a search), each with
+    the unshadowed S0 of its face's share (projected visible area over its seen samples ×
+    its group's S0 per unit area), those above 0 laid out group by group (a stable sort: in
+    the samples' order within a group), as each epoch alone would lay them out."""
+    width = max((int(np.count_nonzero(c.weights > 0)) for c in caps), default=0)
+    out = [ShadowRays(c, n, st, x, width)
+           for c, n, st, x in zip(caps, g_normals, g_stokes, xs, strict=True)]
+    live = [i for i, sh in enumerate(out) if len(sh.w) and len(xs[i].faces)]
+    if not live:
+        return out
+    span = 1 + max(int(xs[i].face.max(initial=0)) for i in live)  # face keys: epoch × span
+    g_base = np.cumsum([0] + [len(g_stokes[i]) for i in live])
+    p_base = np.cumsum([0] + [len(xs[i].face) for i in live])
+    faces = np.concatenate([xs[i].faces + e * span for e, i in enumerate(live)])
+    key = np.concatenate([xs[i].face + e * span for e, i in enumerate(live)])
+    sel = np.flatnonzero(np.concatenate([xs[i].seen for i in live]))
+    rows = np.minimum(np.searchsorted(faces, key[sel]), len(faces) - 1)
+    visible = faces[rows] == key[sel]
+    sel, rows = sel[visible], rows[visible]  # each seen sample's visible face
+    n_seen = np.bincount(rows, minlength=len(faces))
+    g = np.concatenate([groups[i] + b for i, b in zip(live, g_base, strict=False)])[rows]
+    s0 = np.concatenate([g_stokes[i][:, 0] for i in live])
+    weight = np.concatenate([xs[i].weight for i in live])
+    impact = weight[rows] / n_seen[rows] * s0[g]
+    keep = np.flatnonzero(impact > 0)
+    small = g_base[-1] < 1 << 15  # a stable sort of 16-bit keys is a radix sort
+    order = keep[np.argsort(g[keep].astype(np.int16) if small else g[keep], kind="stable")]
+    g_sorted = g[order]
+    ends = np.searchsorted(g_sorted, g_base)
+    for e, i in enumerate(live):
+        part = order[ends[e]:ends[e + 1]]
+        out[i]._samples(xs[i].points, sel[part] - p_base[e], g_sorted[ends[e]:ends[e + 1]]
+                        - g_base[e], impact[part])
+    return out

@@ -161,7 +161,7 @@ class LightCurveOptions:
     start from (the fewest: 4 × 8 over the sunlit arcs; refined automatically,
     :mod:`.sources`), ``earthshine_rays``: the most shadow rays toward the Earth per visible
     face sample (faces method only; drawn by each sample's share of the earthshine, in rounds
-    doubling them until their standard error is within ``earthshine_ray_error`` × the epoch's
+    each planned from the blocked share found so far, until their standard error is within ``earthshine_ray_error`` × the epoch's
     S0 — None: half of ``earthshine_error``; 0: always all of them —,
     :class:`~.earth_shadows.ShadowRays`);
     ``extinction``: mag per air mass for the extincted magnitude
@@ -398,7 +398,7 @@ def _faces_epoch(scene: SceneGeometry, caster: RayCaster, ks: NDArray, kv: NDArr
         total = (st * (cos_i[good] * weight)[:, None]).sum(axis=0)
     handover = None
     if earth:
-        seen_faces = np.flatnonzero(np.nan_to_num(f_seen) > 0)
+        seen_faces = np.flatnonzero(f_seen > 0)  # NaN (no samples) is not > 0
         handover = sources.EarthFaces(
             seen_faces, normals[seen_faces], scene.material_index[seen_faces],
             proj_area[seen_faces] * f_seen[seen_faces], points, face, seen, kv, rot, caster,

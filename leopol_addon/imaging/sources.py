@@ -12,9 +12,9 @@
   earthshine S0, directions from the face's irradiance weights over the cap (so a face's
   shadowed fraction is its irradiance-weighted unblocked fraction of the cap, applied to its
   Stokes vector; directions from a rule twice as fine as the start): the blocked Stokes
-  vector is estimated without bias, exactly 0 where nothing blocks, in rounds doubling the
-  rays (the first planned for ~1.6 % of the earthshine blocked) until its standard
-  error is within ``earthshine_ray_error`` (default half of ``earthshine_error``) × the
+  vector is estimated without bias, exactly 0 where nothing blocks, in rounds (the first
+  planned for ~1.6 % of the earthshine blocked, each next one for the blocked share
+  estimated so far) until its standard error is within ``earthshine_ray_error`` (default half of ``earthshine_error``) × the
   epoch's S0 or ``earthshine_rays`` per sample are cast
   (:class:`~.earth_shadows.ShadowRays`). Faces
   of one (normal, material) are one group (a distant observer: one Stokes vector; normals
@@ -59,7 +59,7 @@ from ..optics.spec import SurfaceOptics
 from ..optics.spectral import Band, SpectralSampling, choose_wavelengths, get_band
 from ..orbit import earthshine as es
 from ..orbit import magnitudes as mags
-from .earth_shadows import ShadowRays, cast_round
+from .earth_shadows import ShadowRays, cast_round, shadow_rays
 
 EARTHSHINE_MODES = ("off", "on", "auto")
 #: Largest n_theta the automatic refinement of the cap goes to (n_phi = 2 n_theta).
@@ -73,8 +73,11 @@ EARTH_START_NODES = (4, 8)
 #: second order in that spread (~1e-12).
 GROUP_DECIMALS = 5
 #: A light curve's earthshine is evaluated for blocks of up to this many epochs at once (one
-#: optics call per stage of the block instead of per epoch, :func:`earthshine_epochs`) ...
-EARTH_BLOCK_EPOCHS = 16
+#: optics call and one cap evaluation per stage of the block instead of per epoch,
+#: :func:`earthshine_epochs`: each costs ~1 ms whatever its size, which 16 epochs did not
+#: amortise on bench_spectral's generated satellite: 1.65× the Sun-only curve against
+#: 1.78× in one A/B) ...
+EARTH_BLOCK_EPOCHS = 32
 #: ... or fewer when their face samples (kept until the block is evaluated) reach this many
 #: points (~33 bytes each) ...
 EARTH_BLOCK_POINTS = 1 << 21
@@ -259,6 +262,8 @@ class EarthEpoch:
     shadow_rays: float = 0.0  # shadow rays toward the Earth cast per visible sample
     shadow_rounds: int = 0
     built: dict[tuple[int, int], es.EarthCap] = field(default_factory=dict, repr=False)
+    # the block's cap frames and this epoch's row (shared by the caps of every rule)
+    frames: tuple[es.CapFrames, int] | None = field(default=None, repr=False)
 
     @classmethod
     def make(cls, geo: EarthGeometry, i: int, k_s: NDArray, band: Band | None, opt: Any,
@@ -288,9 +293,15 @@ def build_caps(epochs: Sequence[EarthEpoch], nodes: tuple[int, int]) -> list[es.
     todo = [e for e in epochs if key not in e.built]
     for albedo in sorted({e.albedo for e in todo}):
         these = [e for e in todo if e.albedo == albedo]
+        frames = None
+        if these[0].frames is not None and all(e.frames is not None
+                                               and e.frames[0] is these[0].frames[0]
+                                               for e in these):
+            frames = these[0].frames[0].take([e.frames[1] for e in these])
         caps = es.earth_caps(np.stack([e.nadir for e in these]),
                              [e.distance_km for e in these], np.stack([e.k_s for e in these]),
-                             albedo, n_theta=key[0], n_phi=key[1], with_error=False)
+                             albedo, n_theta=key[0], n_phi=key[1], with_error=False,
+                             frames=frames)
         for e, cap in zip(these, caps, strict=True):
             e.built[key] = cap
     return [e.built[key] for e in epochs]
@@ -447,6 +458,11 @@ def earthshine_epochs(epochs: Sequence[EarthEpoch], inputs: Sequence[EarthFaces]
     work = _Groups.of(epochs, inputs)
     if not work:
         return
+    frames = es.cap_frames(np.stack([w.earth.nadir for w in work]),
+                           [w.earth.distance_km for w in work],
+                           np.stack([w.earth.k_s for w in work]))
+    for i, w in enumerate(work):
+        w.earth.frames = (frames, i)
 
     def every(ws: list[_Groups]) -> list[NDArray]:  # all the groups of each epoch
         return [np.arange(len(w.mi)) for w in ws]
@@ -479,9 +495,9 @@ def earthshine_epochs(epochs: Sequence[EarthEpoch], inputs: Sequence[EarthFaces]
         # values: no cancellation between groups)
         w.err = cap_error(w.weight, start[0], w.per_group)
         w.per_group = start[0]
-    _refine_caps(computing, materials, opt, spectral)
-    if opt.shadows:
+    if opt.shadows:  # the shadow rays' cap, which the first refinement round uses too
         build_caps([w.earth for w in computing], _shade_nodes(computing[0].earth))
+    _refine_caps(computing, materials, opt, spectral)
     _shadow_rays(computing, opt)
 
 
@@ -538,19 +554,19 @@ def _shadow_rays(work: list[_Groups], opt: Any) -> None:
     shadows: list[ShadowRays | None] = [None] * len(work)
     if opt.shadows:
         plans = []
-        for i, w in enumerate(work):
-            sh = shadows[i] = ShadowRays(w.earth.refine(*_shade_nodes(w.earth)), w.normals,
-                                         w.per_group, w.group, w.x)
+        shadows[:] = shadow_rays(build_caps([w.earth for w in work], _shade_nodes(work[0].earth)),
+                                 [w.normals for w in work], [w.per_group for w in work],
+                                 [w.group for w in work], [w.x for w in work])
+        for w, sh in zip(work, shadows, strict=True):
             budget = w.budget(0.5 * opt.earthshine_error if opt.earthshine_ray_error is None
                               else opt.earthshine_ray_error)
             limit = int(opt.earthshine_rays) * sh.units
-            plans.append((budget, limit, sh.first_round(budget, limit)))
+            plans.append((budget, limit))
         todo = list(range(len(work)))
-        while todo:  # rounds doubling the rays cast so far, until the target or the limit
+        while todo:  # rounds planned from the estimate so far, until the target or the limit
             cast_round([shadows[i] for i in todo],
-                        [min(max(shadows[i].rays, plans[i][2]), plans[i][1] - shadows[i].rays)
-                         for i in todo])
-            todo = [i for i in todo if not shadows[i].done(*plans[i][:2])]
+                       [shadows[i].next_round(*plans[i]) for i in todo])
+            todo = [i for i in todo if not shadows[i].done(*plans[i])]
     for w, sh in zip(work, shadows, strict=True):
         earth, x = w.earth, w.x
         quad_err = float(w.err.sum())

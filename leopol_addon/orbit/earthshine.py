@@ -136,11 +136,18 @@ def direction_cdf(normals: ArrayLike, directions: ArrayLike, weights: ArrayLike
                   ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Per plate of unit ``normals`` (U, 3): the cumulative distribution (U, J) over the cap
     nodes ``directions`` (J, 3) of their irradiance ``max(0, n · ω_j) W_j`` (last entry 1),
-    and its total (U,) — what shadow rays toward the Earth draw their directions from
-    (:func:`draw_nodes`)."""
-    p = np.clip(dot_pairs(normals, directions), 0.0, None) * np.asarray(weights, dtype=float)
-    total = p.sum(axis=1)
-    cum = np.cumsum(p, axis=1) / np.where(total > 0, total, 1.0)[:, None]
+    and its total (U,) (the running sum's last: nodes of weight 0 appended change neither) —
+    what shadow rays toward the Earth draw their directions from (:func:`draw_nodes`).
+    ``directions`` (U, J, 3) and ``weights`` (U, J): a table per plate."""
+    n = np.asarray(normals, dtype=float)
+    d, w = np.asarray(directions, dtype=float), np.asarray(weights, dtype=float)
+    if d.ndim == 3:
+        cos = n[:, None, 0] * d[..., 0] + n[:, None, 1] * d[..., 1] + n[:, None, 2] * d[..., 2]
+    else:
+        cos = dot_pairs(n, d)
+    cum = np.cumsum(np.clip(cos, 0.0, None) * w, axis=1)
+    total = cum[:, -1].copy()
+    cum /= np.where(total > 0, total, 1.0)[:, None]
     cum[:, -1] = 1.0
     return cum, total
 
@@ -211,12 +218,12 @@ def _ring_ratio(u: NDArray, r: NDArray, radius_km: float, sz: NDArray, s_xy: NDA
                         np.where(big_a > 0, -np.inf, np.inf))
 
 
-def _radial_rules(n: int, cut: NDArray, mid_ratio) -> tuple[NDArray, NDArray, NDArray]:
+def _radial_rules(n: int, cut: NDArray, keep: NDArray) -> tuple[NDArray, NDArray, NDArray]:
     """Nodes and weights (E, n) in s ∈ [0, 1] of the epochs' radial rules, and which epochs'
     discs are all on the night side (E,) (then one node of weight 0 stands for the rule):
     Gauss–Legendre with ``n`` nodes, or, split at the terminator ring ``cut`` (E,) (NaN:
     none, :func:`_terminator_ring`), Gauss–Legendre on each of the two pieces that is not
-    dark — ``mid_ratio(s)`` (E, 2) gives −A/B at the pieces' midpoints — the n nodes shared
+    dark — ``keep`` (E, 2): which have a sunlit arc (:func:`cap_frames`) — the n nodes shared
     in proportion to the pieces' lengths (at least one each, the rest by largest remainder):
     the ring integral's kink there falls on a piece's end, not inside."""
     e_count = len(cut)
@@ -224,9 +231,7 @@ def _radial_rules(n: int, cut: NDArray, mid_ratio) -> tuple[NDArray, NDArray, ND
     s = np.broadcast_to(0.5 * (sg + 1.0), (e_count, n)).copy()
     ws = np.broadcast_to(0.5 * wg, (e_count, n)).copy()
     has_cut = np.isfinite(cut)
-    edges = np.stack([np.zeros(e_count), np.where(has_cut, cut, 1.0), np.ones(e_count)], 1)
-    keep = mid_ratio(0.5 * (edges[:, :2] + edges[:, 1:])) < 1.0  # pieces with a sunlit arc
-    keep[~has_cut, 1] = False  # one piece: [0, 1]
+    edges = _pieces(cut)
     dark = ~np.any(keep, axis=1)
     s[dark], ws[dark] = 0.5, 0.0
     lo, hi = edges[:, :2], edges[:, 1:]
@@ -260,29 +265,60 @@ def _radial_rules(n: int, cut: NDArray, mid_ratio) -> tuple[NDArray, NDArray, ND
     return s, ws, dark
 
 
-def earth_caps(nadir: ArrayLike, distance_km: ArrayLike, k_sun: ArrayLike | None,
-               albedo: float = DEFAULT_ALBEDO, *, n_theta: int = DEFAULT_N_THETA,
-               n_phi: int = DEFAULT_N_PHI, radius_km: float = R_EARTH_KM,
-               with_error: bool = True) -> list[EarthCap]:
-    """:func:`earth_cap` of E epochs at once (the same nodes): ``nadir`` (E, 3),
-    ``distance_km`` (E,), ``k_sun`` (E, 3) or None (a uniformly lit Earth). One evaluation
-    over all of them (a light curve's block of epochs); each cap is the one
-    :func:`earth_cap` gives for its epoch (which is this with E = 1)."""
+def _pieces(cut: NDArray) -> NDArray:
+    """(E, 3) the ends of the radial rules' two pieces: 0, the terminator ring (1 without)
+    and 1."""
+    e_count = len(cut)
+    return np.stack([np.zeros(e_count), np.where(np.isfinite(cut), cut, 1.0),
+                     np.ones(e_count)], 1)
+
+
+@dataclass(frozen=True)
+class CapFrames:
+    """What the caps of E epochs share whatever their nodes (:func:`cap_frames`): body-frame
+    unit ``z`` (toward the Earth's centre), ``x``, ``y`` (E, 3); ``r`` geocentric distance
+    (km), ``rho`` the disc's angular radius, ``c`` = cos ρ (E,); ``s_hat`` (E, 3) toward the
+    Sun or None (a uniformly lit Earth), its frame components ``sz``, ``s_xy`` and azimuth
+    ``phi0`` (E,); the terminator ring ``cut`` (E,) (NaN: none) and which radial pieces have a
+    sunlit arc ``keep`` (E, 2); ``radius_km``."""
+
+    z: NDArray
+    x: NDArray
+    y: NDArray
+    r: NDArray
+    rho: NDArray
+    c: NDArray
+    s_hat: NDArray | None
+    sz: NDArray
+    s_xy: NDArray
+    phi0: NDArray
+    cut: NDArray
+    keep: NDArray
+    radius_km: float
+
+    def take(self, rows: ArrayLike) -> CapFrames:
+        """The frames of the epochs ``rows``."""
+        rows = np.asarray(rows, dtype=np.int64)
+        return CapFrames(*(None if v is None else v[rows] for v in (
+            self.z, self.x, self.y, self.r, self.rho, self.c, self.s_hat, self.sz, self.s_xy,
+            self.phi0, self.cut, self.keep)), self.radius_km)
+
+
+def cap_frames(nadir: ArrayLike, distance_km: ArrayLike, k_sun: ArrayLike | None,
+               radius_km: float = R_EARTH_KM) -> CapFrames:
+    """The :class:`CapFrames` of E epochs: ``nadir`` (E, 3), ``distance_km`` (E,), ``k_sun``
+    (E, 3) or None (LeopolError for bad input)."""
     z = _rows_unit("nadir", nadir)
     e_count = len(z)
     s_hat = None if k_sun is None else _rows_unit("k_sun", k_sun)
     if s_hat is not None and len(s_hat) != e_count:
         raise LeopolError(f"k_sun needs one direction per nadir ({e_count})")
-    a = check_albedo(albedo)
     r = np.asarray(distance_km, dtype=float).reshape(-1)
     if r.shape != (e_count,):
         raise LeopolError(f"distance_km needs one value per nadir ({e_count})")
     if not np.all(np.isfinite(r) & (r > radius_km)):
         raise LeopolError(f"the satellite's geocentric distance must be > the Earth's radius "
                           f"{radius_km:g} km (got {distance_km} km)")
-    for name, v in (("n_theta", n_theta), ("n_phi", n_phi)):
-        if int(v) != v or v < 2:
-            raise LeopolError(f"earthshine {name} must be a whole number >= 2 (got {v})")
     rho = np.arcsin(radius_km / r)
     c = np.cos(rho)
     # a frame per epoch: x ⟂ nadir (from the x or y axis), y = z × x
@@ -290,6 +326,41 @@ def earth_caps(nadir: ArrayLike, distance_km: ArrayLike, k_sun: ArrayLike | None
     x = _cross_rows(ref, z)
     x /= np.sqrt(np.sum(x * x, axis=1))[:, None]
     y = _cross_rows(z, x)
+    if s_hat is None:
+        zeros = np.zeros(e_count)
+        return CapFrames(z, x, y, r, rho, c, None, zeros, zeros, zeros,
+                         np.full(e_count, np.nan), np.zeros((e_count, 2), bool), radius_km)
+    sx, sy, sz = (np.sum(s_hat * b, axis=1) for b in (x, y, z))
+    phi0 = np.arctan2(sy, sx)
+    s_xy = np.hypot(sx, sy)
+    cut = np.array([(_terminator_ring(float(sz[e]), float(r[e]), radius_km, float(c[e]))
+                     or [np.nan])[0] for e in range(e_count)])
+    edges = _pieces(cut)
+    mid = 0.5 * (edges[:, :2] + edges[:, 1:])
+    cc = c[:, None]
+    keep = _ring_ratio(cc + (1.0 - cc) * mid * mid, r, radius_km, sz, s_xy) < 1.0
+    keep[~np.isfinite(cut), 1] = False  # one piece: [0, 1]
+    return CapFrames(z, x, y, r, rho, c, s_hat, sz, s_xy, phi0, cut, keep, radius_km)
+
+
+def earth_caps(nadir: ArrayLike, distance_km: ArrayLike, k_sun: ArrayLike | None,
+               albedo: float = DEFAULT_ALBEDO, *, n_theta: int = DEFAULT_N_THETA,
+               n_phi: int = DEFAULT_N_PHI, radius_km: float = R_EARTH_KM,
+               with_error: bool = True, frames: CapFrames | None = None) -> list[EarthCap]:
+    """:func:`earth_cap` of E epochs at once (the same nodes): ``nadir`` (E, 3),
+    ``distance_km`` (E,), ``k_sun`` (E, 3) or None (a uniformly lit Earth). One evaluation
+    over all of them (a light curve's block of epochs); each cap is the one
+    :func:`earth_cap` gives for its epoch (which is this with E = 1). ``frames``: their
+    :func:`cap_frames`, computed once for the caps of several rules (then ``nadir``,
+    ``distance_km``, ``k_sun`` and ``radius_km`` are not read)."""
+    a = check_albedo(albedo)
+    for name, v in (("n_theta", n_theta), ("n_phi", n_phi)):
+        if int(v) != v or v < 2:
+            raise LeopolError(f"earthshine {name} must be a whole number >= 2 (got {v})")
+    f = cap_frames(nadir, distance_km, k_sun, radius_km) if frames is None else frames
+    z, x, y, r, rho, c, s_hat = f.z, f.x, f.y, f.r, f.rho, f.c, f.s_hat
+    sz, s_xy, phi0, radius_km = f.sz, f.s_xy, f.phi0, f.radius_km
+    e_count = len(z)
     n_t, n_p = int(n_theta), int(n_phi)
     cc = c[:, None]
     if s_hat is None:
@@ -297,15 +368,8 @@ def earth_caps(nadir: ArrayLike, distance_km: ArrayLike, k_sun: ArrayLike | None
         s = np.broadcast_to(0.5 * (sg + 1.0), (e_count, n_t))
         ws = np.broadcast_to(0.5 * wg, (e_count, n_t))
         dark = np.zeros(e_count, bool)
-        phi0 = np.zeros(e_count)
     else:
-        sx, sy, sz = (np.sum(s_hat * b, axis=1) for b in (x, y, z))
-        phi0 = np.arctan2(sy, sx)
-        s_xy = np.hypot(sx, sy)
-        cut = np.array([(_terminator_ring(float(sz[e]), float(r[e]), radius_km, float(c[e]))
-                         or [np.nan])[0] for e in range(e_count)])
-        s, ws, dark = _radial_rules(
-            n_t, cut, lambda s_: _ring_ratio(cc + (1.0 - cc) * s_ * s_, r, radius_km, sz, s_xy))
+        s, ws, dark = _radial_rules(n_t, f.cut, f.keep)
     u = cc + (1.0 - cc) * s * s  # (E, n_t)
     du = 2.0 * (1.0 - cc) * s * ws
     sin_t = np.sqrt(np.maximum(1.0 - u * u, 0.0))
@@ -339,8 +403,7 @@ def earth_caps(nadir: ArrayLike, distance_km: ArrayLike, k_sun: ArrayLike | None
     coarse: list[EarthCap | None] = [None] * e_count
     if with_error:
         coarse = list(earth_caps(z, r, s_hat, a, n_theta=max(2, n_theta // 2),
-                                 n_phi=max(2, n_phi // 2), radius_km=radius_km,
-                                 with_error=False))
+                                 n_phi=max(2, n_phi // 2), with_error=False, frames=f))
     caps = []
     for e in range(e_count):
         rings = 1 if dark[e] else n_t  # a disc all on the night side: one ring stands for it

@@ -48,8 +48,9 @@ class ShadowRays:
     (tested against the spread over seeds: 1.00× with a fixed count; 0.85–0.87× where the
     rounds stop on it at the first round's error, the runs that stop early reporting a
     little less than they spread); rounds accumulate (:meth:`pick` and
-    :func:`cast_round`, then :meth:`record` of what the ray cast found). A ray drawn for a group that no node of the
-    cap lights is not cast (counted unblocked: that share stays unshadowed)."""
+    :func:`cast_round`, then :meth:`record` of what the ray cast found). A ray drawn for a
+    group that no node of the cap lights is not cast (counted unblocked: that share stays
+    unshadowed)."""
 
     def __init__(self, cap: es.EarthCap, g_normals: NDArray, g_stokes: NDArray,
                  x: EarthFaces, width: int | None = None) -> None:

@@ -161,8 +161,9 @@ class LightCurveOptions:
     start from (the fewest: 4 × 8 over the sunlit arcs; refined automatically,
     :mod:`.sources`), ``earthshine_rays``: the most shadow rays toward the Earth per visible
     face sample (faces method only; drawn by each sample's share of the earthshine, in rounds
-    each planned from the blocked share found so far, until their standard error is within ``earthshine_ray_error`` × the epoch's
-    S0 — None: half of ``earthshine_error``; 0: always all of them —,
+    each planned from the blocked share found so far, until their standard error is within
+    ``earthshine_ray_error`` × the epoch's S0 — None: half of ``earthshine_error``; 0:
+    always all of them —,
     :class:`~.earth_shadows.ShadowRays`);
     ``extinction``: mag per air mass for the extincted magnitude
     column (None: the band's default)."""

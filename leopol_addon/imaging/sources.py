@@ -14,8 +14,8 @@
   Stokes vector; directions from a rule twice as fine as the start): the blocked Stokes
   vector is estimated without bias, exactly 0 where nothing blocks, in rounds (the first
   planned for ~1.6 % of the earthshine blocked, each next one for the blocked share
-  estimated so far) until its standard error is within ``earthshine_ray_error`` (default half of ``earthshine_error``) × the
-  epoch's S0 or ``earthshine_rays`` per sample are cast
+  estimated so far) until its standard error is within ``earthshine_ray_error`` (default
+  half of ``earthshine_error``) × the epoch's S0 or ``earthshine_rays`` per sample are cast
   (:class:`~.earth_shadows.ShadowRays`). Faces
   of one (normal, material) are one group (a distant observer: one Stokes vector; normals
   equal to :data:`GROUP_DECIMALS` decimals). Error (reported per epoch): the cap

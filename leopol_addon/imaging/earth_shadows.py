@@ -61,7 +61,7 @@ class ShadowRays:
         self.dirs_wide = np.zeros((width, 3))  # the nodes and weights padded to the width
         self.w_wide = np.zeros(width)  # (weight 0: the distributions' rows end in 1s)
         self.dirs_wide[:j_count], self.w_wide[:j_count] = self.dirs, self.w
-        self.g_normals, self.caster = g_normals, x.caster
+        self.g_normals, self.caster, self.points = g_normals, x.caster, x.points
         self.gen = x.rng if x.rng is not None else np.random.default_rng(0)
         g_count = len(g_stokes)
         self.g_blocked = np.zeros(g_count)  # blocked rays per group
@@ -75,13 +75,15 @@ class ShadowRays:
         self.lights = np.zeros(g_count)
         self.total = 0.0
 
-    def _samples(self, points: NDArray, sample: NDArray, group: NDArray, impact: NDArray
-                 ) -> None:
-        """The samples that can cast, laid end to end group by group: their indices into
-        ``points``, groups and unshadowed S0 (> 0)."""
-        self.units = len(sample)
+    def _samples(self, seen: NDArray, first: NDArray, n_seen: NDArray, group: NDArray,
+                 impact: NDArray) -> None:
+        """The faces that can cast, laid end to end group by group, each standing for its
+        seen samples (``n_seen`` of them, the ``first`` one's rank among the epoch's ``seen``
+        sample indices) in equal parts of its unshadowed S0 ``impact`` (> 0)."""
+        self.units = int(n_seen.sum())  # the samples that can cast
         if self.units:
-            self.points, self.sample, self.group = points, sample, group
+            self.seen, self.first, self.n_seen, self.group = seen, first, n_seen, group
+            self.impact = impact
             self.cum = np.cumsum(impact)
             self.total = float(self.cum[-1])  # E
 
@@ -103,18 +105,22 @@ class ShadowRays:
         need = ROUND_MARGIN * q * (1.0 - q) * (self.total / budget) ** 2
         return int(min(left, max(math.ceil(need) - self.rays, math.ceil(self.rays / 4))))
 
-    def pick(self, count: int) -> tuple[NDArray, NDArray] | None:
+    def pick(self, count: int) -> tuple[NDArray, NDArray, NDArray] | None:
         """Draw a round of ``count`` rays (:func:`cast_round` casts them) from this epoch's
-        random stream: the sample of each (a systematic sample of the samples laid end to
-        end) and the uniform variate (R,) that picks its direction; None when no sample can
-        cast (the round still counts, so the rounds always end)."""
+        random stream: the sample of each — a systematic sample of the samples laid end to
+        end (a face's seen samples in its part of the line, in order) — its group, and the
+        uniform variate (R,) that picks its direction; None when no sample can cast (the
+        round still counts, so the rounds always end)."""
         self.rounds += 1
         if not self.units or count <= 0:
             return None
         u = (np.arange(count) + self.gen.random()) * (self.total / count)
-        k = np.minimum(np.searchsorted(self.cum, u, side="right"), self.units - 1)
+        f = np.minimum(np.searchsorted(self.cum, u, side="right"), len(self.cum) - 1)
+        n = self.n_seen[f]
+        at = (u - (self.cum[f] - self.impact[f])) / self.impact[f]  # within the face, [0, 1)
+        j = np.minimum((np.clip(at, 0.0, 1.0) * n).astype(np.int64), n - 1)
         self.rays += count
-        return k, self.gen.random(count)
+        return self.seen[self.first[f] + j], self.group[f], self.gen.random(count)
 
     def record(self, groups: NDArray, blocked: NDArray) -> None:
         """The outcome of the round's rays that were cast: their groups and which were
@@ -161,7 +167,7 @@ def cast_round(shadows: list[ShadowRays], counts: list[int]) -> None:
     if not picks:
         return
     base = np.cumsum([0] + [len(sh.g_stokes) for sh, _ in picks])
-    g_of = [sh.group[k] for sh, (k, _) in picks]
+    g_of = [gi for _, (_, gi, _) in picks]
     g = np.concatenate([gi + b for gi, b in zip(g_of, base, strict=False)])
     present = np.bincount(g, minlength=int(base[-1])) > 0
     rank = np.cumsum(present) - 1  # each used group's row of the round's table
@@ -173,14 +179,14 @@ def cast_round(shadows: list[ShadowRays], counts: list[int]) -> None:
         tables = [np.pad(t, ((0, 0), (0, width - t.shape[1])), constant_values=1.0)
                   for t in tables]
     node = es.draw_nodes(np.concatenate(tables), rank[g],
-                         np.concatenate([v for _, (_, v) in picks]))
+                         np.concatenate([v for _, (_, _, v) in picks]))
     by_caster: dict[int, list[tuple[ShadowRays, NDArray, NDArray, NDArray]]] = {}
     end = 0
-    for (sh, (k, _)), gi in zip(picks, g_of, strict=True):
+    for sh, (k, gi, _) in picks:
         j = node[end:end + len(k)]
         end += len(k)
         cast = np.flatnonzero(sh.lights[gi] > 0)
-        by_caster.setdefault(id(sh.caster), []).append((sh, sh.points[sh.sample[k[cast]]],
+        by_caster.setdefault(id(sh.caster), []).append((sh, sh.points[k[cast]],
                                                         sh.dirs[j[cast]], gi[cast]))
     for members in by_caster.values():
         hit = members[0][0].caster.any_hit(np.concatenate([o for _, o, _, _ in members]),
@@ -226,38 +232,33 @@ def shadow_rays(caps: list[es.EarthCap], g_normals: list[NDArray], g_stokes: lis
                 groups: list[NDArray], xs: list[EarthFaces]) -> list[ShadowRays]:
     """The :class:`ShadowRays` of a block's epochs: each epoch's cap, its groups' unit normals
     (G, 3) and unshadowed Stokes vectors (G, 4), each visible face's group (F,), its
-    :class:`~.sources.EarthFaces`. The samples that can cast of all the epochs found in one
-    pass: the seen samples of the visible faces (``faces`` ascending: a search), each with
-    the unshadowed S0 of its face's share (projected visible area over its seen samples ×
-    its group's S0 per unit area), those above 0 laid out group by group (a stable sort: in
-    the samples' order within a group), as each epoch alone would lay them out."""
+    :class:`~.sources.EarthFaces`. The samples that can cast are the seen samples of the
+    visible faces, each with the unshadowed S0 of its face's share (projected visible area
+    over its seen samples × its group's S0 per unit area): laid out face by face (a face's
+    seen samples in order), the faces group by group (in the order of their samples), those
+    of S0 > 0 — the faces of all the epochs ordered in one sort."""
     width = max((int(np.count_nonzero(c.weights > 0)) for c in caps), default=0)
     out = [ShadowRays(c, n, st, x, width)
            for c, n, st, x in zip(caps, g_normals, g_stokes, xs, strict=True)]
     live = [i for i, sh in enumerate(out) if len(sh.w) and len(xs[i].faces)]
     if not live:
         return out
-    span = 1 + max(int(xs[i].face.max(initial=0)) for i in live)  # face keys: epoch × span
+    seen = [np.flatnonzero(xs[i].seen) for i in live]  # each epoch's seen samples
+    first = [np.searchsorted(s, xs[i].first) for s, i in zip(seen, live, strict=True)]
+    n_seen = np.concatenate([np.searchsorted(s, xs[i].first + xs[i].count) - f
+                             for s, f, i in zip(seen, first, live, strict=True)])
+    first = np.concatenate(first)
     g_base = np.cumsum([0] + [len(g_stokes[i]) for i in live])
-    p_base = np.cumsum([0] + [len(xs[i].face) for i in live])
-    faces = np.concatenate([xs[i].faces + e * span for e, i in enumerate(live)])
-    key = np.concatenate([xs[i].face + e * span for e, i in enumerate(live)])
-    sel = np.flatnonzero(np.concatenate([xs[i].seen for i in live]))
-    rows = np.minimum(np.searchsorted(faces, key[sel]), len(faces) - 1)
-    visible = faces[rows] == key[sel]
-    sel, rows = sel[visible], rows[visible]  # each seen sample's visible face
-    n_seen = np.bincount(rows, minlength=len(faces))
-    g = np.concatenate([groups[i] + b for i, b in zip(live, g_base, strict=False)])[rows]
-    s0 = np.concatenate([g_stokes[i][:, 0] for i in live])
-    weight = np.concatenate([xs[i].weight for i in live])
-    impact = weight[rows] / n_seen[rows] * s0[g]
-    keep = np.flatnonzero(impact > 0)
-    small = g_base[-1] < 1 << 15  # a stable sort of 16-bit keys is a radix sort
-    order = keep[np.argsort(g[keep].astype(np.int16) if small else g[keep], kind="stable")]
+    g = np.concatenate([groups[i] + b for i, b in zip(live, g_base, strict=False)])
+    impact = (np.concatenate([xs[i].weight for i in live])
+              * np.concatenate([g_stokes[i][:, 0] for i in live])[g])
+    keep = np.flatnonzero((impact > 0) & (n_seen > 0))
+    # by epoch and group (the epoch's groups offset), then by the faces' first samples
+    order = keep[np.lexsort((np.concatenate([xs[i].first for i in live])[keep], g[keep]))]
     g_sorted = g[order]
     ends = np.searchsorted(g_sorted, g_base)
     for e, i in enumerate(live):
         part = order[ends[e]:ends[e + 1]]
-        out[i]._samples(xs[i].points, sel[part] - p_base[e], g_sorted[ends[e]:ends[e + 1]]
+        out[i]._samples(seen[e], first[part], n_seen[part], g_sorted[ends[e]:ends[e + 1]]
                         - g_base[e], impact[part])
     return out

@@ -355,8 +355,12 @@ def _faces_epoch(scene: SceneGeometry, caster: RayCaster, ks: NDArray, kv: NDArr
     corners = scene.corners()
     eps = 1e-5 * 2.0 * radius
     pts, owner = [], []
+    first = np.empty(len(front), np.int64)  # each front face's samples: consecutive from here
+    count = np.empty(len(front), np.int64)
+    start = 0
     for k in np.unique(kk):
-        sel = front[kk == k]
+        rows = np.flatnonzero(kk == k)
+        sel = front[rows]
         uv = triangle_samples(int(k), rng, len(sel))  # (F, k², 2)
         c = corners[sel]
         p = c[:, None, 0] + uv[..., :1] * (c[:, None, 1] - c[:, None, 0]) \
@@ -364,6 +368,9 @@ def _faces_epoch(scene: SceneGeometry, caster: RayCaster, ks: NDArray, kv: NDArr
         p = p + eps * normals[sel][:, None, :]
         pts.append(p.reshape(-1, 3))
         owner.append(np.repeat(sel, uv.shape[1]))
+        first[rows] = start + np.arange(len(sel)) * uv.shape[1]
+        count[rows] = uv.shape[1]
+        start += len(sel) * uv.shape[1]
     points = np.concatenate(pts)
     face = np.concatenate(owner)
     per_face = np.bincount(face, minlength=scene.n_triangles).astype(float)
@@ -400,10 +407,11 @@ def _faces_epoch(scene: SceneGeometry, caster: RayCaster, ks: NDArray, kv: NDArr
     handover = None
     if earth:
         seen_faces = np.flatnonzero(f_seen > 0)  # NaN (no samples) is not > 0
+        row = np.searchsorted(front, seen_faces)  # (front ascending)
         handover = sources.EarthFaces(
             seen_faces, normals[seen_faces], scene.material_index[seen_faces],
-            proj_area[seen_faces] * f_seen[seen_faces], points, face, seen, kv, rot, caster,
-            rng, float(total[0]))
+            proj_area[seen_faces] * f_seen[seen_faces], points, first[row], count[row], seen,
+            kv, rot, caster, rng, float(total[0]))
     return total, visible_area, float(weight.sum()), rays, handover
 
 

@@ -1,7 +1,9 @@
-"""Shadow rays toward the Earth cap of one light-curve epoch (:mod:`.sources`' earthshine
+"""Shadow rays toward the Earth cap of a light curve's epochs (:mod:`.sources`' earthshine
 stage): which face samples they start from, which cap nodes they go to, and the blocked Stokes
-vector and its standard error they give (:class:`ShadowRays`); a round of a block's epochs
-cast together, one ray cast per caster (:func:`cast_round`)."""
+vector and its standard error they give (:class:`ShadowRays`, one per epoch, over the tables
+of its block, :class:`_Block`, built by :func:`shadow_rays`); a round of a block's epochs
+drawn each from its own random stream and evaluated together, one ray cast per caster
+(:func:`cast_round`)."""
 
 from __future__ import annotations
 
@@ -47,45 +49,24 @@ class ShadowRays:
     not exceed unless the blocking repeats with the sampling period), directions independent
     (tested against the spread over seeds: 1.00× with a fixed count; 0.85–0.87× where the
     rounds stop on it at the first round's error, the runs that stop early reporting a
-    little less than they spread); rounds accumulate (:meth:`pick` and
-    :func:`cast_round`, then :meth:`record` of what the ray cast found). A ray drawn for a
-    group that no node of the cap lights is not cast (counted unblocked: that share stays
-    unshadowed)."""
+    little less than they spread); rounds accumulate (:func:`cast_round`). A ray drawn for
+    a group that no node of the cap lights is not cast (counted unblocked: that share stays
+    unshadowed). The samples are laid out face by face, each visible face standing for its
+    seen samples in equal parts of its S0 (a face's samples in order, the faces of a group
+    in the order of their samples)."""
 
-    def __init__(self, cap: es.EarthCap, g_normals: NDArray, g_stokes: NDArray,
-                 x: EarthFaces, width: int | None = None) -> None:
-        """Without samples: :func:`shadow_rays` gives a block's epochs theirs."""
+    def __init__(self, block: _Block, index: int, cap: es.EarthCap, g_stokes: NDArray,
+                 x: EarthFaces) -> None:
         lit = cap.weights > 0
-        self.dirs, self.w = cap.directions[lit], cap.weights[lit]
-        j_count, width = len(self.w), max(len(self.w), width or 0)
-        self.dirs_wide = np.zeros((width, 3))  # the nodes and weights padded to the width
-        self.w_wide = np.zeros(width)  # (weight 0: the distributions' rows end in 1s)
-        self.dirs_wide[:j_count], self.w_wide[:j_count] = self.dirs, self.w
-        self.g_normals, self.caster, self.points = g_normals, x.caster, x.points
+        self.block, self.index = block, index  # the block's tables, this epoch's rows
+        self.dirs = cap.directions[lit]
+        self.caster, self.points = x.caster, x.points
         self.gen = x.rng if x.rng is not None else np.random.default_rng(0)
-        g_count = len(g_stokes)
-        self.g_blocked = np.zeros(g_count)  # blocked rays per group
         self.g_stokes = g_stokes
+        self.g_blocked = block.g_blocked[block.g_base[index]:block.g_base[index + 1]]  # a view
         self.rays = self.rounds = self.units = self.cast_rays = 0
-        # the groups' direction distributions, filled as rays need them (rows as wide as the
-        # block's widest cap, the tail 1: the rows of a block's epochs are one table), and
-        # their totals
-        self.cdf = np.empty((g_count, width))
-        self.has_cdf = np.zeros(g_count, bool)
-        self.lights = np.zeros(g_count)
-        self.total = 0.0
-
-    def _samples(self, seen: NDArray, first: NDArray, n_seen: NDArray, group: NDArray,
-                 impact: NDArray) -> None:
-        """The faces that can cast, laid end to end group by group, each standing for its
-        seen samples (``n_seen`` of them, the ``first`` one's rank among the epoch's ``seen``
-        sample indices) in equal parts of its unshadowed S0 ``impact`` (> 0)."""
-        self.units = int(n_seen.sum())  # the samples that can cast
-        if self.units:
-            self.seen, self.first, self.n_seen, self.group = seen, first, n_seen, group
-            self.impact = impact
-            self.cum = np.cumsum(impact)
-            self.total = float(self.cum[-1])  # E
+        self.total = 0.0  # E
+        self.cum = np.zeros(0)  # the faces' running S0, laid end to end (a view)
 
     def next_round(self, budget: float, limit: int) -> int:
         """The rays of the next round. The first: what a standard error of ``budget`` needs if
@@ -104,29 +85,6 @@ class ShadowRays:
         q = self._pulled_share()
         need = ROUND_MARGIN * q * (1.0 - q) * (self.total / budget) ** 2
         return int(min(left, max(math.ceil(need) - self.rays, math.ceil(self.rays / 4))))
-
-    def pick(self, count: int) -> tuple[NDArray, NDArray, NDArray] | None:
-        """Draw a round of ``count`` rays (:func:`cast_round` casts them) from this epoch's
-        random stream: the sample of each — a systematic sample of the samples laid end to
-        end (a face's seen samples in its part of the line, in order) — its group, and the
-        uniform variate (R,) that picks its direction; None when no sample can cast (the
-        round still counts, so the rounds always end)."""
-        self.rounds += 1
-        if not self.units or count <= 0:
-            return None
-        u = (np.arange(count) + self.gen.random()) * (self.total / count)
-        f = np.minimum(np.searchsorted(self.cum, u, side="right"), len(self.cum) - 1)
-        n = self.n_seen[f]
-        at = (u - (self.cum[f] - self.impact[f])) / self.impact[f]  # within the face, [0, 1)
-        j = np.minimum((np.clip(at, 0.0, 1.0) * n).astype(np.int64), n - 1)
-        self.rays += count
-        return self.seen[self.first[f] + j], self.group[f], self.gen.random(count)
-
-    def record(self, groups: NDArray, blocked: NDArray) -> None:
-        """The outcome of the round's rays that were cast: their groups and which were
-        blocked (the rays not cast count as unblocked)."""
-        self.g_blocked += np.bincount(groups, weights=blocked, minlength=len(self.g_blocked))
-        self.cast_rays += len(groups)
 
     def done(self, budget: float, limit: int) -> bool:
         """Whether the rounds end: the standard error within ``budget`` (> 0) or ``limit``
@@ -154,78 +112,36 @@ class ShadowRays:
         return self.total / self.rays * (self.g_blocked[hit] @ s_g), self.std_error()
 
 
-def cast_round(shadows: list[ShadowRays], counts: list[int]) -> None:
-    """One round of ``counts[i]`` rays for each of ``shadows``: drawn epoch by epoch
-    (:meth:`ShadowRays.pick`, each from its own random stream), their directions from the
-    groups' distributions in one search for the round, cast together, one ray cast per
-    caster (the epochs of one pose share it), recorded (:meth:`ShadowRays.record`): the
-    numbers of a round of each epoch alone. A ray drawn for a group that no node of the cap
-    lights is not cast."""
-    picks = [(sh, p) for sh, p in ((sh, sh.pick(c))
-                                   for sh, c in zip(shadows, counts, strict=True))
-             if p is not None]
-    if not picks:
-        return
-    base = np.cumsum([0] + [len(sh.g_stokes) for sh, _ in picks])
-    g_of = [gi for _, (_, gi, _) in picks]
-    g = np.concatenate([gi + b for gi, b in zip(g_of, base, strict=False)])
-    present = np.bincount(g, minlength=int(base[-1])) > 0
-    rank = np.cumsum(present) - 1  # each used group's row of the round's table
-    used = [np.flatnonzero(present[b0:b1]) for b0, b1 in zip(base[:-1], base[1:], strict=True)]
-    _fill_cdf([sh for sh, _ in picks], used)
-    tables = [sh.cdf[u] for (sh, _), u in zip(picks, used, strict=True)]
-    width = max(t.shape[1] for t in tables)
-    if any(t.shape[1] != width for t in tables):  # epochs of blocks of other widths
-        tables = [np.pad(t, ((0, 0), (0, width - t.shape[1])), constant_values=1.0)
-                  for t in tables]
-    node = es.draw_nodes(np.concatenate(tables), rank[g],
-                         np.concatenate([v for _, (_, _, v) in picks]))
-    by_caster: dict[int, list[tuple[ShadowRays, NDArray, NDArray, NDArray]]] = {}
-    end = 0
-    for sh, (k, gi, _) in picks:
-        j = node[end:end + len(k)]
-        end += len(k)
-        cast = np.flatnonzero(sh.lights[gi] > 0)
-        by_caster.setdefault(id(sh.caster), []).append((sh, sh.points[k[cast]],
-                                                        sh.dirs[j[cast]], gi[cast]))
-    for members in by_caster.values():
-        hit = members[0][0].caster.any_hit(np.concatenate([o for _, o, _, _ in members]),
-                                            np.concatenate([d for _, _, d, _ in members]))
-        end = 0
-        for sh, o, _, gi in members:
-            sh.record(gi, hit[end:end + len(o)])
-            end += len(o)
 
+class _Block:
+    """The tables a block's :class:`ShadowRays` share (rows: the epochs' groups laid end to
+    end, ``g_base`` where each epoch's start; its faces likewise, ``f_base``): the groups'
+    unit normals, blocked rays, direction distributions over their epoch's cap nodes
+    (filled as rays need them, rows as wide as the widest cap, the tail 1) and totals; each
+    epoch's cap nodes and weights padded to that width (weight 0); the faces that can cast
+    laid out group by group: their running S0 within their epoch, S0, seen samples, the
+    rank of the first among ``seen`` (the epochs' seen sample indices laid end to end), their
+    group's row."""
 
-#: The rows of direction distributions :func:`_fill_cdf` evaluates at once, times their width.
-CDF_CHUNK = 1 << 16
-
-
-def _fill_cdf(shadows: list[ShadowRays], used: list[NDArray]) -> None:
-    """The direction distributions of the groups ``used[i]`` of ``shadows[i]`` not computed
-    yet (each once per epoch), all the epochs' in one evaluation (chunks of
-    :data:`CDF_CHUNK` entries), each with its own cap."""
-    new = [u[~sh.has_cdf[u]] for sh, u in zip(shadows, used, strict=True)]
-    sizes = np.array([len(n) for n in new])
-    if not sizes.sum():
-        return
-    live = np.flatnonzero(sizes)
-    width = shadows[live[0]].cdf.shape[1]
-    normals = np.concatenate([shadows[i].g_normals[new[i]] for i in live])
-    epoch = np.repeat(np.arange(len(live)), sizes[live])
-    dirs = np.stack([shadows[i].dirs_wide for i in live])
-    w = np.stack([shadows[i].w_wide for i in live])
-    cum, total = np.empty((len(normals), width)), np.empty(len(normals))
-    step = max(1, CDF_CHUNK // width)
-    for a in range(0, len(normals), step):
-        b = min(a + step, len(normals))
-        cum[a:b], total[a:b] = es.direction_cdf(normals[a:b], dirs[epoch[a:b]], w[epoch[a:b]])
-    end = 0
-    for i in live:
-        sh, rows = shadows[i], new[i]
-        sh.cdf[rows], sh.lights[rows] = cum[end:end + len(rows)], total[end:end + len(rows)]
-        sh.has_cdf[rows] = True
-        end += len(rows)
+    def __init__(self, caps: list[es.EarthCap], g_normals: list[NDArray]) -> None:
+        lit = [c.weights > 0 for c in caps]
+        self.width = max([int(np.count_nonzero(m)) for m in lit] + [1])
+        self.g_base = np.cumsum([0] + [len(n) for n in g_normals])
+        self.g_normals = (np.concatenate(g_normals) if g_normals else np.zeros((0, 3)))
+        g_count = int(self.g_base[-1])
+        self.g_blocked = np.zeros(g_count)
+        self.cdf = np.empty((g_count, self.width))
+        self.has_cdf = np.zeros(g_count, bool)
+        self.lights = np.zeros(g_count)
+        self.dirs = np.zeros((len(caps), self.width, 3))
+        self.w = np.zeros((len(caps), self.width))
+        for e, (c, m) in enumerate(zip(caps, lit, strict=True)):
+            j = int(np.count_nonzero(m))
+            self.dirs[e, :j], self.w[e, :j] = c.directions[m], c.weights[m]
+        self.f_base = np.zeros(len(caps) + 1, np.int64)
+        self.f_cum = self.f_s0 = np.zeros(0)
+        self.f_n = self.f_first = self.f_group = np.zeros(0, np.int64)
+        self.seen = np.zeros(0, np.int64)
 
 
 def shadow_rays(caps: list[es.EarthCap], g_normals: list[NDArray], g_stokes: list[NDArray],
@@ -237,28 +153,111 @@ def shadow_rays(caps: list[es.EarthCap], g_normals: list[NDArray], g_stokes: lis
     over its seen samples × its group's S0 per unit area): laid out face by face (a face's
     seen samples in order), the faces group by group (in the order of their samples), those
     of S0 > 0 — the faces of all the epochs ordered in one sort."""
-    width = max((int(np.count_nonzero(c.weights > 0)) for c in caps), default=0)
-    out = [ShadowRays(c, n, st, x, width)
-           for c, n, st, x in zip(caps, g_normals, g_stokes, xs, strict=True)]
-    live = [i for i, sh in enumerate(out) if len(sh.w) and len(xs[i].faces)]
+    block = _Block(caps, g_normals)
+    out = [ShadowRays(block, e, c, st, x)
+           for e, (c, st, x) in enumerate(zip(caps, g_stokes, xs, strict=True))]
+    live = [i for i, sh in enumerate(out) if len(sh.dirs) and len(xs[i].faces)]
     if not live:
         return out
     seen = [np.flatnonzero(xs[i].seen) for i in live]  # each epoch's seen samples
+    s_base = np.cumsum([0] + [len(s) for s in seen])
     first = [np.searchsorted(s, xs[i].first) for s, i in zip(seen, live, strict=True)]
     n_seen = np.concatenate([np.searchsorted(s, xs[i].first + xs[i].count) - f
                              for s, f, i in zip(seen, first, live, strict=True)])
-    first = np.concatenate(first)
-    g_base = np.cumsum([0] + [len(g_stokes[i]) for i in live])
-    g = np.concatenate([groups[i] + b for i, b in zip(live, g_base, strict=False)])
-    impact = (np.concatenate([xs[i].weight for i in live])
-              * np.concatenate([g_stokes[i][:, 0] for i in live])[g])
+    first = np.concatenate([f + b for f, b in zip(first, s_base, strict=False)])
+    g = np.concatenate([groups[i] + block.g_base[i] for i in live])
+    s0 = np.concatenate([st[:, 0] for st in g_stokes])  # every group of the block
+    impact = np.concatenate([xs[i].weight for i in live]) * s0[g]
     keep = np.flatnonzero((impact > 0) & (n_seen > 0))
-    # by epoch and group (the epoch's groups offset), then by the faces' first samples
-    order = keep[np.lexsort((np.concatenate([xs[i].first for i in live])[keep], g[keep]))]
-    g_sorted = g[order]
-    ends = np.searchsorted(g_sorted, g_base)
-    for e, i in enumerate(live):
-        part = order[ends[e]:ends[e + 1]]
-        out[i]._samples(seen[e], first[part], n_seen[part], g_sorted[ends[e]:ends[e + 1]]
-                        - g_base[e], impact[part])
+    # by epoch and group (the groups' rows), then by the faces' first samples
+    order = keep[np.lexsort((first[keep], g[keep]))]
+    block.f_group, block.f_n, block.f_first = g[order], n_seen[order], first[order]
+    block.f_s0 = impact[order]
+    block.seen = np.concatenate(seen)
+    ends = np.searchsorted(block.f_group, block.g_base)  # each epoch's faces
+    block.f_base = ends
+    block.f_cum = np.empty(len(order))
+    for i in live:
+        a, b = ends[i], ends[i + 1]
+        sh = out[i]
+        sh.units = int(block.f_n[a:b].sum())  # the samples that can cast
+        if sh.units:
+            sh.cum = block.f_cum[a:b]
+            np.cumsum(block.f_s0[a:b], out=sh.cum)
+            sh.total = float(sh.cum[-1])
     return out
+
+
+def cast_round(shadows: list[ShadowRays], counts: list[int]) -> None:
+    """One round of ``counts[i]`` rays for each of ``shadows`` (of one block): drawn epoch by
+    epoch, each from its own random stream — a systematic sample of its samples laid end to
+    end (one offset) and a uniform variate per ray for its direction — then evaluated for
+    the whole round: the samples, the directions from the groups' distributions (each
+    computed once per epoch) in one search, the rays cast with one ray cast per caster (the
+    epochs of one pose share it), the blocked rays counted per group: the numbers of a round
+    of each epoch alone. A ray drawn for a group that no node of the cap lights is not
+    cast. The round counts for every epoch, even one with nothing to cast (so the rounds
+    always end)."""
+    live, offsets, variates = [], [], []
+    for sh, c in zip(shadows, counts, strict=True):
+        sh.rounds += 1
+        if sh.units and c > 0:
+            live.append((sh, int(c)))
+            offsets.append(sh.gen.random())
+            variates.append(sh.gen.random(int(c)))
+            sh.rays += int(c)
+    if not live:
+        return
+    block = live[0][0].block
+    sizes = np.array([c for _, c in live])
+    starts = np.cumsum(sizes) - sizes
+    ep = np.repeat(np.arange(len(live)), sizes)
+    step = np.array([sh.total / c for sh, c in live])
+    u = (np.arange(int(sizes.sum())) - starts[ep] + np.repeat(offsets, sizes)) * step[ep]
+    f = np.concatenate([np.minimum(np.searchsorted(sh.cum, u[a:a + c], side="right"),
+                                   len(sh.cum) - 1) + block.f_base[sh.index]
+                        for (sh, c), a in zip(live, starts, strict=True)])
+    n = block.f_n[f]
+    at = (u - (block.f_cum[f] - block.f_s0[f])) / block.f_s0[f]  # within the face, [0, 1)
+    j = np.minimum((np.clip(at, 0.0, 1.0) * n).astype(np.int64), n - 1)
+    sample = block.seen[block.f_first[f] + j]
+    g = block.f_group[f]
+    # the directions: the distributions of the groups drawn (computed once per epoch)
+    present = np.bincount(g, minlength=len(block.lights)) > 0
+    used = np.flatnonzero(present)
+    _fill_cdf(block, used)
+    rank = np.cumsum(present) - 1
+    node = es.draw_nodes(block.cdf[used], rank[g], np.concatenate(variates))
+    cast = np.flatnonzero(block.lights[g] > 0)
+    cuts = np.searchsorted(cast, np.append(starts, len(u)))
+    by_caster: dict[int, list[tuple[ShadowRays, NDArray]]] = {}
+    for e, (sh, _) in enumerate(live):
+        by_caster.setdefault(id(sh.caster), []).append((sh, cast[cuts[e]:cuts[e + 1]]))
+    for members in by_caster.values():
+        rays = np.concatenate([r for _, r in members])
+        origins = np.concatenate([sh.points[sample[r]] for sh, r in members])
+        e_of = np.array([sh.index for sh, _ in members]).repeat([len(r) for _, r in members])
+        hit = members[0][0].caster.any_hit(origins, block.dirs[e_of, node[rays]])
+        block.g_blocked += np.bincount(g[rays], weights=hit, minlength=len(block.g_blocked))
+        for sh, r in members:
+            sh.cast_rays += len(r)
+
+
+#: The rows of direction distributions :func:`_fill_cdf` evaluates at once, times their width.
+CDF_CHUNK = 1 << 16
+
+
+def _fill_cdf(block: _Block, used: NDArray) -> None:
+    """The direction distributions of the groups ``used`` (rows of the block's tables) not
+    computed yet, in one evaluation (chunks of :data:`CDF_CHUNK` entries), each over its
+    epoch's cap."""
+    new = used[~block.has_cdf[used]]
+    if not len(new):
+        return
+    epoch = np.searchsorted(block.g_base, new, side="right") - 1
+    step = max(1, CDF_CHUNK // block.width)
+    for a in range(0, len(new), step):
+        rows, e = new[a:a + step], epoch[a:a + step]
+        block.cdf[rows], block.lights[rows] = es.direction_cdf(block.g_normals[rows],
+                                                               block.dirs[e], block.w[e])
+    block.has_cdf[new] = True

@@ -74,9 +74,10 @@ EARTH_START_NODES = (4, 8)
 GROUP_DECIMALS = 5
 #: A light curve's earthshine is evaluated for blocks of up to this many epochs at once (one
 #: optics call and one cap evaluation per stage of the block instead of per epoch,
-#: :func:`earthshine_epochs`: each costs ~1 ms whatever its size, which 16 epochs did not
-#: amortise on bench_spectral's generated satellite: 1.65× the Sun-only curve against
-#: 1.78× in one A/B) ...
+#: :func:`earthshine_epochs`: each costs ~1 ms whatever its size; bench_spectral's
+#: generated satellite, 20 epochs at 64 px: 1.47× its Sun-only curve in one block, 1.58× in
+#: blocks of 16, two interleaved A/B runs; the operator hands its light curve over in pieces
+#: of 16 epochs, its checkpoints) ...
 EARTH_BLOCK_EPOCHS = 32
 #: ... or fewer when their face samples (kept until the block is evaluated) reach this many
 #: points (~33 bytes each) ...

@@ -146,7 +146,7 @@ def test_shadow_rays_are_unbiased_and_leave_an_unblocked_cap_exact():
     with all rays cast (64 per sample) to 4 standard errors of the mean, with groups of
     different tilts, materials and blocked shares, and their reported standard error is the
     spread of what they take away (the same seed's samples without them) to within 0.7–4×
-    (0.85× here, 0.87× over 160 seeds: the rounds stop on the estimate, and this target
+    (0.85× here, 0.93× over 160 seeds: the rounds stop on the estimate, and this target
     falls at the first round's error, so the runs that stop early report a little less than
     they spread); where nothing
     blocks the cap the estimate is exactly the unshadowed Stokes vector (no sampling noise

@@ -47,13 +47,13 @@ class ShadowRays:
     end to end group by group (one random offset: every group gets its share of the rays to
     within one; the error is that of independent draws, which such a stratified sample does
     not exceed unless the blocking repeats with the sampling period), directions independent
-    (tested against the spread over seeds: 1.00× with a fixed count; 0.85–0.87× where the
-    rounds stop on it at the first round's error, the runs that stop early reporting a
-    little less than they spread); rounds accumulate (:func:`cast_round`). A ray drawn for
+    (tested against the spread over seeds: 1.00× with a fixed count; 0.85× over 32 seeds,
+    0.93× over 160, where the rounds stop on it at the first round's error, the runs that
+    stop early reporting a little less than they spread); rounds accumulate (:func:`cast_round`). A ray drawn for
     a group that no node of the cap lights is not cast (counted unblocked: that share stays
     unshadowed). The samples are laid out face by face, each visible face standing for its
     seen samples in equal parts of its S0 (a face's samples in order, the faces of a group
-    in the order of their samples)."""
+    in the order of their indices)."""
 
     def __init__(self, block: _Block, index: int, cap: es.EarthCap, g_stokes: NDArray,
                  x: EarthFaces) -> None:
@@ -130,8 +130,11 @@ class _Block:
         self.g_normals = (np.concatenate(g_normals) if g_normals else np.zeros((0, 3)))
         g_count = int(self.g_base[-1])
         self.g_blocked = np.zeros(g_count)
-        self.cdf = np.empty((g_count, self.width))
-        self.has_cdf = np.zeros(g_count, bool)
+        # the distributions computed so far, one row each (only groups that rays were drawn
+        # for: a dense table would be G × width, and rows written across it fault in a
+        # (huge) page each), and each group's row (-1: none yet)
+        self.cdf = np.zeros((0, self.width))
+        self.cdf_row = np.full(g_count, -1, np.int64)
         self.lights = np.zeros(g_count)
         self.dirs = np.zeros((len(caps), self.width, 3))
         self.w = np.zeros((len(caps), self.width))
@@ -151,7 +154,7 @@ def shadow_rays(caps: list[es.EarthCap], g_normals: list[NDArray], g_stokes: lis
     :class:`~.sources.EarthFaces`. The samples that can cast are the seen samples of the
     visible faces, each with the unshadowed S0 of its face's share (projected visible area
     over its seen samples × its group's S0 per unit area): laid out face by face (a face's
-    seen samples in order), the faces group by group (in the order of their samples), those
+    seen samples in order), the faces group by group (in the order of their indices), those
     of S0 > 0 — the faces of all the epochs ordered in one sort."""
     block = _Block(caps, g_normals)
     out = [ShadowRays(block, e, c, st, x)
@@ -161,16 +164,15 @@ def shadow_rays(caps: list[es.EarthCap], g_normals: list[NDArray], g_stokes: lis
         return out
     seen = [np.flatnonzero(xs[i].seen) for i in live]  # each epoch's seen samples
     s_base = np.cumsum([0] + [len(s) for s in seen])
-    first = [np.searchsorted(s, xs[i].first) for s, i in zip(seen, live, strict=True)]
-    n_seen = np.concatenate([np.searchsorted(s, xs[i].first + xs[i].count) - f
-                             for s, f, i in zip(seen, first, live, strict=True)])
-    first = np.concatenate([f + b for f, b in zip(first, s_base, strict=False)])
+    # each face's first seen sample: its rank among the block's seen samples
+    first = np.concatenate([np.searchsorted(s, xs[i].first) + b
+                            for s, i, b in zip(seen, live, s_base, strict=False)])
+    n_seen = np.concatenate([xs[i].n_seen for i in live])
     g = np.concatenate([groups[i] + block.g_base[i] for i in live])
     s0 = np.concatenate([st[:, 0] for st in g_stokes])  # every group of the block
     impact = np.concatenate([xs[i].weight for i in live]) * s0[g]
     keep = np.flatnonzero((impact > 0) & (n_seen > 0))
-    # by epoch and group (the groups' rows), then by the faces' first samples
-    order = keep[np.lexsort((first[keep], g[keep]))]
+    order = keep[np.argsort(g[keep], kind="stable")]  # by epoch and group (the groups' rows)
     block.f_group, block.f_n, block.f_first = g[order], n_seen[order], first[order]
     block.f_s0 = impact[order]
     block.seen = np.concatenate(seen)
@@ -227,7 +229,7 @@ def cast_round(shadows: list[ShadowRays], counts: list[int]) -> None:
     used = np.flatnonzero(present)
     _fill_cdf(block, used)
     rank = np.cumsum(present) - 1
-    node = es.draw_nodes(block.cdf[used], rank[g], np.concatenate(variates))
+    node = es.draw_nodes(block.cdf[block.cdf_row[used]], rank[g], np.concatenate(variates))
     cast = np.flatnonzero(block.lights[g] > 0)
     cuts = np.searchsorted(cast, np.append(starts, len(u)))
     by_caster: dict[int, list[tuple[ShadowRays, NDArray]]] = {}
@@ -250,14 +252,16 @@ CDF_CHUNK = 1 << 16
 def _fill_cdf(block: _Block, used: NDArray) -> None:
     """The direction distributions of the groups ``used`` (rows of the block's tables) not
     computed yet, in one evaluation (chunks of :data:`CDF_CHUNK` entries), each over its
-    epoch's cap."""
-    new = used[~block.has_cdf[used]]
+    epoch's cap, appended to the block's."""
+    new = used[block.cdf_row[used] < 0]
     if not len(new):
         return
     epoch = np.searchsorted(block.g_base, new, side="right") - 1
+    cum = np.empty((len(new), block.width))
     step = max(1, CDF_CHUNK // block.width)
     for a in range(0, len(new), step):
         rows, e = new[a:a + step], epoch[a:a + step]
-        block.cdf[rows], block.lights[rows] = es.direction_cdf(block.g_normals[rows],
+        cum[a:a + step], block.lights[rows] = es.direction_cdf(block.g_normals[rows],
                                                                block.dirs[e], block.w[e])
-    block.has_cdf[new] = True
+    block.cdf_row[new] = len(block.cdf) + np.arange(len(new))
+    block.cdf = np.concatenate([block.cdf, cum]) if len(block.cdf) else cum

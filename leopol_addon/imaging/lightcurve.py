@@ -356,7 +356,6 @@ def _faces_epoch(scene: SceneGeometry, caster: RayCaster, ks: NDArray, kv: NDArr
     eps = 1e-5 * 2.0 * radius
     pts, owner = [], []
     first = np.empty(len(front), np.int64)  # each front face's samples: consecutive from here
-    count = np.empty(len(front), np.int64)
     start = 0
     for k in np.unique(kk):
         rows = np.flatnonzero(kk == k)
@@ -369,7 +368,6 @@ def _faces_epoch(scene: SceneGeometry, caster: RayCaster, ks: NDArray, kv: NDArr
         pts.append(p.reshape(-1, 3))
         owner.append(np.repeat(sel, uv.shape[1]))
         first[rows] = start + np.arange(len(sel)) * uv.shape[1]
-        count[rows] = uv.shape[1]
         start += len(sel) * uv.shape[1]
     points = np.concatenate(pts)
     face = np.concatenate(owner)
@@ -384,7 +382,8 @@ def _faces_epoch(scene: SceneGeometry, caster: RayCaster, ks: NDArray, kv: NDArr
         rays += len(idx)
         lit_ok[idx[blocked]] = False
     with np.errstate(invalid="ignore", divide="ignore"):
-        f_seen = np.bincount(face, weights=seen, minlength=scene.n_triangles) / per_face
+        n_seen = np.bincount(face, weights=seen, minlength=scene.n_triangles)
+        f_seen = n_seen / per_face
         f_lit = np.bincount(face, weights=lit_ok, minlength=scene.n_triangles) / per_face
     proj_area = areas * np.clip(cos_r, 0.0, None)
     visible_area = float(np.nansum((proj_area * f_seen)[front]))
@@ -410,8 +409,8 @@ def _faces_epoch(scene: SceneGeometry, caster: RayCaster, ks: NDArray, kv: NDArr
         row = np.searchsorted(front, seen_faces)  # (front ascending)
         handover = sources.EarthFaces(
             seen_faces, normals[seen_faces], scene.material_index[seen_faces],
-            proj_area[seen_faces] * f_seen[seen_faces], points, first[row], count[row], seen,
-            kv, rot, caster, rng, float(total[0]))
+            proj_area[seen_faces] * f_seen[seen_faces], points, first[row],
+            n_seen[seen_faces].astype(np.int64), seen, kv, rot, caster, rng, float(total[0]))
     return total, visible_area, float(weight.sum()), rays, handover
 
 

@@ -354,8 +354,8 @@ class EarthFaces:
     """What the Sun pass of one epoch hands to its earthshine (:func:`earthshine_epochs`):
     the visible ``faces`` (F,) (ascending), their unit ``normals`` (F, 3), material indices
     ``mi`` (F,) and projected visible areas ``weight`` (F,) m²; the face samples ``points``
-    (P, 3), each visible face's ``first`` (F,) and ``count`` (F,) (its samples are
-    ``points[first:first + count]``) and ``seen`` (P,) (unoccluded toward the observer); ``kv``
+    (P, 3), each visible face's ``first`` sample (F,) (its samples are consecutive) and
+    ``n_seen`` (F,) seen samples, and ``seen`` (P,) (unoccluded toward the observer); ``kv``
     (3,) toward the observer and ``rot`` the body-from-camera rotation (3, 3); the epoch's
     ``caster`` and ``rng`` (the shadow rays toward the Earth continue its draws, so a block
     of epochs gives the numbers of one epoch at a time); ``sun_s0``: the Sun's S0 of the
@@ -367,7 +367,7 @@ class EarthFaces:
     weight: NDArray[np.float64]
     points: NDArray[np.float64]
     first: NDArray[np.int64]
-    count: NDArray[np.int64]
+    n_seen: NDArray[np.int64]
     seen: NDArray[np.bool_]
     kv: NDArray[np.float64]
     rot: NDArray[np.float64]

@@ -49,11 +49,11 @@ class ShadowRays:
     not exceed unless the blocking repeats with the sampling period), directions independent
     (tested against the spread over seeds: 1.00× with a fixed count; 0.85× over 32 seeds,
     0.93× over 160, where the rounds stop on it at the first round's error, the runs that
-    stop early reporting a little less than they spread); rounds accumulate (:func:`cast_round`). A ray drawn for
-    a group that no node of the cap lights is not cast (counted unblocked: that share stays
-    unshadowed). The samples are laid out face by face, each visible face standing for its
-    seen samples in equal parts of its S0 (a face's samples in order, the faces of a group
-    in the order of their indices)."""
+    stop early reporting a little less than they spread); rounds accumulate
+    (:func:`cast_round`). A ray drawn for a group that no node of the cap lights is not
+    cast (counted unblocked: that share stays unshadowed). The samples are laid out face
+    by face, each visible face standing for its seen samples in equal parts of its S0 (a
+    face's samples in order, the faces of a group in the order of their indices)."""
 
     def __init__(self, block: _Block, index: int, cap: es.EarthCap, g_stokes: NDArray,
                  x: EarthFaces) -> None:

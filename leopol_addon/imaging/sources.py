@@ -395,18 +395,43 @@ class _Groups:
         """The groups of each epoch with visible faces, all the epochs' in one grouping: faces
         of one (normal, material) have the same earthshine Stokes vector (the cap is one for
         the whole target), so each group is evaluated once, at its faces' visible-area-
-        weighted mean normal (normals that agree to GROUP_DECIMALS). The epoch is the key's
-        first column: each epoch's groups are consecutive and numbered, and summed, as its
-        own grouping would number and sum them."""
+        weighted mean normal (normals that agree to GROUP_DECIMALS). The faces of one pose
+        are grouped once (:func:`normal_groups` of the union of its epochs' visible faces):
+        each epoch's groups are consecutive and numbered, and summed, as its own grouping
+        would number and sum them."""
         pairs = [(e, x) for e, x in zip(earths, inputs, strict=True) if len(x.faces)]
         if not pairs:
             return []
         sizes = np.array([len(x.faces) for _, x in pairs])
         normals = np.concatenate([x.normals for _, x in pairs])
-        mi = np.concatenate([x.mi for _, x in pairs])
         weight = np.concatenate([x.weight for _, x in pairs])
-        epoch = np.repeat(np.arange(len(pairs)), sizes)
-        first, group = normal_groups(normals, mi, block=epoch)
+        f_start = np.concatenate([[0], np.cumsum(sizes)])
+        # one grouping per pose (its caster: the faces of one pose keep their normals) of the
+        # union of its epochs' visible faces, its groups in key order; each epoch's groups
+        # are those its faces use, numbered in that order (as its own grouping numbers them)
+        mi = np.concatenate([x.mi for _, x in pairs])
+        local = np.empty(len(normals), np.int64)
+        g_first = []
+        for members in _by_caster([x for _, x in pairs]):
+            faces = np.concatenate([pairs[i][1].faces for i in members])
+            rows = np.concatenate([np.arange(f_start[i], f_start[i + 1]) for i in members])
+            table = np.full(int(faces.max()) + 1, -1, np.int64)
+            table[faces] = rows  # a row of each face of the union
+            union = np.flatnonzero(table >= 0)
+            u_rows = table[union]
+            table[union] = np.arange(len(union))  # each face's place in the union
+            u_first, u_group = normal_groups(normals[u_rows], mi[u_rows])
+            for i in members:
+                gid = u_group[table[pairs[i][1].faces]]
+                present = np.bincount(gid, minlength=len(u_first)) > 0
+                local[f_start[i]:f_start[i + 1]] = (np.cumsum(present) - 1)[gid]
+                used = u_rows[u_first[np.flatnonzero(present)]]  # a face row of each group
+                g_first.append((i, used))
+        g_first = [r for _, r in sorted(g_first, key=lambda t: t[0])]
+        g_count = np.array([len(r) for r in g_first])
+        g_start = np.concatenate([[0], np.cumsum(g_count)])
+        first = np.concatenate(g_first)
+        group = local + np.repeat(g_start[:-1], sizes)
         g_weight = np.bincount(group, weights=weight, minlength=len(first))
         g_normals = np.stack([np.bincount(group, weights=weight * normals[:, c],
                                           minlength=len(first)) for c in range(3)], axis=1)
@@ -414,19 +439,25 @@ class _Groups:
         g_normals = np.where((norm > 0)[:, None],
                              g_normals / np.where(norm > 0, norm, 1.0)[:, None],
                              normals[first])
-        g_start = np.searchsorted(epoch[first], np.arange(len(pairs) + 1))
-        f_start = np.concatenate([[0], np.cumsum(sizes)])
         out = []
         for i, (earth, x) in enumerate(pairs):
             g = slice(g_start[i], g_start[i + 1])
-            out.append(cls(earth, x, group[f_start[i]:f_start[i + 1]] - g_start[i],
-                           mi[first[g]], g_weight[g], g_normals[g]))
+            out.append(cls(earth, x, local[f_start[i]:f_start[i + 1]], mi[first[g]],
+                           g_weight[g], g_normals[g]))
         return out
 
     def budget(self, share: float) -> float:
         """``share`` × the epoch's unshadowed total S0 (Sun + earthshine at the current rule)."""
         return share * (float(self.weight @ self.per_group[:, 0])
                         + self.x.sun_s0 * self.earth.sun_scale)
+
+
+def _by_caster(xs: Sequence[EarthFaces]) -> list[list[int]]:
+    """The indices of ``xs`` by caster (pose), in order of first appearance."""
+    out: dict[int, list[int]] = {}
+    for i, x in enumerate(xs):
+        out.setdefault(id(x.caster), []).append(i)
+    return list(out.values())
 
 
 def _stokes_of(work: list[_Groups], caps: list[list[es.EarthCap]], rows: list[NDArray],

@@ -36,10 +36,10 @@ ROUND_MARGIN = 1.25
 class ShadowRays:
     """Shadow rays toward the Earth cap from one epoch's visible face samples, each ray drawn
     in proportion to what it can take away: a sample with the probability of its share of
-    the unshadowed earthshine S0 (its face's projected visible area over the face's samples
-    × its group's S0 per unit area, ``g_stokes`` (G, 4) of the groups of unit ``g_normals``
-    (G, 3); ``group`` (F,) of the visible faces of ``x``), a direction with that of the cap
-    node's irradiance on the group (the cap's weights × the cosine). An estimate of the
+    the unshadowed earthshine S0 (its face's projected visible area over the face's seen
+    samples × its group's S0 per unit area, ``g_stokes`` (G, 4): :func:`shadow_rays`), a
+    direction with that of the cap node's irradiance on the group (the cap's weights × the
+    cosine). An estimate of the
     blocked Stokes vector is then ``E / M Σ_rays blocked · s_g`` (E the unshadowed S0 of the
     samples that can cast, M the rays, s_g the group's Stokes over its S0): unbiased, 0 where
     nothing is blocked (no noise on the unshadowed S1..S3), with the standard error of a
@@ -110,7 +110,6 @@ class ShadowRays:
         hit = np.flatnonzero(self.g_blocked)  # groups with blocked rays (their S0 > 0)
         s_g = self.g_stokes[hit] / self.g_stokes[hit, :1]  # Stokes over S0
         return self.total / self.rays * (self.g_blocked[hit] @ s_g), self.std_error()
-
 
 
 class _Block:

@@ -28,8 +28,8 @@ MIN_SHADOW_RAYS = 64
 FIRST_ROUND_BLOCKED = 0.5 - math.sqrt(0.25 - 1.0 / 64.0)
 #: The rounds after the first cast what the blocked share estimated so far needs times this
 #: (the share is uncertain: a round short of the target costs another round). Against rounds
-#: doubling the rays, bench_spectral's generated satellite casts 6120 rays in at most 2
-#: rounds instead of 7623 in up to 5.
+#: doubling the rays, bench_spectral's generated satellite (64 px) casts 6288 rays, in two
+#: rounds but for 2 of its 20 epochs (three), instead of 7623 in up to 5.
 ROUND_MARGIN = 1.25
 
 

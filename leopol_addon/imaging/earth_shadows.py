@@ -8,7 +8,8 @@ drawn each from its own random stream and evaluated together, one ray cast per c
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -231,10 +232,8 @@ def cast_round(shadows: list[ShadowRays], counts: list[int]) -> None:
     node = es.draw_nodes(block.cdf[block.cdf_row[used]], rank[g], np.concatenate(variates))
     cast = np.flatnonzero(block.lights[g] > 0)
     cuts = np.searchsorted(cast, np.append(starts, len(u)))
-    by_caster: dict[int, list[tuple[ShadowRays, NDArray]]] = {}
-    for e, (sh, _) in enumerate(live):
-        by_caster.setdefault(id(sh.caster), []).append((sh, cast[cuts[e]:cuts[e + 1]]))
-    for members in by_caster.values():
+    for pose in by_caster([sh for sh, _ in live]):
+        members = [(live[e][0], cast[cuts[e]:cuts[e + 1]]) for e in pose]
         rays = np.concatenate([r for _, r in members])
         origins = np.concatenate([sh.points[sample[r]] for sh, r in members])
         e_of = np.array([sh.index for sh, _ in members]).repeat([len(r) for _, r in members])
@@ -242,6 +241,15 @@ def cast_round(shadows: list[ShadowRays], counts: list[int]) -> None:
         block.g_blocked += np.bincount(g[rays], weights=hit, minlength=len(block.g_blocked))
         for sh, r in members:
             sh.cast_rays += len(r)
+
+
+def by_caster(items: Sequence[Any]) -> list[list[int]]:
+    """The indices of ``items`` (each with a ``caster``: an epoch's pose) grouped by caster,
+    in order of first appearance."""
+    out: dict[int, list[int]] = {}
+    for i, item in enumerate(items):
+        out.setdefault(id(item.caster), []).append(i)
+    return list(out.values())
 
 
 #: The rows of direction distributions :func:`_fill_cdf` evaluates at once, times their width.

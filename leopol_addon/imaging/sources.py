@@ -59,7 +59,7 @@ from ..optics.spec import SurfaceOptics
 from ..optics.spectral import Band, SpectralSampling, choose_wavelengths, get_band
 from ..orbit import earthshine as es
 from ..orbit import magnitudes as mags
-from .earth_shadows import ShadowRays, cast_round, shadow_rays
+from .earth_shadows import ShadowRays, by_caster, cast_round, shadow_rays
 
 EARTHSHINE_MODES = ("off", "on", "auto")
 #: Largest n_theta the automatic refinement of the cap goes to (n_phi = 2 n_theta).
@@ -411,8 +411,8 @@ class _Groups:
         # are those its faces use, numbered in that order (as its own grouping numbers them)
         mi = np.concatenate([x.mi for _, x in pairs])
         local = np.empty(len(normals), np.int64)
-        g_first = []
-        for members in _by_caster([x for _, x in pairs]):
+        g_first: list[NDArray] = [np.zeros(0, np.int64)] * len(pairs)  # a face row per group
+        for members in by_caster([x for _, x in pairs]):
             faces = np.concatenate([pairs[i][1].faces for i in members])
             rows = np.concatenate([np.arange(f_start[i], f_start[i + 1]) for i in members])
             table = np.full(int(faces.max()) + 1, -1, np.int64)
@@ -425,9 +425,7 @@ class _Groups:
                 gid = u_group[table[pairs[i][1].faces]]
                 present = np.bincount(gid, minlength=len(u_first)) > 0
                 local[f_start[i]:f_start[i + 1]] = (np.cumsum(present) - 1)[gid]
-                used = u_rows[u_first[np.flatnonzero(present)]]  # a face row of each group
-                g_first.append((i, used))
-        g_first = [r for _, r in sorted(g_first, key=lambda t: t[0])]
+                g_first[i] = u_rows[u_first[np.flatnonzero(present)]]
         g_count = np.array([len(r) for r in g_first])
         g_start = np.concatenate([[0], np.cumsum(g_count)])
         first = np.concatenate(g_first)
@@ -450,14 +448,6 @@ class _Groups:
         """``share`` × the epoch's unshadowed total S0 (Sun + earthshine at the current rule)."""
         return share * (float(self.weight @ self.per_group[:, 0])
                         + self.x.sun_s0 * self.earth.sun_scale)
-
-
-def _by_caster(xs: Sequence[EarthFaces]) -> list[list[int]]:
-    """The indices of ``xs`` by caster (pose), in order of first appearance."""
-    out: dict[int, list[int]] = {}
-    for i, x in enumerate(xs):
-        out.setdefault(id(x.caster), []).append(i)
-    return list(out.values())
 
 
 def _stokes_of(work: list[_Groups], caps: list[list[es.EarthCap]], rows: list[NDArray],

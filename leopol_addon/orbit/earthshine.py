@@ -125,11 +125,12 @@ class EarthCap:
 
 
 def dot_pairs(a: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
-    """(F, J) dot products a_f · b_j of (F, 3) and (J, 3) vectors, elementwise: no BLAS, whose
-    threads (two on this machine) keep spinning after such small products."""
+    """(F, J) dot products a_f · b_j of (F, 3) and (J, 3) vectors — or with ``b`` (F, J, 3),
+    a table per row, a_f · b_fj —, elementwise: no BLAS, whose threads (two on this machine)
+    keep spinning after such small products."""
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
-    return (a[:, None, 0] * b[None, :, 0] + a[:, None, 1] * b[None, :, 1]
-            + a[:, None, 2] * b[None, :, 2])
+    b = b if b.ndim == 3 else b[None]
+    return a[:, None, 0] * b[..., 0] + a[:, None, 1] * b[..., 1] + a[:, None, 2] * b[..., 2]
 
 
 def direction_cdf(normals: ArrayLike, directions: ArrayLike, weights: ArrayLike
@@ -139,13 +140,8 @@ def direction_cdf(normals: ArrayLike, directions: ArrayLike, weights: ArrayLike
     and its total (U,) (the running sum's last: nodes of weight 0 appended change neither) —
     what shadow rays toward the Earth draw their directions from (:func:`draw_nodes`).
     ``directions`` (U, J, 3) and ``weights`` (U, J): a table per plate."""
-    n = np.asarray(normals, dtype=float)
-    d, w = np.asarray(directions, dtype=float), np.asarray(weights, dtype=float)
-    if d.ndim == 3:
-        cos = n[:, None, 0] * d[..., 0] + n[:, None, 1] * d[..., 1] + n[:, None, 2] * d[..., 2]
-    else:
-        cos = dot_pairs(n, d)
-    cum = np.cumsum(np.clip(cos, 0.0, None) * w, axis=1)
+    cum = np.cumsum(np.clip(dot_pairs(normals, directions), 0.0, None)
+                    * np.asarray(weights, dtype=float), axis=1)
     total = cum[:, -1].copy()
     cum /= np.where(total > 0, total, 1.0)[:, None]
     cum[:, -1] = 1.0

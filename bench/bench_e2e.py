@@ -278,6 +278,16 @@ def legacy_user_scripts(tmp: Path) -> Path:
     return scripts
 
 
+def blender_run(blend: Path, script: Path, args: list[str], scripts: Path
+                ) -> tuple[list[str], dict[str, str]]:
+    """The command and environment that run ``script`` with ``args`` in Debian's Blender
+    binary on ``blend`` (background, factory settings, a failing script its exit code), with
+    the add-on installed in ``scripts`` (:func:`legacy_user_scripts`)."""
+    return (["blender", "-b", "--factory-startup", "--python-exit-code", "1", str(blend),
+             "--python", str(script), "--", *args],
+            dict(os.environ, BLENDER_USER_SCRIPTS=str(scripts)))
+
+
 def run_worker(runner: str, blend: Path, plan: dict, out: Path,
                scripts: Path | None) -> dict:
     out.mkdir(parents=True, exist_ok=True)
@@ -288,9 +298,7 @@ def run_worker(runner: str, blend: Path, plan: dict, out: Path,
         cmd = [sys.executable, str(Path(__file__).resolve())] + wargs
         env = dict(os.environ)
     else:
-        cmd = ["blender", "-b", "--factory-startup", "--python-exit-code", "1", str(blend),
-               "--python", str(Path(__file__).resolve()), "--"] + wargs
-        env = dict(os.environ, BLENDER_USER_SCRIPTS=str(scripts))
+        cmd, env = blender_run(blend, Path(__file__).resolve(), wargs, scripts)
     t0 = time.perf_counter()
     run = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=3600)
     wall = time.perf_counter() - t0

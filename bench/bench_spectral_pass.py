@@ -105,23 +105,19 @@ def _in_blender34() -> dict | None:
     """The Blender 3.4 timings (:func:`_blender_worker`), or None without a ``blender``
     binary."""
     import json
-    import os
     import shutil
     import subprocess
 
     if shutil.which("blender") is None:
         return None
-    from bench_e2e import legacy_user_scripts
+    from bench_e2e import blender_run, legacy_user_scripts
 
     tmp = Path(tempfile.mkdtemp(prefix="leopol_bench_spectral_pass_b34_"))
     scripts = legacy_user_scripts(tmp)
     out = tmp / "times.json"
-    run = subprocess.run(
-        ["blender", "-b", "--factory-startup", "--python-exit-code", "1",
-         str(ROOT / "sample_scenes" / "sample_satellite.blend"), "--python",
-         str(Path(__file__).resolve()), "--", "--blender-worker", str(out)],
-        env=dict(os.environ, BLENDER_USER_SCRIPTS=str(scripts)), capture_output=True,
-        text=True, timeout=3600)
+    cmd, env = blender_run(ROOT / "sample_scenes" / "sample_satellite.blend",
+                           Path(__file__).resolve(), ["--blender-worker", str(out)], scripts)
+    run = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=3600)
     if run.returncode != 0 or not out.is_file():
         raise RuntimeError(f"the Blender 3.4 run failed (exit {run.returncode}):\n"
                            f"{run.stdout[-2000:]}\n{run.stderr[-2000:]}")
